@@ -1,0 +1,279 @@
+//! The two connectivity matrices of the seed: `Cw` for weft links
+//! `w(s,t)`–`w(s+1,t)` and `Cr` for warp links `r(s,t)`–`r(s,t+1)`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{CommandError, CommandResult};
+
+/// A link's yarn direction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum LinkDir {
+    /// Along a weft yarn: `(s,t)`–`(s+1,t)`, matrix `Cw`, `(m−1)×n`.
+    Weft = 0,
+    /// Along a warp yarn: `(s,t)`–`(s,t+1)`, matrix `Cr`, `m×(n−1)`.
+    Warp = 1,
+}
+
+/// One stretch link, named by its direction and its lower weave point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct LinkId {
+    pub dir: LinkDir,
+    pub s: u32,
+    pub t: u32,
+}
+
+impl LinkId {
+    pub fn weft(s: usize, t: usize) -> LinkId {
+        LinkId { dir: LinkDir::Weft, s: s as u32, t: t as u32 }
+    }
+
+    pub fn warp(s: usize, t: usize) -> LinkId {
+        LinkId { dir: LinkDir::Warp, s: s as u32, t: t as u32 }
+    }
+
+    /// The two weave points it joins.
+    pub fn ends(&self) -> ((usize, usize), (usize, usize)) {
+        let (s, t) = (self.s as usize, self.t as usize);
+        match self.dir {
+            LinkDir::Weft => ((s, t), (s + 1, t)),
+            LinkDir::Warp => ((s, t), (s, t + 1)),
+        }
+    }
+}
+
+impl std::fmt::Display for LinkId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}({},{})", self.dir, self.s, self.t)
+    }
+}
+
+/// Both matrices, stored `m×n` each (the last column of `Cw` and the last row
+/// of `Cr` are unused and always 0).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Connectivity {
+    m: usize,
+    n: usize,
+    weft: Vec<u8>,
+    warp: Vec<u8>,
+}
+
+impl Connectivity {
+    /// Everything connected.
+    pub fn new(m: usize, n: usize) -> Connectivity {
+        let mut c = Connectivity { m, n, weft: vec![0; m * n], warp: vec![0; m * n] };
+        for t in 0..n {
+            for s in 0..m {
+                c.weft[t * m + s] = u8::from(s + 1 < m);
+                c.warp[t * m + s] = u8::from(t + 1 < n);
+            }
+        }
+        c
+    }
+
+    pub fn size(&self) -> (usize, usize) {
+        (self.m, self.n)
+    }
+
+    /// `cw(s,t)`; false outside the matrix.
+    #[inline]
+    pub fn weft(&self, s: usize, t: usize) -> bool {
+        s + 1 < self.m && t < self.n && self.weft[t * self.m + s] != 0
+    }
+
+    /// `cr(s,t)`; false outside the matrix.
+    #[inline]
+    pub fn warp(&self, s: usize, t: usize) -> bool {
+        s < self.m && t + 1 < self.n && self.warp[t * self.m + s] != 0
+    }
+
+    pub fn get(&self, link: LinkId) -> bool {
+        match link.dir {
+            LinkDir::Weft => self.weft(link.s as usize, link.t as usize),
+            LinkDir::Warp => self.warp(link.s as usize, link.t as usize),
+        }
+    }
+
+    /// Does the link exist in a fabric of this size (torn or not)?
+    pub fn contains(&self, link: LinkId) -> bool {
+        let (s, t) = (link.s as usize, link.t as usize);
+        match link.dir {
+            LinkDir::Weft => s + 1 < self.m && t < self.n,
+            LinkDir::Warp => s < self.m && t + 1 < self.n,
+        }
+    }
+
+    pub fn check(&self, link: LinkId) -> CommandResult<()> {
+        if self.contains(link) { Ok(()) } else { Err(CommandError::LinkOutOfRange { link: link.to_string() }) }
+    }
+
+    /// Set a link; returns whether it changed.
+    pub fn set(&mut self, link: LinkId, connected: bool) -> bool {
+        if !self.contains(link) {
+            return false;
+        }
+        let i = link.t as usize * self.m + link.s as usize;
+        let cell = match link.dir {
+            LinkDir::Weft => &mut self.weft[i],
+            LinkDir::Warp => &mut self.warp[i],
+        };
+        let old = *cell != 0;
+        *cell = u8::from(connected);
+        old != connected
+    }
+
+    /// A cell `(s,t)`–`(s+1,t+1)` is intact while all four of its stretch
+    /// links are: its shear springs and its share of the wind need the whole cell.
+    #[inline]
+    pub fn cell_intact(&self, s: usize, t: usize) -> bool {
+        self.weft(s, t) && self.weft(s, t + 1) && self.warp(s, t) && self.warp(s + 1, t)
+    }
+
+    /// Every torn link, weft first, each in row-major order.
+    pub fn broken(&self) -> Vec<LinkId> {
+        let mut out = Vec::new();
+        for t in 0..self.n {
+            for s in 0..self.m.saturating_sub(1) {
+                if !self.weft(s, t) {
+                    out.push(LinkId::weft(s, t));
+                }
+            }
+        }
+        for t in 0..self.n.saturating_sub(1) {
+            for s in 0..self.m {
+                if !self.warp(s, t) {
+                    out.push(LinkId::warp(s, t));
+                }
+            }
+        }
+        out
+    }
+
+    /// Connected components of weave points joined by intact links, as a
+    /// label per point (row-major), labels numbered from 0 in order of first
+    /// appearance. A pair's two particles always share a component (the
+    /// interlace never tears).
+    pub fn components(&self) -> (Vec<u32>, usize) {
+        let (m, n) = (self.m, self.n);
+        let mut label = vec![u32::MAX; m * n];
+        let mut count = 0u32;
+        let mut stack = Vec::new();
+        for start in 0..m * n {
+            if label[start] != u32::MAX {
+                continue;
+            }
+            label[start] = count;
+            stack.push(start);
+            while let Some(i) = stack.pop() {
+                let (s, t) = (i % m, i / m);
+                let mut visit = |j: usize| {
+                    if label[j] == u32::MAX {
+                        label[j] = count;
+                        stack.push(j);
+                    }
+                };
+                if self.weft(s, t) {
+                    visit(i + 1);
+                }
+                if s > 0 && self.weft(s - 1, t) {
+                    visit(i - 1);
+                }
+                if self.warp(s, t) {
+                    visit(i + m);
+                }
+                if t > 0 && self.warp(s, t - 1) {
+                    visit(i - m);
+                }
+            }
+            count += 1;
+        }
+        (label, count as usize)
+    }
+}
+
+/// Tethers per weave point: to its nearest pins through the fabric.
+pub const TETHERS_PER_POINT: usize = 4;
+
+/// Geodesic tethers (long-range attachments, Kim, Chentanez & Müller 2012;
+/// NvCloth's "tethers"): every weave point is tied to its
+/// [`TETHERS_PER_POINT`] nearest pins *through the intact fabric*, with its
+/// rest distance to each. Local strain limiting cannot hold a long hanging
+/// chain (a correction crawls a link per iteration, so a uniform stretch
+/// only diffuses away from the pinned end); a tether bounds each point's
+/// distance from its pins directly, so a curtain hangs without stretching,
+/// and a torn-off piece, with no path to any pin, is free to fall. Several
+/// pins, not one: a fabric hung by two corners must feel both, or each half
+/// swings below its own corner and pulls the middle apart; and the nearest
+/// ones, not a spread-out sample: a long tether at 8 % stretch lets a point
+/// sag far sideways of it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Tethers {
+    /// Per weave point (row-major), per slot: pin index or `u32::MAX`.
+    pub anchor: Vec<[u32; TETHERS_PER_POINT]>,
+    /// Per weave point, per slot: rest distance along the fabric, m.
+    pub length: Vec<[f32; TETHERS_PER_POINT]>,
+}
+
+impl Tethers {
+    /// Tethers to the given pinned points (in the caller's pin order), by a
+    /// k-nearest-sources Dijkstra over intact stretch links, diagonals of
+    /// intact cells and "knight" moves (±1,±2)/(±2,±1) across two intact
+    /// cells. That 16-neighbour metric overestimates straight rest distances
+    /// by at most ~2.7 % (8 neighbours would be 8 %); where the fabric is
+    /// untorn the geodesic *is* the straight rest distance and that is used.
+    pub fn compute(conn: &Connectivity, spacing: (f32, f32), pins: &[(usize, usize)]) -> Tethers {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        const K: usize = TETHERS_PER_POINT;
+        let (m, n) = conn.size();
+        let (ls, lt) = spacing;
+        let mut tethers = Tethers { anchor: vec![[u32::MAX; K]; m * n], length: vec![[f32::INFINITY; K]; m * n] };
+        let mut settled = vec![0u8; m * n];
+        // Non-negative f32s order like their bit patterns; ties break by node, then pin.
+        let mut heap = BinaryHeap::new();
+        for (pin, &(s, t)) in pins.iter().enumerate() {
+            heap.push(Reverse((0u32, t * m + s, pin as u32)));
+        }
+        let cell = |cs: isize, ct: isize| cs >= 0 && ct >= 0 && conn.cell_intact(cs as usize, ct as usize);
+        while let Some(Reverse((bits, i, pin))) = heap.pop() {
+            let k = settled[i] as usize;
+            if k == K || tethers.anchor[i][..k].contains(&pin) {
+                continue;
+            }
+            let d = f32::from_bits(bits);
+            tethers.anchor[i][k] = pin;
+            tethers.length[i][k] = d;
+            settled[i] += 1;
+            let (s, t) = ((i % m) as isize, (i / m) as isize);
+            for (ds, dt) in [(1isize, 0isize), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1), (1, 2), (2, 1), (1, -2), (2, -1), (-1, 2), (-2, 1), (-1, -2), (-2, -1)] {
+                let (s2, t2) = (s + ds, t + dt);
+                if s2 < 0 || t2 < 0 || s2 >= m as isize || t2 >= n as isize {
+                    continue;
+                }
+                let (cs, ct) = (s.min(s2), t.min(t2));
+                let ok = match (ds.abs(), dt.abs()) {
+                    (1, 0) => conn.weft(cs as usize, t as usize),
+                    (0, 1) => conn.warp(s as usize, ct as usize),
+                    (1, 1) => cell(cs, ct),
+                    (1, 2) => cell(cs, ct) && cell(cs, ct + 1),
+                    _ => cell(cs, ct) && cell(cs + 1, ct),
+                };
+                let j = s2 as usize + t2 as usize * m;
+                if ok && (settled[j] as usize) < K {
+                    let w = ((ds as f32 * ls).powi(2) + (dt as f32 * lt).powi(2)).sqrt();
+                    heap.push(Reverse(((d + w).to_bits(), j, pin)));
+                }
+            }
+        }
+        if conn.broken().is_empty() {
+            for (i, (anchor, length)) in tethers.anchor.iter().zip(&mut tethers.length).enumerate() {
+                let here = glam::Vec2::new((i % m) as f32 * ls, (i / m) as f32 * lt);
+                for (a, l) in anchor.iter().zip(length.iter_mut()) {
+                    if let Some(&(s, t)) = pins.get(*a as usize) {
+                        *l = here.distance(glam::Vec2::new(s as f32 * ls, t as f32 * lt));
+                    }
+                }
+            }
+        }
+        tethers
+    }
+}

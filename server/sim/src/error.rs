@@ -1,0 +1,65 @@
+//! Errors at the crate's boundaries: one enum each for specs, WIF files and
+//! solver commands, so a caller can answer a client with exactly what was wrong.
+
+use thiserror::Error;
+
+/// A fabric spec, material or draft that cannot be simulated.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("invalid {field}: {message}")]
+pub struct SpecError {
+    /// Dotted path of the offending field, e.g. `material.weft.tear_strain`.
+    pub field: String,
+    pub message: String,
+}
+
+impl SpecError {
+    pub fn field(field: impl Into<String>, message: impl Into<String>) -> SpecError {
+        SpecError { field: field.into(), message: message.into() }
+    }
+}
+
+pub type SpecResult<T> = std::result::Result<T, SpecError>;
+
+/// A malformed Weaving Information File.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum WifError {
+    #[error("WIF is not valid INI text: {0}")]
+    Syntax(String),
+    #[error("WIF section [{section}] is missing")]
+    MissingSection { section: String },
+    #[error("WIF [{section}] {key}: {message}")]
+    Bad { section: String, key: String, message: String },
+    #[error(transparent)]
+    Draft(#[from] SpecError),
+}
+
+impl WifError {
+    pub(crate) fn bad(section: &str, key: &str, message: impl Into<String>) -> WifError {
+        WifError::Bad { section: section.to_owned(), key: key.to_owned(), message: message.into() }
+    }
+}
+
+pub type WifResult<T> = std::result::Result<T, WifError>;
+
+/// A command a solver refused. Nothing was changed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CommandError {
+    #[error("weave point ({s},{t}) is outside the {m}×{n} fabric")]
+    PointOutOfRange { s: i64, t: i64, m: usize, n: usize },
+    #[error("link {link} is outside the fabric")]
+    LinkOutOfRange { link: String },
+    #[error("{field} is not finite")]
+    NotFinite { field: &'static str },
+    #[error("{field} is out of range: {message}")]
+    OutOfRange { field: &'static str, message: String },
+    #[error("no pin with id {0}")]
+    UnknownPin(u32),
+    #[error("a cut needs at least two points")]
+    CutTooShort,
+    #[error("state does not fit this fabric: {0}")]
+    StateMismatch(String),
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+}
+
+pub type CommandResult<T> = std::result::Result<T, CommandError>;

@@ -1,0 +1,49 @@
+//! # twill-sim
+//!
+//! The pure simulation core of twill: woven fabrics as *particle pair
+//! systems* (DESIGN.md §1). Every weave point `(s,t)` holds a weft particle and
+//! a warp particle joined by an interlace spring whose coefficients come from
+//! the weave around it; stretch, bend and shear springs run along each yarn
+//! direction separately; two connectivity matrices let weft and warp tear
+//! independently. The single-particle (Provot) model sits behind the same
+//! [`Solver`] interface for comparison.
+//!
+//! This crate does no I/O, never awaits, reads no clock and knows nothing of
+//! the wire: inputs in, outputs out. The server adapts.
+//!
+//! ```
+//! use twill_sim::{CpuSolver, FabricSpec, Model, Pin, Placement, Scene, SimParams, Solver, preset};
+//! let cotton = preset("cotton-plain").unwrap();
+//! let spec = FabricSpec::panel(&cotton, 16, 16, 5e-3).with_placement(Placement::hanging(glam::Vec3::new(0.0, 1.0, 0.0)));
+//! let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::default()).unwrap();
+//! solver.pin(Pin::at(0, 0)).unwrap();
+//! solver.pin(Pin::at(15, 0)).unwrap();
+//! let report = solver.tick(&Scene::default());
+//! assert!(!report.restored);
+//! ```
+
+pub mod connectivity;
+pub mod cut;
+pub mod draft;
+pub mod error;
+pub mod interlace;
+pub mod material;
+pub mod params;
+pub mod scene;
+pub mod solver;
+pub mod spec;
+pub mod state;
+pub mod wif;
+
+pub use connectivity::{Connectivity, LinkDir, LinkId, Tethers};
+pub use cut::Cut;
+pub use draft::{Draft, Rgb, TwillDirection};
+pub use error::{CommandError, CommandResult, SpecError, SpecResult, WifError, WifResult};
+pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
+pub use material::{DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset};
+pub use params::SimParams;
+pub use scene::{Collider, Scene, Shape, Wind};
+pub use solver::{CpuSolver, Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
+pub use spec::{FabricSpec, Placement, StiffnessLine};
+pub use state::FabricState;
+pub use wif::parse_wif;

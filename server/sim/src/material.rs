@@ -1,0 +1,277 @@
+//! Material parameters per yarn direction, and the named presets.
+//!
+//! Values are real fabric properties in SI units, taken from the ranges that
+//! Kawabata (KES-F) measurements report for each fabric class; the conversions
+//! used are `1 gf·cm²/cm = 9.807e-5 N·m` (bending rigidity B) and
+//! `1 gf/(cm·deg) = 56.2 N/m per radian` (shear rigidity G). The solver keeps
+//! the weight per area and the tear strains true; stretch, shear, bend and
+//! interlace stiffness are capped by what the explicit substep can hold
+//! (DESIGN.md §1 "Scale and stiffness", [`crate::SimParams`]), and
+//! [`crate::FabricSpec::stiffness_report`] says by how much for a given spec.
+
+use serde::{Deserialize, Serialize};
+
+use crate::draft::{Draft, TwillDirection};
+use crate::error::{SpecError, SpecResult};
+use crate::interlace::InterlaceMultipliers;
+
+/// The properties of one yarn direction (the weft or the warp).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DirectionalMaterial {
+    /// Tensile stiffness per unit width, N/m (force per metre of fabric width
+    /// per unit strain; KES EMT region, roughly 5e3..5e4 for apparel fabrics).
+    pub tensile_stiffness_n_per_m: f32,
+    /// In-plane shear rigidity G, N/m per radian of shear angle.
+    pub shear_rigidity_n_per_m: f32,
+    /// Out-of-plane bending rigidity B, N·m (per unit width: N·m²/m).
+    pub bend_rigidity_n_m: f32,
+    /// Damping of stretch springs, as a fraction of critical damping.
+    pub stretch_damping_ratio: f32,
+    /// Damping of shear springs, fraction of critical.
+    pub shear_damping_ratio: f32,
+    /// Damping of bend springs, fraction of critical.
+    pub bend_damping_ratio: f32,
+    /// Strain (length / rest − 1) at which a stretch link of this direction breaks.
+    pub tear_strain: f32,
+}
+
+/// The interlace spring between a pair's weft and warp particles: base
+/// coefficients `α0`, `β0` scaled per class by the multipliers.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InterlaceMaterial {
+    /// Base stiffness α0 of the yarn-on-yarn contact, N/m. Real contact is far
+    /// stiffer than any explicit step holds, so this is nearly always capped.
+    pub stiffness_n_per_m: f32,
+    /// Base damping β0 as a fraction of critical.
+    pub damping_ratio: f32,
+    /// How much less the spring resists sliding (tangential offset) than
+    /// separation, 0..1: yarns slide over each other a little (the seed's
+    /// "slight sliding between the pair").
+    pub slide_ratio: f32,
+    /// Class multipliers, loosest class first.
+    pub multipliers: InterlaceMultipliers,
+}
+
+/// A complete fabric material.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    pub weft: DirectionalMaterial,
+    pub warp: DirectionalMaterial,
+    pub interlace: InterlaceMaterial,
+    /// Weight per area, kg/m² (grams per square metre / 1000). Kept true.
+    pub mass_per_area_kg_m2: f32,
+    /// Coulomb friction coefficient against colliders (combined with the
+    /// collider's by geometric mean).
+    pub friction: f32,
+    /// Shear springs in compression are this fraction as stiff as in tension,
+    /// so the fabric buckles into folds instead of resisting them (the seed's
+    /// buckling variant). 1 disables the variant.
+    pub shear_compression_ratio: f32,
+}
+
+const GF_CM2_PER_CM: f32 = 9.807e-5; // N·m
+const GF_PER_CM_DEG: f32 = 56.2; // N/m per radian
+
+impl Material {
+    pub fn validate(&self) -> SpecResult<()> {
+        for (dir, m) in [("weft", &self.weft), ("warp", &self.warp)] {
+            let fields = [
+                ("tensile_stiffness_n_per_m", m.tensile_stiffness_n_per_m, 1e-3, 1e9),
+                ("shear_rigidity_n_per_m", m.shear_rigidity_n_per_m, 0.0, 1e9),
+                ("bend_rigidity_n_m", m.bend_rigidity_n_m, 0.0, 1.0),
+                ("stretch_damping_ratio", m.stretch_damping_ratio, 0.0, 2.0),
+                ("shear_damping_ratio", m.shear_damping_ratio, 0.0, 2.0),
+                ("bend_damping_ratio", m.bend_damping_ratio, 0.0, 2.0),
+                ("tear_strain", m.tear_strain, 1e-3, f32::INFINITY),
+            ];
+            for (name, value, lo, hi) in fields {
+                check_range(&format!("material.{dir}.{name}"), value, lo, hi)?;
+            }
+        }
+        check_range("material.interlace.stiffness_n_per_m", self.interlace.stiffness_n_per_m, 0.0, 1e9)?;
+        check_range("material.interlace.damping_ratio", self.interlace.damping_ratio, 0.0, 2.0)?;
+        check_range("material.interlace.slide_ratio", self.interlace.slide_ratio, 0.0, 1.0)?;
+        for (i, &m) in self.interlace.multipliers.0.iter().enumerate() {
+            check_range(&format!("material.interlace.multipliers[{i}]"), m, 0.0, 10.0)?;
+        }
+        check_range("material.mass_per_area_kg_m2", self.mass_per_area_kg_m2, 1e-3, 10.0)?;
+        check_range("material.friction", self.friction, 0.0, 10.0)?;
+        check_range("material.shear_compression_ratio", self.shear_compression_ratio, 0.0, 1.0)?;
+        Ok(())
+    }
+}
+
+/// `value` must be finite (or +∞ where `hi` is +∞) and within `lo..=hi`.
+pub(crate) fn check_range(field: &str, value: f32, lo: f32, hi: f32) -> SpecResult<()> {
+    if value.is_nan() || (value.is_infinite() && hi.is_finite()) || value.is_infinite() && value < 0.0 {
+        return Err(SpecError::field(field, format!("{value} is not a finite number")));
+    }
+    if value < lo || value > hi {
+        return Err(SpecError::field(field, format!("{value} is outside {lo}..={hi}")));
+    }
+    Ok(())
+}
+
+/// A named starting point: material, weave and real yarn geometry together,
+/// the way a textile designer picks "a denim".
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preset {
+    pub name: &'static str,
+    pub material: Material,
+    pub draft: Draft,
+    /// Real yarn diameter, m: the crimp height `h`.
+    pub yarn_diameter_m: f32,
+    /// Real distance between neighbouring yarns, m (weft-wise, warp-wise).
+    /// A swatch uses it as is; a garment panel groups several yarns per weave
+    /// point and uses a larger spacing with the same draft.
+    pub yarn_spacing_m: [f32; 2],
+}
+
+/// The names [`preset`] knows, in the order a menu would list them.
+pub const PRESET_NAMES: [&str; 4] = ["cotton-plain", "denim-twill", "silk-satin", "canvas-basket"];
+
+fn interlace(stiffness: f32, slide: f32) -> InterlaceMaterial {
+    InterlaceMaterial {
+        stiffness_n_per_m: stiffness,
+        damping_ratio: 0.3,
+        slide_ratio: slide,
+        multipliers: InterlaceMultipliers::default(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn direction(tensile: f32, shear_gf: f32, bend_gf: f32, tear: f32) -> DirectionalMaterial {
+    DirectionalMaterial {
+        tensile_stiffness_n_per_m: tensile,
+        shear_rigidity_n_per_m: shear_gf * GF_PER_CM_DEG,
+        bend_rigidity_n_m: bend_gf * GF_CM2_PER_CM,
+        stretch_damping_ratio: 0.25,
+        shear_damping_ratio: 0.2,
+        bend_damping_ratio: 0.2,
+        tear_strain: tear,
+    }
+}
+
+/// Look up a preset by name (see [`PRESET_NAMES`]).
+pub fn preset(name: &str) -> Option<Preset> {
+    Some(match name {
+        // Shirting cotton, plain weave, ~120 g/m², 30–35 ends/cm. KES: B ≈ 0.08
+        // (weft) / 0.10 (warp) gf·cm²/cm, G ≈ 0.8 gf/(cm·deg), EMT ≈ 4% at
+        // 500 gf/cm → ~1.2e4 N/m. Strip tests break cotton shirting at
+        // 12–20% elongation, the weft (more crimp) later than the warp.
+        "cotton-plain" => Preset {
+            name: "cotton-plain",
+            material: Material {
+                weft: direction(1.1e4, 0.8, 0.08, 0.18),
+                warp: direction(1.3e4, 0.8, 0.10, 0.15),
+                interlace: interlace(200.0, 0.35),
+                mass_per_area_kg_m2: 0.120,
+                friction: 0.5,
+                shear_compression_ratio: 0.2,
+            },
+            draft: Draft::plain(),
+            yarn_diameter_m: 0.25e-3,
+            yarn_spacing_m: [0.30e-3, 0.30e-3],
+        },
+        // 12 oz denim, 3/1 right-hand twill, ~400 g/m², indigo warp and
+        // undyed weft. Stiff: B ≈ 0.6 / 1.0 gf·cm²/cm, G ≈ 2.5 gf/(cm·deg),
+        // ~3e4 N/m; breaks at 16–25%.
+        "denim-twill" => {
+            let mut draft = Draft::twill(3, 1, TwillDirection::Right).ok()?;
+            draft.warp_colours = vec![crate::Rgb([30, 48, 96])];
+            draft.weft_colours = vec![crate::Rgb([226, 220, 204])];
+            Preset {
+                name: "denim-twill",
+                material: Material {
+                    weft: direction(2.6e4, 2.5, 0.6, 0.22),
+                    warp: direction(3.2e4, 2.5, 1.0, 0.18),
+                    interlace: interlace(400.0, 0.25),
+                    mass_per_area_kg_m2: 0.400,
+                    friction: 0.6,
+                    shear_compression_ratio: 0.25,
+                },
+                draft,
+                yarn_diameter_m: 0.45e-3,
+                yarn_spacing_m: [0.55e-3, 0.50e-3],
+            }
+        }
+        // Silk charmeuse-like 8-shaft satin (move 3), ~80 g/m² (19 momme), very
+        // soft and slippery: B ≈ 0.02 / 0.03 gf·cm²/cm, G ≈ 0.3 gf/(cm·deg),
+        // ~6e3 N/m; long floats interlace loosely (the class multipliers do
+        // that), so more sliding is allowed.
+        "silk-satin" => {
+            let mut draft = Draft::satin(8, 3).ok()?.inverted(); // warp-faced: the lustrous face
+            draft.warp_colours = vec![crate::Rgb([196, 30, 58])];
+            draft.weft_colours = vec![crate::Rgb([150, 20, 40])];
+            Preset {
+                name: "silk-satin",
+                material: Material {
+                    weft: direction(5.0e3, 0.3, 0.02, 0.22),
+                    warp: direction(6.5e3, 0.3, 0.03, 0.20),
+                    interlace: interlace(120.0, 0.5),
+                    mass_per_area_kg_m2: 0.080,
+                    friction: 0.25,
+                    shear_compression_ratio: 0.15,
+                },
+                draft,
+                yarn_diameter_m: 0.12e-3,
+                yarn_spacing_m: [0.10e-3, 0.10e-3],
+            }
+        }
+        // 10 oz cotton duck / canvas in 2/2 basket, ~340 g/m², stiff and
+        // firm: B ≈ 1.5 / 2.0 gf·cm²/cm, G ≈ 3.5 gf/(cm·deg), ~5e4 N/m.
+        "canvas-basket" => {
+            let mut draft = Draft::basket(2).ok()?;
+            draft.warp_colours = vec![crate::Rgb([200, 184, 150])];
+            draft.weft_colours = vec![crate::Rgb([214, 200, 168])];
+            Preset {
+                name: "canvas-basket",
+                material: Material {
+                    weft: direction(4.5e4, 3.5, 1.5, 0.20),
+                    warp: direction(5.5e4, 3.5, 2.0, 0.18),
+                    interlace: interlace(500.0, 0.25),
+                    mass_per_area_kg_m2: 0.340,
+                    friction: 0.6,
+                    shear_compression_ratio: 0.3,
+                },
+                draft,
+                yarn_diameter_m: 0.50e-3,
+                yarn_spacing_m: [0.60e-3, 0.60e-3],
+            }
+        }
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_is_valid_and_named() {
+        for name in PRESET_NAMES {
+            let p = preset(name).unwrap();
+            assert_eq!(p.name, name);
+            p.material.validate().unwrap();
+        }
+        assert!(preset("tweed").is_none());
+    }
+
+    #[test]
+    fn nan_and_negative_parameters_are_refused_by_name() {
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.weft.tear_strain = f32::NAN;
+        let err = m.validate().unwrap_err();
+        assert_eq!(err.field, "material.weft.tear_strain");
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.mass_per_area_kg_m2 = -1.0;
+        assert_eq!(m.validate().unwrap_err().field, "material.mass_per_area_kg_m2");
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.warp.tensile_stiffness_n_per_m = f32::INFINITY;
+        assert_eq!(m.validate().unwrap_err().field, "material.warp.tensile_stiffness_n_per_m");
+        // An infinite tear strain means "never tears": allowed.
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.warp.tear_strain = f32::INFINITY;
+        m.validate().unwrap();
+    }
+}

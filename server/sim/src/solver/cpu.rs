@@ -1,0 +1,604 @@
+//! The CPU solver: the reference implementation of [`Solver`], parallel over
+//! rows with rayon (in whatever rayon pool the caller runs it).
+
+use std::collections::BTreeMap;
+
+use glam::Vec3;
+
+use super::coefficients::Coefficients;
+use super::lattice::{Dims, Group, GroupKind, Lattice, StepCtx};
+use super::{Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
+use crate::connectivity::{Connectivity, LinkDir, LinkId, Tethers};
+use crate::cut::{Blade, Cut};
+use crate::draft::Draft;
+use crate::error::{CommandError, CommandResult, SpecResult};
+use crate::interlace::{class_of_code, code};
+use crate::params::SimParams;
+use crate::scene::{Scene, Wind};
+use crate::spec::FabricSpec;
+use crate::state::{FabricState, PinState, STATE_VERSION};
+
+/// Farthest a pin target may be from the origin, m: well inside f32 range so
+/// that squared lengths stay finite.
+const MAX_COORDINATE_M: f32 = 1e4;
+
+#[derive(Clone, Debug)]
+pub struct CpuSolver {
+    model: Model,
+    spec: FabricSpec,
+    params: SimParams,
+    lattice: Lattice,
+    conn: Connectivity,
+    pins: BTreeMap<PinId, PinState>,
+    next_pin_id: PinId,
+    tick: u64,
+    time_s: f64,
+    /// Positions at the start of the current tick, for rollback.
+    last_good: Vec<f32>,
+    tethers: Tethers,
+    /// Pin ids in the order of the tethers' anchor indices.
+    tether_pins: Vec<PinId>,
+    /// Pins or connectivity changed since the tethers were computed.
+    tethers_stale: bool,
+}
+
+/// The spring groups of a model, in the order the passes visit them.
+fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
+    use GroupKind::*;
+    // The name only documents the table.
+    let g = |_name: &str, from, to, ds, dt, kind, coeff| Group { from, to, ds, dt, kind, coeff };
+    match model {
+        Model::Pair => vec![
+            g("weft stretch", 0, 0, 1, 0, Stretch(LinkDir::Weft), k.weft_stretch),
+            g("weft bend", 0, 0, 2, 0, Bend(LinkDir::Weft), k.weft_bend),
+            g("weft shear", 0, 0, 1, 1, Shear, k.weft_shear),
+            g("weft shear", 0, 0, -1, 1, Shear, k.weft_shear),
+            g("warp stretch", 1, 1, 0, 1, Stretch(LinkDir::Warp), k.warp_stretch),
+            g("warp bend", 1, 1, 0, 2, Bend(LinkDir::Warp), k.warp_bend),
+            g("warp shear", 1, 1, 1, 1, Shear, k.warp_shear),
+            g("warp shear", 1, 1, -1, 1, Shear, k.warp_shear),
+            g("interlace", 0, 1, 0, 0, Interlace, k.interlace),
+        ],
+        Model::Single => vec![
+            g("weft stretch", 0, 0, 1, 0, Stretch(LinkDir::Weft), k.weft_stretch),
+            g("weft bend", 0, 0, 2, 0, Bend(LinkDir::Weft), k.weft_bend),
+            g("shear", 0, 0, 1, 1, Shear, k.single_shear()),
+            g("shear", 0, 0, -1, 1, Shear, k.single_shear()),
+            g("warp stretch", 0, 0, 0, 1, Stretch(LinkDir::Warp), k.warp_stretch),
+            g("warp bend", 0, 0, 0, 2, Bend(LinkDir::Warp), k.warp_bend),
+        ],
+    }
+}
+
+/// Rest position of particle `sp` of `(s,t)` in the fabric's own frame: the
+/// pair straddles the midplane by the crimp height, the weft on top (+z)
+/// where the draft says `W = 0`.
+fn layout_point(spec: &FabricSpec, model: Model, s: usize, t: usize, sp: usize) -> Vec3 {
+    let mut z = 0.0;
+    if model == Model::Pair {
+        let half = 0.5 * spec.yarn_diameter_m;
+        let warp_up = spec.draft.get(s as i64, t as i64);
+        let weft_z = if warp_up { -half } else { half };
+        z = if sp == 0 { weft_z } else { -weft_z };
+    }
+    Vec3::new(s as f32 * spec.warp_spacing_m, t as f32 * spec.weft_spacing_m, z)
+}
+
+impl CpuSolver {
+    pub fn new(spec: FabricSpec, model: Model, params: SimParams) -> SpecResult<CpuSolver> {
+        spec.validate()?;
+        params.validate()?;
+        let coeff = Coefficients::new(&spec, &params);
+        let dims = Dims { m: spec.warp_count, n: spec.weft_count, species: model.species() };
+        let mut lattice = Lattice::new(dims, groups(model, &coeff), coeff.particle_mass_kg);
+        lattice.slide = spec.material.interlace.slide_ratio;
+        let mut solver = CpuSolver {
+            model,
+            conn: Connectivity::new(dims.m, dims.n),
+            spec,
+            params,
+            lattice,
+            pins: BTreeMap::new(),
+            next_pin_id: 1,
+            tick: 0,
+            time_s: 0.0,
+            last_good: Vec::new(),
+            tethers: Tethers::default(),
+            tether_pins: Vec::new(),
+            tethers_stale: true,
+        };
+        solver.lay_out();
+        solver.rebuild_links();
+        Ok(solver)
+    }
+
+    fn dims(&self) -> Dims {
+        self.lattice.dims
+    }
+
+    /// Particles at their rest layout, at rest.
+    fn lay_out(&mut self) {
+        let dims = self.dims();
+        for t in 0..dims.n {
+            for s in 0..dims.m {
+                for sp in 0..dims.species {
+                    let p = self.spec.placement.world_from_fabric(layout_point(&self.spec, self.model, s, t, sp));
+                    Lattice::set_position(&mut self.lattice.pos, dims, s, t, sp, p);
+                }
+            }
+        }
+        self.lattice.prev.clone_from(&self.lattice.pos);
+    }
+
+    /// Rest lengths from the ideal layout of the current draft, and gains.
+    fn rebuild_links(&mut self) {
+        let dims = self.dims();
+        for g in 0..self.lattice.groups.len() {
+            let group = self.lattice.groups[g];
+            let (s0, s1) = group.s_range(dims.m);
+            for t in 0..dims.n.saturating_sub(group.dt) {
+                for s in s0..s1 {
+                    let rest = if group.kind == GroupKind::Interlace {
+                        let warp_up = self.spec.draft.get(s as i64, t as i64);
+                        if warp_up { self.spec.yarn_diameter_m } else { -self.spec.yarn_diameter_m }
+                    } else {
+                        let a = layout_point(&self.spec, self.model, s, t, group.from);
+                        let b = layout_point(&self.spec, self.model, (s as isize + group.ds) as usize, t + group.dt, group.to);
+                        (b - a).length()
+                    };
+                    self.lattice.set_rest(g, s, t, rest);
+                }
+            }
+        }
+        self.refresh_gains(0, dims.m, 0, dims.n);
+    }
+
+    /// Recompute gains for link origins in `s0..s1` × `t0..t1` (clamped).
+    fn refresh_gains(&mut self, s0: usize, s1: usize, t0: usize, t1: usize) {
+        let dims = self.dims();
+        let multipliers = self.spec.material.interlace.multipliers;
+        for g in 0..self.lattice.groups.len() {
+            let group = self.lattice.groups[g];
+            let (gs0, gs1) = group.s_range(dims.m);
+            for t in t0..t1.min(dims.n.saturating_sub(group.dt)) {
+                for s in s0.max(gs0)..s1.min(gs1) {
+                    let gain = if group.kind == GroupKind::Interlace {
+                        multipliers.of(class_of_code(code(&self.spec.draft, s as i64, t as i64)))
+                    } else {
+                        f32::from(u8::from(group.connected(&self.conn, s, t)))
+                    };
+                    self.lattice.set_gain(g, s, t, gain);
+                }
+            }
+        }
+    }
+
+    fn refresh_gains_around(&mut self, link: LinkId) {
+        self.tethers_stale = true;
+        let (s, t) = (link.s as usize, link.t as usize);
+        self.refresh_gains(s.saturating_sub(2), s + 3, t.saturating_sub(2), t + 3);
+    }
+
+    fn rebuild_inv_mass(&mut self) {
+        self.tethers_stale = true;
+        let dims = self.dims();
+        self.lattice.inv_mass.fill(1.0 / self.lattice.particle_mass);
+        for pin in self.pins.values() {
+            for &(sp, _) in &pin.offsets {
+                self.lattice.inv_mass[dims.scalar(pin.pin.s, pin.pin.t, sp)] = 0.0;
+            }
+        }
+    }
+
+    fn point_in_range(&self, s: usize, t: usize) -> CommandResult<()> {
+        let dims = self.dims();
+        if s >= dims.m || t >= dims.n {
+            return Err(CommandError::PointOutOfRange { s: s as i64, t: t as i64, m: dims.m, n: dims.n });
+        }
+        Ok(())
+    }
+
+    fn check_target(target: Vec3) -> CommandResult<()> {
+        if !target.is_finite() {
+            return Err(CommandError::NotFinite { field: "pin.target" });
+        }
+        if target.abs().max_element() > MAX_COORDINATE_M {
+            return Err(CommandError::OutOfRange { field: "pin.target", message: format!("farther than {MAX_COORDINATE_M} m from the origin") });
+        }
+        Ok(())
+    }
+
+    fn pinned_species(&self, which: PinWhich) -> Vec<usize> {
+        match (self.model, which) {
+            (Model::Single, _) => vec![0],
+            (Model::Pair, PinWhich::Pair) => vec![0, 1],
+            (Model::Pair, PinWhich::Weft) => vec![0],
+            (Model::Pair, PinWhich::Warp) => vec![1],
+        }
+    }
+
+    /// Position of particle `sp` of `(s,t)`, world frame.
+    fn particle(&self, s: usize, t: usize, sp: usize) -> Vec3 {
+        self.lattice.position(&self.lattice.pos, s, t, sp)
+    }
+
+    fn refresh_tethers(&mut self) {
+        if !self.tethers_stale {
+            return;
+        }
+        self.tether_pins = self.pins.keys().copied().collect();
+        let points: Vec<(usize, usize)> = self.pins.values().map(|p| (p.pin.s, p.pin.t)).collect();
+        self.tethers = Tethers::compute(&self.conn, (self.spec.warp_spacing_m, self.spec.weft_spacing_m), &points);
+        self.tethers_stale = false;
+    }
+
+    fn apply_tethers(&mut self, fraction: f32) {
+        let anchors: Vec<[Vec3; 2]> = self
+            .tether_pins
+            .iter()
+            .map(|id| {
+                let p = &self.pins[id];
+                let target = Vec3::from(p.start).lerp(Vec3::from(p.target), fraction);
+                // Each species is tethered to its own pinned particle, so the
+                // crimp offset needs no slack.
+                let mut at = [target; 2];
+                for &(sp, offset) in &p.offsets {
+                    at[sp] = target + Vec3::from(offset);
+                }
+                at
+            })
+            .collect();
+        // Slack only for species the pin does not hold (offset up to h).
+        let slack = if self.pins.values().all(|p| p.offsets.len() == self.dims().species) { 0.0 } else { self.spec.yarn_diameter_m };
+        self.lattice.tether(&anchors, &self.tethers, 1.0 + self.params.strain_limit, slack);
+    }
+
+    fn apply_pins(&mut self, fraction: f32) {
+        let dims = self.dims();
+        for pin in self.pins.values() {
+            let start = Vec3::from(pin.start);
+            let target = start.lerp(Vec3::from(pin.target), fraction);
+            for &(sp, offset) in &pin.offsets {
+                Lattice::set_position(&mut self.lattice.next, dims, pin.pin.s, pin.pin.t, sp, target + Vec3::from(offset));
+            }
+        }
+    }
+
+    fn stretch_positions(&self, link: LinkId) -> (Vec3, Vec3) {
+        let sp = match (self.model, link.dir) {
+            (Model::Pair, LinkDir::Warp) => 1,
+            _ => 0,
+        };
+        let ((s0, t0), (s1, t1)) = link.ends();
+        (self.particle(s0, t0, sp), self.particle(s1, t1, sp))
+    }
+
+    /// The area-weighted mean normal of the fabric's intact cells.
+    fn mean_normal(&self) -> Vec3 {
+        let dims = self.dims();
+        let p = self.particles();
+        let mut sum = Vec3::ZERO;
+        for t in 0..dims.n - 1 {
+            for s in 0..dims.m - 1 {
+                if self.conn.cell_intact(s, t) {
+                    sum += (p.point(s + 1, t + 1) - p.point(s, t)).cross(p.point(s, t + 1) - p.point(s + 1, t));
+                }
+            }
+        }
+        sum.try_normalize().unwrap_or(self.spec.placement.rotation * Vec3::Z)
+    }
+
+    fn ctx(&self, scene_wind: Wind) -> StepCtx {
+        StepCtx {
+            tau: self.params.substep_secs(),
+            damping: self.params.damping,
+            gravity: self.params.gravity,
+            strain_limit: self.params.strain_limit,
+            time_s: self.time_s as f32,
+            wind: scene_wind,
+            air_density: self.params.air_density_kg_m3,
+            drag: self.params.drag_coefficient,
+            lift: self.params.lift_coefficient,
+            slide: self.spec.material.interlace.slide_ratio,
+        }
+    }
+}
+
+impl Solver for CpuSolver {
+    fn model(&self) -> Model {
+        self.model
+    }
+
+    fn backend(&self) -> &'static str {
+        "cpu"
+    }
+
+    fn spec(&self) -> &FabricSpec {
+        &self.spec
+    }
+
+    fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    fn set_params(&mut self, params: SimParams) -> CommandResult<()> {
+        params.validate()?;
+        self.params = params;
+        let coeff = Coefficients::new(&self.spec, &params);
+        for (g, fresh) in self.lattice.groups.iter_mut().zip(groups(self.model, &coeff)) {
+            g.coeff = fresh.coeff;
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self, scene: &Scene) -> StepReport {
+        // The server validates commands; a scene that is still bad here is
+        // not worth failing a tick over: its bad parts are left out.
+        let wind = if scene.wind.validate().is_ok() { scene.wind } else { Wind::default() };
+        let colliders: Vec<_> = scene.colliders.iter().copied().filter(|c| c.validate().is_ok()).collect();
+        let substeps = self.params.substeps;
+        let tau = self.params.substep_secs();
+        let tear = [self.spec.material.weft.tear_strain, self.spec.material.warp.tear_strain];
+        let tearing = tear.iter().any(|s| s.is_finite());
+        let clearance = 0.5 * self.spec.yarn_diameter_m;
+        let friction = self.spec.material.friction;
+
+        self.last_good.clone_from(&self.lattice.pos);
+        // Tethers follow pins and tears once a tick: recomputing geodesics
+        // is the one super-linear step, and a piece torn mid-tick is let go
+        // at the next tick.
+        self.refresh_tethers();
+        let mut report = StepReport { substeps, ..StepReport::default() };
+        let mut finite = true;
+        for k in 0..substeps {
+            let mut ctx = self.ctx(wind);
+            ctx.time_s = (self.time_s + (k as f64) * tau as f64) as f32;
+            self.lattice.compute_forces(&ctx);
+            self.lattice.integrate(&ctx);
+            let fraction = (k + 1) as f32 / substeps as f32;
+            self.apply_pins(fraction);
+            if self.params.strain_limit.is_finite() {
+                self.apply_tethers(fraction);
+                for iteration in 0..self.params.strain_iterations {
+                    self.lattice.limit_strain(ctx.strain_limit, self.params.strain_relaxation, iteration);
+                }
+            }
+            self.lattice.collide(&colliders, clearance, friction);
+            let last = k + 1 == substeps;
+            if tearing || last {
+                let rows = self.lattice.measure(tau, tear, last);
+                let mut kinetic = 0.0;
+                let mut max_strain = [0.0f32; 2];
+                for row in rows {
+                    for (dir, s, t) in row.broken {
+                        let link = LinkId { dir, s: s as u32, t: t as u32 };
+                        if self.conn.set(link, false) {
+                            self.refresh_gains_around(link);
+                            report.torn.push(link);
+                        }
+                    }
+                    kinetic += row.kinetic;
+                    max_strain[0] = max_strain[0].max(row.max_strain[0]);
+                    max_strain[1] = max_strain[1].max(row.max_strain[1]);
+                    finite &= row.finite;
+                }
+                if last {
+                    report.kinetic_energy_j = kinetic;
+                    report.max_strain = max_strain;
+                }
+            }
+            self.lattice.advance();
+        }
+        for pin in self.pins.values_mut() {
+            pin.start = pin.target;
+        }
+        self.tick += 1;
+        self.time_s += self.params.tick_secs() as f64;
+        finite &= report.kinetic_energy_j.is_finite() && report.max_strain.iter().all(|s| s.is_finite());
+        if !finite {
+            // Roll back to the start of the tick, at rest, and undo its tears.
+            self.lattice.pos.clone_from(&self.last_good);
+            self.lattice.prev.clone_from(&self.last_good);
+            for link in std::mem::take(&mut report.torn) {
+                self.conn.set(link, true);
+                self.refresh_gains_around(link);
+            }
+            report.restored = true;
+            report.kinetic_energy_j = 0.0;
+            report.max_strain = [0.0; 2];
+        }
+        report.tick = self.tick;
+        report.time_s = self.time_s;
+        report
+    }
+
+    fn tick_count(&self) -> u64 {
+        self.tick
+    }
+
+    fn pin(&mut self, pin: Pin) -> CommandResult<PinId> {
+        self.point_in_range(pin.s, pin.t)?;
+        if let Some(target) = pin.target {
+            Self::check_target(target)?;
+        }
+        let species = self.pinned_species(pin.which);
+        let here = species.iter().map(|&sp| self.particle(pin.s, pin.t, sp)).sum::<Vec3>() / species.len() as f32;
+        let offsets = species.iter().map(|&sp| (sp, (self.particle(pin.s, pin.t, sp) - here).to_array())).collect();
+        let id = self.next_pin_id;
+        self.next_pin_id += 1;
+        let target = pin.target.unwrap_or(here);
+        self.pins.insert(id, PinState { pin, target: target.to_array(), start: here.to_array(), offsets });
+        self.rebuild_inv_mass();
+        Ok(id)
+    }
+
+    fn pin_edge(&mut self, edge: Edge) -> CommandResult<Vec<PinId>> {
+        let dims = self.dims();
+        let points: Vec<(usize, usize)> = match edge {
+            Edge::First => (0..dims.m).map(|s| (s, 0)).collect(),
+            Edge::Last => (0..dims.m).map(|s| (s, dims.n - 1)).collect(),
+            Edge::Start => (0..dims.n).map(|t| (0, t)).collect(),
+            Edge::End => (0..dims.n).map(|t| (dims.m - 1, t)).collect(),
+        };
+        points.into_iter().map(|(s, t)| self.pin(Pin::at(s, t))).collect()
+    }
+
+    fn move_pin(&mut self, id: PinId, target: Vec3) -> CommandResult<()> {
+        Self::check_target(target)?;
+        let pin = self.pins.get_mut(&id).ok_or(CommandError::UnknownPin(id))?;
+        pin.target = target.to_array();
+        Ok(())
+    }
+
+    fn unpin(&mut self, id: PinId) -> CommandResult<()> {
+        self.pins.remove(&id).ok_or(CommandError::UnknownPin(id))?;
+        self.rebuild_inv_mass();
+        Ok(())
+    }
+
+    fn pins(&self) -> Vec<(PinId, Pin)> {
+        self.pins.iter().map(|(&id, p)| (id, Pin { target: Some(Vec3::from(p.target)), ..p.pin })).collect()
+    }
+
+    fn cut(&mut self, cut: &Cut) -> CommandResult<Vec<LinkId>> {
+        cut.validate()?;
+        let blade = Blade::new(&cut.points, cut.direction.unwrap_or_else(|| self.mean_normal()));
+        let dims = self.dims();
+        let mut severed = Vec::new();
+        for dir in [LinkDir::Weft, LinkDir::Warp] {
+            for t in 0..dims.n {
+                for s in 0..dims.m {
+                    let link = LinkId { dir, s: s as u32, t: t as u32 };
+                    if self.conn.get(link) {
+                        let (p, q) = self.stretch_positions(link);
+                        if blade.severs(p, q) {
+                            severed.push(link);
+                        }
+                    }
+                }
+            }
+        }
+        for &link in &severed {
+            self.conn.set(link, false);
+            self.refresh_gains_around(link);
+        }
+        Ok(severed)
+    }
+
+    fn tear_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
+        links.iter().try_for_each(|&l| self.conn.check(l))?;
+        let mut torn = Vec::new();
+        for &link in links {
+            if self.conn.set(link, false) {
+                self.refresh_gains_around(link);
+                torn.push(link);
+            }
+        }
+        Ok(torn)
+    }
+
+    fn mend_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
+        links.iter().try_for_each(|&l| self.conn.check(l))?;
+        let mut mended = Vec::new();
+        for &link in links {
+            if self.conn.set(link, true) {
+                self.refresh_gains_around(link);
+                mended.push(link);
+            }
+        }
+        Ok(mended)
+    }
+
+    fn connectivity(&self) -> &Connectivity {
+        &self.conn
+    }
+
+    fn set_draft(&mut self, draft: Draft) -> CommandResult<()> {
+        // A draft is valid by construction; re-check through the spec path.
+        let mut spec = self.spec.clone();
+        spec.draft = draft;
+        spec.validate()?;
+        self.spec = spec;
+        self.rebuild_links();
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.conn = Connectivity::new(self.dims().m, self.dims().n);
+        self.pins.clear();
+        self.lay_out();
+        self.rebuild_links();
+        self.rebuild_inv_mass();
+    }
+
+    fn particles(&self) -> Particles {
+        let dims = self.dims();
+        let collect = |sp| {
+            let mut v = Vec::with_capacity(dims.m * dims.n);
+            for t in 0..dims.n {
+                for s in 0..dims.m {
+                    v.push(self.particle(s, t, sp));
+                }
+            }
+            v
+        };
+        Particles { m: dims.m, n: dims.n, weft: collect(0), warp: if dims.species == 2 { collect(1) } else { Vec::new() } }
+    }
+
+    fn energy(&self) -> Energy {
+        let tau = self.params.substep_secs() as f64;
+        let mass = self.lattice.particle_mass as f64;
+        let g = self.params.gravity;
+        let kinetic: f64 = self.lattice.pos.iter().zip(&self.lattice.prev).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() * 0.5 * mass / (tau * tau);
+        let p = self.particles();
+        let gravitational = -p.weft.iter().chain(&p.warp).map(|x| x.dot(g) as f64).sum::<f64>() * mass;
+        Energy { kinetic, elastic: self.lattice.elastic_energy(), gravitational }
+    }
+
+    fn save(&self) -> FabricState {
+        FabricState {
+            version: STATE_VERSION,
+            model: self.model,
+            spec: self.spec.clone(),
+            params: self.params,
+            tick: self.tick,
+            time_s: self.time_s,
+            positions: self.lattice.pos.clone(),
+            previous: self.lattice.prev.clone(),
+            connectivity: self.conn.clone(),
+            pins: self.pins.iter().map(|(&id, p)| (id, p.clone())).collect(),
+            next_pin_id: self.next_pin_id,
+        }
+    }
+
+    fn load(&mut self, state: &FabricState) -> CommandResult<()> {
+        if state.version != STATE_VERSION {
+            return Err(CommandError::StateMismatch(format!("version {} (this build reads {STATE_VERSION})", state.version)));
+        }
+        let mut fresh = CpuSolver::new(state.spec.clone(), state.model, state.params)?;
+        let dims = fresh.dims();
+        if state.positions.len() != dims.len() || state.previous.len() != dims.len() {
+            return Err(CommandError::StateMismatch("position buffers do not match the spec's size".into()));
+        }
+        if state.connectivity.size() != (dims.m, dims.n) {
+            return Err(CommandError::StateMismatch("connectivity does not match the spec's size".into()));
+        }
+        for (id, pin) in &state.pins {
+            fresh.point_in_range(pin.pin.s, pin.pin.t)?;
+            if pin.offsets.iter().any(|&(sp, _)| sp >= dims.species) || *id >= state.next_pin_id {
+                return Err(CommandError::StateMismatch(format!("pin {id} does not fit")));
+            }
+        }
+        fresh.lattice.pos.clone_from(&state.positions);
+        fresh.lattice.prev.clone_from(&state.previous);
+        fresh.conn = state.connectivity.clone();
+        fresh.pins = state.pins.iter().cloned().collect();
+        fresh.next_pin_id = state.next_pin_id;
+        fresh.tick = state.tick;
+        fresh.time_s = state.time_s;
+        fresh.refresh_gains(0, dims.m, 0, dims.n);
+        fresh.rebuild_inv_mass();
+        *self = fresh;
+        Ok(())
+    }
+}

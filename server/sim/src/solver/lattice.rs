@@ -1,0 +1,806 @@
+//! The CPU engine both models share: particle lattices, spring groups and
+//! the passes of one substep.
+//!
+//! **Layout.** Every per-particle buffer is *row-blocked SoA*: for each weave
+//! row `t`, for each species (pair: weft, warp; single: one), the x, y and z
+//! components as three runs of `m` floats. A row block is contiguous, so rayon
+//! hands each task whole rows to write, and the inner loops run over `s` on
+//! plain `f32` slices that the compiler vectorises.
+//!
+//! **Springs by gather, no atomics.** A spring group links particle `(s,t)`
+//! of species `from` to `(s+ds, t+dt)` of species `to` (`dt ≥ 0`). The first
+//! pass computes each link's force once into a buffer indexed by its origin
+//! row; the second pass gathers, for each particle, `+f` of the links it
+//! starts and `−f` of those it ends, then integrates. Each row is written by
+//! one task and the arithmetic does not depend on how rows are split, so the
+//! result is bit-identical for any thread count.
+//!
+//! The same two-pass shape serves strain limiting (a correction per stretch
+//! link, then a gather) and maps one-to-one onto compute passes on the GPU.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::coefficients::SpringCoeff;
+use crate::connectivity::{Connectivity, LinkDir};
+use crate::scene::{Collider, Wind};
+
+/// Index arithmetic of the row-blocked layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Dims {
+    pub m: usize,
+    pub n: usize,
+    pub species: usize,
+}
+
+impl Dims {
+    /// Floats in one row block of a position buffer.
+    pub fn row_len(&self) -> usize {
+        self.species * 3 * self.m
+    }
+
+    pub fn len(&self) -> usize {
+        self.row_len() * self.n
+    }
+
+    /// Start of component `c` of species `sp` in row `t`.
+    #[inline]
+    pub fn at(&self, t: usize, sp: usize, c: usize) -> usize {
+        ((t * self.species + sp) * 3 + c) * self.m
+    }
+
+    /// Index of particle `(s,t)` of species `sp` in a per-particle scalar buffer.
+    #[inline]
+    pub fn scalar(&self, s: usize, t: usize, sp: usize) -> usize {
+        (t * self.species + sp) * self.m + s
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum GroupKind {
+    Stretch(LinkDir),
+    Bend(LinkDir),
+    Shear,
+    Interlace,
+}
+
+/// One spring group: every link `(s,t)` → `(s+ds, t+dt)` between two species.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Group {
+    pub from: usize,
+    pub to: usize,
+    pub ds: isize,
+    pub dt: usize,
+    pub kind: GroupKind,
+    pub coeff: SpringCoeff,
+}
+
+impl Group {
+    /// Origins `s` of links that exist (target inside the fabric).
+    #[inline]
+    pub fn s_range(&self, m: usize) -> (usize, usize) {
+        if self.ds >= 0 { (0, m - self.ds as usize) } else { ((-self.ds) as usize, m) }
+    }
+
+    /// Does origin row `t` have links?
+    #[inline]
+    pub fn has_row(&self, t: usize, n: usize) -> bool {
+        t + self.dt < n
+    }
+
+    /// The connectivity factor of link `(s,t)` (1 intact, 0 torn).
+    pub fn connected(&self, conn: &Connectivity, s: usize, t: usize) -> bool {
+        match self.kind {
+            GroupKind::Stretch(LinkDir::Weft) => conn.weft(s, t),
+            GroupKind::Stretch(LinkDir::Warp) => conn.warp(s, t),
+            GroupKind::Bend(LinkDir::Weft) => conn.weft(s, t) && conn.weft(s + 1, t),
+            GroupKind::Bend(LinkDir::Warp) => conn.warp(s, t) && conn.warp(s, t + 1),
+            GroupKind::Shear => {
+                // The cell the diagonal crosses: (s,t) for ds = +1, (s−1,t) for ds = −1.
+                let cs = if self.ds > 0 { s } else { s - 1 };
+                conn.cell_intact(cs, t)
+            }
+            GroupKind::Interlace => true,
+        }
+    }
+}
+
+/// Per-substep inputs of the passes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct StepCtx {
+    pub tau: f32,
+    pub damping: f32,
+    pub gravity: Vec3,
+    pub strain_limit: f32,
+    pub time_s: f32,
+    pub wind: Wind,
+    pub air_density: f32,
+    pub drag: f32,
+    pub lift: f32,
+    /// Interlace sliding ratio (pair model).
+    pub slide: f32,
+}
+
+/// The particle state and spring data of one fabric.
+#[derive(Clone, Debug)]
+pub(crate) struct Lattice {
+    pub dims: Dims,
+    pub groups: Vec<Group>,
+    /// `[t][g][rest, gain][m]`: rest length (signed crimp offset for the
+    /// interlace) and gain (connectivity × class multiplier) per link.
+    pub link_static: Vec<f32>,
+    /// `[t][g or cell][x, y, z][m]`: per-link force or correction this pass;
+    /// slot `groups.len()` holds the aerodynamic force per cell.
+    pub link_out: Vec<f32>,
+    pub pos: Vec<f32>,
+    pub prev: Vec<f32>,
+    pub next: Vec<f32>,
+    pub spare: Vec<f32>,
+    /// `[t][sp][m]`: inverse mass, 0 where pinned.
+    pub inv_mass: Vec<f32>,
+    pub particle_mass: f32,
+    /// Interlace sliding ratio (pair model), copied from the material.
+    pub slide: f32,
+}
+
+/// What one row contributes to a substep's measurements.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RowReport {
+    pub broken: Vec<(LinkDir, usize, usize)>,
+    pub max_strain: [f32; 2],
+    pub kinetic: f64,
+    pub finite: bool,
+}
+
+impl Lattice {
+    pub fn new(dims: Dims, groups: Vec<Group>, particle_mass: f32) -> Lattice {
+        let g = groups.len();
+        Lattice {
+            dims,
+            link_static: vec![0.0; dims.n * g * 2 * dims.m],
+            link_out: vec![0.0; dims.n * (g + 1) * 3 * dims.m],
+            groups,
+            pos: vec![0.0; dims.len()],
+            prev: vec![0.0; dims.len()],
+            next: vec![0.0; dims.len()],
+            spare: vec![0.0; dims.len()],
+            inv_mass: vec![1.0 / particle_mass; dims.n * dims.species * dims.m],
+            particle_mass,
+            slide: 0.0,
+        }
+    }
+
+    fn static_row_len(&self) -> usize {
+        self.groups.len() * 2 * self.dims.m
+    }
+
+    fn out_row_len(&self) -> usize {
+        (self.groups.len() + 1) * 3 * self.dims.m
+    }
+
+    /// Index of the rest length of link `(s,t)` of group `g`; the gain follows `m` later.
+    #[inline]
+    pub fn static_at(&self, g: usize, s: usize, t: usize) -> usize {
+        t * self.static_row_len() + g * 2 * self.dims.m + s
+    }
+
+    pub fn rest(&self, g: usize, s: usize, t: usize) -> f32 {
+        self.link_static[self.static_at(g, s, t)]
+    }
+
+    pub fn gain(&self, g: usize, s: usize, t: usize) -> f32 {
+        self.link_static[self.static_at(g, s, t) + self.dims.m]
+    }
+
+    pub fn set_rest(&mut self, g: usize, s: usize, t: usize, rest: f32) {
+        let i = self.static_at(g, s, t);
+        self.link_static[i] = rest;
+    }
+
+    pub fn set_gain(&mut self, g: usize, s: usize, t: usize, gain: f32) {
+        let i = self.static_at(g, s, t) + self.dims.m;
+        self.link_static[i] = gain;
+    }
+
+    pub fn position(&self, buf: &[f32], s: usize, t: usize, sp: usize) -> Vec3 {
+        let d = self.dims;
+        Vec3::new(buf[d.at(t, sp, 0) + s], buf[d.at(t, sp, 1) + s], buf[d.at(t, sp, 2) + s])
+    }
+
+    pub fn set_position(buf: &mut [f32], dims: Dims, s: usize, t: usize, sp: usize, p: Vec3) {
+        buf[dims.at(t, sp, 0) + s] = p.x;
+        buf[dims.at(t, sp, 1) + s] = p.y;
+        buf[dims.at(t, sp, 2) + s] = p.z;
+    }
+
+    /// Pass 1: the force of every link, and the aerodynamic force of every cell.
+    pub fn compute_forces(&mut self, ctx: &StepCtx) {
+        let dims = self.dims;
+        let m = dims.m;
+        let (pos, prev, stat, groups) = (&self.pos, &self.prev, &self.link_static, &self.groups);
+        let stat_row = self.groups.len() * 2 * m;
+        let out_row = self.out_row_len();
+        let inv_tau = 1.0 / ctx.tau;
+        let weft_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft));
+        let warp_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp));
+        self.link_out.par_chunks_mut(out_row).enumerate().for_each(|(t, out)| {
+            for (g, group) in groups.iter().enumerate() {
+                if !group.has_row(t, dims.n) {
+                    continue;
+                }
+                let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                let (rest, gain) = st.split_at(m);
+                let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
+                if group.kind == GroupKind::Interlace {
+                    let cw = weft_stretch.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
+                    let cr_here = warp_stretch.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
+                    let cr_above = warp_stretch.filter(|_| t > 0).map(|i| &stat[(t - 1) * stat_row + (i * 2 + 1) * m..][..m]);
+                    interlace_row(dims, pos, prev, t, rest, gain, cw, cr_here, cr_above, out_g, group.coeff, ctx.slide, inv_tau);
+                } else {
+                    let (s0, s1) = group.s_range(m);
+                    let len = s1 - s0;
+                    let tt = t + group.dt;
+                    let ts0 = (s0 as isize + group.ds) as usize;
+                    let o = |c| dims.at(t, group.from, c) + s0;
+                    let q = |c| dims.at(tt, group.to, c) + ts0;
+                    let (ox, rest_out) = out_g.split_at_mut(m);
+                    let (oy, oz) = rest_out.split_at_mut(m);
+                    spring_row(
+                        xyz(pos, [o(0), o(1), o(2)], len),
+                        xyz(prev, [o(0), o(1), o(2)], len),
+                        xyz(pos, [q(0), q(1), q(2)], len),
+                        xyz(prev, [q(0), q(1), q(2)], len),
+                        &rest[s0..s1],
+                        &gain[s0..s1],
+                        [&mut ox[s0..s1], &mut oy[s0..s1], &mut oz[s0..s1]],
+                        group.coeff,
+                        inv_tau,
+                    );
+                }
+            }
+            if t + 1 < dims.n && ctx.air_density > 0.0 {
+                let cells = &mut out[groups.len() * 3 * m..];
+                let cell_gain = groups.iter().position(|g| g.kind == GroupKind::Shear).map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
+                aero_row(dims, pos, prev, t, cell_gain, cells, ctx, inv_tau);
+            }
+        });
+    }
+
+    /// Pass 2: gather forces per particle and take the Verlet step into `next`.
+    pub fn integrate(&mut self, ctx: &StepCtx) {
+        let dims = self.dims;
+        let m = dims.m;
+        let (pos, prev, out, groups, inv_mass) = (&self.pos, &self.prev, &self.link_out, &self.groups, &self.inv_mass);
+        let out_row = self.out_row_len();
+        let g_count = groups.len();
+        let weight = ctx.gravity * self.particle_mass;
+        let tau2 = ctx.tau * ctx.tau;
+        let keep = 1.0 - ctx.damping;
+        let cell_share = 1.0 / (4.0 * dims.species as f32);
+        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each_init(
+            || vec![0.0f32; 3 * m],
+            |acc, (t, next_row)| {
+                for sp in 0..dims.species {
+                    let (ax, rest) = acc.split_at_mut(m);
+                    let (ay, az) = rest.split_at_mut(m);
+                    ax.fill(weight.x);
+                    ay.fill(weight.y);
+                    az.fill(weight.z);
+                    for (g, group) in groups.iter().enumerate() {
+                        let (s0, s1) = group.s_range(m);
+                        if group.from == sp && group.has_row(t, dims.n) {
+                            let f = &out[t * out_row + g * 3 * m..];
+                            add(&mut ax[s0..s1], &f[s0..s1]);
+                            add(&mut ay[s0..s1], &f[m + s0..m + s1]);
+                            add(&mut az[s0..s1], &f[2 * m + s0..2 * m + s1]);
+                        }
+                        if group.to == sp && t >= group.dt {
+                            // Links ending here start at (s − ds, t − dt).
+                            let f = &out[(t - group.dt) * out_row + g * 3 * m..];
+                            let (d0, d1) = ((s0 as isize + group.ds) as usize, (s1 as isize + group.ds) as usize);
+                            sub(&mut ax[d0..d1], &f[s0..s1]);
+                            sub(&mut ay[d0..d1], &f[m + s0..m + s1]);
+                            sub(&mut az[d0..d1], &f[2 * m + s0..2 * m + s1]);
+                        }
+                    }
+                    // Each cell's force is shared by its four corners' particles.
+                    // Cells of row ct touch rows ct and ct + 1.
+                    for ct in [t.checked_sub(1), (t + 1 < dims.n).then_some(t)].into_iter().flatten() {
+                        let f = &out[ct * out_row + g_count * 3 * m..];
+                        for ds in [0usize, 1] {
+                            // Cell (cs, ct) touches particles cs and cs+1.
+                            let lo = ds;
+                            let hi = m - 1 + ds;
+                            add_scaled(&mut ax[lo..hi], &f[..m - 1], cell_share);
+                            add_scaled(&mut ay[lo..hi], &f[m..2 * m - 1], cell_share);
+                            add_scaled(&mut az[lo..hi], &f[2 * m..3 * m - 1], cell_share);
+                        }
+                    }
+                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                    for c in 0..3 {
+                        let a = [&*ax, &*ay, &*az][c];
+                        let p = &pos[dims.at(t, sp, c)..][..m];
+                        let q = &prev[dims.at(t, sp, c)..][..m];
+                        let base = (sp * 3 + c) * m;
+                        let nx = &mut next_row[base..base + m];
+                        for i in 0..m {
+                            nx[i] = p[i] + keep * (p[i] - q[i]) + tau2 * w[i] * a[i];
+                        }
+                    }
+                }
+            },
+        );
+    }
+
+    /// One iteration of strain limiting on `next`, in place: Provot's
+    /// projection of every stretch link longer than `(1 + strain_limit)·L0`
+    /// back to that length, split by inverse mass, over-relaxed by `omega`.
+    ///
+    /// Gauss–Seidel rather than Jacobi, in place: weft links are swept along
+    /// each row in turn (rows in parallel, direction alternating with
+    /// `iteration`), warp links red-black (links of one parity join disjoint
+    /// row pairs, projected in parallel). Jacobi leaves a uniform overstretch
+    /// almost untouched (each particle's two corrections cancel), which is
+    /// exactly the load a hanging fabric puts on its yarns.
+    pub fn limit_strain(&mut self, strain_limit: f32, omega: f32, iteration: u32) {
+        let bound = 1.0 + strain_limit;
+        let groups: Vec<(usize, Group)> = self.groups.iter().copied().enumerate().filter(|(_, g)| matches!(g.kind, GroupKind::Stretch(_))).collect();
+        // Pair model: weft and warp links move different species, so a weft
+        // colour and a warp colour can run together; keep it simple and run
+        // the four colours in turn (each is one parallel pass).
+        for (g, group) in &groups {
+            match group.kind {
+                GroupKind::Stretch(LinkDir::Weft) => self.project_weft(*g, group.from, iteration % 2 == 1, bound, omega),
+                _ => {
+                    for parity in 0..2 {
+                        self.project_warp(*g, group.from, parity, bound, omega);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Weft links lie within a row: sweep each row in sequence (rows in
+    /// parallel), forward or backward, so one sweep carries a correction the
+    /// whole length of the yarn.
+    fn project_weft(&mut self, g: usize, sp: usize, backward: bool, bound: f32, omega: f32) {
+        let dims = self.dims;
+        let m = dims.m;
+        let stat_row = self.static_row_len();
+        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
+            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+            let (rest, gain) = st.split_at(m);
+            let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+            let base = sp * 3 * m;
+            for k in 0..m - 1 {
+                let s = if backward { m - 2 - k } else { k };
+                let wsum = w[s] + w[s + 1];
+                if gain[s] > 0.0 && wsum > 0.0 {
+                    let d = Vec3::new(row[base + s + 1] - row[base + s], row[base + m + s + 1] - row[base + m + s], row[base + 2 * m + s + 1] - row[base + 2 * m + s]);
+                    let l = d.length();
+                    let max = bound * rest[s];
+                    if l > max {
+                        let c = d * (omega * (l - max) / (l * wsum));
+                        for (k, v) in c.to_array().into_iter().enumerate() {
+                            row[base + k * m + s] += w[s] * v;
+                            row[base + k * m + s + 1] -= w[s + 1] * v;
+                        }
+                    }
+                }
+            }
+        });
+    }
+
+    fn project_warp(&mut self, g: usize, sp: usize, parity: usize, bound: f32, omega: f32) {
+        let dims = self.dims;
+        let m = dims.m;
+        let row_len = dims.row_len();
+        let stat_row = self.static_row_len();
+        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        // Rows (t, t+1) for t of the given parity, as disjoint mutable pairs.
+        let start = parity * row_len;
+        if start >= self.next.len() {
+            return;
+        }
+        self.next[start..].par_chunks_mut(2 * row_len).enumerate().for_each(|(i, pair)| {
+            if pair.len() < 2 * row_len {
+                return; // last row alone: no link below it
+            }
+            let t = parity + 2 * i;
+            let (upper, lower) = pair.split_at_mut(row_len);
+            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+            let (rest, gain) = st.split_at(m);
+            let wu = &inv_mass[dims.scalar(0, t, sp)..][..m];
+            let wl = &inv_mass[dims.scalar(0, t + 1, sp)..][..m];
+            let base = sp * 3 * m;
+            let (ux, rest_u) = upper[base..base + 3 * m].split_at_mut(m);
+            let (uy, uz) = rest_u.split_at_mut(m);
+            let (lx, rest_l) = lower[base..base + 3 * m].split_at_mut(m);
+            let (ly, lz) = rest_l.split_at_mut(m);
+            for s in 0..m {
+                let (dx, dy, dz) = (lx[s] - ux[s], ly[s] - uy[s], lz[s] - uz[s]);
+                let l = (dx * dx + dy * dy + dz * dz).sqrt();
+                let max = bound * rest[s];
+                let wsum = wu[s] + wl[s];
+                let scale = if l > max && wsum > 0.0 && gain[s] > 0.0 { omega * (l - max) / (l * wsum) } else { 0.0 };
+                let (a, b) = (wu[s] * scale, wl[s] * scale);
+                ux[s] += dx * a;
+                uy[s] += dy * a;
+                uz[s] += dz * a;
+                lx[s] -= dx * b;
+                ly[s] -= dy * b;
+                lz[s] -= dz * b;
+            }
+        });
+    }
+
+    /// Pull every free particle of `next` back within `stretch·length + slack`
+    /// of each of its tether anchors (see [`crate::connectivity::Tethers`]);
+    /// `anchors[a][sp]` is where pin `a` holds species `sp`.
+    pub fn tether(&mut self, anchors: &[[Vec3; 2]], tethers: &crate::connectivity::Tethers, stretch: f32, slack: f32) {
+        if anchors.is_empty() {
+            return;
+        }
+        let dims = self.dims;
+        let m = dims.m;
+        let inv_mass = &self.inv_mass;
+        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
+            for s in 0..m {
+                let (ids, lengths) = (&tethers.anchor[t * m + s], &tethers.length[t * m + s]);
+                for sp in 0..dims.species {
+                    if inv_mass[dims.scalar(s, t, sp)] == 0.0 {
+                        continue;
+                    }
+                    let idx = |c: usize| (sp * 3 + c) * m + s;
+                    let mut p = Vec3::new(row[idx(0)], row[idx(1)], row[idx(2)]);
+                    let mut moved = false;
+                    for (&a, &length) in ids.iter().zip(lengths) {
+                        let Some(at) = anchors.get(a as usize) else { break };
+                        let centre = at[sp];
+                        let max = stretch * length + slack;
+                        let d = p - centre;
+                        let len = d.length();
+                        if len > max {
+                            p = centre + d * (max / len);
+                            moved = true;
+                        }
+                    }
+                    if moved {
+                        row[idx(0)] = p.x;
+                        row[idx(1)] = p.y;
+                        row[idx(2)] = p.z;
+                    }
+                }
+            }
+        });
+    }
+
+    /// Push particles of `next` out of colliders, with friction against the
+    /// displacement of this substep.
+    pub fn collide(&mut self, colliders: &[Collider], clearance: f32, friction: f32) {
+        if colliders.is_empty() {
+            return;
+        }
+        let dims = self.dims;
+        let m = dims.m;
+        let pos = &self.pos;
+        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
+            for sp in 0..dims.species {
+                for s in 0..m {
+                    let idx = |c: usize| (sp * 3 + c) * m + s;
+                    let mut p = Vec3::new(row[idx(0)], row[idx(1)], row[idx(2)]);
+                    let before = Vec3::new(pos[dims.at(t, sp, 0) + s], pos[dims.at(t, sp, 1) + s], pos[dims.at(t, sp, 2) + s]);
+                    let mut touched = false;
+                    for col in colliders {
+                        let (d, normal) = col.distance(p);
+                        let gap = col.thickness_m + clearance;
+                        if d < gap {
+                            let depth = gap - d;
+                            p += normal * depth;
+                            // Coulomb friction on the tangential part of this substep's motion.
+                            let mu = (friction * col.friction).sqrt();
+                            let motion = p - before;
+                            let tangential = motion - normal * motion.dot(normal);
+                            let tl = tangential.length();
+                            if tl > 0.0 {
+                                p -= tangential * (mu * depth / tl).min(1.0);
+                            }
+                            touched = true;
+                        }
+                    }
+                    if touched {
+                        row[idx(0)] = p.x;
+                        row[idx(1)] = p.y;
+                        row[idx(2)] = p.z;
+                    }
+                }
+            }
+        });
+    }
+
+    /// Strain of every stretch link in `next`; links over their tear strain are
+    /// returned (not yet broken). With `stats`, also kinetic energy and finiteness.
+    pub fn measure(&self, tau: f32, tear_strain: [f32; 2], stats: bool) -> Vec<RowReport> {
+        let dims = self.dims;
+        let m = dims.m;
+        let stat_row = self.static_row_len();
+        let (next, pos, stat, groups) = (&self.next, &self.pos, &self.link_static, &self.groups);
+        let half_mass_over_tau2 = 0.5 * self.particle_mass as f64 / (tau as f64 * tau as f64);
+        (0..dims.n)
+            .into_par_iter()
+            .map(|t| {
+                let mut report = RowReport { finite: true, ..RowReport::default() };
+                for (g, group) in groups.iter().enumerate() {
+                    let GroupKind::Stretch(dir) = group.kind else { continue };
+                    if !group.has_row(t, dims.n) {
+                        continue;
+                    }
+                    let d = dir as usize;
+                    let (s0, s1) = group.s_range(m);
+                    let tt = t + group.dt;
+                    let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                    let (rest, gain) = st.split_at(m);
+                    for s in s0..s1 {
+                        if gain[s] <= 0.0 {
+                            continue;
+                        }
+                        let ts = (s as isize + group.ds) as usize;
+                        let a = Vec3::new(next[dims.at(t, group.from, 0) + s], next[dims.at(t, group.from, 1) + s], next[dims.at(t, group.from, 2) + s]);
+                        let b = Vec3::new(next[dims.at(tt, group.to, 0) + ts], next[dims.at(tt, group.to, 1) + ts], next[dims.at(tt, group.to, 2) + ts]);
+                        let strain = (b - a).length() / rest[s] - 1.0;
+                        if strain > report.max_strain[d] {
+                            report.max_strain[d] = strain;
+                        }
+                        if strain > tear_strain[d] {
+                            report.broken.push((dir, s, t));
+                        }
+                    }
+                }
+                if stats {
+                    let mut sum = 0.0f64;
+                    let base = t * dims.row_len();
+                    let row_next = &next[base..base + dims.row_len()];
+                    let row_pos = &pos[base..base + dims.row_len()];
+                    for (a, b) in row_next.iter().zip(row_pos) {
+                        let v = (a - b) as f64;
+                        sum += v * v;
+                        if !a.is_finite() {
+                            report.finite = false;
+                        }
+                    }
+                    report.kinetic = sum * half_mass_over_tau2;
+                    if !sum.is_finite() {
+                        report.finite = false;
+                    }
+                }
+                report
+            })
+            .collect()
+    }
+
+    /// Rotate the Verlet buffers: prev ← pos ← next.
+    pub fn advance(&mut self) {
+        std::mem::swap(&mut self.prev, &mut self.pos);
+        std::mem::swap(&mut self.pos, &mut self.next);
+    }
+
+    /// Elastic energy of every spring at `pos`, J.
+    pub fn elastic_energy(&self) -> f64 {
+        let dims = self.dims;
+        let m = dims.m;
+        let mut total = 0.0f64;
+        for (g, group) in self.groups.iter().enumerate() {
+            for t in 0..dims.n {
+                if !group.has_row(t, dims.n) {
+                    continue;
+                }
+                let (s0, s1) = group.s_range(m);
+                for s in s0..s1 {
+                    let gain = self.gain(g, s, t);
+                    if gain == 0.0 {
+                        continue;
+                    }
+                    let rest = self.rest(g, s, t);
+                    let a = self.position(&self.pos, s, t, group.from);
+                    let ts = (s as isize + group.ds) as usize;
+                    let b = self.position(&self.pos, ts, t + group.dt, group.to);
+                    let k = group.coeff.k * gain;
+                    if group.kind == GroupKind::Interlace {
+                        // Matches the force law of `interlace_row` about its normal.
+                        let normal = interlace_normal(self, s, t);
+                        let d = b - a;
+                        let dn = d.dot(normal);
+                        let tangential = d - normal * dn;
+                        total += 0.5 * k as f64 * ((dn - rest).powi(2) as f64 + self.slide as f64 * tangential.length_squared() as f64);
+                    } else {
+                        let e = (b - a).length() - rest;
+                        let kk = if e < 0.0 { k * group.coeff.compression_ratio } else { k };
+                        total += 0.5 * kk as f64 * (e as f64).powi(2);
+                    }
+                }
+            }
+        }
+        total
+    }
+}
+
+/// Three component slices of `len` floats starting at `starts`.
+#[inline]
+fn xyz(buf: &[f32], starts: [usize; 3], len: usize) -> [&[f32]; 3] {
+    starts.map(|i| &buf[i..i + len])
+}
+
+#[inline]
+fn add(dst: &mut [f32], src: &[f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += *s;
+    }
+}
+
+#[inline]
+fn sub(dst: &mut [f32], src: &[f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d -= *s;
+    }
+}
+
+#[inline]
+fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += *s * k;
+    }
+}
+
+/// Spring-damper force on each link's origin (the target gets the opposite):
+/// `gain·(k·(|x| − L0) + c·(Δv·x̂))·x̂`, stiffness times the compression
+/// ratio while shorter than rest. All slices have the same length.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
+    let n = rest.len();
+    let [ox, oy, oz] = o.map(|a| &a[..n]);
+    let [opx, opy, opz] = op.map(|a| &a[..n]);
+    let [qx, qy, qz] = q.map(|a| &a[..n]);
+    let [qpx, qpy, qpz] = qp.map(|a| &a[..n]);
+    let gain = &gain[..n];
+    let [fx, fy, fz] = out;
+    let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
+    let (k, c, kc) = (coeff.k, coeff.c * inv_tau, coeff.k * coeff.compression_ratio);
+    for i in 0..n {
+        let (dx, dy, dz) = (qx[i] - ox[i], qy[i] - oy[i], qz[i] - oz[i]);
+        let len = (dx * dx + dy * dy + dz * dz).sqrt();
+        let inv = if len > 1e-12 { 1.0 / len } else { 0.0 };
+        let (ux, uy, uz) = (dx * inv, dy * inv, dz * inv);
+        let e = len - rest[i];
+        let kk = if e < 0.0 { kc } else { k };
+        // Relative velocity along the link, times τ (divided out via `c`).
+        let dv = ((qx[i] - qpx[i]) - (ox[i] - opx[i])) * ux + ((qy[i] - qpy[i]) - (oy[i] - opy[i])) * uy + ((qz[i] - qpz[i]) - (oz[i] - opz[i])) * uz;
+        let f = gain[i] * (kk * e + c * dv);
+        fx[i] = f * ux;
+        fy[i] = f * uy;
+        fz[i] = f * uz;
+    }
+}
+
+fn mid(dims: Dims, buf: &[f32], s: usize, t: usize) -> Vec3 {
+    let p = |sp| Vec3::new(buf[dims.at(t, sp, 0) + s], buf[dims.at(t, sp, 1) + s], buf[dims.at(t, sp, 2) + s]);
+    if dims.species == 2 { 0.5 * (p(0) + p(1)) } else { p(0) }
+}
+
+/// The fabric normal at weave point `(s,t)` from the pair midpoints of its
+/// intact neighbours (central differences where both sides hold), falling
+/// back to `fallback` where no tangent survives a tear.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn normal_at(dims: Dims, pos: &[f32], s: usize, t: usize, cw: Option<&[f32]>, cr_here: Option<&[f32]>, cr_above: Option<&[f32]>, fallback: Vec3) -> Vec3 {
+    let (m, n) = (dims.m, dims.n);
+    let here = mid(dims, pos, s, t);
+    let mut ts = Vec3::ZERO;
+    if let Some(cw) = cw {
+        if s + 1 < m {
+            ts += (mid(dims, pos, s + 1, t) - here) * cw[s];
+        }
+        if s > 0 {
+            ts += (here - mid(dims, pos, s - 1, t)) * cw[s - 1];
+        }
+    }
+    let mut tt = Vec3::ZERO;
+    if let Some(cr) = cr_here {
+        if t + 1 < n {
+            tt += (mid(dims, pos, s, t + 1) - here) * cr[s];
+        }
+    }
+    if let Some(cr) = cr_above {
+        tt += (here - mid(dims, pos, s, t - 1)) * cr[s];
+    }
+    let normal = ts.cross(tt);
+    let len = normal.length();
+    if len > 1e-20 { normal / len } else { fallback }
+}
+
+fn interlace_normal(l: &Lattice, s: usize, t: usize) -> Vec3 {
+    let gain_row = |kind: GroupKind, row: usize| {
+        l.groups.iter().position(|g| g.kind == kind).map(|i| {
+            let start = l.static_at(i, 0, row) + l.dims.m;
+            &l.link_static[start..start + l.dims.m]
+        })
+    };
+    let cw = gain_row(GroupKind::Stretch(LinkDir::Weft), t);
+    let cr_here = gain_row(GroupKind::Stretch(LinkDir::Warp), t);
+    let cr_above = if t > 0 { gain_row(GroupKind::Stretch(LinkDir::Warp), t - 1) } else { None };
+    let g = l.groups.iter().position(|g| g.kind == GroupKind::Interlace).unwrap_or(0);
+    let w = l.position(&l.pos, s, t, 0);
+    let r = l.position(&l.pos, s, t, 1);
+    let fallback = (r - w).normalize_or(Vec3::Z) * l.rest(g, s, t).signum();
+    normal_at(l.dims, &l.pos, s, t, cw, cr_here, cr_above, fallback)
+}
+
+/// The interlace spring of each pair in row `t`: the warp particle is held
+/// at the signed crimp offset `L0·n̂` from the weft particle along the local
+/// normal (`L0 = +h` where the warp is on top), stiffly across the fabric and
+/// `slide` times as stiffly along it. A distance spring alone could not tell
+/// which yarn is on top, so the crimp could flip and a weave edit could not
+/// move it; with the offset along the normal both work.
+#[allow(clippy::too_many_arguments)]
+fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], cw: Option<&[f32]>, cr_here: Option<&[f32]>, cr_above: Option<&[f32]>, out: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
+    let m = dims.m;
+    let p = |buf: &[f32], s: usize, sp: usize| Vec3::new(buf[dims.at(t, sp, 0) + s], buf[dims.at(t, sp, 1) + s], buf[dims.at(t, sp, 2) + s]);
+    let (k, c) = (coeff.k, coeff.c * inv_tau);
+    for s in 0..m {
+        let w = p(pos, s, 0);
+        let r = p(pos, s, 1);
+        let d = r - w;
+        let fallback = d.normalize_or(Vec3::Z) * rest[s].signum();
+        let normal = normal_at(dims, pos, s, t, cw, cr_here, cr_above, fallback);
+        let dv = (r - p(prev, s, 1)) - (w - p(prev, s, 0)); // relative velocity × τ
+        let dn = d.dot(normal);
+        let dvn = dv.dot(normal);
+        // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
+        let spring = k * (slide * d + ((1.0 - slide) * dn - rest[s]) * normal);
+        let damper = c * (slide * dv + (1.0 - slide) * dvn * normal);
+        let f = gain[s] * (spring + damper);
+        out[s] = f.x;
+        out[m + s] = f.y;
+        out[2 * m + s] = f.z;
+    }
+}
+
+/// Aerodynamic force on each cell `(s,t)`–`(s+1,t+1)` of row `t`: drag along
+/// the cell normal `½ρ·C_d·A·(u·n̂)|u·n̂|` and lift `½ρ·C_l·A·|u|²·cosθ·sinθ`
+/// across the flow, `u` the air velocity relative to the cell. Torn cells feel
+/// none.
+#[allow(clippy::too_many_arguments)]
+fn aero_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, cell_gain: Option<&[f32]>, out: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
+    let m = dims.m;
+    let half_rho = 0.5 * ctx.air_density;
+    let windy = ctx.wind.velocity != Vec3::ZERO;
+    for s in 0..m - 1 {
+        let gain = cell_gain.map_or(1.0, |g| g[s]);
+        let corners = [(s, t), (s + 1, t), (s, t + 1), (s + 1, t + 1)];
+        let [p00, p10, p01, p11] = corners.map(|(a, b)| mid(dims, pos, a, b));
+        let [q00, q10, q01, q11] = corners.map(|(a, b)| mid(dims, prev, a, b));
+        let area_vec = 0.5 * (p11 - p00).cross(p01 - p10);
+        let area = area_vec.length();
+        let mut f = Vec3::ZERO;
+        if gain > 0.0 && area > 0.0 {
+            let normal = area_vec / area;
+            let velocity = ((p00 - q00) + (p10 - q10) + (p01 - q01) + (p11 - q11)) * (0.25 * inv_tau);
+            let centre = 0.25 * (p00 + p10 + p01 + p11);
+            let air = if windy { ctx.wind.at(centre, ctx.time_s) } else { Vec3::ZERO };
+            let u = air - velocity;
+            let un = u.dot(normal);
+            f = normal * (half_rho * ctx.drag * area * un * un.abs());
+            let speed2 = u.length_squared();
+            if speed2 > 1e-12 && ctx.lift > 0.0 {
+                let u_hat = u / speed2.sqrt();
+                let cos = u_hat.dot(normal);
+                // n̂ − (n̂·û)û has length sinθ and points across the flow.
+                f += (normal - u_hat * cos) * (half_rho * ctx.lift * area * speed2 * cos);
+            }
+        }
+        out[s] = f.x;
+        out[m + s] = f.y;
+        out[2 * m + s] = f.z;
+    }
+}
