@@ -1,1 +1,35 @@
-fn main() {}
+//! `twill`: the woven-fabric simulation server.
+//!
+//! Today the binary runs the simulation core headless (`twill demo`, the
+//! default) and its benchmark (`twill bench`); the WebSocket API, streaming
+//! and the viewer arrive with the server issue.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod demo;
+
+#[derive(Parser)]
+#[command(name = "twill", version, about = "Woven-fabric simulation server (particle pair system)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the demo fabric (hanging plain-weave cotton in the wind) in real
+    /// time and print its state once a second.
+    Demo(demo::DemoArgs),
+    /// Measure solver throughput: substeps and particle updates per second.
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command.unwrap_or(Command::Demo(demo::DemoArgs::default())) {
+        Command::Demo(args) => demo::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}

@@ -27,14 +27,16 @@ fn main() {
     }
     let mass = 64.0 * 64.0 * solver.spec().point_mass_kg() as f64;
     for tick in 1..=600 {
-        let r = solver.tick(&Scene::default());
+        let wind: f32 = std::env::var("WIND").ok().and_then(|s| s.parse().ok()).unwrap_or(0.0);
+        let scene = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, wind), gust_amplitude: 0.5, gust_frequency_hz: 0.5, turbulence: 0.2, turbulence_scale_m: 0.3 }, colliders: vec![] };
+        let r = solver.tick(&scene);
         if tick % 60 == 0 || tick < 4 {
             let p = solver.particles();
             println!(
                 "t={:.2}s rms_v={:.4} m/s strain={:.3?} torn={} restored={} bottom-centre={:.4}",
                 r.time_s, (2.0 * r.kinetic_energy_j / mass).sqrt(), r.max_strain, solver.connectivity().broken().len(), r.restored, p.point(32, 63)
             );
-            if tick == 600 { println!("{}", worst(&p, 4e-3, 4e-3)); }
+            if tick == 600 || tick == 3 { println!("{}", worst(&p, 4e-3, 4e-3)); }
         }
     }
 }

@@ -190,6 +190,11 @@ impl Connectivity {
     }
 }
 
+/// Most (pins × weave points) for which nearest pins are found by brute
+/// force on an untorn fabric (a few milliseconds); beyond, and on torn
+/// fabrics, by Dijkstra.
+const BRUTE_FORCE_LIMIT: usize = 1 << 26;
+
 /// Tethers per weave point: to its nearest pins through the fabric.
 pub const TETHERS_PER_POINT: usize = 4;
 
@@ -218,9 +223,45 @@ impl Tethers {
     /// k-nearest-sources Dijkstra over intact stretch links, diagonals of
     /// intact cells and "knight" moves (±1,±2)/(±2,±1) across two intact
     /// cells. That 16-neighbour metric overestimates straight rest distances
-    /// by at most ~2.7 % (8 neighbours would be 8 %); where the fabric is
-    /// untorn the geodesic *is* the straight rest distance and that is used.
+    /// by at most ~2.7 % (8 neighbours would be 8 %), which only loosens
+    /// tethers. Where the fabric is untorn the geodesic *is* the straight
+    /// rest distance, and that is used instead.
     pub fn compute(conn: &Connectivity, spacing: (f32, f32), pins: &[(usize, usize)]) -> Tethers {
+        let (m, n) = conn.size();
+        if conn.broken().is_empty() && pins.len() * m * n <= BRUTE_FORCE_LIMIT {
+            return Tethers::straight(m, n, spacing, pins);
+        }
+        Tethers::geodesic(conn, spacing, pins)
+    }
+
+    /// Untorn fabric: the nearest pins by straight rest distance, which is
+    /// the geodesic there.
+    fn straight(m: usize, n: usize, (ls, lt): (f32, f32), pins: &[(usize, usize)]) -> Tethers {
+        const K: usize = TETHERS_PER_POINT;
+        let at = |s: usize, t: usize| glam::Vec2::new(s as f32 * ls, t as f32 * lt);
+        let pins_rest: Vec<glam::Vec2> = pins.iter().map(|&(s, t)| at(s, t)).collect();
+        let mut tethers = Tethers { anchor: vec![[u32::MAX; K]; m * n], length: vec![[f32::INFINITY; K]; m * n] };
+        for (i, (anchor, length)) in tethers.anchor.iter_mut().zip(&mut tethers.length).enumerate() {
+            let here = at(i % m, i / m);
+            for (pin, p) in pins_rest.iter().enumerate() {
+                let d = here.distance(*p);
+                // Insertion into the sorted K best; ties keep the earlier pin.
+                if d < length[K - 1] {
+                    let mut k = K - 1;
+                    while k > 0 && length[k - 1] > d {
+                        length[k] = length[k - 1];
+                        anchor[k] = anchor[k - 1];
+                        k -= 1;
+                    }
+                    length[k] = d;
+                    anchor[k] = pin as u32;
+                }
+            }
+        }
+        tethers
+    }
+
+    fn geodesic(conn: &Connectivity, spacing: (f32, f32), pins: &[(usize, usize)]) -> Tethers {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
         const K: usize = TETHERS_PER_POINT;
@@ -261,16 +302,6 @@ impl Tethers {
                 if ok && (settled[j] as usize) < K {
                     let w = ((ds as f32 * ls).powi(2) + (dt as f32 * lt).powi(2)).sqrt();
                     heap.push(Reverse(((d + w).to_bits(), j, pin)));
-                }
-            }
-        }
-        if conn.broken().is_empty() {
-            for (i, (anchor, length)) in tethers.anchor.iter().zip(&mut tethers.length).enumerate() {
-                let here = glam::Vec2::new((i % m) as f32 * ls, (i / m) as f32 * lt);
-                for (a, l) in anchor.iter().zip(length.iter_mut()) {
-                    if let Some(&(s, t)) = pins.get(*a as usize) {
-                        *l = here.distance(glam::Vec2::new(s as f32 * ls, t as f32 * lt));
-                    }
                 }
             }
         }

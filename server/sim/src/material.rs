@@ -4,7 +4,8 @@
 //! Kawabata (KES-F) measurements report for each fabric class; the conversions
 //! used are `1 gf·cm²/cm = 9.807e-5 N·m` (bending rigidity B) and
 //! `1 gf/(cm·deg) = 56.2 N/m per radian` (shear rigidity G). The solver keeps
-//! the weight per area and the tear strains true; stretch, shear, bend and
+//! the weight per area true and the tear strains in their real proportions
+//! (see [`DirectionalMaterial::tear_strain`]); stretch, shear, bend and
 //! interlace stiffness are capped by what the explicit substep can hold
 //! (DESIGN.md §1 "Scale and stiffness", [`crate::SimParams`]), and
 //! [`crate::FabricSpec::stiffness_report`] says by how much for a given spec.
@@ -31,7 +32,13 @@ pub struct DirectionalMaterial {
     pub shear_damping_ratio: f32,
     /// Damping of bend springs, fraction of critical.
     pub bend_damping_ratio: f32,
-    /// Strain (length / rest − 1) at which a stretch link of this direction breaks.
+    /// Simulated strain (length / rest − 1) at which a stretch link of this
+    /// direction breaks. Not the fabric's real breaking elongation: the
+    /// solver's strain under load is larger than the real one (springs are
+    /// softened, and the strain limiter lags under strong loads: a cotton
+    /// panel hung by two corners in a 3 m/s gusting wind peaks near 0.3), so
+    /// the presets break where a link is unmistakably being pulled apart, and
+    /// keep the real ratios between directions and fabrics.
     pub tear_strain: f32,
 }
 
@@ -158,12 +165,14 @@ pub fn preset(name: &str) -> Option<Preset> {
         // Shirting cotton, plain weave, ~120 g/m², 30–35 ends/cm. KES: B ≈ 0.08
         // (weft) / 0.10 (warp) gf·cm²/cm, G ≈ 0.8 gf/(cm·deg), EMT ≈ 4% at
         // 500 gf/cm → ~1.2e4 N/m. Strip tests break cotton shirting at
-        // 12–20% elongation, the weft (more crimp) later than the warp.
+        // 12–20% elongation, the weft (more crimp) later than the warp; the
+        // simulated tear strains are three times the real ones (see
+        // `DirectionalMaterial::tear_strain`), as in every preset.
         "cotton-plain" => Preset {
             name: "cotton-plain",
             material: Material {
-                weft: direction(1.1e4, 0.8, 0.08, 0.18),
-                warp: direction(1.3e4, 0.8, 0.10, 0.15),
+                weft: direction(1.1e4, 0.8, 0.08, 0.54),
+                warp: direction(1.3e4, 0.8, 0.10, 0.45),
                 interlace: interlace(200.0, 0.35),
                 mass_per_area_kg_m2: 0.120,
                 friction: 0.5,
@@ -183,8 +192,8 @@ pub fn preset(name: &str) -> Option<Preset> {
             Preset {
                 name: "denim-twill",
                 material: Material {
-                    weft: direction(2.6e4, 2.5, 0.6, 0.22),
-                    warp: direction(3.2e4, 2.5, 1.0, 0.18),
+                    weft: direction(2.6e4, 2.5, 0.6, 0.66),
+                    warp: direction(3.2e4, 2.5, 1.0, 0.54),
                     interlace: interlace(400.0, 0.25),
                     mass_per_area_kg_m2: 0.400,
                     friction: 0.6,
@@ -206,8 +215,8 @@ pub fn preset(name: &str) -> Option<Preset> {
             Preset {
                 name: "silk-satin",
                 material: Material {
-                    weft: direction(5.0e3, 0.3, 0.02, 0.22),
-                    warp: direction(6.5e3, 0.3, 0.03, 0.20),
+                    weft: direction(5.0e3, 0.3, 0.02, 0.66),
+                    warp: direction(6.5e3, 0.3, 0.03, 0.60),
                     interlace: interlace(120.0, 0.5),
                     mass_per_area_kg_m2: 0.080,
                     friction: 0.25,
@@ -227,8 +236,8 @@ pub fn preset(name: &str) -> Option<Preset> {
             Preset {
                 name: "canvas-basket",
                 material: Material {
-                    weft: direction(4.5e4, 3.5, 1.5, 0.20),
-                    warp: direction(5.5e4, 3.5, 2.0, 0.18),
+                    weft: direction(4.5e4, 3.5, 1.5, 0.60),
+                    warp: direction(5.5e4, 3.5, 2.0, 0.54),
                     interlace: interlace(500.0, 0.25),
                     mass_per_area_kg_m2: 0.340,
                     friction: 0.6,

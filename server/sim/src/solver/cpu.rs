@@ -340,7 +340,9 @@ impl Solver for CpuSolver {
         let tau = self.params.substep_secs();
         let tear = [self.spec.material.weft.tear_strain, self.spec.material.warp.tear_strain];
         let tearing = tear.iter().any(|s| s.is_finite());
-        let clearance = 0.5 * self.spec.yarn_diameter_m;
+        // A pair's midpoint sits a yarn diameter off the surface (its lower
+        // particle half a diameter); a single particle, half a diameter.
+        let clearance = if self.model == Model::Pair { self.spec.yarn_diameter_m } else { 0.5 * self.spec.yarn_diameter_m };
         let friction = self.spec.material.friction;
 
         self.last_good.clone_from(&self.lattice.pos);
@@ -362,11 +364,18 @@ impl Solver for CpuSolver {
                 for iteration in 0..self.params.strain_iterations {
                     self.lattice.limit_strain(ctx.strain_limit, self.params.strain_relaxation, iteration);
                 }
+                // Again after: the local projections may push a point back
+                // past its tether, and a tether is the one bound that holds
+                // under a sudden load (a gust on a hanging curtain).
+                self.apply_tethers(fraction);
             }
             self.lattice.collide(&colliders, clearance, friction);
+            // Strain is checked for tearing once a tick, on the state the tick
+            // ends in: a link breaks when the strain limiter could not hold it
+            // within its tear strain by the end of the tick.
             let last = k + 1 == substeps;
-            if tearing || last {
-                let rows = self.lattice.measure(tau, tear, last);
+            if last {
+                let rows = self.lattice.measure(tau, if tearing { tear } else { [f32::INFINITY; 2] }, true);
                 let mut kinetic = 0.0;
                 let mut max_strain = [0.0f32; 2];
                 for row in rows {

@@ -135,7 +135,12 @@ pub(crate) struct Lattice {
     pub pos: Vec<f32>,
     pub prev: Vec<f32>,
     pub next: Vec<f32>,
-    pub spare: Vec<f32>,
+    /// `[t][px, py, pz, dx, dy, dz][m]`: pair midpoints (the particle, for the
+    /// single model) and their displacement over the last substep, refreshed
+    /// at the start of each force pass for the interlace normals and the wind.
+    pub mids: Vec<f32>,
+    /// Air velocity sampled every [`WIND_GRID`] weave points this substep.
+    wind_grid: Vec<Vec3>,
     /// `[t][sp][m]`: inverse mass, 0 where pinned.
     pub inv_mass: Vec<f32>,
     pub particle_mass: f32,
@@ -163,7 +168,8 @@ impl Lattice {
             pos: vec![0.0; dims.len()],
             prev: vec![0.0; dims.len()],
             next: vec![0.0; dims.len()],
-            spare: vec![0.0; dims.len()],
+            mids: vec![0.0; dims.n * 6 * dims.m],
+            wind_grid: Vec::new(),
             inv_mass: vec![1.0 / particle_mass; dims.n * dims.species * dims.m],
             particle_mass,
             slide: 0.0,
@@ -213,17 +219,63 @@ impl Lattice {
         buf[dims.at(t, sp, 2) + s] = p.z;
     }
 
-    /// Pass 1: the force of every link, and the aerodynamic force of every cell.
-    pub fn compute_forces(&mut self, ctx: &StepCtx) {
+    /// Pass 0: pair midpoints and their motion, and the wind grid.
+    fn compute_mids(&mut self, ctx: &StepCtx) {
         let dims = self.dims;
         let m = dims.m;
-        let (pos, prev, stat, groups) = (&self.pos, &self.prev, &self.link_static, &self.groups);
+        let (pos, prev) = (&self.pos, &self.prev);
+        self.mids.par_chunks_mut(6 * m).enumerate().for_each(|(t, row)| {
+            for c in 0..3 {
+                let (p_out, rest) = row[c * m..].split_at_mut(m);
+                let d_out = &mut rest[2 * m..3 * m];
+                let p0 = &pos[dims.at(t, 0, c)..][..m];
+                let q0 = &prev[dims.at(t, 0, c)..][..m];
+                if dims.species == 2 {
+                    let p1 = &pos[dims.at(t, 1, c)..][..m];
+                    let q1 = &prev[dims.at(t, 1, c)..][..m];
+                    for i in 0..m {
+                        p_out[i] = 0.5 * (p0[i] + p1[i]);
+                        d_out[i] = 0.5 * ((p0[i] - q0[i]) + (p1[i] - q1[i]));
+                    }
+                } else {
+                    for i in 0..m {
+                        p_out[i] = p0[i];
+                        d_out[i] = p0[i] - q0[i];
+                    }
+                }
+            }
+        });
+        // The wind field varies over eddies (tens of centimetres), not over
+        // yarns: sample it on a coarse grid and interpolate per cell, instead
+        // of evaluating its sines at every cell.
+        self.wind_grid.clear();
+        if ctx.air_density > 0.0 && ctx.wind.velocity != Vec3::ZERO {
+            let (gm, gn) = (wind_grid_len(m), wind_grid_len(dims.n));
+            for j in 0..gn {
+                for i in 0..gm {
+                    let (s, t) = ((i * WIND_GRID).min(m - 1), (j * WIND_GRID).min(dims.n - 1));
+                    let row = &self.mids[t * 6 * m..];
+                    let p = Vec3::new(row[s], row[m + s], row[2 * m + s]);
+                    self.wind_grid.push(ctx.wind.at(p, ctx.time_s));
+                }
+            }
+        }
+    }
+
+    /// Pass 1: the force of every link, and the aerodynamic force of every cell.
+    pub fn compute_forces(&mut self, ctx: &StepCtx) {
+        self.compute_mids(ctx);
+        let dims = self.dims;
+        let m = dims.m;
+        let (pos, prev, stat, groups, mids, wind_grid) = (&self.pos, &self.prev, &self.link_static, &self.groups, &self.mids, &self.wind_grid);
         let stat_row = self.groups.len() * 2 * m;
         let out_row = self.out_row_len();
         let inv_tau = 1.0 / ctx.tau;
         let weft_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft));
         let warp_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp));
-        self.link_out.par_chunks_mut(out_row).enumerate().for_each(|(t, out)| {
+        let gain_row = |g: Option<usize>, t: usize| g.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
+        let mid_row = |t: usize| &mids[t * 6 * m..(t + 1) * 6 * m];
+        self.link_out.par_chunks_mut(out_row).enumerate().with_min_len(4).for_each(|(t, out)| {
             for (g, group) in groups.iter().enumerate() {
                 if !group.has_row(t, dims.n) {
                     continue;
@@ -232,10 +284,13 @@ impl Lattice {
                 let (rest, gain) = st.split_at(m);
                 let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
                 if group.kind == GroupKind::Interlace {
-                    let cw = weft_stretch.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
-                    let cr_here = warp_stretch.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
-                    let cr_above = warp_stretch.filter(|_| t > 0).map(|i| &stat[(t - 1) * stat_row + (i * 2 + 1) * m..][..m]);
-                    interlace_row(dims, pos, prev, t, rest, gain, cw, cr_here, cr_above, out_g, group.coeff, ctx.slide, inv_tau);
+                    let near = InterlaceRows {
+                        above: (t > 0).then(|| (mid_row(t - 1), gain_row(warp_stretch, t - 1))),
+                        here: mid_row(t),
+                        below: (t + 1 < dims.n).then(|| (mid_row(t + 1), gain_row(warp_stretch, t))),
+                        cw: gain_row(weft_stretch, t),
+                    };
+                    interlace_row(dims, pos, prev, t, rest, gain, &near, out_g, group.coeff, ctx.slide, inv_tau);
                 } else {
                     let (s0, s1) = group.s_range(m);
                     let len = s1 - s0;
@@ -261,7 +316,7 @@ impl Lattice {
             if t + 1 < dims.n && ctx.air_density > 0.0 {
                 let cells = &mut out[groups.len() * 3 * m..];
                 let cell_gain = groups.iter().position(|g| g.kind == GroupKind::Shear).map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
-                aero_row(dims, pos, prev, t, cell_gain, cells, ctx, inv_tau);
+                aero_row(dims, mid_row(t), mid_row(t + 1), t, cell_gain, wind_grid, cells, ctx, inv_tau);
             }
         });
     }
@@ -476,43 +531,52 @@ impl Lattice {
         });
     }
 
-    /// Push particles of `next` out of colliders, with friction against the
-    /// displacement of this substep.
-    pub fn collide(&mut self, colliders: &[Collider], clearance: f32, friction: f32) {
+    /// Push weave points of `next` out of colliders, with friction against
+    /// the displacement of this substep. A pair moves as one: the midpoint is
+    /// kept `gap` clear and both particles get its correction, so contact
+    /// never squeezes the crimp out of a pair or slides one yarn off the other.
+    pub fn collide(&mut self, colliders: &[Collider], gap: f32, friction: f32) {
         if colliders.is_empty() {
             return;
         }
         let dims = self.dims;
         let m = dims.m;
+        let species = dims.species;
         let pos = &self.pos;
         self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
-            for sp in 0..dims.species {
-                for s in 0..m {
-                    let idx = |c: usize| (sp * 3 + c) * m + s;
-                    let mut p = Vec3::new(row[idx(0)], row[idx(1)], row[idx(2)]);
-                    let before = Vec3::new(pos[dims.at(t, sp, 0) + s], pos[dims.at(t, sp, 1) + s], pos[dims.at(t, sp, 2) + s]);
-                    let mut touched = false;
-                    for col in colliders {
-                        let (d, normal) = col.distance(p);
-                        let gap = col.thickness_m + clearance;
-                        if d < gap {
-                            let depth = gap - d;
-                            p += normal * depth;
-                            // Coulomb friction on the tangential part of this substep's motion.
-                            let mu = (friction * col.friction).sqrt();
-                            let motion = p - before;
-                            let tangential = motion - normal * motion.dot(normal);
-                            let tl = tangential.length();
-                            if tl > 0.0 {
-                                p -= tangential * (mu * depth / tl).min(1.0);
-                            }
-                            touched = true;
+            for s in 0..m {
+                let idx = |sp: usize, c: usize| (sp * 3 + c) * m + s;
+                let mut mid = Vec3::ZERO;
+                let mut before = Vec3::ZERO;
+                for sp in 0..species {
+                    mid += Vec3::new(row[idx(sp, 0)], row[idx(sp, 1)], row[idx(sp, 2)]);
+                    before += Vec3::new(pos[dims.at(t, sp, 0) + s], pos[dims.at(t, sp, 1) + s], pos[dims.at(t, sp, 2) + s]);
+                }
+                mid /= species as f32;
+                before /= species as f32;
+                let start = mid;
+                for col in colliders {
+                    let (d, normal) = col.distance(mid);
+                    let clearance = col.thickness_m + gap;
+                    if d < clearance {
+                        let depth = clearance - d;
+                        mid += normal * depth;
+                        // Coulomb friction on the tangential part of this substep's motion.
+                        let mu = (friction * col.friction).sqrt();
+                        let motion = mid - before;
+                        let tangential = motion - normal * motion.dot(normal);
+                        let tl = tangential.length();
+                        if tl > 0.0 {
+                            mid -= tangential * (mu * depth / tl).min(1.0);
                         }
                     }
-                    if touched {
-                        row[idx(0)] = p.x;
-                        row[idx(1)] = p.y;
-                        row[idx(2)] = p.z;
+                }
+                let shift = mid - start;
+                if shift != Vec3::ZERO {
+                    for sp in 0..species {
+                        row[idx(sp, 0)] += shift.x;
+                        row[idx(sp, 1)] += shift.y;
+                        row[idx(sp, 2)] += shift.z;
                     }
                 }
             }
@@ -585,7 +649,11 @@ impl Lattice {
         std::mem::swap(&mut self.pos, &mut self.next);
     }
 
-    /// Elastic energy of every spring at `pos`, J.
+    /// Elastic energy of every spring, J, in the form Störmer–Verlet
+    /// conserves for linear springs: `½·k·e(x_n)·e(x_{n−1})`, the product of
+    /// a spring's extensions now and one substep ago (`e²` at rest). With the
+    /// half-step kinetic energy it makes a discrete energy that damping can
+    /// only lower, where `½·k·e(x_n)²` would oscillate by O(ω·τ).
     pub fn elastic_energy(&self) -> f64 {
         let dims = self.dims;
         let m = dims.m;
@@ -602,22 +670,24 @@ impl Lattice {
                         continue;
                     }
                     let rest = self.rest(g, s, t);
-                    let a = self.position(&self.pos, s, t, group.from);
                     let ts = (s as isize + group.ds) as usize;
-                    let b = self.position(&self.pos, ts, t + group.dt, group.to);
-                    let k = group.coeff.k * gain;
-                    if group.kind == GroupKind::Interlace {
-                        // Matches the force law of `interlace_row` about its normal.
-                        let normal = interlace_normal(self, s, t);
-                        let d = b - a;
-                        let dn = d.dot(normal);
-                        let tangential = d - normal * dn;
-                        total += 0.5 * k as f64 * ((dn - rest).powi(2) as f64 + self.slide as f64 * tangential.length_squared() as f64);
-                    } else {
-                        let e = (b - a).length() - rest;
-                        let kk = if e < 0.0 { k * group.coeff.compression_ratio } else { k };
-                        total += 0.5 * kk as f64 * (e as f64).powi(2);
-                    }
+                    let k = (group.coeff.k * gain) as f64;
+                    let extension = |buf: &[f32]| {
+                        let a = self.position(buf, s, t, group.from);
+                        let b = self.position(buf, ts, t + group.dt, group.to);
+                        if group.kind == GroupKind::Interlace {
+                            let normal = interlace_normal(self, buf, s, t);
+                            let d = b - a;
+                            let dn = d.dot(normal);
+                            (dn - rest, d - normal * dn)
+                        } else {
+                            ((b - a).length() - rest, Vec3::ZERO)
+                        }
+                    };
+                    let (e_now, t_now) = extension(&self.pos);
+                    let (e_then, t_then) = extension(&self.prev);
+                    let kk = if e_now < 0.0 { k * group.coeff.compression_ratio as f64 } else { k };
+                    total += 0.5 * kk * (e_now as f64 * e_then as f64) + 0.5 * k * self.slide as f64 * t_now.dot(t_then) as f64;
                 }
             }
         }
@@ -719,7 +789,7 @@ fn normal_at(dims: Dims, pos: &[f32], s: usize, t: usize, cw: Option<&[f32]>, cr
     if len > 1e-20 { normal / len } else { fallback }
 }
 
-fn interlace_normal(l: &Lattice, s: usize, t: usize) -> Vec3 {
+fn interlace_normal(l: &Lattice, buf: &[f32], s: usize, t: usize) -> Vec3 {
     let gain_row = |kind: GroupKind, row: usize| {
         l.groups.iter().position(|g| g.kind == kind).map(|i| {
             let start = l.static_at(i, 0, row) + l.dims.m;
@@ -730,10 +800,21 @@ fn interlace_normal(l: &Lattice, s: usize, t: usize) -> Vec3 {
     let cr_here = gain_row(GroupKind::Stretch(LinkDir::Warp), t);
     let cr_above = if t > 0 { gain_row(GroupKind::Stretch(LinkDir::Warp), t - 1) } else { None };
     let g = l.groups.iter().position(|g| g.kind == GroupKind::Interlace).unwrap_or(0);
-    let w = l.position(&l.pos, s, t, 0);
-    let r = l.position(&l.pos, s, t, 1);
+    let w = l.position(buf, s, t, 0);
+    let r = l.position(buf, s, t, 1);
     let fallback = (r - w).normalize_or(Vec3::Z) * l.rest(g, s, t).signum();
-    normal_at(l.dims, &l.pos, s, t, cw, cr_here, cr_above, fallback)
+    normal_at(l.dims, buf, s, t, cw, cr_here, cr_above, fallback)
+}
+
+/// Rows of midpoints and gains around row `t` that the interlace normals need.
+pub(crate) struct InterlaceRows<'a> {
+    /// Row `t − 1` and `cr(·, t − 1)`.
+    above: Option<(&'a [f32], Option<&'a [f32]>)>,
+    here: &'a [f32],
+    /// Row `t + 1` and `cr(·, t)`.
+    below: Option<(&'a [f32], Option<&'a [f32]>)>,
+    /// `cw(·, t)`.
+    cw: Option<&'a [f32]>,
 }
 
 /// The interlace spring of each pair in row `t`: the warp particle is held
@@ -741,19 +822,41 @@ fn interlace_normal(l: &Lattice, s: usize, t: usize) -> Vec3 {
 /// normal (`L0 = +h` where the warp is on top), stiffly across the fabric and
 /// `slide` times as stiffly along it. A distance spring alone could not tell
 /// which yarn is on top, so the crimp could flip and a weave edit could not
-/// move it; with the offset along the normal both work.
+/// move it; with the offset along the normal both work. The normal comes from
+/// the pair midpoints of intact neighbours (central differences where both
+/// sides hold), falling back to the pair's own axis where a tear leaves none.
 #[allow(clippy::too_many_arguments)]
-fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], cw: Option<&[f32]>, cr_here: Option<&[f32]>, cr_above: Option<&[f32]>, out: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
+fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
     let m = dims.m;
-    let p = |buf: &[f32], s: usize, sp: usize| Vec3::new(buf[dims.at(t, sp, 0) + s], buf[dims.at(t, sp, 1) + s], buf[dims.at(t, sp, 2) + s]);
     let (k, c) = (coeff.k, coeff.c * inv_tau);
+    let here = near.here;
+    let mp = |row: &[f32], s: usize| Vec3::new(row[s], row[m + s], row[2 * m + s]);
+    let w = |buf: &[f32], s: usize| Vec3::new(buf[dims.at(t, 0, 0) + s], buf[dims.at(t, 0, 1) + s], buf[dims.at(t, 0, 2) + s]);
+    let r = |buf: &[f32], s: usize| Vec3::new(buf[dims.at(t, 1, 0) + s], buf[dims.at(t, 1, 1) + s], buf[dims.at(t, 1, 2) + s]);
+    let one = [1.0f32];
     for s in 0..m {
-        let w = p(pos, s, 0);
-        let r = p(pos, s, 1);
-        let d = r - w;
-        let fallback = d.normalize_or(Vec3::Z) * rest[s].signum();
-        let normal = normal_at(dims, pos, s, t, cw, cr_here, cr_above, fallback);
-        let dv = (r - p(prev, s, 1)) - (w - p(prev, s, 0)); // relative velocity × τ
+        let centre = mp(here, s);
+        // Tangent along the weft (s) through intact weft links.
+        let cw = |i: usize| near.cw.map_or(1.0, |g| g[i]);
+        let mut ts = Vec3::ZERO;
+        if s + 1 < m {
+            ts += (mp(here, s + 1) - centre) * cw(s);
+        }
+        if s > 0 {
+            ts += (centre - mp(here, s - 1)) * cw(s - 1);
+        }
+        // Tangent along the warp (t) through intact warp links.
+        let mut tt = Vec3::ZERO;
+        if let Some((row, cr)) = near.below {
+            tt += (mp(row, s) - centre) * cr.unwrap_or(&one).get(s).copied().unwrap_or(1.0);
+        }
+        if let Some((row, cr)) = near.above {
+            tt += (centre - mp(row, s)) * cr.unwrap_or(&one).get(s).copied().unwrap_or(1.0);
+        }
+        let (wp, rp) = (w(pos, s), r(pos, s));
+        let d = rp - wp;
+        let normal = ts.cross(tt).try_normalize().unwrap_or_else(|| d.normalize_or(Vec3::Z) * rest[s].signum());
+        let dv = (rp - r(prev, s)) - (wp - w(prev, s)); // relative velocity × τ
         let dn = d.dot(normal);
         let dvn = dv.dot(normal);
         // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
@@ -766,28 +869,43 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
     }
 }
 
+/// Weave points between samples of the wind grid.
+pub(crate) const WIND_GRID: usize = 8;
+
+fn wind_grid_len(points: usize) -> usize {
+    (points - 1).div_ceil(WIND_GRID) + 1
+}
+
 /// Aerodynamic force on each cell `(s,t)`–`(s+1,t+1)` of row `t`: drag along
 /// the cell normal `½ρ·C_d·A·(u·n̂)|u·n̂|` and lift `½ρ·C_l·A·|u|²·cosθ·sinθ`
 /// across the flow, `u` the air velocity relative to the cell. Torn cells feel
-/// none.
+/// none. `upper`/`lower` are the midpoint rows `t` and `t + 1`.
 #[allow(clippy::too_many_arguments)]
-fn aero_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, cell_gain: Option<&[f32]>, out: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
+fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: Option<&[f32]>, wind_grid: &[Vec3], out: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
     let m = dims.m;
     let half_rho = 0.5 * ctx.air_density;
-    let windy = ctx.wind.velocity != Vec3::ZERO;
+    let gm = wind_grid_len(m);
+    let (gj, fj) = grid_cell((t as f32 + 0.5) / WIND_GRID as f32, wind_grid_len(dims.n));
+    let p = |row: &[f32], s: usize| Vec3::new(row[s], row[m + s], row[2 * m + s]);
+    let v = |row: &[f32], s: usize| Vec3::new(row[3 * m + s], row[4 * m + s], row[5 * m + s]);
     for s in 0..m - 1 {
         let gain = cell_gain.map_or(1.0, |g| g[s]);
-        let corners = [(s, t), (s + 1, t), (s, t + 1), (s + 1, t + 1)];
-        let [p00, p10, p01, p11] = corners.map(|(a, b)| mid(dims, pos, a, b));
-        let [q00, q10, q01, q11] = corners.map(|(a, b)| mid(dims, prev, a, b));
+        let mut f = Vec3::ZERO;
+        let (p00, p10, p01, p11) = (p(upper, s), p(upper, s + 1), p(lower, s), p(lower, s + 1));
         let area_vec = 0.5 * (p11 - p00).cross(p01 - p10);
         let area = area_vec.length();
-        let mut f = Vec3::ZERO;
         if gain > 0.0 && area > 0.0 {
             let normal = area_vec / area;
-            let velocity = ((p00 - q00) + (p10 - q10) + (p01 - q01) + (p11 - q11)) * (0.25 * inv_tau);
-            let centre = 0.25 * (p00 + p10 + p01 + p11);
-            let air = if windy { ctx.wind.at(centre, ctx.time_s) } else { Vec3::ZERO };
+            let velocity = (v(upper, s) + v(upper, s + 1) + v(lower, s) + v(lower, s + 1)) * (0.25 * inv_tau);
+            let air = if wind_grid.is_empty() {
+                Vec3::ZERO
+            } else {
+                let (gi, fi) = grid_cell((s as f32 + 0.5) / WIND_GRID as f32, gm);
+                let at = |i: usize, j: usize| wind_grid[j.min(wind_grid.len() / gm - 1) * gm + i.min(gm - 1)];
+                let top = at(gi, gj).lerp(at(gi + 1, gj), fi);
+                let bottom = at(gi, gj + 1).lerp(at(gi + 1, gj + 1), fi);
+                top.lerp(bottom, fj)
+            };
             let u = air - velocity;
             let un = u.dot(normal);
             f = normal * (half_rho * ctx.drag * area * un * un.abs());
@@ -798,9 +916,17 @@ fn aero_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, cell_gain: Option<&
                 // n̂ − (n̂·û)û has length sinθ and points across the flow.
                 f += (normal - u_hat * cos) * (half_rho * ctx.lift * area * speed2 * cos);
             }
+            f *= gain;
         }
         out[s] = f.x;
         out[m + s] = f.y;
         out[2 * m + s] = f.z;
     }
+}
+
+/// A grid coordinate's cell index and fraction, clamped to `len` samples.
+fn grid_cell(x: f32, len: usize) -> (usize, f32) {
+    let x = x.clamp(0.0, (len - 1) as f32);
+    let i = x.floor();
+    (i as usize, x - i)
 }

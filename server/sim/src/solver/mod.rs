@@ -106,7 +106,9 @@ pub struct StepReport {
     pub restored: bool,
 }
 
-/// Energy of a fabric's current state, J.
+/// Energy of a fabric's current state, J: kinetic from the last substep's
+/// displacement, elastic in the form the Verlet step conserves (see
+/// `Lattice::elastic_energy`), so that with damping the total never grows.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Energy {
     pub kinetic: f64,

@@ -1,0 +1,148 @@
+//! `twill bench`: solver throughput in a stepping loop like the server's — a
+//! fabric hanging from two corners in gusty wind, strain limiting on — for
+//! each model, size and thread count, with the pair/single ratio measured in
+//! the same run (these machines are shared and noisy, so only ratios within
+//! one run are comparable).
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use glam::Vec3;
+use serde::Serialize;
+use twill_sim::{CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Fabric sizes (weave points per side), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![64, 128, 256, 512])]
+    pub sizes: Vec<usize>,
+    /// Models to run: pair, single.
+    #[arg(long, value_delimiter = ',', default_values = ["pair", "single"])]
+    pub models: Vec<String>,
+    /// Thread counts to run; default: 1 and all cores.
+    #[arg(long, value_delimiter = ',')]
+    pub threads: Option<Vec<usize>>,
+    /// Backend: cpu (the GPU backend arrives with its issue).
+    #[arg(long, default_value = "cpu")]
+    pub backend: String,
+    /// Seconds of stepping per measurement (after a warm-up).
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Row {
+    model: &'static str,
+    backend: &'static str,
+    size: usize,
+    threads: usize,
+    substeps_per_s: f64,
+    particle_updates_per_s: f64,
+    tick_ms: f64,
+}
+
+/// The benchmark fabric: a cotton curtain at 4 mm per weave point, hung by
+/// its top edge, in a 2 m/s gusty wind. Tearing is off so every run steps
+/// the same whole fabric (a tear changes the work per tick).
+pub fn bench_solver(model: Model, size: usize) -> Result<CpuSolver> {
+    let cotton = preset("cotton-plain").context("cotton preset")?;
+    let mut spec = FabricSpec::panel(&cotton, size, size, 4e-3).with_placement(Placement::hanging(Vec3::new(0.0, 2.0, 0.0)));
+    spec.material.weft.tear_strain = f32::INFINITY;
+    spec.material.warp.tear_strain = f32::INFINITY;
+    let mut solver = CpuSolver::new(spec, model, SimParams::default())?;
+    solver.pin_edge(Edge::First)?;
+    Ok(solver)
+}
+
+pub fn bench_scene() -> Scene {
+    Scene {
+        wind: Wind { velocity: Vec3::new(0.0, 0.0, 2.0), gust_amplitude: 0.5, gust_frequency_hz: 0.5, turbulence: 0.2, turbulence_scale_m: 0.3 },
+        colliders: Vec::new(),
+    }
+}
+
+fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Row> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let mut solver = bench_solver(model, size)?;
+    let scene = bench_scene();
+    let particles = model.species() * size * size;
+    let substeps = solver.params().substeps as f64;
+    pool.install(|| {
+        for _ in 0..5 {
+            solver.tick(&scene);
+        }
+        let budget = Duration::from_secs_f64(seconds);
+        let start = Instant::now();
+        let mut ticks = 0u64;
+        while ticks < 3 || start.elapsed() < budget {
+            solver.tick(&scene);
+            ticks += 1;
+        }
+        let elapsed = start.elapsed().as_secs_f64();
+        if std::env::var_os("TWILL_BENCH_DEBUG").is_some() {
+            eprintln!("{} {size}: {} torn links, {ticks} ticks", model.name(), solver.connectivity().broken().len());
+        }
+        let substeps_per_s = ticks as f64 * substeps / elapsed;
+        Ok(Row {
+            model: model.name(),
+            backend: "cpu",
+            size,
+            threads,
+            substeps_per_s,
+            particle_updates_per_s: substeps_per_s * particles as f64,
+            tick_ms: 1e3 * elapsed / ticks as f64,
+        })
+    })
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    if args.backend != "cpu" {
+        bail!("backend {:?} is not available in this build (only cpu)", args.backend);
+    }
+    let models: Vec<Model> = args
+        .models
+        .iter()
+        .map(|m| match m.as_str() {
+            "pair" => Ok(Model::Pair),
+            "single" => Ok(Model::Single),
+            other => bail!("unknown model {other:?} (pair, single)"),
+        })
+        .collect::<Result<_>>()?;
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut threads = args.threads.unwrap_or_else(|| if all > 1 { vec![1, all] } else { vec![1] });
+    threads.dedup();
+    if !args.json {
+        println!("twill bench: cpu backend, {all} cores, cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing, 60 Hz × 8 substeps");
+        println!("{:>6} {:>6} {:>7} {:>14} {:>16} {:>9}", "model", "size", "threads", "substeps/s", "particle upd/s", "tick ms");
+    }
+    for &size in &args.sizes {
+        for &t in &threads {
+            let mut rates = Vec::new();
+            for &model in &models {
+                let row = measure(model, size, t, args.seconds)?;
+                if args.json {
+                    println!("{}", serde_json::to_string(&row)?);
+                } else {
+                    println!(
+                        "{:>6} {:>5}² {:>7} {:>14.0} {:>15.1}M {:>9.2}",
+                        row.model, row.size, row.threads, row.substeps_per_s, row.particle_updates_per_s / 1e6, row.tick_ms
+                    );
+                }
+                rates.push((model, row.substeps_per_s));
+            }
+            if let (Some(pair), Some(single)) = (rates.iter().find(|r| r.0 == Model::Pair), rates.iter().find(|r| r.0 == Model::Single)) {
+                let ratio = pair.1 / single.1;
+                if args.json {
+                    println!("{}", serde_json::json!({"ratio": "pair/single substeps", "size": size, "threads": t, "value": ratio}));
+                } else {
+                    println!("{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)", "ratio", size, t, ratio);
+                }
+            }
+        }
+    }
+    Ok(())
+}

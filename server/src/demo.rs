@@ -1,0 +1,62 @@
+//! `twill demo`: the demo fabric stepped in real time at its tick rate,
+//! a status line each second. A stand-in for the server's demo session.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use clap::Args;
+use glam::Vec3;
+use twill_sim::{CpuSolver, FabricSpec, Model, Pin, Placement, Scene, SimParams, Solver, Wind, preset};
+
+#[derive(Args, Debug, Default)]
+pub struct DemoArgs {
+    /// Weave points per side.
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    /// Stop after this many simulated seconds (default: run until killed).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+pub fn run(args: DemoArgs) -> Result<()> {
+    let size = if args.size == 0 { 64 } else { args.size };
+    let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;
+    let spec = FabricSpec::panel(&cotton, size, size, 5e-3).with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
+    let params = SimParams::default();
+    let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
+    solver.pin(Pin::at(0, 0))?;
+    solver.pin(Pin::at(size / 2, 0))?;
+    solver.pin(Pin::at(size - 1, 0))?;
+    let scene = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: Vec::new() };
+    println!("twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps", params.rate_hz, params.substeps);
+    println!("(the WebSocket server and browser viewer are not built yet; this runs the simulation core alone)");
+    let tick = Duration::from_secs_f32(params.tick_secs());
+    let start = Instant::now();
+    let mut next = start;
+    let mut busy = Duration::ZERO;
+    loop {
+        let t0 = Instant::now();
+        let report = solver.tick(&scene);
+        busy += t0.elapsed();
+        if report.tick % params.rate_hz as u64 == 0 {
+            let p = solver.particles();
+            println!(
+                "t={:>6.1}s  kinetic={:.2e} J  max strain weft/warp={:.3}/{:.3}  bottom centre={:.3}  cpu {:.0}% of real time",
+                report.time_s, report.kinetic_energy_j, report.max_strain[0], report.max_strain[1], p.point(size / 2, size - 1),
+                100.0 * busy.as_secs_f64() / start.elapsed().as_secs_f64().max(1e-9)
+            );
+        }
+        if args.seconds.is_some_and(|s| report.time_s >= s) {
+            return Ok(());
+        }
+        // Fixed rate: sleep to the next tick, never run ahead to catch up
+        // more than one tick.
+        next += tick;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+}
