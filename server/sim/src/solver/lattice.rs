@@ -428,20 +428,24 @@ impl Lattice {
             let (rest, gain) = st.split_at(m);
             let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
             let base = sp * 3 * m;
+            let (x, rest_xyz) = row[base..base + 3 * m].split_at_mut(m);
+            let (y, z) = rest_xyz.split_at_mut(m);
             for k in 0..m - 1 {
                 let s = if backward { m - 2 - k } else { k };
+                let (dx, dy, dz) = (x[s + 1] - x[s], y[s + 1] - y[s], z[s + 1] - z[s]);
+                let l2 = dx * dx + dy * dy + dz * dz;
+                let max = bound * rest[s];
                 let wsum = w[s] + w[s + 1];
-                if gain[s] > 0.0 && wsum > 0.0 {
-                    let d = Vec3::new(row[base + s + 1] - row[base + s], row[base + m + s + 1] - row[base + m + s], row[base + 2 * m + s + 1] - row[base + 2 * m + s]);
-                    let l = d.length();
-                    let max = bound * rest[s];
-                    if l > max {
-                        let c = d * (omega * (l - max) / (l * wsum));
-                        for (k, v) in c.to_array().into_iter().enumerate() {
-                            row[base + k * m + s] += w[s] * v;
-                            row[base + k * m + s + 1] -= w[s + 1] * v;
-                        }
-                    }
+                if l2 > max * max && gain[s] > 0.0 && wsum > 0.0 {
+                    let l = l2.sqrt();
+                    let scale = omega * (l - max) / (l * wsum);
+                    let (a, b) = (w[s] * scale, w[s + 1] * scale);
+                    x[s] += dx * a;
+                    y[s] += dy * a;
+                    z[s] += dz * a;
+                    x[s + 1] -= dx * b;
+                    y[s + 1] -= dy * b;
+                    z[s + 1] -= dz * b;
                 }
             }
         });
@@ -515,9 +519,11 @@ impl Lattice {
                         let centre = at[sp];
                         let max = stretch * length + slack;
                         let d = p - centre;
-                        let len = d.length();
-                        if len > max {
-                            p = centre + d * (max / len);
+                        // Most points are within their tethers: compare squares
+                        // and take the square root only for those that are not.
+                        let len2 = d.length_squared();
+                        if len2 > max * max {
+                            p = centre + d * (max / len2.sqrt());
                             moved = true;
                         }
                     }
