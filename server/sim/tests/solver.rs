@@ -95,7 +95,7 @@ fn crimp_agreement(s: &CpuSolver) -> f32 {
         for si in 0..p.m {
             let i = t * p.m + si;
             let weft_above = (p.weft[i] - p.warp[i]).dot(normal(&p, si, t)) > 0.0;
-            if weft_above == !draft.get(si as i64, t as i64) {
+            if weft_above != draft.get(si as i64, t as i64) {
                 agree += 1;
             }
         }
@@ -232,7 +232,7 @@ fn check_cut(points: &[(f64, f64)]) {
                 if expected.contains(&None) {
                     continue;
                 }
-                let expected = expected.iter().any(|e| *e == Some(true));
+                let expected = expected.contains(&Some(true));
                 assert_eq!(severed.contains(&link), expected, "link {link} for cut {points:?}");
                 assert_eq!(s.connectivity().get(link), !expected);
             }
@@ -250,7 +250,7 @@ fn a_cut_severs_exactly_the_links_it_crosses() {
     assert_eq!(severed, (0..16).map(|t| LinkId::weft(9, t)).collect::<Vec<_>>(), "the blade defaults to the fabric normal");
     // A diagonal and a polyline that stops inside the fabric.
     check_cut(&[(0.3 * l, 2.7 * l), (12.6 * l, 14.1 * l)]);
-    check_cut(&[(3.3 * l, -1.0 * l), (5.2 * l, 7.7 * l), (15.1 * l, 6.4 * l)]);
+    check_cut(&[(3.3 * l, -l), (5.2 * l, 7.7 * l), (15.1 * l, 6.4 * l)]);
 }
 
 mod cut_properties {

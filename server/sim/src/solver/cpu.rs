@@ -222,6 +222,19 @@ impl CpuSolver {
         self.lattice.position(&self.lattice.pos, s, t, sp)
     }
 
+    /// Set every link (all checked first); returns those that changed.
+    fn set_links(&mut self, links: &[LinkId], connected: bool) -> CommandResult<Vec<LinkId>> {
+        links.iter().try_for_each(|&l| self.conn.check(l))?;
+        let mut changed = Vec::new();
+        for &link in links {
+            if self.conn.set(link, connected) {
+                self.refresh_gains_around(link);
+                changed.push(link);
+            }
+        }
+        Ok(changed)
+    }
+
     fn refresh_tethers(&mut self) {
         if !self.tethers_stale {
             return;
@@ -495,27 +508,11 @@ impl Solver for CpuSolver {
     }
 
     fn tear_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
-        links.iter().try_for_each(|&l| self.conn.check(l))?;
-        let mut torn = Vec::new();
-        for &link in links {
-            if self.conn.set(link, false) {
-                self.refresh_gains_around(link);
-                torn.push(link);
-            }
-        }
-        Ok(torn)
+        self.set_links(links, false)
     }
 
     fn mend_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
-        links.iter().try_for_each(|&l| self.conn.check(l))?;
-        let mut mended = Vec::new();
-        for &link in links {
-            if self.conn.set(link, true) {
-                self.refresh_gains_around(link);
-                mended.push(link);
-            }
-        }
-        Ok(mended)
+        self.set_links(links, true)
     }
 
     fn connectivity(&self) -> &Connectivity {

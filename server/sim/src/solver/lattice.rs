@@ -782,10 +782,8 @@ fn normal_at(dims: Dims, pos: &[f32], s: usize, t: usize, cw: Option<&[f32]>, cr
         }
     }
     let mut tt = Vec3::ZERO;
-    if let Some(cr) = cr_here {
-        if t + 1 < n {
-            tt += (mid(dims, pos, s, t + 1) - here) * cr[s];
-        }
+    if let Some(cr) = cr_here.filter(|_| t + 1 < n) {
+        tt += (mid(dims, pos, s, t + 1) - here) * cr[s];
     }
     if let Some(cr) = cr_above {
         tt += (here - mid(dims, pos, s, t - 1)) * cr[s];
