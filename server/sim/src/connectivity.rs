@@ -196,7 +196,7 @@ impl Connectivity {
 const BRUTE_FORCE_LIMIT: usize = 1 << 26;
 
 /// Tethers per weave point: to its nearest pins through the fabric.
-pub const TETHERS_PER_POINT: usize = 4;
+pub const TETHERS_PER_POINT: usize = 2;
 
 /// Geodesic tethers (long-range attachments, Kim, Chentanez & Müller 2012;
 /// NvCloth's "tethers"): every weave point is tied to its

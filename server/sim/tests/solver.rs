@@ -394,17 +394,9 @@ fn state_round_trips_bit_exactly_through_serde() {
 #[test]
 fn a_fabric_that_goes_non_finite_is_restored_and_reported() {
     // Unpinned: a pin's tethers would bound the positions and keep them finite.
-    // Critical damping ratios of 2 (the largest a material may ask for) make
-    // the explicit damper overshoot once the stiffness caps are at their
-    // maximum, far past the step's stability bound (documented on
-    // SimParams): the state blows up. Both are legal, if unwise, settings.
-    let mut fabric = spec("cotton-plain", 24, 24, Placement::hanging(Vec3::new(0.0, 1.0, 0.0)));
-    for dir in [&mut fabric.material.weft, &mut fabric.material.warp] {
-        dir.stretch_damping_ratio = 2.0;
-        dir.shear_damping_ratio = 2.0;
-        dir.bend_damping_ratio = 2.0;
-    }
-    let mut s = solver(fabric, Model::Pair);
+    // Every stiffness cap at its maximum is far past the explicit step's
+    // stability bound (documented on SimParams): the state blows up.
+    let mut s = solver(spec("cotton-plain", 24, 24, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
     let gusty = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 2.0), turbulence: 0.5, turbulence_scale_m: 0.02, ..Wind::default() }, colliders: vec![] };
     run(&mut s, &gusty, 10);
     let wild = SimParams { cap_stretch: 1.0, cap_shear: 1.0, cap_bend: 1.0, cap_interlace: 1.0, strain_limit: 10.0, ..SimParams::default() };

@@ -18,6 +18,9 @@ use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
 use crate::state::{FabricState, PinState, STATE_VERSION};
 
+/// Ticks between rollback checkpoints (one second at 60 Hz).
+const CHECKPOINT_TICKS: u64 = 60;
+
 /// Farthest a pin target may be from the origin, m: well inside f32 range so
 /// that squared lengths stay finite.
 const MAX_COORDINATE_M: f32 = 1e4;
@@ -35,6 +38,10 @@ pub struct CpuSolver {
     time_s: f64,
     /// Positions at the start of the current tick, for rollback.
     last_good: Vec<f32>,
+    /// Positions at the start of a tick every [`CHECKPOINT_TICKS`] that ended finite.
+    checkpoint: Vec<f32>,
+    /// Consecutive ticks that went non-finite.
+    failures: u32,
     tethers: Tethers,
     /// Pin ids in the order of the tethers' anchor indices.
     tether_pins: Vec<PinId>,
@@ -103,6 +110,8 @@ impl CpuSolver {
             tick: 0,
             time_s: 0.0,
             last_good: Vec::new(),
+            checkpoint: Vec::new(),
+            failures: 0,
             tethers: Tethers::default(),
             tether_pins: Vec::new(),
             tethers_stale: true,
@@ -368,8 +377,8 @@ impl Solver for CpuSolver {
         for k in 0..substeps {
             let mut ctx = self.ctx(wind);
             ctx.time_s = (self.time_s + (k as f64) * tau as f64) as f32;
-            self.lattice.compute_forces(&ctx);
-            self.lattice.integrate(&ctx);
+            self.lattice.step_forces(&ctx);
+
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
             if self.params.strain_limit.is_finite() {
@@ -417,10 +426,23 @@ impl Solver for CpuSolver {
         self.tick += 1;
         self.time_s += self.params.tick_secs() as f64;
         finite &= report.kinetic_energy_j.is_finite() && report.max_strain.iter().all(|s| s.is_finite());
-        if !finite {
-            // Roll back to the start of the tick, at rest, and undo its tears.
-            self.lattice.pos.clone_from(&self.last_good);
-            self.lattice.prev.clone_from(&self.last_good);
+        if finite {
+            self.failures = 0;
+            if self.tick % CHECKPOINT_TICKS == 0 {
+                self.checkpoint.clone_from(&self.last_good);
+            }
+        } else {
+            // Roll back, at rest, and undo this tick's tears. A state that was
+            // finite but already wild fails again, so repeated failures step
+            // back further: the start of this tick, then the last checkpoint,
+            // then the rest layout (pins and tears kept).
+            self.failures += 1;
+            match self.failures {
+                1 => self.lattice.pos.clone_from(&self.last_good),
+                2 if !self.checkpoint.is_empty() => self.lattice.pos.clone_from(&self.checkpoint),
+                _ => self.lay_out(),
+            }
+            self.lattice.prev.clone_from(&self.lattice.pos);
             for link in std::mem::take(&mut report.torn) {
                 self.conn.set(link, true);
                 self.refresh_gains_around(link);

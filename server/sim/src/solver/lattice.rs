@@ -129,9 +129,6 @@ pub(crate) struct Lattice {
     /// `[t][g][rest, gain][m]`: rest length (signed crimp offset for the
     /// interlace) and gain (connectivity × class multiplier) per link.
     pub link_static: Vec<f32>,
-    /// `[t][g or cell][x, y, z][m]`: per-link force or correction this pass;
-    /// slot `groups.len()` holds the aerodynamic force per cell.
-    pub link_out: Vec<f32>,
     pub pos: Vec<f32>,
     pub prev: Vec<f32>,
     pub next: Vec<f32>,
@@ -163,7 +160,6 @@ impl Lattice {
         Lattice {
             dims,
             link_static: vec![0.0; dims.n * g * 2 * dims.m],
-            link_out: vec![0.0; dims.n * (g + 1) * 3 * dims.m],
             groups,
             pos: vec![0.0; dims.len()],
             prev: vec![0.0; dims.len()],
@@ -262,126 +258,49 @@ impl Lattice {
         }
     }
 
-    /// Pass 1: the force of every link, and the aerodynamic force of every cell.
-    pub fn compute_forces(&mut self, ctx: &StepCtx) {
+    /// Passes 1 and 2, fused by bands of [`BAND`] rows: each rayon task
+    /// computes the force of every link starting in its rows (and in the
+    /// [`HALO`] rows above whose links reach down into them) and the
+    /// aerodynamic force of their cells into a band-local buffer that stays in
+    /// cache, then gathers forces per particle (`+f` of links it starts, `−f`
+    /// of links it ends) and takes the Verlet step into `next`. Halo links are
+    /// computed twice, by the same arithmetic, so the result does not depend
+    /// on how the rows are split.
+    pub fn step_forces(&mut self, ctx: &StepCtx) {
         self.compute_mids(ctx);
         let dims = self.dims;
         let m = dims.m;
-        let (pos, prev, stat, groups, mids, wind_grid) = (&self.pos, &self.prev, &self.link_static, &self.groups, &self.mids, &self.wind_grid);
-        let stat_row = self.groups.len() * 2 * m;
+        let inputs = LinkInputs {
+            dims,
+            pos: &self.pos,
+            prev: &self.prev,
+            stat: &self.link_static,
+            groups: &self.groups,
+            mids: &self.mids,
+            wind_grid: &self.wind_grid,
+            ctx,
+            stat_row: self.groups.len() * 2 * m,
+            weft_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft)),
+            warp_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp)),
+            shear: self.groups.iter().position(|g| g.kind == GroupKind::Shear),
+        };
         let out_row = self.out_row_len();
-        let inv_tau = 1.0 / ctx.tau;
-        let weft_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft));
-        let warp_stretch = groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp));
-        let gain_row = |g: Option<usize>, t: usize| g.map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
-        let mid_row = |t: usize| &mids[t * 6 * m..(t + 1) * 6 * m];
-        self.link_out.par_chunks_mut(out_row).enumerate().with_min_len(4).for_each(|(t, out)| {
-            for (g, group) in groups.iter().enumerate() {
-                if !group.has_row(t, dims.n) {
-                    continue;
+        let (inv_mass, particle_mass) = (&self.inv_mass, self.particle_mass);
+        self.next.par_chunks_mut(BAND * dims.row_len()).enumerate().for_each_init(
+            || (vec![0.0f32; (BAND + HALO) * out_row], vec![0.0f32; 3 * m], vec![0.0f32; SCRATCH_PER_POINT * m]),
+            |(links, acc, scratch), (b, next_band)| {
+                let t0 = b * BAND;
+                let t1 = (t0 + BAND).min(dims.n);
+                let base = t0.saturating_sub(HALO);
+                for r in base..t1 {
+                    // A halo row only needs the links that reach into the band.
+                    let min_dt = t0.saturating_sub(r);
+                    inputs.link_row(r, &mut links[(r - base) * out_row..(r - base + 1) * out_row], scratch, min_dt);
                 }
-                let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                let (rest, gain) = st.split_at(m);
-                let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
-                if group.kind == GroupKind::Interlace {
-                    let near = InterlaceRows {
-                        above: (t > 0).then(|| (mid_row(t - 1), gain_row(warp_stretch, t - 1))),
-                        here: mid_row(t),
-                        below: (t + 1 < dims.n).then(|| (mid_row(t + 1), gain_row(warp_stretch, t))),
-                        cw: gain_row(weft_stretch, t),
-                    };
-                    interlace_row(dims, pos, prev, t, rest, gain, &near, out_g, group.coeff, ctx.slide, inv_tau);
-                } else {
-                    let (s0, s1) = group.s_range(m);
-                    let len = s1 - s0;
-                    let tt = t + group.dt;
-                    let ts0 = (s0 as isize + group.ds) as usize;
-                    let o = |c| dims.at(t, group.from, c) + s0;
-                    let q = |c| dims.at(tt, group.to, c) + ts0;
-                    let (ox, rest_out) = out_g.split_at_mut(m);
-                    let (oy, oz) = rest_out.split_at_mut(m);
-                    spring_row(
-                        xyz(pos, [o(0), o(1), o(2)], len),
-                        xyz(prev, [o(0), o(1), o(2)], len),
-                        xyz(pos, [q(0), q(1), q(2)], len),
-                        xyz(prev, [q(0), q(1), q(2)], len),
-                        &rest[s0..s1],
-                        &gain[s0..s1],
-                        [&mut ox[s0..s1], &mut oy[s0..s1], &mut oz[s0..s1]],
-                        group.coeff,
-                        inv_tau,
-                    );
-                }
-            }
-            if t + 1 < dims.n && ctx.air_density > 0.0 {
-                let cells = &mut out[groups.len() * 3 * m..];
-                let cell_gain = groups.iter().position(|g| g.kind == GroupKind::Shear).map(|i| &stat[t * stat_row + (i * 2 + 1) * m..][..m]);
-                aero_row(dims, mid_row(t), mid_row(t + 1), t, cell_gain, wind_grid, cells, ctx, inv_tau);
-            }
-        });
-    }
-
-    /// Pass 2: gather forces per particle and take the Verlet step into `next`.
-    pub fn integrate(&mut self, ctx: &StepCtx) {
-        let dims = self.dims;
-        let m = dims.m;
-        let (pos, prev, out, groups, inv_mass) = (&self.pos, &self.prev, &self.link_out, &self.groups, &self.inv_mass);
-        let out_row = self.out_row_len();
-        let g_count = groups.len();
-        let weight = ctx.gravity * self.particle_mass;
-        let tau2 = ctx.tau * ctx.tau;
-        let keep = 1.0 - ctx.damping;
-        let cell_share = 1.0 / (4.0 * dims.species as f32);
-        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each_init(
-            || vec![0.0f32; 3 * m],
-            |acc, (t, next_row)| {
-                for sp in 0..dims.species {
-                    let (ax, rest) = acc.split_at_mut(m);
-                    let (ay, az) = rest.split_at_mut(m);
-                    ax.fill(weight.x);
-                    ay.fill(weight.y);
-                    az.fill(weight.z);
-                    for (g, group) in groups.iter().enumerate() {
-                        let (s0, s1) = group.s_range(m);
-                        if group.from == sp && group.has_row(t, dims.n) {
-                            let f = &out[t * out_row + g * 3 * m..];
-                            add(&mut ax[s0..s1], &f[s0..s1]);
-                            add(&mut ay[s0..s1], &f[m + s0..m + s1]);
-                            add(&mut az[s0..s1], &f[2 * m + s0..2 * m + s1]);
-                        }
-                        if group.to == sp && t >= group.dt {
-                            // Links ending here start at (s − ds, t − dt).
-                            let f = &out[(t - group.dt) * out_row + g * 3 * m..];
-                            let (d0, d1) = ((s0 as isize + group.ds) as usize, (s1 as isize + group.ds) as usize);
-                            sub(&mut ax[d0..d1], &f[s0..s1]);
-                            sub(&mut ay[d0..d1], &f[m + s0..m + s1]);
-                            sub(&mut az[d0..d1], &f[2 * m + s0..2 * m + s1]);
-                        }
-                    }
-                    // Each cell's force is shared by its four corners' particles.
-                    // Cells of row ct touch rows ct and ct + 1.
-                    for ct in [t.checked_sub(1), (t + 1 < dims.n).then_some(t)].into_iter().flatten() {
-                        let f = &out[ct * out_row + g_count * 3 * m..];
-                        for ds in [0usize, 1] {
-                            // Cell (cs, ct) touches particles cs and cs+1.
-                            let lo = ds;
-                            let hi = m - 1 + ds;
-                            add_scaled(&mut ax[lo..hi], &f[..m - 1], cell_share);
-                            add_scaled(&mut ay[lo..hi], &f[m..2 * m - 1], cell_share);
-                            add_scaled(&mut az[lo..hi], &f[2 * m..3 * m - 1], cell_share);
-                        }
-                    }
-                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
-                    for c in 0..3 {
-                        let a = [&*ax, &*ay, &*az][c];
-                        let p = &pos[dims.at(t, sp, c)..][..m];
-                        let q = &prev[dims.at(t, sp, c)..][..m];
-                        let base = (sp * 3 + c) * m;
-                        let nx = &mut next_row[base..base + m];
-                        for i in 0..m {
-                            nx[i] = p[i] + keep * (p[i] - q[i]) + tau2 * w[i] * a[i];
-                        }
-                    }
+                for t in t0..t1 {
+                    let row = &mut next_band[(t - t0) * dims.row_len()..(t - t0 + 1) * dims.row_len()];
+                    let link_rows = |r: usize| &links[(r - base) * out_row..(r - base + 1) * out_row];
+                    integrate_row(&inputs, t, row, &link_rows, acc, inv_mass, particle_mass);
                 }
             },
         );
@@ -417,35 +336,35 @@ impl Lattice {
 
     /// Weft links lie within a row: sweep each row in sequence (rows in
     /// parallel), forward or backward, so one sweep carries a correction the
-    /// whole length of the yarn.
+    /// whole length of the yarn. A sweep is a dependency chain (each link
+    /// waits for the last one's square root and division), so [`SWEEP_ROWS`]
+    /// rows are swept in lockstep to give the core independent chains.
     fn project_weft(&mut self, g: usize, sp: usize, backward: bool, bound: f32, omega: f32) {
         let dims = self.dims;
         let m = dims.m;
+        let row_len = dims.row_len();
         let stat_row = self.static_row_len();
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
-            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-            let (rest, gain) = st.split_at(m);
-            let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
-            let base = sp * 3 * m;
-            let (x, rest_xyz) = row[base..base + 3 * m].split_at_mut(m);
-            let (y, z) = rest_xyz.split_at_mut(m);
+        self.next.par_chunks_mut(SWEEP_ROWS * row_len).enumerate().for_each(|(chunk, rows)| {
+            let t0 = chunk * SWEEP_ROWS;
+            let count = rows.len() / row_len;
+            let mut lanes: Vec<WeftLane> = rows
+                .chunks_mut(row_len)
+                .enumerate()
+                .map(|(k, row)| {
+                    let t = t0 + k;
+                    let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                    let (rest, gain) = st.split_at(m);
+                    let (x, rest_xyz) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
+                    let (y, z) = rest_xyz.split_at_mut(m);
+                    WeftLane { x, y, z, rest, gain, w: &inv_mass[dims.scalar(0, t, sp)..][..m] }
+                })
+                .collect();
+            debug_assert_eq!(lanes.len(), count);
             for k in 0..m - 1 {
                 let s = if backward { m - 2 - k } else { k };
-                let (dx, dy, dz) = (x[s + 1] - x[s], y[s + 1] - y[s], z[s + 1] - z[s]);
-                let l2 = dx * dx + dy * dy + dz * dz;
-                let max = bound * rest[s];
-                let wsum = w[s] + w[s + 1];
-                if l2 > max * max && gain[s] > 0.0 && wsum > 0.0 {
-                    let l = l2.sqrt();
-                    let scale = omega * (l - max) / (l * wsum);
-                    let (a, b) = (w[s] * scale, w[s + 1] * scale);
-                    x[s] += dx * a;
-                    y[s] += dy * a;
-                    z[s] += dz * a;
-                    x[s + 1] -= dx * b;
-                    y[s + 1] -= dy * b;
-                    z[s + 1] -= dz * b;
+                for lane in lanes.iter_mut() {
+                    lane.project(s, bound, omega);
                 }
             }
         });
@@ -477,12 +396,18 @@ impl Lattice {
             let (uy, uz) = rest_u.split_at_mut(m);
             let (lx, rest_l) = lower[base..base + 3 * m].split_at_mut(m);
             let (ly, lz) = rest_l.split_at_mut(m);
+            // Equal lengths, stated, so the loop vectorises without bounds checks.
+            let (ux, uy, uz, lx, ly, lz) = (&mut ux[..m], &mut uy[..m], &mut uz[..m], &mut lx[..m], &mut ly[..m], &mut lz[..m]);
+            let (rest, gain, wu, wl) = (&rest[..m], &gain[..m], &wu[..m], &wl[..m]);
             for s in 0..m {
                 let (dx, dy, dz) = (lx[s] - ux[s], ly[s] - uy[s], lz[s] - uz[s]);
                 let l = (dx * dx + dy * dy + dz * dz).sqrt();
                 let max = bound * rest[s];
                 let wsum = wu[s] + wl[s];
-                let scale = if l > max && wsum > 0.0 && gain[s] > 0.0 { omega * (l - max) / (l * wsum) } else { 0.0 };
+                let active = l > max && wsum > 0.0 && gain[s] > 0.0;
+                // Branch-free: the division is safe to evaluate either way.
+                let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
+                let scale = if active { scale } else { 0.0 };
                 let (a, b) = (wu[s] * scale, wl[s] * scale);
                 ux[s] += dx * a;
                 uy[s] += dy * a;
@@ -821,6 +746,9 @@ pub(crate) struct InterlaceRows<'a> {
     cw: Option<&'a [f32]>,
 }
 
+/// Floats of scratch the row kernels need, per weave point of a row.
+pub(crate) const SCRATCH_PER_POINT: usize = 6;
+
 /// The interlace spring of each pair in row `t`: the warp particle is held
 /// at the signed crimp offset `L0·n̂` from the weft particle along the local
 /// normal (`L0 = +h` where the warp is on top), stiffly across the fabric and
@@ -829,47 +757,72 @@ pub(crate) struct InterlaceRows<'a> {
 /// move it; with the offset along the normal both work. The normal comes from
 /// the pair midpoints of intact neighbours (central differences where both
 /// sides hold), falling back to the pair's own axis where a tear leaves none.
+/// Written as plain loops over `s` on component slices so they vectorise.
 #[allow(clippy::too_many_arguments)]
-fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
+fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], scratch: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
     let m = dims.m;
     let (k, c) = (coeff.k, coeff.c * inv_tau);
+    // Tangents along s (through intact weft links) and along t (warp links).
+    let (tsx, rest_scratch) = scratch[..6 * m].split_at_mut(m);
+    let (tsy, rest_scratch) = rest_scratch.split_at_mut(m);
+    let (tsz, rest_scratch) = rest_scratch.split_at_mut(m);
+    let (ttx, rest_scratch) = rest_scratch.split_at_mut(m);
+    let (tty, ttz) = rest_scratch.split_at_mut(m);
     let here = near.here;
-    let mp = |row: &[f32], s: usize| Vec3::new(row[s], row[m + s], row[2 * m + s]);
-    let w = |buf: &[f32], s: usize| Vec3::new(buf[dims.at(t, 0, 0) + s], buf[dims.at(t, 0, 1) + s], buf[dims.at(t, 0, 2) + s]);
-    let r = |buf: &[f32], s: usize| Vec3::new(buf[dims.at(t, 1, 0) + s], buf[dims.at(t, 1, 1) + s], buf[dims.at(t, 1, 2) + s]);
-    let one = [1.0f32];
-    for s in 0..m {
-        let centre = mp(here, s);
-        // Tangent along the weft (s) through intact weft links.
-        let cw = |i: usize| near.cw.map_or(1.0, |g| g[i]);
-        let mut ts = Vec3::ZERO;
-        if s + 1 < m {
-            ts += (mp(here, s + 1) - centre) * cw(s);
+    for (comp, ts) in [&mut *tsx, &mut *tsy, &mut *tsz].into_iter().enumerate() {
+        let h = &here[comp * m..(comp + 1) * m];
+        ts.fill(0.0);
+        for i in 0..m - 1 {
+            let d = (h[i + 1] - h[i]) * near.cw.map_or(1.0, |g| g[i]);
+            ts[i] += d;
+            ts[i + 1] += d;
         }
-        if s > 0 {
-            ts += (centre - mp(here, s - 1)) * cw(s - 1);
-        }
-        // Tangent along the warp (t) through intact warp links.
-        let mut tt = Vec3::ZERO;
+    }
+    for (comp, tt) in [&mut *ttx, &mut *tty, &mut *ttz].into_iter().enumerate() {
+        let h = &here[comp * m..(comp + 1) * m];
+        tt.fill(0.0);
         if let Some((row, cr)) = near.below {
-            tt += (mp(row, s) - centre) * cr.unwrap_or(&one).get(s).copied().unwrap_or(1.0);
+            let b = &row[comp * m..(comp + 1) * m];
+            for i in 0..m {
+                tt[i] += (b[i] - h[i]) * cr.map_or(1.0, |g| g[i]);
+            }
         }
         if let Some((row, cr)) = near.above {
-            tt += (centre - mp(row, s)) * cr.unwrap_or(&one).get(s).copied().unwrap_or(1.0);
+            let a = &row[comp * m..(comp + 1) * m];
+            for i in 0..m {
+                tt[i] += (h[i] - a[i]) * cr.map_or(1.0, |g| g[i]);
+            }
         }
-        let (wp, rp) = (w(pos, s), r(pos, s));
-        let d = rp - wp;
-        let normal = ts.cross(tt).try_normalize().unwrap_or_else(|| d.normalize_or(Vec3::Z) * rest[s].signum());
-        let dv = (rp - r(prev, s)) - (wp - w(prev, s)); // relative velocity × τ
-        let dn = d.dot(normal);
-        let dvn = dv.dot(normal);
+    }
+    let at = |sp: usize, cc: usize| dims.at(t, sp, cc);
+    let (wx, wy, wz) = (&pos[at(0, 0)..][..m], &pos[at(0, 1)..][..m], &pos[at(0, 2)..][..m]);
+    let (rx, ry, rz) = (&pos[at(1, 0)..][..m], &pos[at(1, 1)..][..m], &pos[at(1, 2)..][..m]);
+    let (qwx, qwy, qwz) = (&prev[at(0, 0)..][..m], &prev[at(0, 1)..][..m], &prev[at(0, 2)..][..m]);
+    let (qrx, qry, qrz) = (&prev[at(1, 0)..][..m], &prev[at(1, 1)..][..m], &prev[at(1, 2)..][..m]);
+    let (fx, rest_out) = out[..3 * m].split_at_mut(m);
+    let (fy, fz) = rest_out.split_at_mut(m);
+    let (rest, gain) = (&rest[..m], &gain[..m]);
+    let (tsx, tsy, tsz, ttx, tty, ttz) = (&tsx[..m], &tsy[..m], &tsz[..m], &ttx[..m], &tty[..m], &ttz[..m]);
+    for i in 0..m {
+        let (dx, dy, dz) = (rx[i] - wx[i], ry[i] - wy[i], rz[i] - wz[i]);
+        // n = ts × tt, normalised; where no tangent survives, the pair's axis
+        // oriented by the draft.
+        let (nx, ny, nz) = (tsy[i] * ttz[i] - tsz[i] * tty[i], tsz[i] * ttx[i] - tsx[i] * ttz[i], tsx[i] * tty[i] - tsy[i] * ttx[i]);
+        let n2 = nx * nx + ny * ny + nz * nz;
+        let d2 = dx * dx + dy * dy + dz * dz;
+        let use_n = n2 > 1e-30;
+        let inv = if use_n { 1.0 / n2.sqrt() } else { rest[i].signum() / d2.sqrt().max(1e-30) };
+        let (nx, ny, nz) = if use_n { (nx * inv, ny * inv, nz * inv) } else { (dx * inv, dy * inv, dz * inv) };
+        // Relative velocity × τ.
+        let (vx, vy, vz) = ((rx[i] - qrx[i]) - (wx[i] - qwx[i]), (ry[i] - qry[i]) - (wy[i] - qwy[i]), (rz[i] - qrz[i]) - (wz[i] - qwz[i]));
+        let dn = dx * nx + dy * ny + dz * nz;
+        let vn = vx * nx + vy * ny + vz * nz;
         // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
-        let spring = k * (slide * d + ((1.0 - slide) * dn - rest[s]) * normal);
-        let damper = c * (slide * dv + (1.0 - slide) * dvn * normal);
-        let f = gain[s] * (spring + damper);
-        out[s] = f.x;
-        out[m + s] = f.y;
-        out[2 * m + s] = f.z;
+        let along = k * ((1.0 - slide) * dn - rest[i]) + c * (1.0 - slide) * vn;
+        let g = gain[i];
+        fx[i] = g * (k * slide * dx + c * slide * vx + along * nx);
+        fy[i] = g * (k * slide * dy + c * slide * vy + along * ny);
+        fz[i] = g * (k * slide * dz + c * slide * vz + along * nz);
     }
 }
 
@@ -883,48 +836,76 @@ fn wind_grid_len(points: usize) -> usize {
 /// Aerodynamic force on each cell `(s,t)`–`(s+1,t+1)` of row `t`: drag along
 /// the cell normal `½ρ·C_d·A·(u·n̂)|u·n̂|` and lift `½ρ·C_l·A·|u|²·cosθ·sinθ`
 /// across the flow, `u` the air velocity relative to the cell. Torn cells feel
-/// none. `upper`/`lower` are the midpoint rows `t` and `t + 1`.
+/// none. `upper`/`lower` are the midpoint rows `t` and `t + 1`. The wind is
+/// interpolated from the grid into `scratch` first, then one plain loop over
+/// the cells does the rest, so it vectorises.
 #[allow(clippy::too_many_arguments)]
-fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: Option<&[f32]>, wind_grid: &[Vec3], out: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
+fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: Option<&[f32]>, wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
     let m = dims.m;
-    let half_rho = 0.5 * ctx.air_density;
-    let gm = wind_grid_len(m);
-    let (gj, fj) = grid_cell((t as f32 + 0.5) / WIND_GRID as f32, wind_grid_len(dims.n));
-    let p = |row: &[f32], s: usize| Vec3::new(row[s], row[m + s], row[2 * m + s]);
-    let v = |row: &[f32], s: usize| Vec3::new(row[3 * m + s], row[4 * m + s], row[5 * m + s]);
-    for s in 0..m - 1 {
-        let gain = cell_gain.map_or(1.0, |g| g[s]);
-        let mut f = Vec3::ZERO;
-        let (p00, p10, p01, p11) = (p(upper, s), p(upper, s + 1), p(lower, s), p(lower, s + 1));
-        let area_vec = 0.5 * (p11 - p00).cross(p01 - p10);
-        let area = area_vec.length();
-        if gain > 0.0 && area > 0.0 {
-            let normal = area_vec / area;
-            let velocity = (v(upper, s) + v(upper, s + 1) + v(lower, s) + v(lower, s + 1)) * (0.25 * inv_tau);
-            let air = if wind_grid.is_empty() {
-                Vec3::ZERO
-            } else {
-                let (gi, fi) = grid_cell((s as f32 + 0.5) / WIND_GRID as f32, gm);
-                let at = |i: usize, j: usize| wind_grid[j.min(wind_grid.len() / gm - 1) * gm + i.min(gm - 1)];
-                let top = at(gi, gj).lerp(at(gi + 1, gj), fi);
-                let bottom = at(gi, gj + 1).lerp(at(gi + 1, gj + 1), fi);
-                top.lerp(bottom, fj)
-            };
-            let u = air - velocity;
-            let un = u.dot(normal);
-            f = normal * (half_rho * ctx.drag * area * un * un.abs());
-            let speed2 = u.length_squared();
-            if speed2 > 1e-12 && ctx.lift > 0.0 {
-                let u_hat = u / speed2.sqrt();
-                let cos = u_hat.dot(normal);
-                // n̂ − (n̂·û)û has length sinθ and points across the flow.
-                f += (normal - u_hat * cos) * (half_rho * ctx.lift * area * speed2 * cos);
-            }
-            f *= gain;
+    let cells = m - 1;
+    let (ax, rest_scratch) = scratch[..3 * m].split_at_mut(m);
+    let (ay, az) = rest_scratch.split_at_mut(m);
+    if wind_grid.is_empty() {
+        ax.fill(0.0);
+        ay.fill(0.0);
+        az.fill(0.0);
+    } else {
+        let gm = wind_grid_len(m);
+        let gn = wind_grid.len() / gm;
+        let (gj, fj) = grid_cell((t as f32 + 0.5) / WIND_GRID as f32, gn);
+        let at = |i: usize, j: usize| wind_grid[j.min(gn - 1) * gm + i.min(gm - 1)];
+        for s in 0..cells {
+            let (gi, fi) = grid_cell((s as f32 + 0.5) / WIND_GRID as f32, gm);
+            let top = at(gi, gj).lerp(at(gi + 1, gj), fi);
+            let bottom = at(gi, gj + 1).lerp(at(gi + 1, gj + 1), fi);
+            let air = top.lerp(bottom, fj);
+            (ax[s], ay[s], az[s]) = (air.x, air.y, air.z);
         }
-        out[s] = f.x;
-        out[m + s] = f.y;
-        out[2 * m + s] = f.z;
+    }
+    let half_rho = 0.5 * ctx.air_density;
+    let (drag, lift) = (half_rho * ctx.drag, half_rho * ctx.lift);
+    fn span(row: &[f32], m: usize, c: usize, shift: usize) -> &[f32] {
+        &row[c * m + shift..c * m + shift + m - 1]
+    }
+    let comp = |row, c, shift| span(row, m, c, shift);
+    let (ux0, uy0, uz0) = (comp(upper, 0, 0), comp(upper, 1, 0), comp(upper, 2, 0));
+    let (ux1, uy1, uz1) = (comp(upper, 0, 1), comp(upper, 1, 1), comp(upper, 2, 1));
+    let (lx0, ly0, lz0) = (comp(lower, 0, 0), comp(lower, 1, 0), comp(lower, 2, 0));
+    let (lx1, ly1, lz1) = (comp(lower, 0, 1), comp(lower, 1, 1), comp(lower, 2, 1));
+    let (uvx0, uvy0, uvz0) = (comp(upper, 3, 0), comp(upper, 4, 0), comp(upper, 5, 0));
+    let (uvx1, uvy1, uvz1) = (comp(upper, 3, 1), comp(upper, 4, 1), comp(upper, 5, 1));
+    let (lvx0, lvy0, lvz0) = (comp(lower, 3, 0), comp(lower, 4, 0), comp(lower, 5, 0));
+    let (lvx1, lvy1, lvz1) = (comp(lower, 3, 1), comp(lower, 4, 1), comp(lower, 5, 1));
+    let (fx, rest_out) = out[..3 * m].split_at_mut(m);
+    let (fy, fz) = rest_out.split_at_mut(m);
+    let (fx, fy, fz) = (&mut fx[..cells], &mut fy[..cells], &mut fz[..cells]);
+    let (ax, ay, az) = (&ax[..cells], &ay[..cells], &az[..cells]);
+    let quarter = 0.25 * inv_tau;
+    for s in 0..cells {
+        let g = cell_gain.map_or(1.0, |g| g[s]);
+        // Area vector ½ (p11 − p00) × (p01 − p10).
+        let (d1x, d1y, d1z) = (lx1[s] - ux0[s], ly1[s] - uy0[s], lz1[s] - uz0[s]);
+        let (d2x, d2y, d2z) = (lx0[s] - ux1[s], ly0[s] - uy1[s], lz0[s] - uz1[s]);
+        let (avx, avy, avz) = (0.5 * (d1y * d2z - d1z * d2y), 0.5 * (d1z * d2x - d1x * d2z), 0.5 * (d1x * d2y - d1y * d2x));
+        let area = (avx * avx + avy * avy + avz * avz).sqrt();
+        let inv_area = if area > 0.0 { 1.0 / area } else { 0.0 };
+        let (nx, ny, nz) = (avx * inv_area, avy * inv_area, avz * inv_area);
+        // Air velocity relative to the cell's mean velocity.
+        let vx = ax[s] - (uvx0[s] + uvx1[s] + lvx0[s] + lvx1[s]) * quarter;
+        let vy = ay[s] - (uvy0[s] + uvy1[s] + lvy0[s] + lvy1[s]) * quarter;
+        let vz = az[s] - (uvz0[s] + uvz1[s] + lvz0[s] + lvz1[s]) * quarter;
+        let un = vx * nx + vy * ny + vz * nz;
+        let speed2 = vx * vx + vy * vy + vz * vz;
+        let inv_speed = if speed2 > 1e-12 { 1.0 / speed2.sqrt() } else { 0.0 };
+        let cos = un * inv_speed;
+        // Drag along n̂; lift along n̂ − (n̂·û)û, which has length sinθ.
+        let fd = drag * area * un * un.abs();
+        let fl = lift * area * speed2 * cos;
+        let k = g * (fd + fl);
+        let ku = g * fl * cos * inv_speed;
+        fx[s] = k * nx - ku * vx;
+        fy[s] = k * ny - ku * vy;
+        fz[s] = k * nz - ku * vz;
     }
 }
 
@@ -933,4 +914,186 @@ fn grid_cell(x: f32, len: usize) -> (usize, f32) {
     let x = x.clamp(0.0, (len - 1) as f32);
     let i = x.floor();
     (i as usize, x - i)
+}
+
+/// Rows in a band of the fused force pass: small enough that a band's link
+/// forces stay in L2 (8 rows of a 256-wide pair fabric: ~0.3 MB).
+pub(crate) const BAND: usize = 8;
+/// Rows above a band whose links end in it (bend springs span two rows).
+pub(crate) const HALO: usize = 2;
+
+/// What computing a row of link forces reads.
+pub(crate) struct LinkInputs<'a> {
+    dims: Dims,
+    pos: &'a [f32],
+    prev: &'a [f32],
+    stat: &'a [f32],
+    groups: &'a [Group],
+    mids: &'a [f32],
+    wind_grid: &'a [Vec3],
+    ctx: &'a StepCtx,
+    stat_row: usize,
+    weft_stretch: Option<usize>,
+    warp_stretch: Option<usize>,
+    shear: Option<usize>,
+}
+
+impl LinkInputs<'_> {
+    fn gain_row(&self, g: Option<usize>, t: usize) -> Option<&[f32]> {
+        let m = self.dims.m;
+        g.map(|i| &self.stat[t * self.stat_row + (i * 2 + 1) * m..][..m])
+    }
+
+    fn mid_row(&self, t: usize) -> &[f32] {
+        let m = self.dims.m;
+        &self.mids[t * 6 * m..(t + 1) * 6 * m]
+    }
+
+    /// The force of every link starting in row `t` whose groups span at
+    /// least `min_dt` rows, into `out` (`[g or cell][x, y, z][m]`); the cells
+    /// of row `t` too when they touch row `t + min_dt`.
+    fn link_row(&self, t: usize, out: &mut [f32], scratch: &mut [f32], min_dt: usize) {
+        let dims = self.dims;
+        let m = dims.m;
+        let inv_tau = 1.0 / self.ctx.tau;
+        for (g, group) in self.groups.iter().enumerate() {
+            if !group.has_row(t, dims.n) || group.dt < min_dt {
+                continue;
+            }
+            let st = &self.stat[t * self.stat_row + g * 2 * m..][..2 * m];
+            let (rest, gain) = st.split_at(m);
+            let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
+            if group.kind == GroupKind::Interlace {
+                let near = InterlaceRows {
+                    above: (t > 0).then(|| (self.mid_row(t - 1), self.gain_row(self.warp_stretch, t - 1))),
+                    here: self.mid_row(t),
+                    below: (t + 1 < dims.n).then(|| (self.mid_row(t + 1), self.gain_row(self.warp_stretch, t))),
+                    cw: self.gain_row(self.weft_stretch, t),
+                };
+                interlace_row(dims, self.pos, self.prev, t, rest, gain, &near, out_g, scratch, group.coeff, self.ctx.slide, inv_tau);
+            } else {
+                let (s0, s1) = group.s_range(m);
+                let len = s1 - s0;
+                let tt = t + group.dt;
+                let ts0 = (s0 as isize + group.ds) as usize;
+                let o = |c| dims.at(t, group.from, c) + s0;
+                let q = |c| dims.at(tt, group.to, c) + ts0;
+                let (ox, rest_out) = out_g.split_at_mut(m);
+                let (oy, oz) = rest_out.split_at_mut(m);
+                spring_row(
+                    xyz(self.pos, [o(0), o(1), o(2)], len),
+                    xyz(self.prev, [o(0), o(1), o(2)], len),
+                    xyz(self.pos, [q(0), q(1), q(2)], len),
+                    xyz(self.prev, [q(0), q(1), q(2)], len),
+                    &rest[s0..s1],
+                    &gain[s0..s1],
+                    [&mut ox[s0..s1], &mut oy[s0..s1], &mut oz[s0..s1]],
+                    group.coeff,
+                    inv_tau,
+                );
+            }
+        }
+        if t + 1 < dims.n && min_dt <= 1 && self.ctx.air_density > 0.0 {
+            let cells = &mut out[self.groups.len() * 3 * m..];
+            aero_row(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t), self.wind_grid, cells, scratch, self.ctx, inv_tau);
+        }
+    }
+}
+
+/// Gather the forces on every particle of row `t` and take the Verlet step
+/// into `next_row`. `link_rows(r)` is the link output of origin row `r`.
+fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows: &dyn Fn(usize) -> &'b [f32], acc: &mut [f32], inv_mass: &[f32], particle_mass: f32) {
+    let dims = inp.dims;
+    let m = dims.m;
+    let ctx = inp.ctx;
+    let g_count = inp.groups.len();
+    let weight = ctx.gravity * particle_mass;
+    let tau2 = ctx.tau * ctx.tau;
+    let keep = 1.0 - ctx.damping;
+    let cell_share = 1.0 / (4.0 * dims.species as f32);
+    let airy = ctx.air_density > 0.0;
+    for sp in 0..dims.species {
+        let (ax, rest) = acc.split_at_mut(m);
+        let (ay, az) = rest.split_at_mut(m);
+        ax.fill(weight.x);
+        ay.fill(weight.y);
+        az.fill(weight.z);
+        for (g, group) in inp.groups.iter().enumerate() {
+            let (s0, s1) = group.s_range(m);
+            if group.from == sp && group.has_row(t, dims.n) {
+                let f = &link_rows(t)[g * 3 * m..];
+                add(&mut ax[s0..s1], &f[s0..s1]);
+                add(&mut ay[s0..s1], &f[m + s0..m + s1]);
+                add(&mut az[s0..s1], &f[2 * m + s0..2 * m + s1]);
+            }
+            if group.to == sp && t >= group.dt {
+                // Links ending here start at (s − ds, t − dt).
+                let f = &link_rows(t - group.dt)[g * 3 * m..];
+                let (d0, d1) = ((s0 as isize + group.ds) as usize, (s1 as isize + group.ds) as usize);
+                sub(&mut ax[d0..d1], &f[s0..s1]);
+                sub(&mut ay[d0..d1], &f[m + s0..m + s1]);
+                sub(&mut az[d0..d1], &f[2 * m + s0..2 * m + s1]);
+            }
+        }
+        // Each cell's force is shared by its four corners' particles; cells
+        // of row ct touch rows ct and ct + 1.
+        if airy {
+            for ct in [t.checked_sub(1), (t + 1 < dims.n).then_some(t)].into_iter().flatten() {
+                let f = &link_rows(ct)[g_count * 3 * m..];
+                for ds in [0usize, 1] {
+                    // Cell (cs, ct) touches particles cs and cs + 1.
+                    let (lo, hi) = (ds, m - 1 + ds);
+                    add_scaled(&mut ax[lo..hi], &f[..m - 1], cell_share);
+                    add_scaled(&mut ay[lo..hi], &f[m..2 * m - 1], cell_share);
+                    add_scaled(&mut az[lo..hi], &f[2 * m..3 * m - 1], cell_share);
+                }
+            }
+        }
+        let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+        for (c, a) in [&*ax, &*ay, &*az].into_iter().enumerate() {
+            let p = &inp.pos[dims.at(t, sp, c)..][..m];
+            let q = &inp.prev[dims.at(t, sp, c)..][..m];
+            let base = (sp * 3 + c) * m;
+            let nx = &mut next_row[base..base + m];
+            for i in 0..m {
+                nx[i] = p[i] + keep * (p[i] - q[i]) + tau2 * w[i] * a[i];
+            }
+        }
+    }
+}
+
+/// Rows a weft strain-limiting sweep advances in lockstep.
+const SWEEP_ROWS: usize = 8;
+
+/// One row's weft particles and weft links, for a strain-limiting sweep.
+struct WeftLane<'a> {
+    x: &'a mut [f32],
+    y: &'a mut [f32],
+    z: &'a mut [f32],
+    rest: &'a [f32],
+    gain: &'a [f32],
+    w: &'a [f32],
+}
+
+impl WeftLane<'_> {
+    /// Project link `s`–`s+1` back within `bound·rest`.
+    #[inline(always)]
+    fn project(&mut self, s: usize, bound: f32, omega: f32) {
+        let (x, y, z) = (&mut *self.x, &mut *self.y, &mut *self.z);
+        let (dx, dy, dz) = (x[s + 1] - x[s], y[s + 1] - y[s], z[s + 1] - z[s]);
+        let l2 = dx * dx + dy * dy + dz * dz;
+        let max = bound * self.rest[s];
+        let wsum = self.w[s] + self.w[s + 1];
+        if l2 > max * max && self.gain[s] > 0.0 && wsum > 0.0 {
+            let l = l2.sqrt();
+            let scale = omega * (l - max) / (l * wsum);
+            let (a, b) = (self.w[s] * scale, self.w[s + 1] * scale);
+            x[s] += dx * a;
+            y[s] += dy * a;
+            z[s] += dz * a;
+            x[s + 1] -= dx * b;
+            y[s + 1] -= dy * b;
+            z[s + 1] -= dz * b;
+        }
+    }
 }

@@ -101,8 +101,10 @@ pub struct StepReport {
     pub max_strain: [f32; 2],
     /// Links torn by strain during this tick, in the order they broke.
     pub torn: Vec<LinkId>,
-    /// The state went non-finite and was restored from the start of the tick
-    /// (velocities zeroed, links torn in the failed tick restored).
+    /// The state went non-finite and was restored (velocities zeroed, links
+    /// torn in the failed tick mended): to the start of the tick; on a second
+    /// failure in a row to the last checkpoint (taken every second); on a
+    /// third to the rest layout, keeping pins and tears.
     pub restored: bool,
 }
 
