@@ -428,7 +428,7 @@ impl Solver for CpuSolver {
         finite &= report.kinetic_energy_j.is_finite() && report.max_strain.iter().all(|s| s.is_finite());
         if finite {
             self.failures = 0;
-            if self.tick % CHECKPOINT_TICKS == 0 {
+            if self.tick.is_multiple_of(CHECKPOINT_TICKS) {
                 self.checkpoint.clone_from(&self.last_good);
             }
         } else {
