@@ -43,6 +43,10 @@ struct Row {
     substeps_per_s: f64,
     particle_updates_per_s: f64,
     tick_ms: f64,
+    /// Pair substeps/s over single substeps/s at the same size and thread
+    /// count, measured in the same run; present once both models ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pair_single_ratio: Option<f64>,
 }
 
 /// The benchmark fabric: a cotton curtain at 4 mm per weave point, hung by
@@ -95,6 +99,7 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
             substeps_per_s,
             particle_updates_per_s: substeps_per_s * particles as f64,
             tick_ms: 1e3 * elapsed / ticks as f64,
+            pair_single_ratio: None,
         })
     })
 }
@@ -121,9 +126,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     for &size in &args.sizes {
         for &t in &threads {
-            let mut rates = Vec::new();
-            for &model in &models {
-                let row = measure(model, size, t, args.seconds)?;
+            let mut rows = models.iter().map(|&model| measure(model, size, t, args.seconds)).collect::<Result<Vec<Row>>>()?;
+            let rate = |name: &str| rows.iter().find(|r| r.model == name).map(|r| r.substeps_per_s);
+            let ratio = rate("pair").zip(rate("single")).map(|(pair, single)| pair / single);
+            for row in &mut rows {
+                row.pair_single_ratio = ratio;
                 if args.json {
                     println!("{}", serde_json::to_string(&row)?);
                 } else {
@@ -132,15 +139,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
                         row.model, row.size, row.threads, row.substeps_per_s, row.particle_updates_per_s / 1e6, row.tick_ms
                     );
                 }
-                rates.push((model, row.substeps_per_s));
             }
-            if let (Some(pair), Some(single)) = (rates.iter().find(|r| r.0 == Model::Pair), rates.iter().find(|r| r.0 == Model::Single)) {
-                let ratio = pair.1 / single.1;
-                if args.json {
-                    println!("{}", serde_json::json!({"ratio": "pair/single substeps", "size": size, "threads": t, "value": ratio}));
-                } else {
-                    println!("{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)", "ratio", size, t, ratio);
-                }
+            if let (Some(ratio), false) = (ratio, args.json) {
+                println!("{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)", "ratio", size, t, ratio);
             }
         }
     }

@@ -1,0 +1,44 @@
+//! The `twill` binary's benchmark and demo commands, run as a user runs them.
+
+use std::process::Command;
+
+fn twill(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(args).output().expect("run twill");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
+    let (ok, stdout, stderr) = twill(&["bench", "--sizes", "8,12", "--models", "pair,single", "--threads", "1,2", "--seconds", "0.05", "--json"]);
+    assert!(ok, "{stderr}");
+    let rows: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("a JSON object per line")).collect();
+    assert_eq!(rows.len(), 2 * 2 * 2, "sizes × threads × models:\n{stdout}");
+    for row in &rows {
+        for field in ["model", "backend", "size", "threads", "substeps_per_s", "particle_updates_per_s", "pair_single_ratio"] {
+            assert!(row.get(field).is_some(), "{field} missing in {row}");
+        }
+        let species = if row["model"] == "pair" { 2.0 } else { 1.0 };
+        let size = row["size"].as_f64().unwrap();
+        let substeps = row["substeps_per_s"].as_f64().unwrap();
+        assert!(substeps > 0.0);
+        let updates = row["particle_updates_per_s"].as_f64().unwrap();
+        assert!((updates - substeps * species * size * size).abs() <= 1e-6 * updates, "updates = substeps × particles: {row}");
+    }
+}
+
+#[test]
+fn bench_refuses_what_it_cannot_run() {
+    let (ok, _, stderr) = twill(&["bench", "--models", "triple", "--seconds", "0.01"]);
+    assert!(!ok);
+    assert!(stderr.contains("unknown model"), "{stderr}");
+    let (ok, _, stderr) = twill(&["bench", "--backend", "gpu", "--seconds", "0.01"]);
+    assert!(!ok);
+    assert!(stderr.contains("not available"), "{stderr}");
+}
+
+#[test]
+fn demo_runs_for_a_simulated_second() {
+    let (ok, stdout, stderr) = twill(&["demo", "--size", "16", "--seconds", "1"]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("t=   1.0s"), "{stdout}");
+}
