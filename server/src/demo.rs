@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use clap::Args;
 use glam::Vec3;
-use twill_sim::{CpuSolver, FabricSpec, Model, Pin, Placement, Scene, SimParams, Solver, Wind, preset};
+use twill_sim::{CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
 
 #[derive(Args, Debug, Default)]
 pub struct DemoArgs {
@@ -24,9 +24,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let spec = FabricSpec::panel(&cotton, size, size, 5e-3).with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
     let params = SimParams::default();
     let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
-    solver.pin(Pin::at(0, 0))?;
-    solver.pin(Pin::at(size / 2, 0))?;
-    solver.pin(Pin::at(size - 1, 0))?;
+    // Hung along its top edge, like a curtain on a rod.
+    solver.pin_edge(Edge::First)?;
     let scene = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: Vec::new() };
     println!("twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps", params.rate_hz, params.substeps);
     println!("(the WebSocket server and browser viewer are not built yet; this runs the simulation core alone)");
@@ -41,8 +40,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
         if report.tick % params.rate_hz as u64 == 0 {
             let p = solver.particles();
             println!(
-                "t={:>6.1}s  kinetic={:.2e} J  max strain weft/warp={:.3}/{:.3}  bottom centre={:.3}  cpu {:.0}% of real time",
-                report.time_s, report.kinetic_energy_j, report.max_strain[0], report.max_strain[1], p.point(size / 2, size - 1),
+                "t={:>6.1}s  kinetic={:.2e} J  max strain weft/warp={:.3}/{:.3}  torn links={}  bottom centre={:.3}  cpu {:.0}% of real time",
+                report.time_s, report.kinetic_energy_j, report.max_strain[0], report.max_strain[1], solver.connectivity().broken().len(), p.point(size / 2, size - 1),
                 100.0 * busy.as_secs_f64() / start.elapsed().as_secs_f64().max(1e-9)
             );
         }

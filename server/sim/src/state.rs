@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::connectivity::Connectivity;
+use crate::connectivity::{Connectivity, LinkId};
 use crate::params::SimParams;
 use crate::solver::{Model, Pin, PinId};
 use crate::spec::FabricSpec;
@@ -26,6 +26,9 @@ pub struct FabricState {
     pub connectivity: Connectivity,
     pub pins: Vec<(PinId, PinState)>,
     pub next_pin_id: PinId,
+    /// Links past their tear strain, with the ticks in a row they have been
+    /// (they tear at `TEAR_TICKS`).
+    pub overloaded: Vec<(LinkId, u32)>,
 }
 
 /// A pin as the solver holds it: where its target is now and where it was at

@@ -471,3 +471,18 @@ fn a_pinned_edge_holds_and_unpinning_lets_go() {
     run(&mut s, &Scene::default(), 30);
     assert!(s.particles().point(8, 0).y < 0.99, "without pins it falls");
 }
+
+#[test]
+fn a_curtain_in_a_gusting_breeze_flutters_but_does_not_tear() {
+    // Regression: a gust's first tick pushed warp links past their tear
+    // strain for one tick (the strain limiter lags) and shredded the demo
+    // curtain; a link now has to stay overloaded for TEAR_TICKS ticks.
+    let mut s = solver(spec("cotton-plain", 48, 48, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
+    s.pin_edge(Edge::First).unwrap();
+    let breeze = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: vec![] };
+    let reports = run(&mut s, &breeze, 300);
+    assert!(reports.iter().all(|r| !r.restored));
+    assert!(s.connectivity().broken().is_empty(), "{} links tore", s.connectivity().broken().len());
+    let bottom = s.particles().point(24, 47);
+    assert!(bottom.z > 0.02, "the wind blows the curtain downwind: {bottom}");
+}

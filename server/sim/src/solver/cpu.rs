@@ -18,6 +18,11 @@ use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
 use crate::state::{FabricState, PinState, STATE_VERSION};
 
+/// Ticks in a row a link must stay past its tear strain to break: 3 ticks
+/// (50 ms at 60 Hz) outlast the strain limiter's lag under a sudden gust,
+/// and are still instant to a user dragging a pin.
+pub const TEAR_TICKS: u32 = 3;
+
 /// Ticks between rollback checkpoints (one second at 60 Hz).
 const CHECKPOINT_TICKS: u64 = 60;
 
@@ -42,6 +47,9 @@ pub struct CpuSolver {
     checkpoint: Vec<f32>,
     /// Consecutive ticks that went non-finite.
     failures: u32,
+    /// Links past their tear strain at the end of the last tick, with how
+    /// many ticks in a row they have been.
+    overloaded: BTreeMap<LinkId, u32>,
     tethers: Tethers,
     /// Pin ids in the order of the tethers' anchor indices.
     tether_pins: Vec<PinId>,
@@ -112,6 +120,7 @@ impl CpuSolver {
             last_good: Vec::new(),
             checkpoint: Vec::new(),
             failures: 0,
+            overloaded: BTreeMap::new(),
             tethers: Tethers::default(),
             tether_pins: Vec::new(),
             tethers_stale: true,
@@ -400,12 +409,21 @@ impl Solver for CpuSolver {
                 let rows = self.lattice.measure(tau, if tearing { tear } else { [f32::INFINITY; 2] }, true);
                 let mut kinetic = 0.0;
                 let mut max_strain = [0.0f32; 2];
+                let mut overloaded = BTreeMap::new();
                 for row in rows {
                     for (dir, s, t) in row.broken {
+                        // A link tears when it stays past its tear strain for
+                        // TEAR_TICKS ticks in a row: a real pull holds, while
+                        // the strain limiter's lag under a gust lasts a tick.
                         let link = LinkId { dir, s: s as u32, t: t as u32 };
-                        if self.conn.set(link, false) {
-                            self.refresh_gains_around(link);
-                            report.torn.push(link);
+                        let ticks = self.overloaded.get(&link).copied().unwrap_or(0) + 1;
+                        if ticks >= TEAR_TICKS {
+                            if self.conn.set(link, false) {
+                                self.refresh_gains_around(link);
+                                report.torn.push(link);
+                            }
+                        } else {
+                            overloaded.insert(link, ticks);
                         }
                     }
                     kinetic += row.kinetic;
@@ -413,6 +431,7 @@ impl Solver for CpuSolver {
                     max_strain[1] = max_strain[1].max(row.max_strain[1]);
                     finite &= row.finite;
                 }
+                self.overloaded = overloaded;
                 if last {
                     report.kinetic_energy_j = kinetic;
                     report.max_strain = max_strain;
@@ -553,6 +572,7 @@ impl Solver for CpuSolver {
 
     fn reset(&mut self) {
         self.conn = Connectivity::new(self.dims().m, self.dims().n);
+        self.overloaded.clear();
         self.pins.clear();
         self.lay_out();
         self.rebuild_links();
@@ -596,6 +616,7 @@ impl Solver for CpuSolver {
             connectivity: self.conn.clone(),
             pins: self.pins.iter().map(|(&id, p)| (id, p.clone())).collect(),
             next_pin_id: self.next_pin_id,
+            overloaded: self.overloaded.iter().map(|(&l, &n)| (l, n)).collect(),
         }
     }
 
@@ -622,6 +643,10 @@ impl Solver for CpuSolver {
         fresh.conn = state.connectivity.clone();
         fresh.pins = state.pins.iter().cloned().collect();
         fresh.next_pin_id = state.next_pin_id;
+        for &(link, _) in &state.overloaded {
+            fresh.conn.check(link)?;
+        }
+        fresh.overloaded = state.overloaded.iter().copied().collect();
         fresh.tick = state.tick;
         fresh.time_s = state.time_s;
         fresh.refresh_gains(0, dims.m, 0, dims.n);
