@@ -140,6 +140,8 @@ pub(crate) struct Lattice {
     wind_grid: Vec<Vec3>,
     /// `[t][sp][m]`: inverse mass, 0 where pinned.
     pub inv_mass: Vec<f32>,
+    /// `m` ones (see [`LinkInputs`]).
+    ones: Vec<f32>,
     pub particle_mass: f32,
     /// Interlace sliding ratio (pair model), copied from the material.
     pub slide: f32,
@@ -167,6 +169,7 @@ impl Lattice {
             mids: vec![0.0; dims.n * 6 * dims.m],
             wind_grid: Vec::new(),
             inv_mass: vec![1.0 / particle_mass; dims.n * dims.species * dims.m],
+            ones: vec![1.0; dims.m],
             particle_mass,
             slide: 0.0,
         }
@@ -283,6 +286,7 @@ impl Lattice {
             weft_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft)),
             warp_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp)),
             shear: self.groups.iter().position(|g| g.kind == GroupKind::Shear),
+            ones: &self.ones,
         };
         let out_row = self.out_row_len();
         let (inv_mass, particle_mass) = (&self.inv_mass, self.particle_mass);
@@ -738,12 +742,12 @@ fn interlace_normal(l: &Lattice, buf: &[f32], s: usize, t: usize) -> Vec3 {
 /// Rows of midpoints and gains around row `t` that the interlace normals need.
 pub(crate) struct InterlaceRows<'a> {
     /// Row `t − 1` and `cr(·, t − 1)`.
-    above: Option<(&'a [f32], Option<&'a [f32]>)>,
+    above: Option<(&'a [f32], &'a [f32])>,
     here: &'a [f32],
     /// Row `t + 1` and `cr(·, t)`.
-    below: Option<(&'a [f32], Option<&'a [f32]>)>,
+    below: Option<(&'a [f32], &'a [f32])>,
     /// `cw(·, t)`.
-    cw: Option<&'a [f32]>,
+    cw: &'a [f32],
 }
 
 /// Floats of scratch the row kernels need, per weave point of a row.
@@ -769,28 +773,32 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
     let (ttx, rest_scratch) = rest_scratch.split_at_mut(m);
     let (tty, ttz) = rest_scratch.split_at_mut(m);
     let here = near.here;
+    let cw = &near.cw[..m];
     for (comp, ts) in [&mut *tsx, &mut *tsy, &mut *tsz].into_iter().enumerate() {
         let h = &here[comp * m..(comp + 1) * m];
-        ts.fill(0.0);
-        for i in 0..m - 1 {
-            let d = (h[i + 1] - h[i]) * near.cw.map_or(1.0, |g| g[i]);
-            ts[i] += d;
-            ts[i + 1] += d;
+        // Forward difference through cw(i), backward through cw(i − 1); the
+        // ends have one side only. Written per point (no carried sum) so the
+        // interior vectorises.
+        ts[0] = (h[1] - h[0]) * cw[0];
+        ts[m - 1] = (h[m - 1] - h[m - 2]) * cw[m - 2];
+        let (ts_in, h_prev, h_here, h_next, cw_fwd, cw_back) = (&mut ts[1..m - 1], &h[..m - 2], &h[1..m - 1], &h[2..], &cw[1..m - 1], &cw[..m - 2]);
+        for i in 0..m - 2 {
+            ts_in[i] = (h_next[i] - h_here[i]) * cw_fwd[i] + (h_here[i] - h_prev[i]) * cw_back[i];
         }
     }
     for (comp, tt) in [&mut *ttx, &mut *tty, &mut *ttz].into_iter().enumerate() {
         let h = &here[comp * m..(comp + 1) * m];
         tt.fill(0.0);
         if let Some((row, cr)) = near.below {
-            let b = &row[comp * m..(comp + 1) * m];
+            let (b, cr) = (&row[comp * m..(comp + 1) * m], &cr[..m]);
             for i in 0..m {
-                tt[i] += (b[i] - h[i]) * cr.map_or(1.0, |g| g[i]);
+                tt[i] += (b[i] - h[i]) * cr[i];
             }
         }
         if let Some((row, cr)) = near.above {
-            let a = &row[comp * m..(comp + 1) * m];
+            let (a, cr) = (&row[comp * m..(comp + 1) * m], &cr[..m]);
             for i in 0..m {
-                tt[i] += (h[i] - a[i]) * cr.map_or(1.0, |g| g[i]);
+                tt[i] += (h[i] - a[i]) * cr[i];
             }
         }
     }
@@ -840,7 +848,7 @@ fn wind_grid_len(points: usize) -> usize {
 /// interpolated from the grid into `scratch` first, then one plain loop over
 /// the cells does the rest, so it vectorises.
 #[allow(clippy::too_many_arguments)]
-fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: Option<&[f32]>, wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
+fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
     let m = dims.m;
     let cells = m - 1;
     let (ax, rest_scratch) = scratch[..3 * m].split_at_mut(m);
@@ -880,9 +888,10 @@ fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: Optio
     let (fy, fz) = rest_out.split_at_mut(m);
     let (fx, fy, fz) = (&mut fx[..cells], &mut fy[..cells], &mut fz[..cells]);
     let (ax, ay, az) = (&ax[..cells], &ay[..cells], &az[..cells]);
+    let cell_gain = &cell_gain[..cells];
     let quarter = 0.25 * inv_tau;
     for s in 0..cells {
-        let g = cell_gain.map_or(1.0, |g| g[s]);
+        let g = cell_gain[s];
         // Area vector ½ (p11 − p00) × (p01 − p10).
         let (d1x, d1y, d1z) = (lx1[s] - ux0[s], ly1[s] - uy0[s], lz1[s] - uz0[s]);
         let (d2x, d2y, d2z) = (lx0[s] - ux1[s], ly0[s] - uy1[s], lz0[s] - uz1[s]);
@@ -936,6 +945,8 @@ pub(crate) struct LinkInputs<'a> {
     weft_stretch: Option<usize>,
     warp_stretch: Option<usize>,
     shear: Option<usize>,
+    /// `m` ones: the gain of a group a model does not have.
+    ones: &'a [f32],
 }
 
 impl LinkInputs<'_> {
@@ -964,11 +975,13 @@ impl LinkInputs<'_> {
             let (rest, gain) = st.split_at(m);
             let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
             if group.kind == GroupKind::Interlace {
+                // Missing groups (never, in the pair model) count as intact.
+                let gain_or_ones = |g: Option<usize>, row: usize| self.gain_row(g, row).unwrap_or(self.ones);
                 let near = InterlaceRows {
-                    above: (t > 0).then(|| (self.mid_row(t - 1), self.gain_row(self.warp_stretch, t - 1))),
+                    above: (t > 0).then(|| (self.mid_row(t - 1), gain_or_ones(self.warp_stretch, t - 1))),
                     here: self.mid_row(t),
-                    below: (t + 1 < dims.n).then(|| (self.mid_row(t + 1), self.gain_row(self.warp_stretch, t))),
-                    cw: self.gain_row(self.weft_stretch, t),
+                    below: (t + 1 < dims.n).then(|| (self.mid_row(t + 1), gain_or_ones(self.warp_stretch, t))),
+                    cw: gain_or_ones(self.weft_stretch, t),
                 };
                 interlace_row(dims, self.pos, self.prev, t, rest, gain, &near, out_g, scratch, group.coeff, self.ctx.slide, inv_tau);
             } else {
@@ -995,7 +1008,7 @@ impl LinkInputs<'_> {
         }
         if t + 1 < dims.n && min_dt <= 1 && self.ctx.air_density > 0.0 {
             let cells = &mut out[self.groups.len() * 3 * m..];
-            aero_row(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t), self.wind_grid, cells, scratch, self.ctx, inv_tau);
+            aero_row(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t).unwrap_or(self.ones), self.wind_grid, cells, scratch, self.ctx, inv_tau);
         }
     }
 }
