@@ -342,36 +342,49 @@ impl Lattice {
     /// parallel), forward or backward, so one sweep carries a correction the
     /// whole length of the yarn. A sweep is a dependency chain (each link
     /// waits for the last one's square root and division), so [`SWEEP_ROWS`]
-    /// rows are swept in lockstep to give the core independent chains.
+    /// rows are transposed into lanes and swept together, one SIMD lane each.
     fn project_weft(&mut self, g: usize, sp: usize, backward: bool, bound: f32, omega: f32) {
         let dims = self.dims;
         let m = dims.m;
         let row_len = dims.row_len();
         let stat_row = self.static_row_len();
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        self.next.par_chunks_mut(SWEEP_ROWS * row_len).enumerate().for_each(|(chunk, rows)| {
-            let t0 = chunk * SWEEP_ROWS;
-            let count = rows.len() / row_len;
-            let mut lanes: Vec<WeftLane> = rows
-                .chunks_mut(row_len)
-                .enumerate()
-                .map(|(k, row)| {
+        self.next.par_chunks_mut(SWEEP_ROWS * row_len).enumerate().for_each_init(
+            || Lanes::new(m),
+            |lanes, (chunk, rows)| {
+                let t0 = chunk * SWEEP_ROWS;
+                let count = rows.len() / row_len;
+                // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
+                lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
+                for k in 0..count {
                     let t = t0 + k;
+                    let row = &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
                     let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                    let (rest, gain) = st.split_at(m);
-                    let (x, rest_xyz) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
-                    let (y, z) = rest_xyz.split_at_mut(m);
-                    WeftLane { x, y, z, rest, gain, w: &inv_mass[dims.scalar(0, t, sp)..][..m] }
-                })
-                .collect();
-            debug_assert_eq!(lanes.len(), count);
-            for k in 0..m - 1 {
-                let s = if backward { m - 2 - k } else { k };
-                for lane in lanes.iter_mut() {
-                    lane.project(s, bound, omega);
+                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                    for s in 0..m {
+                        lanes.x[s][k] = row[s];
+                        lanes.y[s][k] = row[m + s];
+                        lanes.z[s][k] = row[2 * m + s];
+                        lanes.rest[s][k] = st[s];
+                        lanes.gain[s][k] = st[m + s];
+                        lanes.w[s][k] = w[s];
+                    }
                 }
-            }
-        });
+                for step in 0..m - 1 {
+                    let s = if backward { m - 2 - step } else { step };
+                    lanes.project(s, bound, omega);
+                }
+                // Transpose out.
+                for k in 0..count {
+                    let row = &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
+                    for s in 0..m {
+                        row[s] = lanes.x[s][k];
+                        row[m + s] = lanes.y[s][k];
+                        row[2 * m + s] = lanes.z[s][k];
+                    }
+                }
+            },
+        );
     }
 
     fn project_warp(&mut self, g: usize, sp: usize, parity: usize, bound: f32, omega: f32) {
@@ -1078,35 +1091,53 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
 /// Rows a weft strain-limiting sweep advances in lockstep.
 const SWEEP_ROWS: usize = 8;
 
-/// One row's weft particles and weft links, for a strain-limiting sweep.
-struct WeftLane<'a> {
-    x: &'a mut [f32],
-    y: &'a mut [f32],
-    z: &'a mut [f32],
-    rest: &'a [f32],
-    gain: &'a [f32],
-    w: &'a [f32],
+/// [`SWEEP_ROWS`] rows of one species' weft particles and links, transposed
+/// so that the same `s` of every row sits side by side.
+struct Lanes {
+    x: Vec<[f32; SWEEP_ROWS]>,
+    y: Vec<[f32; SWEEP_ROWS]>,
+    z: Vec<[f32; SWEEP_ROWS]>,
+    rest: Vec<[f32; SWEEP_ROWS]>,
+    gain: Vec<[f32; SWEEP_ROWS]>,
+    w: Vec<[f32; SWEEP_ROWS]>,
 }
 
-impl WeftLane<'_> {
-    /// Project link `s`–`s+1` back within `bound·rest`.
+impl Lanes {
+    fn new(m: usize) -> Lanes {
+        let v = || vec![[0.0; SWEEP_ROWS]; m];
+        Lanes { x: v(), y: v(), z: v(), rest: v(), gain: v(), w: v() }
+    }
+
+    /// Project link `s`–`s+1` of every lane back within `bound·rest`.
     #[inline(always)]
     fn project(&mut self, s: usize, bound: f32, omega: f32) {
-        let (x, y, z) = (&mut *self.x, &mut *self.y, &mut *self.z);
-        let (dx, dy, dz) = (x[s + 1] - x[s], y[s + 1] - y[s], z[s + 1] - z[s]);
-        let l2 = dx * dx + dy * dy + dz * dz;
-        let max = bound * self.rest[s];
-        let wsum = self.w[s] + self.w[s + 1];
-        if l2 > max * max && self.gain[s] > 0.0 && wsum > 0.0 {
-            let l = l2.sqrt();
-            let scale = omega * (l - max) / (l * wsum);
-            let (a, b) = (self.w[s] * scale, self.w[s + 1] * scale);
-            x[s] += dx * a;
-            y[s] += dy * a;
-            z[s] += dz * a;
-            x[s + 1] -= dx * b;
-            y[s + 1] -= dy * b;
-            z[s + 1] -= dz * b;
+        let (x0, x1) = pair(&mut self.x, s);
+        let (y0, y1) = pair(&mut self.y, s);
+        let (z0, z1) = pair(&mut self.z, s);
+        let (rest, gain, w0, w1) = (&self.rest[s], &self.gain[s], &self.w[s], &self.w[s + 1]);
+        for k in 0..SWEEP_ROWS {
+            let (dx, dy, dz) = (x1[k] - x0[k], y1[k] - y0[k], z1[k] - z0[k]);
+            let l = (dx * dx + dy * dy + dz * dz).sqrt();
+            let max = bound * rest[k];
+            let wsum = w0[k] + w1[k];
+            let active = l > max && gain[k] > 0.0 && wsum > 0.0;
+            // Branch-free: the division is safe to evaluate either way.
+            let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
+            let scale = if active { scale } else { 0.0 };
+            let (a, b) = (w0[k] * scale, w1[k] * scale);
+            x0[k] += dx * a;
+            y0[k] += dy * a;
+            z0[k] += dz * a;
+            x1[k] -= dx * b;
+            y1[k] -= dy * b;
+            z1[k] -= dz * b;
         }
     }
+}
+
+/// Elements `s` and `s + 1`, both mutable.
+#[inline(always)]
+fn pair<T>(v: &mut [T], s: usize) -> (&mut T, &mut T) {
+    let (a, b) = v[s..s + 2].split_at_mut(1);
+    (&mut a[0], &mut b[0])
 }
