@@ -269,10 +269,14 @@ impl Tethers {
         let (ls, lt) = spacing;
         let mut tethers = Tethers { anchor: vec![[u32::MAX; K]; m * n], length: vec![[f32::INFINITY; K]; m * n] };
         let mut settled = vec![0u8; m * n];
+        // The K best tentative (distance, pin) per node, sorted.
+        let mut tentative = vec![[(f32::INFINITY, u32::MAX); K]; m * n];
         // Non-negative f32s order like their bit patterns; ties break by node, then pin.
         let mut heap = BinaryHeap::new();
         for (pin, &(s, t)) in pins.iter().enumerate() {
-            heap.push(Reverse((0u32, t * m + s, pin as u32)));
+            if improves(&mut tentative[t * m + s], pin as u32, 0.0) {
+                heap.push(Reverse((0u32, t * m + s, pin as u32)));
+            }
         }
         let cell = |cs: isize, ct: isize| cs >= 0 && ct >= 0 && conn.cell_intact(cs as usize, ct as usize);
         while let Some(Reverse((bits, i, pin))) = heap.pop() {
@@ -301,10 +305,78 @@ impl Tethers {
                 let j = s2 as usize + t2 as usize * m;
                 if ok && (settled[j] as usize) < K {
                     let w = ((ds as f32 * ls).powi(2) + (dt as f32 * lt).powi(2)).sqrt();
-                    heap.push(Reverse(((d + w).to_bits(), j, pin)));
+                    let nd = d + w;
+                    // Push only what can still be among the node's K best:
+                    // without this every pin's wave floods every node.
+                    if improves(&mut tentative[j], pin, nd) {
+                        heap.push(Reverse((nd.to_bits(), j, pin)));
+                    }
                 }
             }
         }
         tethers
+    }
+}
+
+/// Offer `(d, pin)` to a node's sorted K best tentative distances; true if
+/// it entered (as a new pin or a shorter distance for a pin already there).
+fn improves(best: &mut [(f32, u32); TETHERS_PER_POINT], pin: u32, d: f32) -> bool {
+    if let Some(k) = best.iter().position(|&(_, p)| p == pin) {
+        if best[k].0 <= d {
+            return false;
+        }
+        best[k].0 = d;
+    } else if d < best[TETHERS_PER_POINT - 1].0 {
+        best[TETHERS_PER_POINT - 1] = (d, pin);
+    } else {
+        return false;
+    }
+    best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const L: f32 = 1.0;
+
+    #[test]
+    fn geodesic_tethers_match_straight_distances_on_whole_cloth() {
+        let conn = Connectivity::new(20, 15);
+        let pins = [(0, 0), (19, 0), (7, 3)];
+        let straight = Tethers::straight(20, 15, (L, L), &pins);
+        let geodesic = Tethers::geodesic(&conn, (L, L), &pins);
+        for i in 0..20 * 15 {
+            for k in 0..TETHERS_PER_POINT {
+                let (a, b) = (straight.length[i][k], geodesic.length[i][k]);
+                // The 16-neighbour metric overestimates by at most ~2.7%.
+                assert!(b >= a - 1e-4 && b <= a * 1.03 + 1e-4, "point {i} slot {k}: straight {a}, geodesic {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_slit_lengthens_tethers_and_a_cut_off_piece_has_none() {
+        // Pin the top edge; slit the warp links under columns 5..15 at row 4.
+        let mut conn = Connectivity::new(20, 12);
+        let pins: Vec<(usize, usize)> = (0..20).map(|s| (s, 0)).collect();
+        for s in 5..15 {
+            conn.set(LinkId::warp(s, 4), false);
+        }
+        let tethers = Tethers::compute(&conn, (L, L), &pins);
+        // Below the middle of the slit, the way round is longer than straight up.
+        let below = 6 * 20 + 10;
+        assert!(tethers.length[below][0] > 6.0 + 3.0, "around the slit: {}", tethers.length[below][0]);
+        // Above it, nothing changes.
+        let above = 3 * 20 + 10;
+        assert!((tethers.length[above][0] - 3.0).abs() < 1e-5);
+        // Cut right across: the lower piece has no path to any pin.
+        for s in 0..20 {
+            conn.set(LinkId::warp(s, 4), false);
+        }
+        let tethers = Tethers::compute(&conn, (L, L), &pins);
+        assert!(tethers.anchor[below].iter().all(|&a| a == u32::MAX));
+        assert!(tethers.anchor[above][0] != u32::MAX);
     }
 }
