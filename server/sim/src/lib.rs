@@ -33,6 +33,7 @@ pub mod scene;
 pub mod solver;
 pub mod spec;
 pub mod state;
+pub mod tessellate;
 pub mod wif;
 
 pub use connectivity::{Connectivity, LinkDir, LinkId, Tethers};
