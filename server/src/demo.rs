@@ -18,15 +18,22 @@ pub struct DemoArgs {
     pub seconds: Option<f64>,
 }
 
-pub fn run(args: DemoArgs) -> Result<()> {
-    let size = if args.size == 0 { 64 } else { args.size };
+/// The demo fabric: a 64-style cotton plain-weave curtain hung by its top
+/// edge, and the gusting breeze it hangs in.
+pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
     let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;
     let spec = FabricSpec::panel(&cotton, size, size, 5e-3).with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
-    let params = SimParams::default();
-    let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
+    let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::default())?;
     // Hung along its top edge, like a curtain on a rod.
     solver.pin_edge(Edge::First)?;
     let scene = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: Vec::new() };
+    Ok((solver, scene))
+}
+
+pub fn run(args: DemoArgs) -> Result<()> {
+    let size = if args.size == 0 { 64 } else { args.size };
+    let (mut solver, scene) = demo_fabric(size)?;
+    let params = *solver.params();
     println!("twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps", params.rate_hz, params.substeps);
     println!("(the WebSocket server and browser viewer are not built yet; this runs the simulation core alone)");
     let tick = Duration::from_secs_f32(params.tick_secs());

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod demo;
+mod export;
 
 #[derive(Parser)]
 #[command(name = "twill", version, about = "Woven-fabric simulation server (particle pair system)")]
@@ -24,6 +25,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Measure solver throughput: substeps and particle updates per second.
     Bench(bench::BenchArgs),
+    /// Export a fabric tessellated at one scale as .glb or .obj.
+    Export(export::ExportArgs),
 }
 
 fn main() -> Result<()> {
@@ -31,5 +34,6 @@ fn main() -> Result<()> {
     match cli.command.unwrap_or(Command::Demo(demo::DemoArgs::default())) {
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Export(args) => export::run(args),
     }
 }

@@ -1,0 +1,282 @@
+//! `twill export`: the current state of a fabric at one scale as glTF binary
+//! (`.glb`) or Wavefront OBJ, for try-on and rendering pipelines.
+//!
+//! glTF: one mesh with up to two primitives, triangles (POSITION, NORMAL,
+//! COLOR_0 as normalised RGBA8, TEXCOORD_0, u32 indices) and lines (the
+//! fiber strips as segment pairs, mode LINES). OBJ: `v x y z r g b` with
+//! vertex colours, `vt`, `vn`, `f a/a/a …`, and `l` per strip.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+use gltf_json as json;
+use json::validation::Checked::Valid;
+use json::validation::USize64;
+use twill_sim::tessellate::{self, Fabric, Geometry, Options, Scale};
+use twill_sim::{Solver, Scene};
+
+use crate::demo;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ScaleArg {
+    Panel,
+    Yarn,
+    Fiber,
+}
+
+impl From<ScaleArg> for Scale {
+    fn from(s: ScaleArg) -> Scale {
+        match s {
+            ScaleArg::Panel => Scale::Panel,
+            ScaleArg::Yarn => Scale::Yarn,
+            ScaleArg::Fiber => Scale::Fiber,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// A scenario file (arrives with `twill bake`); none: the demo fabric
+    /// after 2 simulated seconds.
+    pub scenario: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "panel")]
+    pub scale: ScaleArg,
+    /// Output file: `.glb` or `.obj`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Weave points per side of the demo fabric.
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+}
+
+pub fn run(args: ExportArgs) -> Result<()> {
+    if let Some(path) = &args.scenario {
+        bail!("scenario files are not supported yet (they arrive with `twill bake`): {}", path.display());
+    }
+    format_of(&args.out)?;
+    let (mut solver, scene) = demo::demo_fabric(args.size)?;
+    step(&mut solver, &scene, 120);
+    let geometry = geometry_of(&solver, args.scale.into());
+    write(&geometry, &args.out)?;
+    println!(
+        "wrote {}: {} triangles, {} line strips, {} vertices",
+        args.out.display(),
+        geometry.triangles.indices.len() / 3,
+        geometry.lines.strip_count(),
+        geometry.vertex_count()
+    );
+    Ok(())
+}
+
+fn step(solver: &mut dyn Solver, scene: &Scene, ticks: usize) {
+    for _ in 0..ticks {
+        solver.tick(scene);
+    }
+}
+
+/// The whole fabric tessellated at `scale`.
+pub fn geometry_of(solver: &dyn Solver, scale: Scale) -> Geometry {
+    let particles = solver.particles();
+    let spec = solver.spec();
+    let fabric = Fabric {
+        particles: &particles,
+        connectivity: solver.connectivity(),
+        draft: &spec.draft,
+        spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+        yarn_diameter_m: spec.yarn_diameter_m,
+    };
+    tessellate::tessellate_at(&fabric, scale, &Options::default())
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Format {
+    Glb,
+    Obj,
+}
+
+fn format_of(path: &Path) -> Result<Format> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("glb") => Ok(Format::Glb),
+        Some("obj") => Ok(Format::Obj),
+        _ => bail!("unknown export format for {} (use .glb or .obj)", path.display()),
+    }
+}
+
+/// Write `.glb` or `.obj` by the file's extension.
+pub fn write(geometry: &Geometry, path: &Path) -> Result<()> {
+    let bytes = match format_of(path)? {
+        Format::Glb => glb(geometry)?,
+        Format::Obj => obj(geometry).into_bytes(),
+    };
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Appends typed data to the binary chunk, 4-byte aligned, and records views.
+struct Bin {
+    bytes: Vec<u8>,
+}
+
+impl Bin {
+    fn push<T: bytemuck::NoUninit>(&mut self, root: &mut json::Root, data: &[T], target: json::buffer::Target) -> json::Index<json::buffer::View> {
+        let offset = self.bytes.len();
+        self.bytes.extend_from_slice(bytemuck::cast_slice(data));
+        while self.bytes.len() % 4 != 0 {
+            self.bytes.push(0);
+        }
+        root.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64::from(std::mem::size_of_val(data)),
+            byte_offset: Some(USize64::from(offset)),
+            byte_stride: None,
+            extensions: Default::default(),
+            extras: Default::default(),
+            target: Some(Valid(target)),
+        })
+    }
+}
+
+fn accessor(
+    root: &mut json::Root,
+    view: json::Index<json::buffer::View>,
+    count: usize,
+    component: json::accessor::ComponentType,
+    type_: json::accessor::Type,
+    normalized: bool,
+    bounds: Option<([f32; 3], [f32; 3])>,
+) -> json::Index<json::Accessor> {
+    root.push(json::Accessor {
+        buffer_view: Some(view),
+        byte_offset: Some(USize64(0)),
+        count: USize64::from(count),
+        component_type: Valid(json::accessor::GenericComponentType(component)),
+        extensions: Default::default(),
+        extras: Default::default(),
+        type_: Valid(type_),
+        min: bounds.map(|(lo, _)| json::Value::from(lo.to_vec())),
+        max: bounds.map(|(_, hi)| json::Value::from(hi.to_vec())),
+        normalized,
+        sparse: None,
+    })
+}
+
+fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let lo = points.iter().fold(Vec3::splat(f32::INFINITY), |a, p| a.min(Vec3::from(*p)));
+    let hi = points.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(Vec3::from(*p)));
+    (lo.to_array(), hi.to_array())
+}
+
+/// The geometry as a glTF 2.0 binary.
+pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
+    let mut root = json::Root::default();
+    let mut bin = Bin { bytes: Vec::new() };
+    let mut primitives = Vec::new();
+    let tri = &geometry.triangles;
+    if !tri.indices.is_empty() {
+        let mut attributes = BTreeMap::new();
+        let v = bin.push(&mut root, &tri.positions, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::Positions), accessor(&mut root, v, tri.positions.len(), C::F32, T::Vec3, false, Some(bounds(&tri.positions))));
+        let v = bin.push(&mut root, &tri.normals, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::Normals), accessor(&mut root, v, tri.normals.len(), C::F32, T::Vec3, false, None));
+        let v = bin.push(&mut root, &tri.colors, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor(&mut root, v, tri.colors.len(), C::U8, T::Vec4, true, None));
+        let v = bin.push(&mut root, &tri.uvs, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), accessor(&mut root, v, tri.uvs.len(), C::F32, T::Vec2, false, None));
+        let v = bin.push(&mut root, &tri.indices, Target::ElementArrayBuffer);
+        let indices = accessor(&mut root, v, tri.indices.len(), C::U32, T::Scalar, false, None);
+        primitives.push(json::mesh::Primitive {
+            attributes,
+            extensions: Default::default(),
+            extras: Default::default(),
+            indices: Some(indices),
+            material: None,
+            mode: Valid(json::mesh::Mode::Triangles),
+            targets: None,
+        });
+    }
+    let lines = &geometry.lines;
+    if !lines.positions.is_empty() {
+        // Strips as segment pairs, so one primitive holds them all.
+        let mut segments: Vec<u32> = Vec::new();
+        for w in lines.strip_offsets.windows(2) {
+            for i in w[0]..w[1].saturating_sub(1) {
+                segments.extend([i, i + 1]);
+            }
+        }
+        let mut attributes = BTreeMap::new();
+        let v = bin.push(&mut root, &lines.positions, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::Positions), accessor(&mut root, v, lines.positions.len(), C::F32, T::Vec3, false, Some(bounds(&lines.positions))));
+        let v = bin.push(&mut root, &lines.colors, Target::ArrayBuffer);
+        attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor(&mut root, v, lines.colors.len(), C::U8, T::Vec4, true, None));
+        let v = bin.push(&mut root, &segments, Target::ElementArrayBuffer);
+        let indices = accessor(&mut root, v, segments.len(), C::U32, T::Scalar, false, None);
+        primitives.push(json::mesh::Primitive {
+            attributes,
+            extensions: Default::default(),
+            extras: Default::default(),
+            indices: Some(indices),
+            material: None,
+            mode: Valid(json::mesh::Mode::Lines),
+            targets: None,
+        });
+    }
+    if primitives.is_empty() {
+        bail!("nothing to export: the geometry is empty");
+    }
+    root.push(json::Buffer { byte_length: USize64::from(bin.bytes.len()), extensions: Default::default(), extras: Default::default(), uri: None });
+    let mesh = root.push(json::Mesh { extensions: Default::default(), extras: Default::default(), primitives, weights: None });
+    let node = root.push(json::Node { mesh: Some(mesh), ..Default::default() });
+    let scene = root.push(json::Scene { extensions: Default::default(), extras: Default::default(), nodes: vec![node] });
+    root.scene = Some(scene);
+    root.asset.generator = Some(format!("twill {}", env!("CARGO_PKG_VERSION")));
+    let json_string = json::serialize::to_string(&root).context("serialising glTF JSON")?;
+    let length = 12 + 8 + json_string.len().next_multiple_of(4) + 8 + bin.bytes.len();
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: u32::try_from(length).context("a .glb is limited to 4 GiB")? },
+        json: Cow::Owned(json_string.into_bytes()),
+        bin: Some(Cow::Owned(bin.bytes)),
+    };
+    glb.to_vec().context("writing the GLB container")
+}
+
+/// The geometry as Wavefront OBJ text (vertex colours as the common
+/// `v x y z r g b` extension).
+pub fn obj(geometry: &Geometry) -> String {
+    let mut out = String::from("# twill export\n");
+    let tri = &geometry.triangles;
+    let colour = |c: [u8; 4]| c.map(|x| x as f32 / 255.0);
+    for (p, c) in tri.positions.iter().zip(&tri.colors) {
+        let c = colour(*c);
+        let _ = writeln!(out, "v {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2]);
+    }
+    for uv in &tri.uvs {
+        let _ = writeln!(out, "vt {} {}", uv[0], uv[1]);
+    }
+    for n in &tri.normals {
+        let _ = writeln!(out, "vn {} {} {}", n[0], n[1], n[2]);
+    }
+    for f in tri.indices.chunks(3) {
+        let [a, b, c] = [f[0] + 1, f[1] + 1, f[2] + 1];
+        let _ = writeln!(out, "f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}");
+    }
+    let base = tri.positions.len() as u32;
+    let lines = &geometry.lines;
+    for (p, c) in lines.positions.iter().zip(&lines.colors) {
+        let c = colour(*c);
+        let _ = writeln!(out, "v {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2]);
+    }
+    for w in lines.strip_offsets.windows(2) {
+        out.push('l');
+        for i in w[0]..w[1] {
+            let _ = write!(out, " {}", base + i + 1);
+        }
+        out.push('\n');
+    }
+    out
+}
