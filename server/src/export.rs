@@ -125,7 +125,7 @@ impl Bin {
     fn push<T: bytemuck::NoUninit>(&mut self, root: &mut json::Root, data: &[T], target: json::buffer::Target) -> json::Index<json::buffer::View> {
         let offset = self.bytes.len();
         self.bytes.extend_from_slice(bytemuck::cast_slice(data));
-        while self.bytes.len() % 4 != 0 {
+        while !self.bytes.len().is_multiple_of(4) {
             self.bytes.push(0);
         }
         root.push(json::buffer::View {
