@@ -32,6 +32,10 @@ pub struct BenchArgs {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Measure tessellation instead: time per frame of the bench fabric at
+    /// each scale, and vertices per second.
+    #[arg(long)]
+    pub tessellation: bool,
 }
 
 #[derive(Serialize)]
@@ -104,7 +108,54 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
     })
 }
 
+/// One tessellation measurement.
+#[derive(Serialize)]
+struct TessRow {
+    scale: &'static str,
+    size: usize,
+    ms_per_frame: f64,
+    vertices: usize,
+    vertices_per_s: f64,
+    /// Fraction of a 60 Hz tick (16.7 ms) one frame takes.
+    tick_fraction: f64,
+}
+
+fn run_tessellation(args: &BenchArgs) -> Result<()> {
+    use twill_sim::tessellate::Scale;
+    if !args.json {
+        println!("twill bench --tessellation: the bench curtain after 30 ticks, whole fabric at one scale, {} thread(s)", rayon::current_num_threads());
+        println!("{:>6} {:>6} {:>10} {:>12} {:>14} {:>10}", "scale", "size", "ms/frame", "vertices", "vertices/s", "of a tick");
+    }
+    for &size in &args.sizes {
+        let mut solver = bench_solver(Model::Pair, size)?;
+        let scene = bench_scene();
+        for _ in 0..30 {
+            solver.tick(&scene);
+        }
+        for (name, scale) in [("panel", Scale::Panel), ("yarn", Scale::Yarn), ("fiber", Scale::Fiber)] {
+            let start = Instant::now();
+            let mut frames = 0u32;
+            let mut vertices = 0;
+            while frames < 2 || start.elapsed().as_secs_f64() < args.seconds {
+                vertices = crate::export::geometry_of(&solver, scale).vertex_count();
+                frames += 1;
+            }
+            let ms = 1e3 * start.elapsed().as_secs_f64() / frames as f64;
+            let row = TessRow { scale: name, size, ms_per_frame: ms, vertices, vertices_per_s: vertices as f64 / (ms / 1e3), tick_fraction: ms / (1e3 / 60.0) };
+            if args.json {
+                println!("{}", serde_json::to_string(&row)?);
+            } else {
+                println!("{:>6} {:>5}² {:>10.2} {:>12} {:>13.1}M {:>9.2}", row.scale, row.size, row.ms_per_frame, row.vertices, row.vertices_per_s / 1e6, row.tick_fraction);
+            }
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
+    if args.tessellation {
+        return run_tessellation(&args);
+    }
     if args.backend != "cpu" {
         bail!("backend {:?} is not available in this build (only cpu)", args.backend);
     }

@@ -32,6 +32,30 @@ pub struct Fabric<'a> {
     pub yarn_diameter_m: f32,
 }
 
+/// A fabric ready to tessellate: its per-point smooth normals computed once
+/// per frame (every scale and every patch reads the same field, so patches
+/// side by side shade alike).
+pub struct Prepared<'a> {
+    pub fabric: Fabric<'a>,
+    /// Per weave point (row-major): the area-weighted normal of the intact
+    /// cells around it.
+    pub normals: Vec<Vec3>,
+}
+
+impl<'a> Fabric<'a> {
+    pub fn prepare(self) -> Prepared<'a> {
+        use rayon::prelude::*;
+        let (m, n) = (self.m(), self.n());
+        let mut normals = vec![Vec3::ZERO; m * n];
+        normals.par_chunks_mut(m).enumerate().for_each(|(t, row)| {
+            for (s, out) in row.iter_mut().enumerate() {
+                *out = point_normal(&self, s, t);
+            }
+        });
+        Prepared { fabric: self, normals }
+    }
+}
+
 /// The three scales of DESIGN.md §2, coarsest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Scale {
@@ -212,7 +236,8 @@ fn point_normal(fabric: &Fabric, s: usize, t: usize) -> Vec3 {
 /// side meet at identical positions), two triangles per intact cell whose
 /// lower corner is in the region, smooth normals, UVs over the whole fabric,
 /// and the colour of the yarn on top (the drawdown).
-pub fn panel(fabric: &Fabric, region: Region, out: &mut TriangleMesh) {
+pub fn panel(prepared: &Prepared, region: Region, out: &mut TriangleMesh) {
+    let fabric = &prepared.fabric;
     let (m, n) = (fabric.m(), fabric.n());
     let (s1, t1) = ((region.s1 + 1).min(m), (region.t1 + 1).min(n));
     let w = s1 - region.s0;
@@ -221,7 +246,7 @@ pub fn panel(fabric: &Fabric, region: Region, out: &mut TriangleMesh) {
     for t in region.t0..t1 {
         for s in region.s0..s1 {
             out.positions.push(fabric.particles.point(s, t).to_array());
-            out.normals.push(point_normal(fabric, s, t).to_array());
+            out.normals.push(prepared.normals[t * m + s].to_array());
             out.uvs.push([s as f32 / (m - 1) as f32, t as f32 / (n - 1) as f32]);
             let warp_on_top = fabric.draft.get(s as i64, t as i64);
             out.colors.push(rgba(if warp_on_top { fabric.draft.warp_colour(s) } else { fabric.draft.weft_colour(t) }));
@@ -290,12 +315,14 @@ fn yarn_linked(fabric: &Fabric, run: &Run, i: usize) -> bool {
 /// particles, using the neighbours beyond the run's ends where the yarn
 /// continues (so runs split at patch borders meet smoothly) and mirrored
 /// end points where it does not. Returns (position, tangent, fabric normal).
-fn sample_run(fabric: &Fabric, run: &Run, per_link: usize) -> Vec<(Vec3, Vec3, Vec3)> {
+fn sample_run(prepared: &Prepared, run: &Run, per_link: usize) -> Vec<(Vec3, Vec3, Vec3)> {
+    let fabric = &prepared.fabric;
+    let m = fabric.m();
     let len = if run.weft { fabric.m() } else { fabric.n() };
     let at = |i: usize| yarn_point(fabric, run, i);
     let before = |i: usize| if i > 0 && yarn_linked(fabric, run, i - 1) { at(i - 1) } else { 2.0 * at(i) - at(i + 1) };
     let after = |i: usize| if i + 2 < len && yarn_linked(fabric, run, i + 1) { at(i + 2) } else { 2.0 * at(i + 1) - at(i) };
-    let normal_at = |i: usize| if run.weft { fabric.normal(i, run.yarn) } else { fabric.normal(run.yarn, i) };
+    let normal_at = |i: usize| if run.weft { prepared.normals[run.yarn * m + i] } else { prepared.normals[i * m + run.yarn] };
     let mut out = Vec::with_capacity((run.last - run.first) * per_link + 1);
     for i in run.first..run.last {
         let (p0, p1, p2, p3) = (before(i), at(i), at(i + 1), after(i));
@@ -326,73 +353,110 @@ fn run_colour(fabric: &Fabric, run: &Run) -> [u8; 4] {
 }
 
 /// Yarn tubes over `region`: an elliptical tube (half the yarn diameter
-/// wide, `tube_flatness` times that high) along every run.
-pub fn yarns(fabric: &Fabric, region: Region, options: &Options, out: &mut TriangleMesh) {
+/// wide, `tube_flatness` times that high) along every run. Runs are built in
+/// parallel and appended in order.
+pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut TriangleMesh) {
+    use rayon::prelude::*;
+    let fabric = &prepared.fabric;
     let sides = options.tube_sides.max(3);
+    let per_link = options.yarn_samples_per_link.max(1);
     let width = 0.5 * fabric.yarn_diameter_m;
     let height = width * options.tube_flatness;
     let (m, n) = (fabric.m(), fabric.n());
-    for run in runs(fabric, region) {
-        let samples = sample_run(fabric, &run, options.yarn_samples_per_link.max(1));
+    // Ring offsets and normals in (up, side) coordinates, once.
+    let ring: Vec<(f32, f32, f32, f32)> = (0..sides)
+        .map(|j| {
+            let (sin, cos) = (std::f32::consts::TAU * j as f32 / sides as f32).sin_cos();
+            // The normal of an ellipse x = a·cos, y = b·sin is ∝ (cos/a, sin/b).
+            let (nu, ns) = (cos / height.max(1e-12), sin / width.max(1e-12));
+            let len = (nu * nu + ns * ns).sqrt();
+            (height * cos, width * sin, nu / len, ns / len)
+        })
+        .collect();
+    let pieces: Vec<TriangleMesh> = runs(fabric, region)
+        .par_iter()
+        .map(|run| {
+            let samples = sample_run(prepared, run, per_link);
+            let mut piece = TriangleMesh::default();
+            let colour = run_colour(fabric, run);
+            let along = if run.weft { (m - 1) as f32 } else { (n - 1) as f32 };
+            for (k, &(p, tangent, normal)) in samples.iter().enumerate() {
+                let (up, side) = frame(tangent, normal);
+                let v = (run.first as f32 + k as f32 / per_link as f32) / along;
+                for (j, &(ou, os, nu, ns)) in ring.iter().enumerate() {
+                    piece.positions.push((p + up * ou + side * os).to_array());
+                    piece.normals.push((up * nu + side * ns).to_array());
+                    piece.colors.push(colour);
+                    piece.uvs.push([j as f32 / sides as f32, v]);
+                }
+            }
+            let sides = sides as u32;
+            for k in 0..samples.len() as u32 - 1 {
+                for j in 0..sides {
+                    let j1 = (j + 1) % sides;
+                    let (a, b, c, d) = (k * sides + j, k * sides + j1, (k + 1) * sides + j1, (k + 1) * sides + j);
+                    piece.indices.extend([a, d, c, a, c, b]);
+                }
+            }
+            piece
+        })
+        .collect();
+    for piece in pieces {
         let base = out.positions.len() as u32;
-        let colour = run_colour(fabric, &run);
-        let along = if run.weft { (m - 1) as f32 } else { (n - 1) as f32 };
-        let count = samples.len();
-        for (k, &(p, tangent, normal)) in samples.iter().enumerate() {
-            let (up, side) = frame(tangent, normal);
-            let v = (run.first as f32 + k as f32 / options.yarn_samples_per_link.max(1) as f32) / along;
-            for j in 0..sides {
-                let phi = std::f32::consts::TAU * j as f32 / sides as f32;
-                let (sin, cos) = phi.sin_cos();
-                out.positions.push((p + up * (height * cos) + side * (width * sin)).to_array());
-                // The normal of an ellipse x = a·cos, y = b·sin is ∝ (cos/a, sin/b).
-                out.normals.push((up * (cos / height.max(1e-12)) + side * (sin / width.max(1e-12))).normalize_or(up).to_array());
-                out.colors.push(colour);
-                out.uvs.push([j as f32 / sides as f32, v]);
-            }
-        }
-        for k in 0..count as u32 - 1 {
-            for j in 0..sides as u32 {
-                let j1 = (j + 1) % sides as u32;
-                let (a, b, c, d) = (base + k * sides as u32 + j, base + k * sides as u32 + j1, base + (k + 1) * sides as u32 + j1, base + (k + 1) * sides as u32 + j);
-                out.indices.extend([a, d, c, a, c, b]);
-            }
-        }
+        out.positions.extend(piece.positions);
+        out.normals.extend(piece.normals);
+        out.colors.extend(piece.colors);
+        out.uvs.extend(piece.uvs);
+        out.indices.extend(piece.indices.into_iter().map(|i| i + base));
     }
 }
 
 /// Twisted fibers over `region`: `fibers` line strips per run, each wound
 /// around the yarn's centreline at 0.3 of its diameter with `twist_per_m`
-/// turns per metre of yarn (S or Z).
-pub fn fibers(fabric: &Fabric, region: Region, options: &Options, out: &mut LineStrips) {
+/// turns per metre of yarn (S or Z). Runs are built in parallel.
+pub fn fibers(prepared: &Prepared, region: Region, options: &Options, out: &mut LineStrips) {
+    use rayon::prelude::*;
+    let fabric = &prepared.fabric;
     let radius = 0.3 * fabric.yarn_diameter_m;
     let sign = match options.twist {
         Twist::Z => 1.0,
         Twist::S => -1.0,
     };
-    for run in runs(fabric, region) {
-        let samples = sample_run(fabric, &run, options.fiber_samples_per_link.max(1));
-        let colour = run_colour(fabric, &run);
-        // Arc length from the yarn's first particle, so the twist is
-        // continuous across patch borders.
-        let start = (0..run.first).filter(|&i| yarn_linked(fabric, &run, i)).map(|i| yarn_point(fabric, &run, i).distance(yarn_point(fabric, &run, i + 1))).sum::<f32>();
-        let mut arc = Vec::with_capacity(samples.len());
-        let mut length = start;
-        for (k, s) in samples.iter().enumerate() {
-            if k > 0 {
-                length += s.0.distance(samples[k - 1].0);
+    let count = options.fibers.max(1);
+    let pieces: Vec<(Vec<[f32; 3]>, [u8; 4], usize)> = runs(fabric, region)
+        .par_iter()
+        .map(|run| {
+            let samples = sample_run(prepared, run, options.fiber_samples_per_link.max(1));
+            // Arc length from the yarn's first particle, so the twist is
+            // continuous across patch borders.
+            let start = (0..run.first).filter(|&i| yarn_linked(fabric, run, i)).map(|i| yarn_point(fabric, run, i).distance(yarn_point(fabric, run, i + 1))).sum::<f32>();
+            let mut arc = Vec::with_capacity(samples.len());
+            let mut length = start;
+            for (k, s) in samples.iter().enumerate() {
+                if k > 0 {
+                    length += s.0.distance(samples[k - 1].0);
+                }
+                arc.push(length);
             }
-            arc.push(length);
-        }
-        for f in 0..options.fibers.max(1) {
-            let phase = std::f32::consts::TAU * f as f32 / options.fibers.max(1) as f32;
-            for (&(p, tangent, normal), &a) in samples.iter().zip(&arc) {
+            let frames: Vec<(Vec3, Vec3, Vec3)> = samples.iter().map(|&(p, tangent, normal)| {
                 let (up, side) = frame(tangent, normal);
-                let theta = phase + sign * std::f32::consts::TAU * options.twist_per_m * a;
-                let (sin, cos) = theta.sin_cos();
-                out.positions.push((p + (up * cos + side * sin) * radius).to_array());
-                out.colors.push(colour);
+                (p, up, side)
+            }).collect();
+            let mut positions = Vec::with_capacity(count * samples.len());
+            for f in 0..count {
+                let phase = std::f32::consts::TAU * f as f32 / count as f32;
+                for (&(p, up, side), &a) in frames.iter().zip(&arc) {
+                    let (sin, cos) = (phase + sign * std::f32::consts::TAU * options.twist_per_m * a).sin_cos();
+                    positions.push((p + (up * cos + side * sin) * radius).to_array());
+                }
             }
+            (positions, run_colour(fabric, run), samples.len())
+        })
+        .collect();
+    for (positions, colour, per_strip) in pieces {
+        for strip in positions.chunks(per_strip) {
+            out.positions.extend_from_slice(strip);
+            out.colors.extend(std::iter::repeat_n(colour, strip.len()));
             out.strip_offsets.push(out.positions.len() as u32);
         }
     }
@@ -495,12 +559,13 @@ pub fn choose(fabric: &Fabric, eye: Vec3, lod: &Lod, options: &Options) -> Vec<P
 
 /// Tessellate every patch at its scale.
 pub fn tessellate(fabric: &Fabric, patches: &[Patch], options: &Options) -> Geometry {
+    let prepared = fabric.prepare();
     let mut g = Geometry::default();
     for p in patches {
         match p.scale {
-            Scale::Panel => panel(fabric, p.region, &mut g.triangles),
-            Scale::Yarn => yarns(fabric, p.region, options, &mut g.triangles),
-            Scale::Fiber => fibers(fabric, p.region, options, &mut g.lines),
+            Scale::Panel => panel(&prepared, p.region, &mut g.triangles),
+            Scale::Yarn => yarns(&prepared, p.region, options, &mut g.triangles),
+            Scale::Fiber => fibers(&prepared, p.region, options, &mut g.lines),
         }
     }
     g

@@ -104,7 +104,7 @@ fn a_plain_weave_weft_yarn_crosses_over_and_under_the_warp_as_drafted() {
     let h = s.spec().yarn_diameter_m;
     let mut mesh = tessellate::TriangleMesh::default();
     // Weft yarn t = 1 only.
-    tessellate::yarns(&fabric, Region { s0: 0, s1: 9, t0: 1, t1: 2 }, &o, &mut mesh);
+    tessellate::yarns(&fabric.prepare(), Region { s0: 0, s1: 9, t0: 1, t1: 2 }, &o, &mut mesh);
     let k = o.yarn_samples_per_link;
     let ring_centre = |r: usize| -> Vec3 { (0..o.tube_sides).map(|j| Vec3::from(mesh.positions[r * o.tube_sides + j])).sum::<Vec3>() / o.tube_sides as f32 };
     for si in 0..9usize {
@@ -132,12 +132,13 @@ fn patches_meet_without_seams() {
     let p = s.particles();
     let fabric = Fabric { particles: &p, connectivity: s.connectivity(), draft: &s.spec().draft, spacing_m: (SPACING_M, SPACING_M), yarn_diameter_m: s.spec().yarn_diameter_m };
     let mut whole = tessellate::TriangleMesh::default();
-    tessellate::panel(&fabric, Region::whole(&p), &mut whole);
+    let prepared = fabric.prepare();
+    tessellate::panel(&prepared, Region::whole(&p), &mut whole);
     let mut parts = tessellate::TriangleMesh::default();
     // Four patches of unequal size: [0, 8) and [8, 20) each way.
     for (s0, s1) in [(0, 8), (8, 20)] {
         for (t0, t1) in [(0, 8), (8, 20)] {
-            tessellate::panel(&fabric, Region { s0, s1, t0, t1 }, &mut parts);
+            tessellate::panel(&prepared, Region { s0, s1, t0, t1 }, &mut parts);
         }
     }
     // Same triangles (as positions) and, at every shared position, the same normal.
