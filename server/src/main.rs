@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod demo;
 mod export;
+mod render;
 
 #[derive(Parser)]
 #[command(name = "twill", version, about = "Woven-fabric simulation server (particle pair system)")]
@@ -27,6 +28,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Export a fabric tessellated at one scale as .glb or .obj.
     Export(export::ExportArgs),
+    /// Draw a denim swatch at the panel, yarn and fiber scales to PNG files.
+    Render(render::RenderArgs),
 }
 
 fn main() -> Result<()> {
@@ -35,5 +38,6 @@ fn main() -> Result<()> {
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
+        Command::Render(args) => render::run(args),
     }
 }

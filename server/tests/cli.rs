@@ -42,3 +42,19 @@ fn demo_runs_for_a_simulated_second() {
     assert!(ok, "{stderr}");
     assert!(stdout.contains("t=   1.0s"), "{stdout}");
 }
+
+#[test]
+fn render_draws_the_swatch_at_three_scales() {
+    let dir = std::env::temp_dir().join(format!("twill-render-{}", std::process::id()));
+    let (ok, stdout, stderr) = twill(&["render", "--out-dir", dir.to_str().unwrap(), "--width", "160", "--height", "120"]);
+    assert!(ok, "{stderr}");
+    for name in ["panel", "yarn", "fiber"] {
+        let bytes = std::fs::read(dir.join(format!("{name}.png"))).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name}.png is a PNG");
+        // "wrote DIR/NAME.png (P% covered)": the fabric fills part of the frame.
+        let line = stdout.lines().find(|l| l.contains(&format!("{name}.png"))).unwrap();
+        let covered: f32 = line.rsplit('(').next().unwrap().trim_end_matches("% covered)").parse().unwrap();
+        assert!(covered > 10.0, "{name}: only {covered}% of the picture is fabric");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
