@@ -74,9 +74,21 @@ pub enum Twist {
     Z,
 }
 
+/// How yarns are drawn at the meso scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum YarnStyle {
+    /// Elliptical tubes: real geometry, `tube_sides` vertices per sample.
+    Tube,
+    /// Flat ribbons a yarn diameter wide turned to face `eye`: two vertices
+    /// per sample, for viewers that need fewer vertices.
+    Ribbon { eye: Vec3 },
+}
+
 /// How each scale is built. Defaults in [`Default`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Options {
+    /// Tubes or camera-facing ribbons. Default tubes.
+    pub yarn_style: YarnStyle,
     /// Curve samples per link along a yarn (Catmull–Rom). Default 4.
     pub yarn_samples_per_link: usize,
     /// Vertices around a yarn tube. Default 6.
@@ -96,7 +108,7 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { yarn_samples_per_link: 4, tube_sides: 6, tube_flatness: 0.6, fibers: 8, fiber_samples_per_link: 8, twist_per_m: 400.0, twist: Twist::Z }
+        Options { yarn_style: YarnStyle::Tube, yarn_samples_per_link: 4, tube_sides: 6, tube_flatness: 0.6, fibers: 8, fiber_samples_per_link: 8, twist_per_m: 400.0, twist: Twist::Z }
     }
 }
 
@@ -263,6 +275,20 @@ pub fn panel(prepared: &Prepared, region: Region, out: &mut TriangleMesh) {
     }
 }
 
+/// The drawdown as an RGBA8 texture, one texel per weave point of an
+/// `m`×`n` fabric (row-major, `t` rows), coloured by the yarn on top: what a
+/// renderer samples with the panel mesh's UVs instead of vertex colours.
+pub fn drawdown_texture(draft: &Draft, m: usize, n: usize) -> Vec<u8> {
+    let mut texels = Vec::with_capacity(4 * m * n);
+    for t in 0..n {
+        for s in 0..m {
+            let c = if draft.get(s as i64, t as i64) { draft.warp_colour(s) } else { draft.weft_colour(t) };
+            texels.extend(rgba(c));
+        }
+    }
+    texels
+}
+
 /// A yarn's particles over one unbroken run: along a weft yarn `t` (fixed
 /// `t`, varying `s`) or a warp yarn `s`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -380,21 +406,44 @@ pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut T
             let mut piece = TriangleMesh::default();
             let colour = run_colour(fabric, run);
             let along = if run.weft { (m - 1) as f32 } else { (n - 1) as f32 };
+            let ring_len = match options.yarn_style {
+                YarnStyle::Tube => sides,
+                YarnStyle::Ribbon { .. } => 2,
+            };
             for (k, &(p, tangent, normal)) in samples.iter().enumerate() {
-                let (up, side) = frame(tangent, normal);
                 let v = (run.first as f32 + k as f32 / per_link as f32) / along;
-                for (j, &(ou, os, nu, ns)) in ring.iter().enumerate() {
-                    piece.positions.push((p + up * ou + side * os).to_array());
-                    piece.normals.push((up * nu + side * ns).to_array());
-                    piece.colors.push(colour);
-                    piece.uvs.push([j as f32 / sides as f32, v]);
+                match options.yarn_style {
+                    YarnStyle::Tube => {
+                        let (up, side) = frame(tangent, normal);
+                        for (j, &(ou, os, nu, ns)) in ring.iter().enumerate() {
+                            piece.positions.push((p + up * ou + side * os).to_array());
+                            piece.normals.push((up * nu + side * ns).to_array());
+                            piece.colors.push(colour);
+                            piece.uvs.push([j as f32 / sides as f32, v]);
+                        }
+                    }
+                    YarnStyle::Ribbon { eye } => {
+                        // Across the yarn and across the view ray, so the
+                        // ribbon's face turns to the eye.
+                        let to_eye = (eye - p).normalize_or(normal);
+                        let across = tangent.cross(to_eye).try_normalize().unwrap_or_else(|| frame(tangent, normal).1);
+                        let face = across.cross(tangent).normalize_or(normal);
+                        for (j, sign) in [-1.0f32, 1.0].into_iter().enumerate() {
+                            piece.positions.push((p + across * (sign * width)).to_array());
+                            piece.normals.push(face.to_array());
+                            piece.colors.push(colour);
+                            piece.uvs.push([j as f32, v]);
+                        }
+                    }
                 }
             }
-            let sides = sides as u32;
+            let ring_len = ring_len as u32;
+            // A ribbon is an open strip (one quad per sample step); a tube closes.
+            let quads = if ring_len == 2 { 1 } else { ring_len };
             for k in 0..samples.len() as u32 - 1 {
-                for j in 0..sides {
-                    let j1 = (j + 1) % sides;
-                    let (a, b, c, d) = (k * sides + j, k * sides + j1, (k + 1) * sides + j1, (k + 1) * sides + j);
+                for j in 0..quads {
+                    let j1 = (j + 1) % ring_len;
+                    let (a, b, c, d) = (k * ring_len + j, k * ring_len + j1, (k + 1) * ring_len + j1, (k + 1) * ring_len + j);
                     piece.indices.extend([a, d, c, a, c, b]);
                 }
             }
@@ -501,7 +550,13 @@ pub fn patch_vertices(region: Region, m: usize, n: usize, scale: Scale, options:
     let runs = h + w;
     match scale {
         Scale::Panel => ((region.s1 + 1).min(m) - region.s0) * ((region.t1 + 1).min(n) - region.t0),
-        Scale::Yarn => ((weft_links + warp_links) * options.yarn_samples_per_link + runs) * options.tube_sides,
+        Scale::Yarn => {
+            let ring = match options.yarn_style {
+                YarnStyle::Tube => options.tube_sides,
+                YarnStyle::Ribbon { .. } => 2,
+            };
+            ((weft_links + warp_links) * options.yarn_samples_per_link + runs) * ring
+        }
         Scale::Fiber => ((weft_links + warp_links) * options.fiber_samples_per_link + runs) * options.fibers,
     }
 }

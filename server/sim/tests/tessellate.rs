@@ -1,7 +1,7 @@
 //! Tessellation at the three scales and level of detail.
 
 use glam::Vec3;
-use twill_sim::tessellate::{self, Fabric, Geometry, Lod, Options, Region, Scale};
+use twill_sim::tessellate::{self, Fabric, Geometry, Lod, Options, Region, Scale, YarnStyle};
 use twill_sim::*;
 
 const SPACING_M: f32 = 4e-3;
@@ -192,4 +192,36 @@ fn lod_refines_from_quads_to_yarns_to_fibers_as_the_eye_approaches() {
     let nearest = limited.iter().min_by(|a, b| a.distance.total_cmp(&b.distance)).unwrap();
     let farthest = limited.iter().max_by(|a, b| a.distance.total_cmp(&b.distance)).unwrap();
     assert!(nearest.scale >= farthest.scale, "the nearest patch keeps the most detail");
+}
+
+#[test]
+fn ribbons_face_the_eye_and_count_two_vertices_per_sample() {
+    let (m, n) = (6, 4);
+    let s = flat(m, n);
+    let eye = Vec3::new(0.01, 0.006, 0.5);
+    let o = Options { yarn_style: YarnStyle::Ribbon { eye }, ..Options::default() };
+    let g = geometry(&s, Scale::Yarn, &o);
+    check_buffers(&g);
+    let k = o.yarn_samples_per_link;
+    assert_eq!(g.triangles.positions.len(), 2 * (n * ((m - 1) * k + 1) + m * ((n - 1) * k + 1)));
+    assert_eq!(g.triangles.indices.len(), 6 * k * (n * (m - 1) + m * (n - 1)));
+    assert_eq!(tessellate::patch_vertices(Region { s0: 0, s1: m, t0: 0, t1: n }, m, n, Scale::Yarn, &o), g.triangles.positions.len());
+    for (p, normal) in g.triangles.positions.iter().zip(&g.triangles.normals) {
+        let to_eye = (eye - Vec3::from(*p)).normalize();
+        assert!(Vec3::from(*normal).dot(to_eye).abs() > 0.95, "a ribbon turns its face to the eye");
+    }
+}
+
+#[test]
+fn the_drawdown_texture_is_the_draft() {
+    let draft = Draft::twill(3, 1, TwillDirection::Right).unwrap();
+    let tex = tessellate::drawdown_texture(&draft, 8, 4);
+    assert_eq!(tex.len(), 4 * 8 * 4);
+    for t in 0..4 {
+        for s in 0..8 {
+            let texel = &tex[4 * (t * 8 + s)..4 * (t * 8 + s) + 3];
+            let expected = if draft.get(s as i64, t as i64) { draft.warp_colour(s) } else { draft.weft_colour(t) };
+            assert_eq!(texel, expected.0);
+        }
+    }
 }
