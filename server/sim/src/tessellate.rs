@@ -43,15 +43,50 @@ pub struct Prepared<'a> {
 }
 
 impl<'a> Fabric<'a> {
+    /// Compute the normal field: each intact cell's two triangle normals
+    /// once (area-weighted), then per point the sum of those it touches.
     pub fn prepare(self) -> Prepared<'a> {
         use rayon::prelude::*;
         let (m, n) = (self.m(), self.n());
-        let mut normals = vec![Vec3::ZERO; m * n];
-        normals.par_chunks_mut(m).enumerate().for_each(|(t, row)| {
-            for (s, out) in row.iter_mut().enumerate() {
-                *out = point_normal(&self, s, t);
-            }
-        });
+        let mids: Vec<Vec3> = (0..m * n).into_par_iter().map(|i| self.particles.point(i % m, i / m)).collect();
+        // Per cell: the face vectors of its triangles (a,b,c) and (a,c,d),
+        // zero where the cell is torn.
+        let faces: Vec<[Vec3; 2]> = (0..(m - 1) * (n - 1))
+            .into_par_iter()
+            .map(|i| {
+                let (s, t) = (i % (m - 1), i / (m - 1));
+                if !self.connectivity.cell_intact(s, t) {
+                    return [Vec3::ZERO; 2];
+                }
+                let [a, b, c, d] = [mids[t * m + s], mids[t * m + s + 1], mids[(t + 1) * m + s + 1], mids[(t + 1) * m + s]];
+                [(b - a).cross(c - a), (c - a).cross(d - a)]
+            })
+            .collect();
+        let normals = (0..m * n)
+            .into_par_iter()
+            .map(|i| {
+                let (s, t) = (i % m, i / m);
+                let face = |cs: usize, ct: usize| faces[ct * (m - 1) + cs];
+                let mut sum = Vec3::ZERO;
+                // The point is corner a of cell (s,t): both triangles; b of
+                // (s−1,t): the first; c of (s−1,t−1): both; d of (s,t−1): the second.
+                if s + 1 < m && t + 1 < n {
+                    let f = face(s, t);
+                    sum += f[0] + f[1];
+                }
+                if s > 0 && t + 1 < n {
+                    sum += face(s - 1, t)[0];
+                }
+                if s > 0 && t > 0 {
+                    let f = face(s - 1, t - 1);
+                    sum += f[0] + f[1];
+                }
+                if s + 1 < m && t > 0 {
+                    sum += face(s, t - 1)[1];
+                }
+                sum.try_normalize().unwrap_or_else(|| self.normal(s, t))
+            })
+            .collect();
         Prepared { fabric: self, normals }
     }
 }
@@ -219,28 +254,6 @@ impl Fabric<'_> {
 fn cell_triangles(s: usize, t: usize) -> [[(usize, usize); 3]; 2] {
     let (a, b, c, d) = ((s, t), (s + 1, t), (s + 1, t + 1), (s, t + 1));
     [[a, b, c], [a, c, d]]
-}
-
-/// The smooth normal at weave point `(s,t)`: the area-weighted normals of the
-/// intact cells' triangles around it. It depends on the point only, not on
-/// the patch being built, so patches side by side shade without a seam.
-fn point_normal(fabric: &Fabric, s: usize, t: usize) -> Vec3 {
-    let (m, n) = (fabric.m(), fabric.n());
-    let p = |(s, t): (usize, usize)| fabric.particles.point(s, t);
-    let mut sum = Vec3::ZERO;
-    for (cs, ct) in [(s.checked_sub(1), t.checked_sub(1)), (Some(s), t.checked_sub(1)), (s.checked_sub(1), Some(t)), (Some(s), Some(t))] {
-        let (Some(cs), Some(ct)) = (cs, ct) else { continue };
-        if cs + 1 >= m || ct + 1 >= n || !fabric.connectivity.cell_intact(cs, ct) {
-            continue;
-        }
-        for tri in cell_triangles(cs, ct) {
-            if tri.contains(&(s, t)) {
-                let [p0, p1, p2] = tri.map(p);
-                sum += (p1 - p0).cross(p2 - p0); // length = 2·area: area weighting
-            }
-        }
-    }
-    sum.try_normalize().unwrap_or_else(|| fabric.normal(s, t))
 }
 
 /// Panel quads over `region`: a vertex per weave point of the region and of
