@@ -18,7 +18,7 @@ pub struct DemoArgs {
     pub seconds: Option<f64>,
 }
 
-/// The demo fabric: a 64-style cotton plain-weave curtain hung by its top
+/// The demo fabric: a `size`² cotton plain-weave curtain hung by its top
 /// edge, and the gusting breeze it hangs in.
 pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
     let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;

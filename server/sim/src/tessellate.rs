@@ -341,16 +341,17 @@ pub fn runs(fabric: &Fabric, region: Region) -> Vec<Run> {
     out
 }
 
-/// Point `i` along a run's yarn, and whether the link to `i + 1` holds.
+/// Particle `i` along a run's yarn.
 fn yarn_point(fabric: &Fabric, run: &Run, i: usize) -> Vec3 {
     if run.weft { fabric.weft(i, run.yarn) } else { fabric.warp(run.yarn, i) }
 }
 
+/// Does the link from particle `i` to `i + 1` of the run's yarn hold?
 fn yarn_linked(fabric: &Fabric, run: &Run, i: usize) -> bool {
     if run.weft { fabric.connectivity.weft(i, run.yarn) } else { fabric.connectivity.warp(run.yarn, i) }
 }
 
-/// Samples along a run: centripetal-free uniform Catmull–Rom through its
+/// Samples along a run: uniform Catmull–Rom through its
 /// particles, using the neighbours beyond the run's ends where the yarn
 /// continues (so runs split at patch borders meet smoothly) and mirrored
 /// end points where it does not. Returns (position, tangent, fabric normal).
