@@ -391,9 +391,7 @@ impl Solver for CpuSolver {
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
             if self.params.strain_limit.is_finite() {
-                for iteration in 0..self.params.strain_iterations {
-                    self.lattice.limit_strain(ctx.strain_limit, self.params.strain_relaxation, iteration);
-                }
+                self.lattice.limit_strain(ctx.strain_limit, self.params.strain_relaxation, self.params.strain_iterations);
                 // Tethers last: the local projections may push a point past
                 // its tether, and a tether is the one bound that holds under a
                 // sudden load (a gust on a hanging curtain).

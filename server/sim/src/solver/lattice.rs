@@ -310,30 +310,43 @@ impl Lattice {
         );
     }
 
-    /// One iteration of strain limiting on `next`, in place: Provot's
+    /// `iterations` of strain limiting on `next`, in place: Provot's
     /// projection of every stretch link longer than `(1 + strain_limit)·L0`
     /// back to that length, split by inverse mass, over-relaxed by `omega`.
     ///
     /// Gauss–Seidel rather than Jacobi, in place: weft links are swept along
-    /// each row in turn (rows in parallel, direction alternating with
-    /// `iteration`), warp links red-black (links of one parity join disjoint
+    /// each row in turn (rows in parallel, direction alternating with the
+    /// iteration), warp links red-black (links of one parity join disjoint
     /// row pairs, projected in parallel). Jacobi leaves a uniform overstretch
     /// almost untouched (each particle's two corrections cancel), which is
     /// exactly the load a hanging fabric puts on its yarns.
-    pub fn limit_strain(&mut self, strain_limit: f32, omega: f32, iteration: u32) {
+    pub fn limit_strain(&mut self, strain_limit: f32, omega: f32, iterations: u32) {
         let bound = 1.0 + strain_limit;
         let groups: Vec<(usize, Group)> = self.groups.iter().copied().enumerate().filter(|(_, g)| matches!(g.kind, GroupKind::Stretch(_))).collect();
-        // Pair model: weft and warp links move different species, so a weft
-        // colour and a warp colour can run together; keep it simple and run
-        // the four colours in turn (each is one parallel pass).
-        for (g, group) in &groups {
-            match group.kind {
-                GroupKind::Stretch(LinkDir::Weft) => self.project_weft(*g, group.from, iteration % 2 == 1, bound, omega),
-                _ => {
-                    for parity in 0..2 {
-                        self.project_warp(*g, group.from, parity, bound, omega);
-                    }
+        let weft_sweeps = |lattice: &mut Lattice, first: u32, count: u32| {
+            for (g, group) in groups.iter().filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Weft)) {
+                lattice.project_weft(*g, group.from, first, count, bound, omega);
+            }
+        };
+        let warp_sweep = |lattice: &mut Lattice| {
+            for (g, group) in groups.iter().filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Warp)) {
+                for parity in 0..2 {
+                    lattice.project_warp(*g, group.from, parity, bound, omega);
                 }
+            }
+        };
+        if self.dims.species == 2 {
+            // Pair model: weft links move only weft particles and warp links
+            // only warp particles, so all weft iterations may run first, in
+            // one transposition, with exactly the result of interleaving.
+            weft_sweeps(self, 0, iterations);
+            for _ in 0..iterations {
+                warp_sweep(self);
+            }
+        } else {
+            for iteration in 0..iterations {
+                weft_sweeps(self, iteration, 1);
+                warp_sweep(self);
             }
         }
     }
@@ -343,7 +356,9 @@ impl Lattice {
     /// whole length of the yarn. A sweep is a dependency chain (each link
     /// waits for the last one's square root and division), so [`SWEEP_ROWS`]
     /// rows are transposed into lanes and swept together, one SIMD lane each.
-    fn project_weft(&mut self, g: usize, sp: usize, backward: bool, bound: f32, omega: f32) {
+    /// Runs `count` sweeps, iteration numbers `first..first + count` (odd
+    /// ones backward), in one transposition.
+    fn project_weft(&mut self, g: usize, sp: usize, first: u32, count: u32, bound: f32, omega: f32) {
         let dims = self.dims;
         let m = dims.m;
         let row_len = dims.row_len();
@@ -353,10 +368,10 @@ impl Lattice {
             || Lanes::new(m),
             |lanes, (chunk, rows)| {
                 let t0 = chunk * SWEEP_ROWS;
-                let count = rows.len() / row_len;
+                let lanes_used = rows.len() / row_len;
                 // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
                 lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
-                for k in 0..count {
+                for k in 0..lanes_used {
                     let t = t0 + k;
                     let row = &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
                     let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
@@ -370,12 +385,15 @@ impl Lattice {
                         lanes.w[s][k] = w[s];
                     }
                 }
-                for step in 0..m - 1 {
-                    let s = if backward { m - 2 - step } else { step };
-                    lanes.project(s, bound, omega);
+                for iteration in first..first + count {
+                    let backward = iteration % 2 == 1;
+                    for step in 0..m - 1 {
+                        let s = if backward { m - 2 - step } else { step };
+                        lanes.project(s, bound, omega);
+                    }
                 }
                 // Transpose out.
-                for k in 0..count {
+                for k in 0..lanes_used {
                     let row = &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
                     for s in 0..m {
                         row[s] = lanes.x[s][k];
