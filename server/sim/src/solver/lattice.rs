@@ -439,7 +439,7 @@ impl Lattice {
                 let l = (dx * dx + dy * dy + dz * dz).sqrt();
                 let max = bound * rest[s];
                 let wsum = wu[s] + wl[s];
-                let active = l > max && wsum > 0.0 && gain[s] > 0.0;
+                let active = (l > max) & (wsum > 0.0) & (gain[s] > 0.0);
                 // Branch-free: the division is safe to evaluate either way.
                 let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
                 let scale = if active { scale } else { 0.0 };
@@ -1107,7 +1107,7 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
 }
 
 /// Rows a weft strain-limiting sweep advances in lockstep.
-const SWEEP_ROWS: usize = 8;
+const SWEEP_ROWS: usize = 16;
 
 /// [`SWEEP_ROWS`] rows of one species' weft particles and links, transposed
 /// so that the same `s` of every row sits side by side.
@@ -1138,7 +1138,7 @@ impl Lanes {
             let l = (dx * dx + dy * dy + dz * dz).sqrt();
             let max = bound * rest[k];
             let wsum = w0[k] + w1[k];
-            let active = l > max && gain[k] > 0.0 && wsum > 0.0;
+            let active = (l > max) & (gain[k] > 0.0) & (wsum > 0.0);
             // Branch-free: the division is safe to evaluate either way.
             let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
             let scale = if active { scale } else { 0.0 };
