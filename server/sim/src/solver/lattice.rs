@@ -688,6 +688,28 @@ fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
     }
 }
 
+/// [`spring_row`] compiled for AVX2 where the CPU has it (twice the lanes of
+/// the baseline SSE2 build). Rust never fuses a multiply and an add on its
+/// own, so both builds compute bit-identical results.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn spring_row_dispatch(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        fn avx2(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
+            spring_row(o, op, q, qp, rest, gain, out, coeff, inv_tau)
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above; `avx2` uses
+            // nothing else beyond the baseline target.
+            return unsafe { avx2(o, op, q, qp, rest, gain, out, coeff, inv_tau) };
+        }
+    }
+    spring_row(o, op, q, qp, rest, gain, out, coeff, inv_tau)
+}
+
 /// Spring-damper force on each link's origin (the target gets the opposite):
 /// `gain·(k·(|x| − L0) + c·(Δv·x̂))·x̂`, stiffness times the compression
 /// ratio while shorter than rest. All slices have the same length.
@@ -1024,7 +1046,7 @@ impl LinkInputs<'_> {
                 let q = |c| dims.at(tt, group.to, c) + ts0;
                 let (ox, rest_out) = out_g.split_at_mut(m);
                 let (oy, oz) = rest_out.split_at_mut(m);
-                spring_row(
+                spring_row_dispatch(
                     xyz(self.pos, [o(0), o(1), o(2)], len),
                     xyz(self.prev, [o(0), o(1), o(2)], len),
                     xyz(self.pos, [q(0), q(1), q(2)], len),
