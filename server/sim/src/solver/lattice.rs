@@ -464,37 +464,53 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let inv_mass = &self.inv_mass;
-        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
-            for s in 0..m {
-                let (ids, lengths) = (&tethers.anchor[t * m + s], &tethers.length[t * m + s]);
+        // Per row: gather each slot's anchor and bound into runs of `m`, then
+        // project in one branch-free loop per slot and species (vectorised).
+        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each_init(
+            || vec![0.0f32; 4 * m],
+            |gathered, (t, row)| {
+                let (ids, lengths) = (&tethers.anchor[t * m..(t + 1) * m], &tethers.length[t * m..(t + 1) * m]);
                 for sp in 0..dims.species {
-                    if inv_mass[dims.scalar(s, t, sp)] == 0.0 {
-                        continue;
-                    }
-                    let idx = |c: usize| (sp * 3 + c) * m + s;
-                    let mut p = Vec3::new(row[idx(0)], row[idx(1)], row[idx(2)]);
-                    let mut moved = false;
-                    for (&a, &length) in ids.iter().zip(lengths) {
-                        let Some(at) = anchors.get(a as usize) else { break };
-                        let centre = at[sp];
-                        let max = stretch * length + slack;
-                        let d = p - centre;
-                        // Most points are within their tethers: compare squares
-                        // and take the square root only for those that are not.
-                        let len2 = d.length_squared();
-                        if len2 > max * max {
-                            p = centre + d * (max / len2.sqrt());
-                            moved = true;
+                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                    for slot in 0..crate::connectivity::TETHERS_PER_POINT {
+                        let (cx, rest) = gathered.split_at_mut(m);
+                        let (cy, rest) = rest.split_at_mut(m);
+                        let (cz, bound) = rest.split_at_mut(m);
+                        let mut any = false;
+                        for s in 0..m {
+                            match anchors.get(ids[s][slot] as usize) {
+                                // Pinned particles (w = 0) are left alone: an infinite bound.
+                                Some(at) if w[s] != 0.0 => {
+                                    (cx[s], cy[s], cz[s]) = (at[sp].x, at[sp].y, at[sp].z);
+                                    bound[s] = stretch * lengths[s][slot] + slack;
+                                    any = true;
+                                }
+                                _ => {
+                                    (cx[s], cy[s], cz[s]) = (0.0, 0.0, 0.0);
+                                    bound[s] = f32::INFINITY;
+                                }
+                            }
+                        }
+                        if !any {
+                            continue;
+                        }
+                        let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
+                        let (y, z) = rest_row.split_at_mut(m);
+                        let (x, y, z, cx, cy, cz, bound) = (&mut x[..m], &mut y[..m], &mut z[..m], &cx[..m], &cy[..m], &cz[..m], &bound[..m]);
+                        for s in 0..m {
+                            let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
+                            let len2 = dx * dx + dy * dy + dz * dz;
+                            let over = len2 > bound[s] * bound[s];
+                            let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
+                            // Select, not scale by 1: cx + (x − cx) need not round back to x.
+                            x[s] = if over { cx[s] + dx * k } else { x[s] };
+                            y[s] = if over { cy[s] + dy * k } else { y[s] };
+                            z[s] = if over { cz[s] + dz * k } else { z[s] };
                         }
                     }
-                    if moved {
-                        row[idx(0)] = p.x;
-                        row[idx(1)] = p.y;
-                        row[idx(2)] = p.z;
-                    }
                 }
-            }
-        });
+            },
+        );
     }
 
     /// Push weave points of `next` out of colliders, with friction against
