@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use glam::Vec3;
 
 use super::coefficients::Coefficients;
-use super::lattice::{Dims, Group, GroupKind, Lattice, StepCtx};
+use super::lattice::{Dims, Group, GroupKind, Lattice, StepCtx, TetherPlan};
 use super::{Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
 use crate::connectivity::{Connectivity, LinkDir, LinkId, Tethers};
 use crate::cut::{Blade, Cut};
@@ -55,6 +55,8 @@ pub struct CpuSolver {
     tether_pins: Vec<PinId>,
     /// Pins or connectivity changed since the tethers were computed.
     tethers_stale: bool,
+    /// The tethers as the substep's pass reads them, rebuilt each tick.
+    tether_plan: TetherPlan,
 }
 
 /// The spring groups of a model, in the order the passes visit them.
@@ -124,6 +126,7 @@ impl CpuSolver {
             tethers: Tethers::default(),
             tether_pins: Vec::new(),
             tethers_stale: true,
+            tether_plan: TetherPlan::default(),
         };
         solver.lay_out();
         solver.rebuild_links();
@@ -263,8 +266,15 @@ impl CpuSolver {
         self.tethers_stale = false;
     }
 
+    /// The per-tick half of the tether pass (see `Lattice::tether_plan`).
+    fn plan_tethers(&mut self) {
+        // Slack only for species a pin does not hold (their offset is up to h).
+        let slack = if self.pins.values().all(|p| p.offsets.len() == self.dims().species) { 0.0 } else { self.spec.yarn_diameter_m };
+        self.tether_plan = self.lattice.tether_plan(&self.tethers, self.tether_pins.len(), 1.0 + self.params.strain_limit, slack);
+    }
+
     fn apply_tethers(&mut self, fraction: f32) {
-        let anchors: Vec<[Vec3; 2]> = self
+        let mut anchors: Vec<[Vec3; 2]> = self
             .tether_pins
             .iter()
             .map(|id| {
@@ -279,9 +289,8 @@ impl CpuSolver {
                 at
             })
             .collect();
-        // Slack only for species the pin does not hold (offset up to h).
-        let slack = if self.pins.values().all(|p| p.offsets.len() == self.dims().species) { 0.0 } else { self.spec.yarn_diameter_m };
-        self.lattice.tether(&anchors, &self.tethers, 1.0 + self.params.strain_limit, slack);
+        anchors.push([Vec3::ZERO; 2]); // the sentinel: its bound is infinite
+        self.lattice.tether(&anchors, &self.tether_plan);
     }
 
     fn apply_pins(&mut self, fraction: f32) {
@@ -381,6 +390,7 @@ impl Solver for CpuSolver {
         // is the one super-linear step, and a piece torn mid-tick is let go
         // at the next tick.
         self.refresh_tethers();
+        self.plan_tethers();
         let mut report = StepReport { substeps, ..StepReport::default() };
         let mut finite = true;
         for k in 0..substeps {

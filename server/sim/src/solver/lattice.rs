@@ -454,49 +454,63 @@ impl Lattice {
         });
     }
 
-    /// Pull every free particle of `next` back within `stretch·length + slack`
-    /// of each of its tether anchors (see [`crate::connectivity::Tethers`]);
-    /// `anchors[a][sp]` is where pin `a` holds species `sp`.
-    pub fn tether(&mut self, anchors: &[[Vec3; 2]], tethers: &crate::connectivity::Tethers, stretch: f32, slack: f32) {
-        if anchors.is_empty() {
+    /// What the tether pass needs that holds for a whole tick: per slot and
+    /// point the anchor (pins without a tether point at a sentinel past the
+    /// last pin), and per species, slot and point the bound (`stretch·length
+    /// + slack`, infinite where there is no tether or the particle is pinned).
+    pub fn tether_plan(&self, tethers: &crate::connectivity::Tethers, pins: usize, stretch: f32, slack: f32) -> TetherPlan {
+        const K: usize = crate::connectivity::TETHERS_PER_POINT;
+        let dims = self.dims;
+        let points = dims.m * dims.n;
+        let mut plan = TetherPlan { index: vec![pins as u32; K * points], bound: vec![f32::INFINITY; dims.species * K * points] };
+        if tethers.anchor.len() != points {
+            return plan;
+        }
+        for (i, (ids, lengths)) in tethers.anchor.iter().zip(&tethers.length).enumerate() {
+            for slot in 0..K {
+                if (ids[slot] as usize) < pins {
+                    plan.index[slot * points + i] = ids[slot];
+                    for sp in 0..dims.species {
+                        if self.inv_mass[dims.scalar(i % dims.m, i / dims.m, sp)] != 0.0 {
+                            plan.bound[(sp * K + slot) * points + i] = stretch * lengths[slot] + slack;
+                        }
+                    }
+                }
+            }
+        }
+        plan
+    }
+
+    /// Pull every free particle of `next` back within its bound of each of
+    /// its tether anchors (see [`crate::connectivity::Tethers`]);
+    /// `anchors[a][sp]` is where pin `a` holds species `sp`, with one more
+    /// entry (any position) for the sentinel of [`Lattice::tether_plan`].
+    pub fn tether(&mut self, anchors: &[[Vec3; 2]], plan: &TetherPlan) {
+        const K: usize = crate::connectivity::TETHERS_PER_POINT;
+        if anchors.len() <= 1 {
             return;
         }
         let dims = self.dims;
         let m = dims.m;
-        let inv_mass = &self.inv_mass;
-        // Per row: gather each slot's anchor and bound into runs of `m`, then
-        // project in one branch-free loop per slot and species (vectorised).
+        let points = dims.m * dims.n;
+        // Per row: gather each slot's anchor into runs of `m`, then project in
+        // one branch-free loop per slot and species (vectorised).
         self.next.par_chunks_mut(dims.row_len()).enumerate().for_each_init(
-            || vec![0.0f32; 4 * m],
+            || vec![0.0f32; 3 * m],
             |gathered, (t, row)| {
-                let (ids, lengths) = (&tethers.anchor[t * m..(t + 1) * m], &tethers.length[t * m..(t + 1) * m]);
-                for sp in 0..dims.species {
-                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
-                    for slot in 0..crate::connectivity::TETHERS_PER_POINT {
+                for slot in 0..K {
+                    let ids = &plan.index[slot * points + t * m..][..m];
+                    for sp in 0..dims.species {
+                        let bound = &plan.bound[(sp * K + slot) * points + t * m..][..m];
                         let (cx, rest) = gathered.split_at_mut(m);
-                        let (cy, rest) = rest.split_at_mut(m);
-                        let (cz, bound) = rest.split_at_mut(m);
-                        let mut any = false;
+                        let (cy, cz) = rest.split_at_mut(m);
                         for s in 0..m {
-                            match anchors.get(ids[s][slot] as usize) {
-                                // Pinned particles (w = 0) are left alone: an infinite bound.
-                                Some(at) if w[s] != 0.0 => {
-                                    (cx[s], cy[s], cz[s]) = (at[sp].x, at[sp].y, at[sp].z);
-                                    bound[s] = stretch * lengths[s][slot] + slack;
-                                    any = true;
-                                }
-                                _ => {
-                                    (cx[s], cy[s], cz[s]) = (0.0, 0.0, 0.0);
-                                    bound[s] = f32::INFINITY;
-                                }
-                            }
-                        }
-                        if !any {
-                            continue;
+                            let c = anchors[ids[s] as usize][sp];
+                            (cx[s], cy[s], cz[s]) = (c.x, c.y, c.z);
                         }
                         let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
                         let (y, z) = rest_row.split_at_mut(m);
-                        let (x, y, z, cx, cy, cz, bound) = (&mut x[..m], &mut y[..m], &mut z[..m], &cx[..m], &cy[..m], &cz[..m], &bound[..m]);
+                        let (x, y, z, cx, cy, cz) = (&mut x[..m], &mut y[..m], &mut z[..m], &cx[..m], &cy[..m], &cz[..m]);
                         for s in 0..m {
                             let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
                             let len2 = dx * dx + dy * dy + dz * dz;
@@ -1142,6 +1156,15 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
             }
         }
     }
+}
+
+/// See [`Lattice::tether_plan`].
+#[derive(Clone, Debug, Default)]
+pub(crate) struct TetherPlan {
+    /// `[slot][point]`: anchor index, or the sentinel.
+    index: Vec<u32>,
+    /// `[species][slot][point]`: largest distance from the anchor, m.
+    bound: Vec<f32>,
 }
 
 /// Rows a weft strain-limiting sweep advances in lockstep.
