@@ -22,6 +22,34 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::coefficients::SpringCoeff;
+
+/// Defines `$name` as `$imp` compiled for AVX2 where the CPU has it (twice
+/// the lanes of the baseline SSE2 build), chosen at run time. Rust never
+/// fuses a multiply and an add on its own, so both builds compute
+/// bit-identical results; only the hot kernels get this.
+macro_rules! avx2_dispatch {
+    ($(#[$meta:meta])* fn $name:ident => $imp:ident($($arg:ident: $ty:ty),* $(,)?)) => {
+        $(#[$meta])*
+        #[allow(clippy::too_many_arguments)]
+        #[inline]
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx2($($arg: $ty),*) {
+                    $imp($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above, and
+                    // `avx2` needs nothing else beyond the baseline target.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $imp($($arg),*)
+        }
+    };
+}
 use crate::connectivity::{Connectivity, LinkDir};
 use crate::scene::{Collider, Wind};
 
@@ -434,23 +462,7 @@ impl Lattice {
             // Equal lengths, stated, so the loop vectorises without bounds checks.
             let (ux, uy, uz, lx, ly, lz) = (&mut ux[..m], &mut uy[..m], &mut uz[..m], &mut lx[..m], &mut ly[..m], &mut lz[..m]);
             let (rest, gain, wu, wl) = (&rest[..m], &gain[..m], &wu[..m], &wl[..m]);
-            for s in 0..m {
-                let (dx, dy, dz) = (lx[s] - ux[s], ly[s] - uy[s], lz[s] - uz[s]);
-                let l = (dx * dx + dy * dy + dz * dz).sqrt();
-                let max = bound * rest[s];
-                let wsum = wu[s] + wl[s];
-                let active = (l > max) & (wsum > 0.0) & (gain[s] > 0.0);
-                // Branch-free: the division is safe to evaluate either way.
-                let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
-                let scale = if active { scale } else { 0.0 };
-                let (a, b) = (wu[s] * scale, wl[s] * scale);
-                ux[s] += dx * a;
-                uy[s] += dy * a;
-                uz[s] += dz * a;
-                lx[s] -= dx * b;
-                ly[s] -= dy * b;
-                lz[s] -= dz * b;
-            }
+            warp_links_dispatch([ux, uy, uz], [lx, ly, lz], rest, gain, wu, wl, bound, omega);
         });
     }
 
@@ -718,26 +730,53 @@ fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
     }
 }
 
-/// [`spring_row`] compiled for AVX2 where the CPU has it (twice the lanes of
-/// the baseline SSE2 build). Rust never fuses a multiply and an add on its
-/// own, so both builds compute bit-identical results.
+/// Project the warp links between two rows (`u` above, `l` below) back
+/// within `bound·rest`, split by inverse mass. All slices have one length.
 #[allow(clippy::too_many_arguments)]
-#[inline]
-fn spring_row_dispatch(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        #[allow(clippy::too_many_arguments)]
-        fn avx2(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
-            spring_row(o, op, q, qp, rest, gain, out, coeff, inv_tau)
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above; `avx2` uses
-            // nothing else beyond the baseline target.
-            return unsafe { avx2(o, op, q, qp, rest, gain, out, coeff, inv_tau) };
-        }
+#[inline(always)]
+fn warp_links(u: [&mut [f32]; 3], l: [&mut [f32]; 3], rest: &[f32], gain: &[f32], wu: &[f32], wl: &[f32], bound: f32, omega: f32) {
+    let m = rest.len();
+    let [ux, uy, uz] = u;
+    let [lx, ly, lz] = l;
+    let (ux, uy, uz, lx, ly, lz) = (&mut ux[..m], &mut uy[..m], &mut uz[..m], &mut lx[..m], &mut ly[..m], &mut lz[..m]);
+    let (gain, wu, wl) = (&gain[..m], &wu[..m], &wl[..m]);
+    for s in 0..m {
+        let (dx, dy, dz) = (lx[s] - ux[s], ly[s] - uy[s], lz[s] - uz[s]);
+        let len = (dx * dx + dy * dy + dz * dz).sqrt();
+        let max = bound * rest[s];
+        let wsum = wu[s] + wl[s];
+        let active = (len > max) & (wsum > 0.0) & (gain[s] > 0.0);
+        // Branch-free: the division is safe to evaluate either way.
+        let scale = omega * (len - max) / (len * wsum).max(f32::MIN_POSITIVE);
+        let scale = if active { scale } else { 0.0 };
+        let (a, b) = (wu[s] * scale, wl[s] * scale);
+        ux[s] += dx * a;
+        uy[s] += dy * a;
+        uz[s] += dz * a;
+        lx[s] -= dx * b;
+        ly[s] -= dy * b;
+        lz[s] -= dz * b;
     }
-    spring_row(o, op, q, qp, rest, gain, out, coeff, inv_tau)
+}
+
+avx2_dispatch! {
+    /// [`warp_links`], AVX2 where available.
+    fn warp_links_dispatch => warp_links(u: [&mut [f32]; 3], l: [&mut [f32]; 3], rest: &[f32], gain: &[f32], wu: &[f32], wl: &[f32], bound: f32, omega: f32)
+}
+
+avx2_dispatch! {
+    /// [`interlace_row`], AVX2 where available.
+    fn interlace_row_dispatch => interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows<'_>, out: &mut [f32], scratch: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32)
+}
+
+avx2_dispatch! {
+    /// [`aero_row`], AVX2 where available.
+    fn aero_row_dispatch => aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32)
+}
+
+avx2_dispatch! {
+    /// [`spring_row`], AVX2 where available.
+    fn spring_row_dispatch => spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32)
 }
 
 /// Spring-damper force on each link's origin (the target gets the opposite):
@@ -846,6 +885,7 @@ pub(crate) const SCRATCH_PER_POINT: usize = 6;
 /// sides hold), falling back to the pair's own axis where a tear leaves none.
 /// Written as plain loops over `s` on component slices so they vectorise.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], scratch: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
     let m = dims.m;
     let (k, c) = (coeff.k, coeff.c * inv_tau);
@@ -931,6 +971,7 @@ fn wind_grid_len(points: usize) -> usize {
 /// interpolated from the grid into `scratch` first, then one plain loop over
 /// the cells does the rest, so it vectorises.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
     let m = dims.m;
     let cells = m - 1;
@@ -1066,7 +1107,7 @@ impl LinkInputs<'_> {
                     below: (t + 1 < dims.n).then(|| (self.mid_row(t + 1), gain_or_ones(self.warp_stretch, t))),
                     cw: gain_or_ones(self.weft_stretch, t),
                 };
-                interlace_row(dims, self.pos, self.prev, t, rest, gain, &near, out_g, scratch, group.coeff, self.ctx.slide, inv_tau);
+                interlace_row_dispatch(dims, self.pos, self.prev, t, rest, gain, &near, out_g, scratch, group.coeff, self.ctx.slide, inv_tau);
             } else {
                 let (s0, s1) = group.s_range(m);
                 let len = s1 - s0;
@@ -1091,7 +1132,7 @@ impl LinkInputs<'_> {
         }
         if t + 1 < dims.n && min_dt <= 1 && self.ctx.air_density > 0.0 {
             let cells = &mut out[self.groups.len() * 3 * m..];
-            aero_row(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t).unwrap_or(self.ones), self.wind_grid, cells, scratch, self.ctx, inv_tau);
+            aero_row_dispatch(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t).unwrap_or(self.ones), self.wind_grid, cells, scratch, self.ctx, inv_tau);
         }
     }
 }
