@@ -164,6 +164,12 @@ fn accessor(
     })
 }
 
+type Attributes = BTreeMap<json::validation::Checked<json::mesh::Semantic>, json::Index<json::Accessor>>;
+
+fn primitive(attributes: Attributes, indices: json::Index<json::Accessor>, mode: json::mesh::Mode) -> json::mesh::Primitive {
+    json::mesh::Primitive { attributes, extensions: Default::default(), extras: Default::default(), indices: Some(indices), material: None, mode: Valid(mode), targets: None }
+}
+
 fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     let lo = points.iter().fold(Vec3::splat(f32::INFINITY), |a, p| a.min(Vec3::from(*p)));
     let hi = points.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(Vec3::from(*p)));
@@ -190,15 +196,7 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
         attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), accessor(&mut root, v, tri.uvs.len(), C::F32, T::Vec2, false, None));
         let v = bin.push(&mut root, &tri.indices, Target::ElementArrayBuffer);
         let indices = accessor(&mut root, v, tri.indices.len(), C::U32, T::Scalar, false, None);
-        primitives.push(json::mesh::Primitive {
-            attributes,
-            extensions: Default::default(),
-            extras: Default::default(),
-            indices: Some(indices),
-            material: None,
-            mode: Valid(json::mesh::Mode::Triangles),
-            targets: None,
-        });
+        primitives.push(primitive(attributes, indices, json::mesh::Mode::Triangles));
     }
     let lines = &geometry.lines;
     if !lines.positions.is_empty() {
@@ -216,15 +214,7 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
         attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor(&mut root, v, lines.colors.len(), C::U8, T::Vec4, true, None));
         let v = bin.push(&mut root, &segments, Target::ElementArrayBuffer);
         let indices = accessor(&mut root, v, segments.len(), C::U32, T::Scalar, false, None);
-        primitives.push(json::mesh::Primitive {
-            attributes,
-            extensions: Default::default(),
-            extras: Default::default(),
-            indices: Some(indices),
-            material: None,
-            mode: Valid(json::mesh::Mode::Lines),
-            targets: None,
-        });
+        primitives.push(primitive(attributes, indices, json::mesh::Mode::Lines));
     }
     if primitives.is_empty() {
         bail!("nothing to export: the geometry is empty");

@@ -730,6 +730,18 @@ fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
     }
 }
 
+/// Provot's projection of one link of length `len` against its bound `max`:
+/// how far, per unit of inverse mass, its ends move along the link vector
+/// (0 within the bound, for a torn link, or between two pinned particles).
+/// Branch-free so the loops around it vectorise; the division is safe to
+/// evaluate either way.
+#[inline(always)]
+fn limit_scale(len: f32, max: f32, wsum: f32, gain: f32, omega: f32) -> f32 {
+    let active = (len > max) & (wsum > 0.0) & (gain > 0.0);
+    let scale = omega * (len - max) / (len * wsum).max(f32::MIN_POSITIVE);
+    if active { scale } else { 0.0 }
+}
+
 /// Project the warp links between two rows (`u` above, `l` below) back
 /// within `bound·rest`, split by inverse mass. All slices have one length.
 #[allow(clippy::too_many_arguments)]
@@ -745,10 +757,7 @@ fn warp_links(u: [&mut [f32]; 3], l: [&mut [f32]; 3], rest: &[f32], gain: &[f32]
         let len = (dx * dx + dy * dy + dz * dz).sqrt();
         let max = bound * rest[s];
         let wsum = wu[s] + wl[s];
-        let active = (len > max) & (wsum > 0.0) & (gain[s] > 0.0);
-        // Branch-free: the division is safe to evaluate either way.
-        let scale = omega * (len - max) / (len * wsum).max(f32::MIN_POSITIVE);
-        let scale = if active { scale } else { 0.0 };
+        let scale = limit_scale(len, max, wsum, gain[s], omega);
         let (a, b) = (wu[s] * scale, wl[s] * scale);
         ux[s] += dx * a;
         uy[s] += dy * a;
@@ -1240,10 +1249,7 @@ impl Lanes {
             let l = (dx * dx + dy * dy + dz * dz).sqrt();
             let max = bound * rest[k];
             let wsum = w0[k] + w1[k];
-            let active = (l > max) & (gain[k] > 0.0) & (wsum > 0.0);
-            // Branch-free: the division is safe to evaluate either way.
-            let scale = omega * (l - max) / (l * wsum).max(f32::MIN_POSITIVE);
-            let scale = if active { scale } else { 0.0 };
+            let scale = limit_scale(l, max, wsum, gain[k], omega);
             let (a, b) = (w0[k] * scale, w1[k] * scale);
             x0[k] += dx * a;
             y0[k] += dy * a;
