@@ -657,6 +657,43 @@ impl Lattice {
         std::mem::swap(&mut self.pos, &mut self.next);
     }
 
+    /// The interlace normal of every pair of `buf`, row-major (empty for the
+    /// single model), computed by the force kernel's own function.
+    fn interlace_normal_field(&self, buf: &[f32]) -> Vec<Vec3> {
+        let dims = self.dims;
+        let m = dims.m;
+        let Some(g) = self.groups.iter().position(|g| g.kind == GroupKind::Interlace) else { return Vec::new() };
+        // Pair midpoints of `buf`, as x, y, z runs per row.
+        let mut mids = vec![0.0f32; dims.n * 3 * m];
+        for t in 0..dims.n {
+            for c in 0..3 {
+                let (w, r) = (&buf[dims.at(t, 0, c)..][..m], &buf[dims.at(t, 1, c)..][..m]);
+                for s in 0..m {
+                    mids[(t * 3 + c) * m + s] = 0.5 * (w[s] + r[s]);
+                }
+            }
+        }
+        let gains = |kind: GroupKind, t: usize| match self.groups.iter().position(|g| g.kind == kind) {
+            Some(i) => &self.link_static[self.static_at(i, 0, t) + m..][..m],
+            None => &self.ones[..],
+        };
+        let row = |t: usize| &mids[t * 3 * m..(t + 1) * 3 * m];
+        let mut scratch = vec![0.0f32; SCRATCH_PER_POINT * m];
+        let mut out = Vec::with_capacity(dims.n * m);
+        for t in 0..dims.n {
+            let near = InterlaceRows {
+                above: (t > 0).then(|| (row(t - 1), gains(GroupKind::Stretch(LinkDir::Warp), t - 1))),
+                here: row(t),
+                below: (t + 1 < dims.n).then(|| (row(t + 1), gains(GroupKind::Stretch(LinkDir::Warp), t))),
+                cw: gains(GroupKind::Stretch(LinkDir::Weft), t),
+            };
+            let rest = &self.link_static[self.static_at(g, 0, t)..][..m];
+            interlace_normals(dims, buf, t, rest, &near, &mut scratch);
+            out.extend((0..m).map(|s| Vec3::new(scratch[s], scratch[m + s], scratch[2 * m + s])));
+        }
+        out
+    }
+
     /// Elastic energy of every spring, J, in the form Störmer–Verlet
     /// conserves for linear springs: `½·k·e(x_n)·e(x_{n−1})`, the product of
     /// a spring's extensions now and one substep ago (`e²` at rest). With the
@@ -665,6 +702,8 @@ impl Lattice {
     pub fn elastic_energy(&self) -> f64 {
         let dims = self.dims;
         let m = dims.m;
+        let normals_now = self.interlace_normal_field(&self.pos);
+        let normals_then = self.interlace_normal_field(&self.prev);
         let mut total = 0.0f64;
         for (g, group) in self.groups.iter().enumerate() {
             for t in 0..dims.n {
@@ -680,11 +719,11 @@ impl Lattice {
                     let rest = self.rest(g, s, t);
                     let ts = (s as isize + group.ds) as usize;
                     let k = (group.coeff.k * gain) as f64;
-                    let extension = |buf: &[f32]| {
+                    let extension = |buf: &[f32], normals: &[Vec3]| {
                         let a = self.position(buf, s, t, group.from);
                         let b = self.position(buf, ts, t + group.dt, group.to);
                         if group.kind == GroupKind::Interlace {
-                            let normal = interlace_normal(self, buf, s, t);
+                            let normal = normals[t * m + s];
                             let d = b - a;
                             let dn = d.dot(normal);
                             (dn - rest, d - normal * dn)
@@ -692,8 +731,8 @@ impl Lattice {
                             ((b - a).length() - rest, Vec3::ZERO)
                         }
                     };
-                    let (e_now, t_now) = extension(&self.pos);
-                    let (e_then, t_then) = extension(&self.prev);
+                    let (e_now, t_now) = extension(&self.pos, &normals_now);
+                    let (e_then, t_then) = extension(&self.prev, &normals_then);
                     let kk = if e_now < 0.0 { k * group.coeff.compression_ratio as f64 } else { k };
                     total += 0.5 * kk * (e_now as f64 * e_then as f64) + 0.5 * k * self.slide as f64 * t_now.dot(t_then) as f64;
                 }
@@ -819,57 +858,6 @@ fn spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], 
     }
 }
 
-fn mid(dims: Dims, buf: &[f32], s: usize, t: usize) -> Vec3 {
-    let p = |sp| Vec3::new(buf[dims.at(t, sp, 0) + s], buf[dims.at(t, sp, 1) + s], buf[dims.at(t, sp, 2) + s]);
-    if dims.species == 2 { 0.5 * (p(0) + p(1)) } else { p(0) }
-}
-
-/// The fabric normal at weave point `(s,t)` from the pair midpoints of its
-/// intact neighbours (central differences where both sides hold), falling
-/// back to `fallback` where no tangent survives a tear.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn normal_at(dims: Dims, pos: &[f32], s: usize, t: usize, cw: Option<&[f32]>, cr_here: Option<&[f32]>, cr_above: Option<&[f32]>, fallback: Vec3) -> Vec3 {
-    let (m, n) = (dims.m, dims.n);
-    let here = mid(dims, pos, s, t);
-    let mut ts = Vec3::ZERO;
-    if let Some(cw) = cw {
-        if s + 1 < m {
-            ts += (mid(dims, pos, s + 1, t) - here) * cw[s];
-        }
-        if s > 0 {
-            ts += (here - mid(dims, pos, s - 1, t)) * cw[s - 1];
-        }
-    }
-    let mut tt = Vec3::ZERO;
-    if let Some(cr) = cr_here.filter(|_| t + 1 < n) {
-        tt += (mid(dims, pos, s, t + 1) - here) * cr[s];
-    }
-    if let Some(cr) = cr_above {
-        tt += (here - mid(dims, pos, s, t - 1)) * cr[s];
-    }
-    let normal = ts.cross(tt);
-    let len = normal.length();
-    if len > 1e-20 { normal / len } else { fallback }
-}
-
-fn interlace_normal(l: &Lattice, buf: &[f32], s: usize, t: usize) -> Vec3 {
-    let gain_row = |kind: GroupKind, row: usize| {
-        l.groups.iter().position(|g| g.kind == kind).map(|i| {
-            let start = l.static_at(i, 0, row) + l.dims.m;
-            &l.link_static[start..start + l.dims.m]
-        })
-    };
-    let cw = gain_row(GroupKind::Stretch(LinkDir::Weft), t);
-    let cr_here = gain_row(GroupKind::Stretch(LinkDir::Warp), t);
-    let cr_above = if t > 0 { gain_row(GroupKind::Stretch(LinkDir::Warp), t - 1) } else { None };
-    let g = l.groups.iter().position(|g| g.kind == GroupKind::Interlace).unwrap_or(0);
-    let w = l.position(buf, s, t, 0);
-    let r = l.position(buf, s, t, 1);
-    let fallback = (r - w).normalize_or(Vec3::Z) * l.rest(g, s, t).signum();
-    normal_at(l.dims, buf, s, t, cw, cr_here, cr_above, fallback)
-}
-
 /// Rows of midpoints and gains around row `t` that the interlace normals need.
 pub(crate) struct InterlaceRows<'a> {
     /// Row `t − 1` and `cr(·, t − 1)`.
@@ -898,6 +886,42 @@ pub(crate) const SCRATCH_PER_POINT: usize = 6;
 fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], scratch: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
     let m = dims.m;
     let (k, c) = (coeff.k, coeff.c * inv_tau);
+    interlace_normals(dims, pos, t, rest, near, scratch);
+    let (nxs, rest_scratch) = scratch[..3 * m].split_at_mut(m);
+    let (nys, nzs) = rest_scratch.split_at_mut(m);
+    let (nxs, nys, nzs) = (&nxs[..m], &nys[..m], &nzs[..m]);
+    let at = |sp: usize, cc: usize| dims.at(t, sp, cc);
+    let (wx, wy, wz) = (&pos[at(0, 0)..][..m], &pos[at(0, 1)..][..m], &pos[at(0, 2)..][..m]);
+    let (rx, ry, rz) = (&pos[at(1, 0)..][..m], &pos[at(1, 1)..][..m], &pos[at(1, 2)..][..m]);
+    let (qwx, qwy, qwz) = (&prev[at(0, 0)..][..m], &prev[at(0, 1)..][..m], &prev[at(0, 2)..][..m]);
+    let (qrx, qry, qrz) = (&prev[at(1, 0)..][..m], &prev[at(1, 1)..][..m], &prev[at(1, 2)..][..m]);
+    let (fx, rest_out) = out[..3 * m].split_at_mut(m);
+    let (fy, fz) = rest_out.split_at_mut(m);
+    let (rest, gain) = (&rest[..m], &gain[..m]);
+    for i in 0..m {
+        let (dx, dy, dz) = (rx[i] - wx[i], ry[i] - wy[i], rz[i] - wz[i]);
+        let (nx, ny, nz) = (nxs[i], nys[i], nzs[i]);
+        // Relative velocity × τ.
+        let (vx, vy, vz) = ((rx[i] - qrx[i]) - (wx[i] - qwx[i]), (ry[i] - qry[i]) - (wy[i] - qwy[i]), (rz[i] - qrz[i]) - (wz[i] - qwz[i]));
+        let dn = dx * nx + dy * ny + dz * nz;
+        let vn = vx * nx + vy * ny + vz * nz;
+        // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
+        let along = k * ((1.0 - slide) * dn - rest[i]) + c * (1.0 - slide) * vn;
+        let g = gain[i];
+        fx[i] = g * (k * slide * dx + c * slide * vx + along * nx);
+        fy[i] = g * (k * slide * dy + c * slide * vy + along * ny);
+        fz[i] = g * (k * slide * dz + c * slide * vz + along * nz);
+    }
+}
+
+/// The interlace normal of every pair in row `t` of `pos`, left in
+/// `scratch[..3m]` as x, y, z runs: from the pair midpoints of intact
+/// neighbours (central differences where both sides hold), falling back to
+/// the pair's own axis, oriented by the draft's sign in `rest`, where a tear
+/// leaves no tangent. The force and the energy both read it from here.
+#[inline(always)]
+fn interlace_normals(dims: Dims, pos: &[f32], t: usize, rest: &[f32], near: &InterlaceRows, scratch: &mut [f32]) {
+    let m = dims.m;
     // Tangents along s (through intact weft links) and along t (warp links).
     let (tsx, rest_scratch) = scratch[..6 * m].split_at_mut(m);
     let (tsy, rest_scratch) = rest_scratch.split_at_mut(m);
@@ -937,32 +961,18 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
     let at = |sp: usize, cc: usize| dims.at(t, sp, cc);
     let (wx, wy, wz) = (&pos[at(0, 0)..][..m], &pos[at(0, 1)..][..m], &pos[at(0, 2)..][..m]);
     let (rx, ry, rz) = (&pos[at(1, 0)..][..m], &pos[at(1, 1)..][..m], &pos[at(1, 2)..][..m]);
-    let (qwx, qwy, qwz) = (&prev[at(0, 0)..][..m], &prev[at(0, 1)..][..m], &prev[at(0, 2)..][..m]);
-    let (qrx, qry, qrz) = (&prev[at(1, 0)..][..m], &prev[at(1, 1)..][..m], &prev[at(1, 2)..][..m]);
-    let (fx, rest_out) = out[..3 * m].split_at_mut(m);
-    let (fy, fz) = rest_out.split_at_mut(m);
-    let (rest, gain) = (&rest[..m], &gain[..m]);
-    let (tsx, tsy, tsz, ttx, tty, ttz) = (&tsx[..m], &tsy[..m], &tsz[..m], &ttx[..m], &tty[..m], &ttz[..m]);
+    let rest = &rest[..m];
+    let (tsx, tsy, tsz, ttx, tty, ttz) = (&mut tsx[..m], &mut tsy[..m], &mut tsz[..m], &ttx[..m], &tty[..m], &ttz[..m]);
     for i in 0..m {
         let (dx, dy, dz) = (rx[i] - wx[i], ry[i] - wy[i], rz[i] - wz[i]);
         // n = ts × tt, normalised; where no tangent survives, the pair's axis
-        // oriented by the draft.
+        // oriented by the draft. Written over ts (n at i needs only ts, tt at i).
         let (nx, ny, nz) = (tsy[i] * ttz[i] - tsz[i] * tty[i], tsz[i] * ttx[i] - tsx[i] * ttz[i], tsx[i] * tty[i] - tsy[i] * ttx[i]);
         let n2 = nx * nx + ny * ny + nz * nz;
         let d2 = dx * dx + dy * dy + dz * dz;
         let use_n = n2 > 1e-30;
         let inv = if use_n { 1.0 / n2.sqrt() } else { rest[i].signum() / d2.sqrt().max(1e-30) };
-        let (nx, ny, nz) = if use_n { (nx * inv, ny * inv, nz * inv) } else { (dx * inv, dy * inv, dz * inv) };
-        // Relative velocity × τ.
-        let (vx, vy, vz) = ((rx[i] - qrx[i]) - (wx[i] - qwx[i]), (ry[i] - qry[i]) - (wy[i] - qwy[i]), (rz[i] - qrz[i]) - (wz[i] - qwz[i]));
-        let dn = dx * nx + dy * ny + dz * nz;
-        let vn = vx * nx + vy * ny + vz * nz;
-        // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
-        let along = k * ((1.0 - slide) * dn - rest[i]) + c * (1.0 - slide) * vn;
-        let g = gain[i];
-        fx[i] = g * (k * slide * dx + c * slide * vx + along * nx);
-        fy[i] = g * (k * slide * dy + c * slide * vy + along * ny);
-        fz[i] = g * (k * slide * dz + c * slide * vz + along * nz);
+        (tsx[i], tsy[i], tsz[i]) = if use_n { (nx * inv, ny * inv, nz * inv) } else { (dx * inv, dy * inv, dz * inv) };
     }
 }
 
