@@ -146,7 +146,6 @@ fn interlace(stiffness: f32, slide: f32) -> InterlaceMaterial {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn direction(tensile: f32, shear_gf: f32, bend_gf: f32, tear: f32) -> DirectionalMaterial {
     DirectionalMaterial {
         tensile_stiffness_n_per_m: tensile,

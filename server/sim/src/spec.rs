@@ -31,7 +31,7 @@ impl Default for Placement {
 
 impl Placement {
     /// A hanging curtain: the fabric's local +y (warp direction) pointing
-    /// down, face toward +z, top edge (t = 0) at `top_left`.
+    /// down, face toward −z, top edge (t = 0) at `top_left`.
     pub fn hanging(top_left: Vec3) -> Placement {
         Placement { translation: top_left, rotation: Quat::from_rotation_x(std::f32::consts::PI) }
     }

@@ -8,15 +8,15 @@
 //! plain `f32` slices that the compiler vectorises.
 //!
 //! **Springs by gather, no atomics.** A spring group links particle `(s,t)`
-//! of species `from` to `(s+ds, t+dt)` of species `to` (`dt ≥ 0`). The first
-//! pass computes each link's force once into a buffer indexed by its origin
-//! row; the second pass gathers, for each particle, `+f` of the links it
-//! starts and `−f` of those it ends, then integrates. Each row is written by
-//! one task and the arithmetic does not depend on how rows are split, so the
-//! result is bit-identical for any thread count.
-//!
-//! The same two-pass shape serves strain limiting (a correction per stretch
-//! link, then a gather) and maps one-to-one onto compute passes on the GPU.
+//! of species `from` to `(s+ds, t+dt)` of species `to` (`dt ≥ 0`). Each
+//! link's force is computed once into a buffer indexed by its origin row,
+//! then each particle gathers `+f` of the links it starts and `−f` of those
+//! it ends, and integrates; the two run band by band so the buffer stays in
+//! cache (`step_forces`). Each row is written by one task and the arithmetic
+//! does not depend on how rows are split, so the result is bit-identical for
+//! any thread count. The force pass maps one-to-one onto GPU compute passes;
+//! strain limiting is Gauss–Seidel in place (`limit_strain`), which a GPU
+//! would run as coloured passes instead.
 
 use glam::Vec3;
 use rayon::prelude::*;
