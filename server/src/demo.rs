@@ -1,11 +1,13 @@
-//! `twill demo`: the demo fabric stepped in real time at its tick rate,
-//! a status line each second. A stand-in for the server's demo session.
+//! The demo fabric: the commands that set up the server's demo session, and
+//! `twill demo`, the same fabric stepped headless in real time with a status
+//! line each second (no server, no clients).
 
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use clap::Args;
 use glam::Vec3;
+use twill_proto::v1 as pb;
 use twill_sim::{CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
 
 #[derive(Args, Debug, Default)]
@@ -30,12 +32,43 @@ pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
     Ok((solver, scene))
 }
 
+/// The demo session's setup, as the API commands a client would send: a
+/// `size`² cotton plain-weave curtain (5 mm weave points) hung by its top edge
+/// in a gusting 1.5 m/s breeze.
+pub fn demo_commands(size: u32) -> Vec<pb::ClientMessage> {
+    use pb::client_message::Command as C;
+    let spacing = 5e-3;
+    let half_width = (size.max(1) - 1) as f32 * spacing / 2.0;
+    vec![
+        pb::ClientMessage {
+            seq: 1,
+            command: Some(C::CreateFabric(pb::CreateFabric {
+                name: "demo curtain".into(),
+                warp_count: size,
+                weft_count: size,
+                preset: "cotton-plain".into(),
+                spacing_m: spacing,
+                placement: Some(pb::Placement { kind: pb::PlacementKind::Hanging as i32, origin: Some(pb::Vec3 { x: -half_width, y: 1.5, z: 0.0 }), rotation: None }),
+                model: pb::Model::Pair as i32,
+                pin_edge: pb::Edge::Top as i32,
+                ..Default::default()
+            })),
+        },
+        pb::ClientMessage {
+            seq: 2,
+            command: Some(C::SetWind(pb::SetWind {
+                wind: Some(pb::Wind { velocity: Some(pb::Vec3 { x: 0.0, y: 0.0, z: 1.5 }), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }),
+            })),
+        },
+    ]
+}
+
 pub fn run(args: DemoArgs) -> Result<()> {
     let size = if args.size == 0 { 64 } else { args.size };
     let (mut solver, scene) = demo_fabric(size)?;
     let params = *solver.params();
     println!("twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps", params.rate_hz, params.substeps);
-    println!("(the WebSocket server and browser viewer are not built yet; this runs the simulation core alone)");
+    println!("(headless: the simulation core alone; `twill serve` runs it behind the API)");
     let tick = Duration::from_secs_f32(params.tick_secs());
     let start = Instant::now();
     let mut next = start;

@@ -20,7 +20,7 @@ use json::validation::USize64;
 use twill_sim::tessellate::{self, Fabric, Geometry, Options, Scale};
 use twill_sim::{Solver, Scene};
 
-use crate::demo;
+use twill_server::demo;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ScaleArg {

@@ -1,14 +1,12 @@
 //! `twill`: the woven-fabric simulation server.
 //!
-//! Today the binary runs the simulation core headless (`twill demo`, the
-//! default) and its benchmark (`twill bench`); the WebSocket API, streaming
-//! and the viewer arrive with the server issue.
+//! `twill` (or `twill serve`) runs the server with its demo session; the
+//! other subcommands work offline on the simulation core.
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
-mod demo;
 mod export;
 mod render;
 
@@ -21,9 +19,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the server (the default): the demo session and the WebSocket API.
+    Serve(twill_server::config::ServeArgs),
     /// Run the demo fabric (hanging plain-weave cotton in the wind) in real
     /// time and print its state once a second.
-    Demo(demo::DemoArgs),
+    Demo(twill_server::demo::DemoArgs),
     /// Measure solver throughput: substeps and particle updates per second.
     Bench(bench::BenchArgs),
     /// Export a fabric tessellated at one scale as .glb or .obj.
@@ -34,10 +34,37 @@ enum Command {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command.unwrap_or(Command::Demo(demo::DemoArgs::default())) {
-        Command::Demo(args) => demo::run(args),
+    match cli.command.unwrap_or_else(|| Command::Serve(ServeOnly::parse_from(["twill"]).args)) {
+        Command::Serve(args) => serve(args),
+        Command::Demo(args) => twill_server::demo::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
         Command::Render(args) => render::run(args),
     }
+}
+
+#[derive(Parser)]
+struct ServeOnly {
+    #[command(flatten)]
+    args: twill_server::config::ServeArgs,
+}
+
+fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
+    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_env("TWILL_LOG").unwrap_or_else(|_| "info".into())).init();
+    let config = args.resolve()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().thread_name("twill-io").build()?;
+    runtime.block_on(async move {
+        let running = twill_server::serve::start(config).await?;
+        // Machine-readable first line: tests and scripts read the address from it.
+        println!("twill listening on http://{}", running.addr);
+        if let Some((viewer, editor)) = &running.demo_tokens {
+            let ws = |t: &str| format!("ws://{}{}?token={t}", running.addr, twill_proto::ws_path(twill_server::serve::DEMO_SESSION));
+            println!("demo session: viewer token {viewer}, editor token {editor}");
+            println!("  editor: {}", ws(editor));
+            println!("  viewer: {}", ws(viewer));
+        }
+        use std::io::Write as _;
+        std::io::stdout().flush()?;
+        running.until_signal().await
+    })
 }

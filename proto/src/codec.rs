@@ -1,0 +1,277 @@
+//! The particle frame encoding of `twill.v1.Frame` (see the proto's comment
+//! on `Frame`): 16-bit quantization in a grid box, keyframes and deltas,
+//! per-plane prediction, zigzag LEB128 varints, zlib.
+//!
+//! Written here rather than taken from a crate: the layout is ours (planes
+//! by axis and species, a delta against a keyframe on the same grid), and the
+//! pieces (a varint, a zigzag, a second difference) are a few lines each; the
+//! only heavy part, deflate, is `miniz_oxide`.
+
+use thiserror::Error;
+
+/// Largest quantized value: positions use the full 16 bits.
+pub const Q_MAX: f32 = 65535.0;
+
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum CodecError {
+    #[error("frame data is not valid zlib: {0}")]
+    Zlib(String),
+    #[error("frame data ends inside a varint or holds {got} values where {want} were expected")]
+    Length { got: usize, want: usize },
+    #[error("frame predictor {0} is not 1 or 2")]
+    Predictor(u32),
+    #[error("a decoded value {0} is outside 0..=65535")]
+    Range(i64),
+    #[error("delta frame needs keyframe {0}, which this decoder does not hold")]
+    MissingBase(u64),
+}
+
+/// A quantization grid: the box `[min, max]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grid {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+impl Grid {
+    /// The keyframe box for `points`: their bounding box grown by a quarter of
+    /// its largest extent, at least `min_margin` (m), so the fabric can move
+    /// for a while before a new keyframe is needed.
+    pub fn around(points: &[[f32; 3]], min_margin: f32) -> Grid {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for p in points {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        if points.is_empty() {
+            lo = [0.0; 3];
+            hi = [0.0; 3];
+        }
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max);
+        let margin = (0.25 * extent).max(min_margin);
+        Grid { min: lo.map(|v| v - margin), max: hi.map(|v| v + margin) }
+    }
+
+    /// The largest decoding error on each axis, m: half a grid step.
+    pub fn error_bound(&self) -> [f32; 3] {
+        std::array::from_fn(|a| (self.max[a] - self.min[a]) / (2.0 * Q_MAX))
+    }
+
+    fn scale(&self, a: usize) -> f32 {
+        let d = self.max[a] - self.min[a];
+        if d > 0.0 { Q_MAX / d } else { 0.0 }
+    }
+
+    /// Quantized planes (x of all particles, then y, then z), or `None` when
+    /// a particle lies outside the box (or is not finite).
+    pub fn quantize(&self, particles: &[[f32; 3]]) -> Option<Vec<u16>> {
+        let n = particles.len();
+        let mut q = vec![0u16; 3 * n];
+        for a in 0..3 {
+            let (lo, k) = (self.min[a], self.scale(a));
+            let plane = &mut q[a * n..(a + 1) * n];
+            for (out, p) in plane.iter_mut().zip(particles) {
+                let v = ((p[a] - lo) * k).round();
+                // `!(0..=MAX).contains` is also true for NaN.
+                if !(0.0..=Q_MAX).contains(&v) {
+                    return None;
+                }
+                *out = v as u16;
+            }
+        }
+        Some(q)
+    }
+
+    /// Positions from quantized planes.
+    pub fn dequantize(&self, q: &[u16]) -> Vec<[f32; 3]> {
+        let n = q.len() / 3;
+        let step: [f32; 3] = std::array::from_fn(|a| (self.max[a] - self.min[a]) / Q_MAX);
+        (0..n).map(|i| std::array::from_fn(|a| self.min[a] + q[a * n + i] as f32 * step[a])).collect()
+    }
+}
+
+fn zigzag(v: i32) -> u32 {
+    ((v << 1) ^ (v >> 31)) as u32
+}
+
+fn unzigzag(u: u32) -> i32 {
+    ((u >> 1) as i32) ^ -((u & 1) as i32)
+}
+
+fn put_varint(out: &mut Vec<u8>, mut u: u32) {
+    while u >= 0x80 {
+        out.push((u as u8) | 0x80);
+        u >>= 7;
+    }
+    out.push(u as u8);
+}
+
+/// Predicts each plane of `values` (planes of `plane_len`) with `predictor`
+/// (1 or 2), varint-codes the residuals and zlib-compresses them.
+pub fn encode_values(values: &[i32], plane_len: usize, predictor: u32, level: u8) -> Vec<u8> {
+    let mut raw = Vec::with_capacity(values.len() * 2);
+    for plane in values.chunks(plane_len.max(1)) {
+        let (mut p1, mut p2) = (0i32, 0i32);
+        for &v in plane {
+            let guess = if predictor >= 2 { 2 * p1 - p2 } else { p1 };
+            put_varint(&mut raw, zigzag(v.wrapping_sub(guess)));
+            p2 = p1;
+            p1 = v;
+        }
+    }
+    miniz_oxide::deflate::compress_to_vec_zlib(&raw, level)
+}
+
+/// The inverse of [`encode_values`]: exactly `count` values.
+pub fn decode_values(data: &[u8], count: usize, plane_len: usize, predictor: u32) -> Result<Vec<i32>, CodecError> {
+    if !(1..=2).contains(&predictor) {
+        return Err(CodecError::Predictor(predictor));
+    }
+    // A varint of a 32-bit value takes at most 5 bytes: a bigger output is
+    // not a frame of this size (and a zlib bomb stops here).
+    let raw = miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, count * 5 + 16).map_err(|e| CodecError::Zlib(format!("{:?}", e.status)))?;
+    let mut out = Vec::with_capacity(count);
+    let mut bytes = raw.iter();
+    let plane_len = plane_len.max(1);
+    let (mut p1, mut p2) = (0i32, 0i32);
+    while out.len() < count {
+        if out.len() % plane_len == 0 {
+            (p1, p2) = (0, 0);
+        }
+        let mut u: u32 = 0;
+        let mut shift = 0;
+        loop {
+            let Some(&b) = bytes.next() else {
+                return Err(CodecError::Length { got: out.len(), want: count });
+            };
+            if shift < 32 {
+                u |= ((b & 0x7f) as u32) << shift;
+            }
+            shift += 7;
+            if b & 0x80 == 0 {
+                break;
+            }
+        }
+        let guess = if predictor >= 2 { p1.wrapping_mul(2).wrapping_sub(p2) } else { p1 };
+        let v = guess.wrapping_add(unzigzag(u));
+        out.push(v);
+        p2 = p1;
+        p1 = v;
+    }
+    if bytes.next().is_some() {
+        return Err(CodecError::Length { got: count + 1, want: count });
+    }
+    Ok(out)
+}
+
+/// Predictor used for keyframes: positions along a row are smooth, so a
+/// linear extrapolation leaves small residuals.
+pub const KEY_PREDICTOR: u32 = 2;
+/// Predictor used for deltas: neighbours move together.
+pub const DELTA_PREDICTOR: u32 = 1;
+
+/// Keyframe data of quantized planes.
+pub fn encode_key(q: &[u16], plane_len: usize, level: u8) -> Vec<u8> {
+    let v: Vec<i32> = q.iter().map(|&x| x as i32).collect();
+    encode_values(&v, plane_len, KEY_PREDICTOR, level)
+}
+
+/// Delta data of `q` against the keyframe's `base` (same grid, same length).
+pub fn encode_delta(q: &[u16], base: &[u16], plane_len: usize, level: u8) -> Vec<u8> {
+    let v: Vec<i32> = q.iter().zip(base).map(|(&a, &b)| a as i32 - b as i32).collect();
+    encode_values(&v, plane_len, DELTA_PREDICTOR, level)
+}
+
+/// Quantized planes from a frame's data: `base` is the keyframe's planes for
+/// a delta, `None` for a keyframe.
+pub fn decode_q(data: &[u8], particle_count: usize, predictor: u32, base: Option<&[u16]>) -> Result<Vec<u16>, CodecError> {
+    let count = 3 * particle_count;
+    let v = decode_values(data, count, particle_count, predictor)?;
+    let mut q = Vec::with_capacity(count);
+    for (i, x) in v.into_iter().enumerate() {
+        let x = x as i64 + base.map_or(0, |b| b.get(i).copied().unwrap_or(0) as i64);
+        if !(0..=65535).contains(&x) {
+            return Err(CodecError::Range(x));
+        }
+        q.push(x as u16);
+    }
+    Ok(q)
+}
+
+/// Decodes a stream of frames of one fabric, keeping the last keyframe.
+#[derive(Default)]
+pub struct FrameDecoder {
+    key: Option<(u64, Vec<u16>)>,
+}
+
+impl FrameDecoder {
+    /// Positions of every particle (weft particles, then warp particles, by
+    /// point index) of `frame`.
+    pub fn decode(&mut self, frame: &crate::v1::Frame) -> Result<Vec<[f32; 3]>, CodecError> {
+        use crate::v1::FrameKind;
+        let count = frame.point_count as usize * frame.particles_per_point as usize;
+        let v3 = |v: &Option<crate::v1::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+        let grid = Grid { min: v3(&frame.grid_min), max: v3(&frame.grid_max) };
+        let q = if frame.kind == FrameKind::Key as i32 {
+            let q = decode_q(&frame.data, count, frame.predictor, None)?;
+            self.key = Some((frame.key_id, q.clone()));
+            q
+        } else {
+            match &self.key {
+                Some((id, base)) if *id == frame.key_id && base.len() == 3 * count => decode_q(&frame.data, count, frame.predictor, Some(base))?,
+                _ => return Err(CodecError::MissingBase(frame.key_id)),
+            }
+        };
+        Ok(grid.dequantize(&q))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zigzag_round_trips() {
+        for v in [0, 1, -1, 2, -2, 65535, -65535, i32::MAX, i32::MIN] {
+            assert_eq!(unzigzag(zigzag(v)), v);
+        }
+        assert_eq!([0, -1, 1, -2].map(zigzag), [0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn key_and_delta_round_trip_within_the_bound() {
+        let pts: Vec<[f32; 3]> = (0..500).map(|i| [(i as f32 * 0.01).sin(), i as f32 * 1e-3, (i as f32 * 0.37).cos() * 0.1]).collect();
+        let grid = Grid::around(&pts, 0.05);
+        let q = grid.quantize(&pts).unwrap();
+        let data = encode_key(&q, pts.len(), 3);
+        let back = grid.dequantize(&decode_q(&data, pts.len(), KEY_PREDICTOR, None).unwrap());
+        let bound = grid.error_bound();
+        for (a, b) in pts.iter().zip(&back) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() <= bound[k] * 1.001 + 1e-6, "{a:?} {b:?}");
+            }
+        }
+        let moved: Vec<[f32; 3]> = pts.iter().map(|p| [p[0] + 0.01, p[1] - 0.002, p[2]]).collect();
+        let q2 = grid.quantize(&moved).unwrap();
+        let d = encode_delta(&q2, &q, pts.len(), 3);
+        assert_eq!(decode_q(&d, pts.len(), DELTA_PREDICTOR, Some(&q)).unwrap(), q2);
+    }
+
+    #[test]
+    fn outside_the_grid_or_nan_does_not_quantize() {
+        let grid = Grid { min: [0.0; 3], max: [1.0; 3] };
+        assert!(grid.quantize(&[[1.5, 0.0, 0.0]]).is_none());
+        assert!(grid.quantize(&[[f32::NAN, 0.0, 0.0]]).is_none());
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        assert!(decode_q(&[1, 2, 3], 10, 1, None).is_err());
+        let short = encode_values(&[1, 2, 3], 3, 1, 1);
+        assert!(matches!(decode_q(&short, 2, 1, None), Err(CodecError::Length { .. })));
+        assert_eq!(decode_values(&short, 3, 3, 7), Err(CodecError::Predictor(7)));
+    }
+}

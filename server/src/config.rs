@@ -1,0 +1,219 @@
+//! Server configuration: built-in defaults, overridden by an optional TOML
+//! file, overridden by environment variables and flags (clap reads both).
+//! Every field's default is documented here and in the README.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+/// Limits, as the named constants their defaults are.
+pub mod limits {
+    /// Largest client message, bytes (a WIF file fits; a frame of commands does not).
+    pub const MAX_MESSAGE_BYTES: u32 = 1 << 20;
+    /// Particles per session: two 512² pair fabrics.
+    pub const MAX_PARTICLES_PER_SESSION: u64 = 2 * 2 * 512 * 512;
+    /// Particles over all sessions of the server.
+    pub const MAX_PARTICLES_PER_SERVER: u64 = 4 * MAX_PARTICLES_PER_SESSION;
+    /// Sustained commands per second per client (a drag at 120 Hz fits).
+    pub const COMMANDS_PER_SECOND: u32 = 200;
+    /// Commands a client may send at once before the rate applies.
+    pub const COMMAND_BURST: u32 = 400;
+    /// Clients per session.
+    pub const MAX_CLIENTS_PER_SESSION: u32 = 256;
+    /// Frames queued per client before the oldest is dropped.
+    pub const FRAME_QUEUE: usize = 4;
+    /// Acks, errors and events queued per client before it is disconnected as too slow.
+    pub const CONTROL_QUEUE: usize = 8192;
+    /// Refusals in a row (rate limit, malformed) after which a client is disconnected.
+    pub const MAX_REFUSALS_IN_A_ROW: u32 = 1000;
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Limits {
+    pub max_message_bytes: u32,
+    pub max_particles_per_session: u64,
+    pub max_particles_per_server: u64,
+    pub commands_per_second: u32,
+    pub command_burst: u32,
+    pub max_clients_per_session: u32,
+    pub frame_queue: usize,
+    pub control_queue: usize,
+    pub max_refusals_in_a_row: u32,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        use limits::*;
+        Limits {
+            max_message_bytes: MAX_MESSAGE_BYTES,
+            max_particles_per_session: MAX_PARTICLES_PER_SESSION,
+            max_particles_per_server: MAX_PARTICLES_PER_SERVER,
+            commands_per_second: COMMANDS_PER_SECOND,
+            command_burst: COMMAND_BURST,
+            max_clients_per_session: MAX_CLIENTS_PER_SESSION,
+            frame_queue: FRAME_QUEUE,
+            control_queue: CONTROL_QUEUE,
+            max_refusals_in_a_row: MAX_REFUSALS_IN_A_ROW,
+        }
+    }
+}
+
+/// The demo session created at start.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DemoConfig {
+    /// Create it (default true).
+    pub enabled: bool,
+    /// Weave points per side of its fabric (default 64).
+    pub size: u32,
+    /// Tokens; unset: random ones, printed at start.
+    pub viewer_token: Option<String>,
+    pub editor_token: Option<String>,
+}
+
+impl Default for DemoConfig {
+    fn default() -> Self {
+        DemoConfig { enabled: true, size: 64, viewer_token: None, editor_token: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Listen address (default 127.0.0.1:7878; port 0 picks a free one).
+    pub addr: SocketAddr,
+    /// Session tick rate, Hz (default 60).
+    pub tick_rate_hz: f32,
+    /// Browser origins allowed to open a WebSocket besides the server's own
+    /// (an `Origin` whose host:port is the request's `Host`). Default none.
+    /// `"*"` allows every origin.
+    pub allowed_origins: Vec<String>,
+    /// Ticks between particle keyframes (default 60: one a second).
+    pub keyframe_interval_ticks: u32,
+    /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1.
+    pub frame_compression_level: u8,
+    pub limits: Limits,
+    pub demo: DemoConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            addr: SocketAddr::from(([127, 0, 0, 1], 7878)),
+            tick_rate_hz: 60.0,
+            allowed_origins: Vec::new(),
+            keyframe_interval_ticks: 60,
+            frame_compression_level: 1,
+            limits: Limits::default(),
+            demo: DemoConfig::default(),
+        }
+    }
+}
+
+/// `twill serve` flags. Each also reads an environment variable.
+#[derive(Args, Debug, Default, Clone)]
+pub struct ServeArgs {
+    /// Listen address [default 127.0.0.1:7878].
+    #[arg(long, env = "TWILL_ADDR")]
+    pub addr: Option<SocketAddr>,
+    /// TOML configuration file (fields as in `Config`; flags and environment win).
+    #[arg(long, env = "TWILL_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Session tick rate, Hz [default 60].
+    #[arg(long, env = "TWILL_TICK_RATE")]
+    pub tick_rate: Option<f32>,
+    /// Extra allowed browser origins, comma separated.
+    #[arg(long, env = "TWILL_ALLOWED_ORIGINS", value_delimiter = ',')]
+    pub allowed_origin: Vec<String>,
+    /// Weave points per side of the demo fabric [default 64].
+    #[arg(long, env = "TWILL_DEMO_SIZE")]
+    pub demo_size: Option<u32>,
+    /// Start without the demo session.
+    #[arg(long, env = "TWILL_NO_DEMO")]
+    pub no_demo: bool,
+    /// Demo session viewer token [default: random].
+    #[arg(long, env = "TWILL_VIEWER_TOKEN")]
+    pub viewer_token: Option<String>,
+    /// Demo session editor token [default: random].
+    #[arg(long, env = "TWILL_EDITOR_TOKEN")]
+    pub editor_token: Option<String>,
+}
+
+impl ServeArgs {
+    /// The configuration these flags, the environment and the file give.
+    pub fn resolve(&self) -> Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?
+            }
+            None => Config::default(),
+        };
+        if let Some(a) = self.addr {
+            config.addr = a;
+        }
+        if let Some(r) = self.tick_rate {
+            config.tick_rate_hz = r;
+        }
+        config.allowed_origins.extend(self.allowed_origin.iter().filter(|o| !o.is_empty()).cloned());
+        if let Some(s) = self.demo_size {
+            config.demo.size = s;
+        }
+        if self.no_demo {
+            config.demo.enabled = false;
+        }
+        if self.viewer_token.is_some() {
+            config.demo.viewer_token = self.viewer_token.clone();
+        }
+        if self.editor_token.is_some() {
+            config.demo.editor_token = self.editor_token.clone();
+        }
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<()> {
+        if !crate::api::TICK_RATE_RANGE.contains(&self.tick_rate_hz) {
+            anyhow::bail!("tick_rate_hz = {} is outside 1..=240", self.tick_rate_hz);
+        }
+        if !(1..=9).contains(&self.frame_compression_level) {
+            anyhow::bail!("frame_compression_level = {} is outside 1..=9", self.frame_compression_level);
+        }
+        if self.keyframe_interval_ticks == 0 {
+            anyhow::bail!("keyframe_interval_ticks must be at least 1");
+        }
+        if self.limits.frame_queue == 0 || self.limits.control_queue == 0 {
+            anyhow::bail!("limits.frame_queue and limits.control_queue must be at least 1");
+        }
+        if self.demo.enabled && !(3..=1024).contains(&self.demo.size) {
+            anyhow::bail!("demo.size = {} is outside 3..=1024", self.demo.size);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_then_flags() {
+        let dir = std::env::temp_dir().join(format!("twill-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("twill.toml");
+        std::fs::write(&path, "tick_rate_hz = 30.0\n[limits]\nmax_clients_per_session = 3\n[demo]\nsize = 16\n").unwrap();
+        let args = ServeArgs { config: Some(path.clone()), demo_size: Some(20), ..Default::default() };
+        let c = args.resolve().unwrap();
+        assert_eq!((c.tick_rate_hz, c.limits.max_clients_per_session, c.demo.size), (30.0, 3, 20));
+        assert_eq!(c.addr, Config::default().addr);
+        std::fs::write(&path, "tick_rat = 30.0\n").unwrap();
+        let err = format!("{:#}", args.resolve().unwrap_err());
+        assert!(err.contains("tick_rat"), "{err}");
+    }
+}

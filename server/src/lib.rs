@@ -1,0 +1,14 @@
+//! # twill-server
+//!
+//! The twill server: sessions that own fabrics and tick them at a fixed
+//! rate on their own threads ([`session`]), the protobuf WebSocket API in
+//! front of them ([`serve`], [`api`]), configuration ([`config`]) and
+//! Prometheus metrics ([`metrics`]). The binary `twill` adds the offline
+//! commands (bench, export, render).
+
+pub mod api;
+pub mod config;
+pub mod demo;
+pub mod metrics;
+pub mod serve;
+pub mod session;

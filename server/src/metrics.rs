@@ -1,0 +1,90 @@
+//! Prometheus metrics, served as text at `GET /metrics`.
+
+use prometheus_client::encoding::text::encode;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
+use prometheus_client::registry::Registry;
+
+/// Every metric the server exports; clone the handles freely (they share
+/// their values).
+pub struct Metrics {
+    registry: Registry,
+    pub sessions: Gauge,
+    pub clients: Gauge,
+    pub particles: Gauge,
+    pub ticks: Counter,
+    pub tick_overruns: Counter,
+    /// Wall time of a tick's work (commands, substeps, publishing), seconds.
+    pub tick_duration: Histogram,
+    /// Wall time between the starts of consecutive ticks, seconds.
+    pub tick_interval: Histogram,
+    pub frames_sent: Counter,
+    pub frames_dropped: Counter,
+    pub bytes_out: Counter,
+    pub commands_accepted: Counter,
+    pub commands_rejected: Counter,
+    pub connections_refused: Counter,
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        let mut registry = Registry::with_prefix("twill");
+        let sessions = Gauge::default();
+        let clients = Gauge::default();
+        let particles = Gauge::default();
+        let ticks = Counter::default();
+        let tick_overruns = Counter::default();
+        // 0.25 ms .. ~0.5 s
+        let tick_duration = Histogram::new(exponential_buckets(0.00025, 2.0, 12));
+        // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
+        // so a p99 within 2 ms of nominal can be read off), coarser beyond.
+        let fine = (10..80).map(|i| i as f64 * 0.0005);
+        let tick_interval = Histogram::new(fine.chain([0.05, 0.1, 0.25, 0.5, 1.0, 2.5]));
+        let frames_sent = Counter::default();
+        let frames_dropped = Counter::default();
+        let bytes_out = Counter::default();
+        let commands_accepted = Counter::default();
+        let commands_rejected = Counter::default();
+        let connections_refused = Counter::default();
+        registry.register("sessions", "Sessions running", sessions.clone());
+        registry.register("clients", "WebSocket clients connected", clients.clone());
+        registry.register("particles", "Particles simulated over all sessions", particles.clone());
+        registry.register("ticks", "Session ticks run", ticks.clone());
+        registry.register("tick_overruns", "Ticks whose work took longer than the tick period", tick_overruns.clone());
+        registry.register("tick_duration_seconds", "Wall time of a tick's work", tick_duration.clone());
+        registry.register("tick_interval_seconds", "Wall time between consecutive tick starts", tick_interval.clone());
+        registry.register("frames_sent", "Particle frames written to clients", frames_sent.clone());
+        registry.register("frames_dropped", "Particle frames dropped because a client's queue was full", frames_dropped.clone());
+        registry.register("bytes_out", "Bytes of WebSocket payload written to clients", bytes_out.clone());
+        registry.register("commands_accepted", "Client commands acknowledged", commands_accepted.clone());
+        registry.register("commands_rejected", "Client messages answered with an error", commands_rejected.clone());
+        registry.register("connections_refused", "WebSocket handshakes refused (token, origin, limits)", connections_refused.clone());
+        Metrics {
+            registry,
+            sessions,
+            clients,
+            particles,
+            ticks,
+            tick_overruns,
+            tick_duration,
+            tick_interval,
+            frames_sent,
+            frames_dropped,
+            bytes_out,
+            commands_accepted,
+            commands_rejected,
+            connections_refused,
+        }
+    }
+}
+
+impl Metrics {
+    /// The Prometheus text exposition of every metric.
+    pub fn render(&self) -> String {
+        let mut out = String::new();
+        // Writing into a String cannot fail.
+        encode(&mut out, &self.registry).expect("metrics encode into a String");
+        out
+    }
+}

@@ -1,0 +1,980 @@
+//! A session: fabrics, the scene they share, and the clients watching them,
+//! ticked at a fixed rate on the session's own thread (DESIGN.md §4).
+//!
+//! The tick, in order: drain what connections sent → apply it (validated,
+//! stamped with the tick it takes effect on) → step every fabric → publish
+//! one immutable frame per fabric, shared by all subscribers → hand each
+//! subscriber its frames. Connection tasks never touch simulation state: they
+//! put [`Inbound`] messages into the session's channel and take bytes out of
+//! their client's two queues. The control queue (acks, errors, events, link
+//! edits) is ordered and never drops; the frame queue is short and drops its
+//! oldest frame when full, so a slow client only ever loses frames.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use glam::Vec3;
+use prost::Message;
+use tokio::sync::{Notify, mpsc};
+use twill_proto::codec::{self, Grid};
+use twill_proto::v1 as pb;
+use twill_sim::{CpuSolver, Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver};
+
+use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
+use crate::config::Config;
+use crate::metrics::Metrics;
+
+use pb::ErrorCode;
+
+pub type ClientId = u32;
+
+/// What the server as a whole shares with its sessions.
+pub struct ServerCtx {
+    pub config: Config,
+    pub metrics: Metrics,
+    /// Particles over every session, against `limits.max_particles_per_server`.
+    pub particles: AtomicU64,
+    pub shutting_down: AtomicBool,
+}
+
+impl ServerCtx {
+    pub fn new(config: Config) -> Arc<ServerCtx> {
+        Arc::new(ServerCtx { config, metrics: Metrics::default(), particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false) })
+    }
+}
+
+/// Something for a connection to write.
+#[derive(Debug)]
+pub enum Outgoing {
+    Message(Bytes),
+    /// Close the WebSocket with this code and reason (after a `Closing` message).
+    Close(u16, String),
+}
+
+struct QueuedFrame {
+    fabric: u32,
+    /// `Some(id)` for a keyframe.
+    key: Option<u64>,
+    bytes: Bytes,
+}
+
+/// A client's frame queue: bounded, dropping the oldest frame when full.
+pub struct FrameQueue {
+    inner: Mutex<VecDeque<QueuedFrame>>,
+    cap: usize,
+    pub notify: Notify,
+}
+
+impl FrameQueue {
+    fn new(cap: usize) -> FrameQueue {
+        FrameQueue { inner: Mutex::new(VecDeque::with_capacity(cap)), cap: cap.max(1), notify: Notify::new() }
+    }
+
+    /// Queues a frame; returns the frame it pushed out, if the queue was full.
+    fn push(&self, frame: QueuedFrame) -> Option<QueuedFrame> {
+        let mut q = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        let dropped = if q.len() >= self.cap { q.pop_front() } else { None };
+        q.push_back(frame);
+        drop(q);
+        self.notify.notify_one();
+        dropped
+    }
+
+    /// The oldest queued frame.
+    pub fn pop(&self) -> Option<Bytes> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner()).pop_front().map(|f| f.bytes)
+    }
+}
+
+/// The connection's ends of a client's queues.
+pub struct ClientLink {
+    pub id: ClientId,
+    /// For the connection's own answers (refusals of what never reached the
+    /// session), ordered with the session's.
+    pub control_tx: mpsc::Sender<Outgoing>,
+    pub control: mpsc::Receiver<Outgoing>,
+    pub frames: Arc<FrameQueue>,
+}
+
+/// What connections send a session.
+pub enum Inbound {
+    Join { id: ClientId, name: String, role: pb::Role, control: mpsc::Sender<Outgoing>, frames: Arc<FrameQueue> },
+    Leave { id: ClientId },
+    Command { client: ClientId, msg: Box<pb::ClientMessage>, cmd: Command },
+}
+
+/// The async side's handle on a session.
+pub struct SessionHandle {
+    pub name: String,
+    pub viewer_token: String,
+    pub editor_token: String,
+    tx: Mutex<Sender<Inbound>>,
+    clients: Arc<AtomicU32>,
+    next_client: AtomicU32,
+    thread: Mutex<Option<JoinHandle<()>>>,
+    ctx: Arc<ServerCtx>,
+}
+
+/// The id of the server itself as a command's author (setup commands).
+pub const SERVER_CLIENT: ClientId = 0;
+
+impl SessionHandle {
+    /// Starts a session's thread.
+    pub fn spawn(name: &str, viewer_token: String, editor_token: String, ctx: Arc<ServerCtx>) -> std::io::Result<Arc<SessionHandle>> {
+        let (tx, rx) = channel();
+        let clients = Arc::new(AtomicU32::new(0));
+        let session = Session::new(name, rx, ctx.clone());
+        let thread = std::thread::Builder::new().name(format!("session-{name}")).spawn(move || session.run())?;
+        ctx.metrics.sessions.inc();
+        Ok(Arc::new(SessionHandle {
+            name: name.to_owned(),
+            viewer_token,
+            editor_token,
+            tx: Mutex::new(tx),
+            clients,
+            next_client: AtomicU32::new(1),
+            thread: Mutex::new(Some(thread)),
+            ctx,
+        }))
+    }
+
+    /// The role a token grants in this session.
+    pub fn role_of(&self, token: &str) -> Option<pb::Role> {
+        // Compare without an early exit, so timing tells nothing about a token.
+        let eq = |a: &str, b: &str| a.len() == b.len() && a.bytes().zip(b.bytes()).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0;
+        if eq(token, &self.editor_token) {
+            Some(pb::Role::Editor)
+        } else if eq(token, &self.viewer_token) {
+            Some(pb::Role::Viewer)
+        } else {
+            None
+        }
+    }
+
+    fn send(&self, msg: Inbound) {
+        // The session thread only ends at shutdown; a message sent after it
+        // is moot.
+        let _ = self.tx.lock().unwrap_or_else(|e| e.into_inner()).send(msg);
+    }
+
+    /// Whether a client would be refused for lack of room now.
+    pub fn is_full(&self) -> bool {
+        self.clients.load(Ordering::SeqCst) >= self.ctx.config.limits.max_clients_per_session
+    }
+
+    /// Admits a client, or refuses it when the session is full.
+    pub fn join(&self, name: String, role: pb::Role) -> ApiResult<ClientLink> {
+        let limits = &self.ctx.config.limits;
+        let max = limits.max_clients_per_session;
+        if self.clients.fetch_add(1, Ordering::SeqCst) >= max {
+            self.clients.fetch_sub(1, Ordering::SeqCst);
+            return Err(ApiError::new(ErrorCode::LimitExceeded, "", format!("session {} is full ({max} clients)", self.name)));
+        }
+        let id = self.next_client.fetch_add(1, Ordering::SeqCst);
+        let (control_tx, control) = mpsc::channel(limits.control_queue);
+        let frames = Arc::new(FrameQueue::new(limits.frame_queue));
+        self.ctx.metrics.clients.inc();
+        self.send(Inbound::Join { id, name, role, control: control_tx.clone(), frames: frames.clone() });
+        Ok(ClientLink { id, control_tx, control, frames })
+    }
+
+    pub fn leave(&self, id: ClientId) {
+        self.clients.fetch_sub(1, Ordering::SeqCst);
+        self.ctx.metrics.clients.dec();
+        self.send(Inbound::Leave { id });
+    }
+
+    pub fn command(&self, client: ClientId, msg: pb::ClientMessage, cmd: Command) {
+        self.send(Inbound::Command { client, msg: Box::new(msg), cmd });
+    }
+
+    /// Waits for the session thread to finish its tick and close its clients
+    /// (after [`ServerCtx::shutting_down`] is set).
+    pub fn join_thread(&self) {
+        if let Some(t) = self.thread.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The particles of `spec` under `model`.
+fn particle_count(spec: &twill_sim::FabricSpec, model: Model) -> u64 {
+    (spec.pair_count() * model.species()) as u64
+}
+
+struct Key {
+    id: u64,
+    /// The session tick it was made at.
+    made_tick: u64,
+    grid: Grid,
+    q: Vec<u16>,
+    bytes: Bytes,
+}
+
+struct Fabric {
+    id: u32,
+    name: String,
+    preset: String,
+    solver: CpuSolver,
+    pin_edge: Option<Edge>,
+    particles: u64,
+    key: Option<Key>,
+    next_key: u64,
+    stats: pb::TickStats,
+}
+
+struct Subscription {
+    /// `None`: every fabric.
+    only: Option<BTreeSet<u32>>,
+    except: BTreeSet<u32>,
+    every: u32,
+    countdown: u32,
+}
+
+impl Subscription {
+    fn wants(&self, fabric: u32) -> bool {
+        !self.except.contains(&fabric) && self.only.as_ref().is_none_or(|o| o.contains(&fabric))
+    }
+}
+
+struct Client {
+    name: String,
+    role: pb::Role,
+    control: mpsc::Sender<Outgoing>,
+    frames: Arc<FrameQueue>,
+    sub: Option<Subscription>,
+    /// The keyframe id each fabric's deltas can be sent against.
+    base: HashMap<u32, u64>,
+    camera: Option<(Vec3, Vec3, f32)>,
+    /// Its control queue overflowed or closed: removed at the end of the tick.
+    dead: bool,
+}
+
+impl Client {
+    fn info(&self, id: ClientId) -> pb::ClientInfo {
+        pb::ClientInfo { client_id: id, name: self.name.clone(), role: self.role as i32 }
+    }
+}
+
+struct Session {
+    name: String,
+    rx: Receiver<Inbound>,
+    ctx: Arc<ServerCtx>,
+    tick: u64,
+    params: SimParams,
+    paused: bool,
+    steps_pending: u32,
+    scene: Scene,
+    collider_ids: Vec<u32>,
+    next_collider: u32,
+    fabrics: BTreeMap<u32, Fabric>,
+    next_fabric: u32,
+    clients: BTreeMap<ClientId, Client>,
+    particles: u64,
+}
+
+fn v3(v: Vec3) -> Option<pb::Vec3> {
+    Some(pb::Vec3 { x: v.x, y: v.y, z: v.z })
+}
+
+fn encode(body: pb::server_message::Body) -> Bytes {
+    Bytes::from(pb::ServerMessage { body: Some(body) }.encode_to_vec())
+}
+
+/// Link ids as the wire numbers them (see the proto header).
+fn link_indices(links: &[LinkId], m: usize) -> pb::Links {
+    let mut out = pb::Links::default();
+    for l in links {
+        match l.dir {
+            LinkDir::Weft => out.weft.push(l.t * (m as u32 - 1) + l.s),
+            LinkDir::Warp => out.warp.push(l.t * m as u32 + l.s),
+        }
+    }
+    out
+}
+
+/// Wire link indices as links of an `m`×`n` fabric.
+fn links_from_indices(links: &LinkIndices, m: usize, n: usize, field: &str) -> ApiResult<Vec<LinkId>> {
+    let (m32, n32) = (m as u32, n as u32);
+    let mut out = Vec::with_capacity(links.weft.len() + links.warp.len());
+    for &i in &links.weft {
+        let (s, t) = (i % (m32 - 1), i / (m32 - 1));
+        if t >= n32 {
+            return Err(ApiError::range(format!("{field}.weft"), format!("weft link {i} is outside the {m}×{n} fabric ({} weft links)", (m - 1) * n)));
+        }
+        out.push(LinkId { dir: LinkDir::Weft, s, t });
+    }
+    for &i in &links.warp {
+        let (s, t) = (i % m32, i / m32);
+        if t >= n32 - 1 {
+            return Err(ApiError::range(format!("{field}.warp"), format!("warp link {i} is outside the {m}×{n} fabric ({} warp links)", m * (n - 1))));
+        }
+        out.push(LinkId { dir: LinkDir::Warp, s, t });
+    }
+    Ok(out)
+}
+
+fn pin_which(w: PinWhich) -> pb::PinWhich {
+    match w {
+        PinWhich::Pair => pb::PinWhich::Pair,
+        PinWhich::Weft => pb::PinWhich::Weft,
+        PinWhich::Warp => pb::PinWhich::Warp,
+    }
+}
+
+impl Fabric {
+    fn m(&self) -> usize {
+        self.solver.spec().warp_count
+    }
+
+    fn pins(&self) -> Vec<pb::PinState> {
+        self.solver
+            .pins()
+            .into_iter()
+            .map(|(id, p)| pb::PinState { pin_id: id, s: p.s as u32, t: p.t as u32, which: pin_which(p.which) as i32, target: p.target.and_then(v3) })
+            .collect()
+    }
+
+    fn info(&self) -> pb::FabricInfo {
+        let spec = self.solver.spec();
+        let model = self.solver.model();
+        pb::FabricInfo {
+            fabric_id: self.id,
+            name: self.name.clone(),
+            warp_count: spec.warp_count as u32,
+            weft_count: spec.weft_count as u32,
+            model: match model {
+                Model::Pair => pb::Model::Pair,
+                Model::Single => pb::Model::Single,
+            } as i32,
+            particles_per_point: model.species() as u32,
+            warp_spacing_m: spec.warp_spacing_m,
+            weft_spacing_m: spec.weft_spacing_m,
+            yarn_diameter_m: spec.yarn_diameter_m,
+            preset: self.preset.clone(),
+            draft: Some(api::draft_to_proto(&spec.draft)),
+            pins: self.pins(),
+            torn: Some(link_indices(&self.solver.connectivity().broken(), spec.warp_count)),
+        }
+    }
+
+    fn check_point(&self, s: u32, t: u32, field: &str) -> ApiResult<()> {
+        let spec = self.solver.spec();
+        if s as usize >= spec.warp_count || t as usize >= spec.weft_count {
+            return Err(ApiError::range(field, format!("weave point ({s},{t}) is outside the {}×{} fabric", spec.warp_count, spec.weft_count)));
+        }
+        Ok(())
+    }
+
+    /// Every particle, weft species first, as the frame layout wants.
+    fn points(&self) -> Vec<[f32; 3]> {
+        let p = self.solver.particles();
+        p.weft.iter().chain(p.warp.iter()).map(|v| v.to_array()).collect()
+    }
+}
+
+impl Session {
+    fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
+        let params = SimParams { rate_hz: ctx.config.tick_rate_hz, ..SimParams::default() };
+        Session {
+            name: name.to_owned(),
+            rx,
+            ctx,
+            tick: 0,
+            params,
+            paused: false,
+            steps_pending: 0,
+            scene: Scene::default(),
+            collider_ids: Vec::new(),
+            next_collider: 1,
+            fabrics: BTreeMap::new(),
+            next_fabric: 1,
+            clients: BTreeMap::new(),
+            particles: 0,
+        }
+    }
+
+    fn run(mut self) {
+        let mut next = Instant::now();
+        let mut last_start: Option<Instant> = None;
+        let mut inbox = Vec::new();
+        loop {
+            // Gather what arrives until the tick is due.
+            loop {
+                let now = Instant::now();
+                if now >= next {
+                    break;
+                }
+                match self.rx.recv_timeout(next - now) {
+                    Ok(m) => inbox.push(m),
+                    Err(RecvTimeoutError::Timeout) => break,
+                    Err(RecvTimeoutError::Disconnected) => return,
+                }
+            }
+            while let Ok(m) = self.rx.try_recv() {
+                inbox.push(m);
+            }
+            let start = Instant::now();
+            if let Some(prev) = last_start {
+                self.ctx.metrics.tick_interval.observe((start - prev).as_secs_f64());
+            }
+            last_start = Some(start);
+
+            for m in inbox.drain(..) {
+                self.handle(m);
+            }
+            if !self.paused || self.steps_pending > 0 {
+                self.steps_pending = self.steps_pending.saturating_sub(1);
+                self.step();
+            }
+            self.publish();
+            self.reap();
+
+            let period = Duration::from_secs_f32(1.0 / self.params.rate_hz);
+            let work = start.elapsed();
+            self.ctx.metrics.tick_duration.observe(work.as_secs_f64());
+            self.ctx.metrics.ticks.inc();
+            if work > period {
+                self.ctx.metrics.tick_overruns.inc();
+            }
+            if self.ctx.shutting_down.load(Ordering::SeqCst) {
+                self.close_all("server shutting down");
+                return;
+            }
+            // Fixed rate. A late tick is followed at once by the next, but
+            // never by a burst: at most one tick's lag is made up.
+            next += period;
+            let now = Instant::now();
+            if next + period < now {
+                next = now;
+            }
+        }
+    }
+
+    fn close_all(&mut self, reason: &str) {
+        let closing = encode(pb::server_message::Body::Closing(pb::Closing { reason: reason.to_owned() }));
+        for c in self.clients.values() {
+            let _ = c.control.try_send(Outgoing::Message(closing.clone()));
+            let _ = c.control.try_send(Outgoing::Close(1001, reason.to_owned()));
+        }
+        self.clients.clear();
+        self.ctx.particles.fetch_sub(self.particles, Ordering::SeqCst);
+        self.ctx.metrics.particles.dec_by(self.particles as i64);
+        self.ctx.metrics.sessions.dec();
+    }
+
+    /// Queues a control message for one client; a full or closed queue marks
+    /// it dead.
+    fn send_to(&mut self, id: ClientId, bytes: Bytes) {
+        if let Some(c) = self.clients.get_mut(&id) {
+            if c.control.try_send(Outgoing::Message(bytes)).is_err() {
+                c.dead = true;
+            }
+        }
+    }
+
+    fn broadcast(&mut self, except: Option<ClientId>, bytes: Bytes) {
+        for (&id, c) in self.clients.iter_mut() {
+            if Some(id) != except && c.control.try_send(Outgoing::Message(bytes.clone())).is_err() {
+                c.dead = true;
+            }
+        }
+    }
+
+    fn reap(&mut self) {
+        let dead: Vec<ClientId> = self.clients.iter().filter(|(_, c)| c.dead).map(|(&id, _)| id).collect();
+        for id in dead {
+            if let Some(c) = self.clients.remove(&id) {
+                // Tell it why, if the queue has room left at all.
+                let _ = c.control.try_send(Outgoing::Close(1008, "client too slow: control queue full".into()));
+                self.announce_left(id, c);
+            }
+        }
+    }
+
+    fn announce_left(&mut self, id: ClientId, c: Client) {
+        let ev = pb::Event { client_id: id, client_name: c.name.clone(), tick: self.tick, what: Some(pb::event::What::Left(c.info(id))), outcome: None };
+        self.broadcast(None, encode(pb::server_message::Body::Event(ev)));
+    }
+
+    fn handle(&mut self, m: Inbound) {
+        match m {
+            Inbound::Join { id, name, role, control, frames } => {
+                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), camera: None, dead: false };
+                let info = client.info(id);
+                self.clients.insert(id, client);
+                let welcome = self.welcome(id, role);
+                self.send_to(id, encode(pb::server_message::Body::Welcome(welcome)));
+                let ev = pb::Event { client_id: id, client_name: info.name.clone(), tick: self.tick, what: Some(pb::event::What::Joined(info)), outcome: None };
+                self.broadcast(Some(id), encode(pb::server_message::Body::Event(ev)));
+            }
+            Inbound::Leave { id } => {
+                if let Some(c) = self.clients.remove(&id) {
+                    self.announce_left(id, c);
+                }
+            }
+            Inbound::Command { client, msg, cmd } => {
+                let shared = cmd.is_shared();
+                let tick = self.tick + 1;
+                match self.apply(client, cmd) {
+                    Ok(outcome) => {
+                        self.ctx.metrics.commands_accepted.inc();
+                        let ack = pb::Ack { seq: msg.seq, tick, outcome: outcome.clone() };
+                        self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
+                        if shared {
+                            let name = self.clients.get(&client).map_or_else(|| "server".to_owned(), |c| c.name.clone());
+                            let ev = pb::Event { client_id: client, client_name: name, tick, what: Some(pb::event::What::Command(*msg)), outcome };
+                            self.broadcast(Some(client), encode(pb::server_message::Body::Event(ev)));
+                        }
+                    }
+                    Err(e) => {
+                        self.ctx.metrics.commands_rejected.inc();
+                        self.send_to(client, encode(pb::server_message::Body::Error(e.to_proto(msg.seq))));
+                    }
+                }
+            }
+        }
+    }
+
+    fn welcome(&self, id: ClientId, role: pb::Role) -> pb::Welcome {
+        let l = &self.ctx.config.limits;
+        pb::Welcome {
+            client_id: id,
+            session: self.name.clone(),
+            role: role as i32,
+            tick: self.tick,
+            tick_rate_hz: self.params.rate_hz,
+            substeps: self.params.substeps,
+            paused: self.paused,
+            wind: Some(api::wind_to_proto(&self.scene.wind)),
+            colliders: self.collider_states(),
+            fabrics: self.fabrics.values().map(Fabric::info).collect(),
+            clients: self.clients.iter().map(|(&id, c)| c.info(id)).collect(),
+            limits: Some(pb::Limits {
+                max_message_bytes: l.max_message_bytes,
+                max_particles_per_session: l.max_particles_per_session,
+                max_particles_per_server: l.max_particles_per_server,
+                commands_per_second: l.commands_per_second,
+                command_burst: l.command_burst,
+                max_clients_per_session: l.max_clients_per_session,
+            }),
+            server_version: env!("CARGO_PKG_VERSION").to_owned(),
+        }
+    }
+
+    fn collider_states(&self) -> Vec<pb::ColliderState> {
+        self.collider_ids.iter().zip(&self.scene.colliders).map(|(&id, c)| pb::ColliderState { collider_id: id, collider: Some(api::collider_to_proto(c)) }).collect()
+    }
+
+    fn fabric(&mut self, id: u32, field: &str) -> ApiResult<&mut Fabric> {
+        self.fabrics.get_mut(&id).ok_or_else(|| ApiError::not_found(field, format!("no fabric {id} in session {}", self.name)))
+    }
+
+    fn collider_index(&self, id: u32, field: &str) -> ApiResult<usize> {
+        self.collider_ids.iter().position(|&c| c == id).ok_or_else(|| ApiError::not_found(field, format!("no collider {id}")))
+    }
+
+    fn link_edits(&mut self, fabric: u32, torn: &[LinkId], mended: &[LinkId], reset: bool) {
+        let Some(f) = self.fabrics.get(&fabric) else { return };
+        let m = f.m();
+        let edits = pb::LinkEdits { fabric_id: fabric, tick: self.tick + 1, torn: Some(link_indices(torn, m)), mended: Some(link_indices(mended, m)), reset };
+        self.broadcast(None, encode(pb::server_message::Body::LinkEdits(edits)));
+    }
+
+    fn apply(&mut self, client: ClientId, cmd: Command) -> ApiResult<Option<pb::Outcome>> {
+        if let Some(c) = self.clients.get(&client) {
+            // Also checked by the connection; the session is the authority.
+            if c.role != pb::Role::Editor && !cmd.viewer_may() {
+                return Err(ApiError::new(ErrorCode::PermissionDenied, "", "viewers may only subscribe and set their camera"));
+            }
+        }
+        let outcome = |o: pb::Outcome| Ok(Some(o));
+        match cmd {
+            Command::CreateFabric(c) => {
+                let particles = particle_count(&c.spec, c.model);
+                let limits = &self.ctx.config.limits;
+                if self.particles + particles > limits.max_particles_per_session {
+                    return Err(ApiError::new(
+                        ErrorCode::LimitExceeded,
+                        "create_fabric.warp_count",
+                        format!("{particles} more particles would pass the session limit of {} ({} in use)", limits.max_particles_per_session, self.particles),
+                    ));
+                }
+                let server_max = limits.max_particles_per_server;
+                let before = self.ctx.particles.fetch_add(particles, Ordering::SeqCst);
+                if before + particles > server_max {
+                    self.ctx.particles.fetch_sub(particles, Ordering::SeqCst);
+                    return Err(ApiError::new(ErrorCode::LimitExceeded, "create_fabric.warp_count", format!("{particles} more particles would pass the server limit of {server_max} ({before} in use)")));
+                }
+                let made = CpuSolver::new(c.spec, c.model, self.params).map_err(ApiError::from).and_then(|mut solver| {
+                    if let Some(e) = c.pin_edge {
+                        solver.pin_edge(e)?;
+                    }
+                    Ok(solver)
+                });
+                let solver = match made {
+                    Ok(s) => s,
+                    Err(e) => {
+                        self.ctx.particles.fetch_sub(particles, Ordering::SeqCst);
+                        return Err(e);
+                    }
+                };
+                self.particles += particles;
+                self.ctx.metrics.particles.inc_by(particles as i64);
+                let id = self.next_fabric;
+                self.next_fabric += 1;
+                let name = if c.name.is_empty() { format!("fabric {id}") } else { c.name };
+                let f = Fabric { id, name, preset: c.preset, solver, pin_edge: c.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default() };
+                let info = f.info();
+                self.fabrics.insert(id, f);
+                outcome(pb::Outcome { fabric_id: id, fabric: Some(info), ..Default::default() })
+            }
+            Command::RemoveFabric(id) => {
+                let f = self.fabrics.remove(&id).ok_or_else(|| ApiError::not_found("remove_fabric.fabric_id", format!("no fabric {id}")))?;
+                self.particles -= f.particles;
+                self.ctx.particles.fetch_sub(f.particles, Ordering::SeqCst);
+                self.ctx.metrics.particles.dec_by(f.particles as i64);
+                for c in self.clients.values_mut() {
+                    c.base.remove(&id);
+                }
+                outcome(pb::Outcome { fabric_id: id, ..Default::default() })
+            }
+            Command::SetWind(w) => {
+                self.scene.wind = w;
+                Ok(None)
+            }
+            Command::Pin(p) => {
+                let f = self.fabric(p.fabric, "pin.fabric_id")?;
+                let ids = match p.edge {
+                    Some(edge) => f.solver.pin_edge(edge)?,
+                    None => {
+                        f.check_point(p.s, p.t, "pin.s")?;
+                        vec![f.solver.pin(Pin { s: p.s as usize, t: p.t as usize, which: p.which, target: p.target })?]
+                    }
+                };
+                outcome(pb::Outcome { fabric_id: p.fabric, pin_ids: ids, ..Default::default() })
+            }
+            Command::MovePin { fabric, pin, target } => {
+                let f = self.fabric(fabric, "move_pin.fabric_id")?;
+                f.solver.move_pin(pin, target).map_err(|e| relabel(e.into(), "move_pin.pin_id"))?;
+                Ok(None)
+            }
+            Command::Unpin { fabric, pins } => {
+                let f = self.fabric(fabric, "unpin.fabric_id")?;
+                let known: BTreeSet<u32> = f.solver.pins().into_iter().map(|(id, _)| id).collect();
+                if let Some(bad) = pins.iter().find(|id| !known.contains(id)) {
+                    return Err(ApiError::not_found("unpin.pin_ids", format!("no pin {bad} on fabric {fabric}")));
+                }
+                for id in pins {
+                    f.solver.unpin(id)?;
+                }
+                Ok(None)
+            }
+            Command::Cut { fabric, cut } => {
+                let f = self.fabric(fabric, "tear.fabric_id")?;
+                let torn = f.solver.cut(&cut)?;
+                let links = link_indices(&torn, f.m());
+                self.link_edits(fabric, &torn, &[], false);
+                outcome(pb::Outcome { fabric_id: fabric, torn: Some(links), ..Default::default() })
+            }
+            Command::TearLinks { fabric, links } => {
+                let f = self.fabric(fabric, "tear.fabric_id")?;
+                let spec = f.solver.spec();
+                let ids = links_from_indices(&links, spec.warp_count, spec.weft_count, "tear.links")?;
+                let torn = f.solver.tear_links(&ids)?;
+                let out = link_indices(&torn, f.m());
+                self.link_edits(fabric, &torn, &[], false);
+                outcome(pb::Outcome { fabric_id: fabric, torn: Some(out), ..Default::default() })
+            }
+            Command::Mend { fabric, links } => {
+                let f = self.fabric(fabric, "mend.fabric_id")?;
+                let spec = f.solver.spec();
+                let ids = links_from_indices(&links, spec.warp_count, spec.weft_count, "mend.links")?;
+                let mended = f.solver.mend_links(&ids)?;
+                let out = link_indices(&mended, f.m());
+                self.link_edits(fabric, &[], &mended, false);
+                outcome(pb::Outcome { fabric_id: fabric, mended: Some(out), ..Default::default() })
+            }
+            Command::EditWeave { fabric, edit } => {
+                let f = self.fabric(fabric, "edit_weave.fabric_id")?;
+                let old = f.solver.spec().draft.clone();
+                let draft = match edit {
+                    WeaveEdit::Replace { mut draft, keep_colours } => {
+                        if keep_colours {
+                            draft.warp_colours = old.warp_colours.clone();
+                            draft.weft_colours = old.weft_colours.clone();
+                        }
+                        draft
+                    }
+                    WeaveEdit::Region { s0, t0, width, height, warp_up } => edit_region(&old, f.solver.spec(), s0, t0, width, height, &warp_up)?,
+                };
+                f.solver.set_draft(draft)?;
+                outcome(pb::Outcome { fabric_id: fabric, fabric: Some(f.info()), ..Default::default() })
+            }
+            Command::AddCollider(c) => {
+                let id = self.next_collider;
+                self.next_collider += 1;
+                self.collider_ids.push(id);
+                self.scene.colliders.push(c);
+                outcome(pb::Outcome { collider_id: id, ..Default::default() })
+            }
+            Command::MoveCollider(id, c) => {
+                let i = self.collider_index(id, "move_collider.collider_id")?;
+                self.scene.colliders[i] = c;
+                Ok(None)
+            }
+            Command::RemoveCollider(id) => {
+                let i = self.collider_index(id, "remove_collider.collider_id")?;
+                self.collider_ids.remove(i);
+                self.scene.colliders.remove(i);
+                Ok(None)
+            }
+            Command::Reset(which) => {
+                let ids: Vec<u32> = match which {
+                    Some(id) => vec![self.fabric(id, "reset.fabric_id")?.id],
+                    None => self.fabrics.keys().copied().collect(),
+                };
+                let mut info = None;
+                for id in ids {
+                    let f = self.fabrics.get_mut(&id).expect("listed above");
+                    f.solver.reset();
+                    if let Some(e) = f.pin_edge {
+                        f.solver.pin_edge(e)?;
+                    }
+                    f.key = None;
+                    info = Some(f.info());
+                    self.link_edits(id, &[], &[], true);
+                }
+                outcome(pb::Outcome { fabric_id: which.unwrap_or(0), fabric: if which.is_some() { info } else { None }, ..Default::default() })
+            }
+            Command::Pause => {
+                self.paused = true;
+                Ok(None)
+            }
+            Command::Resume => {
+                self.paused = false;
+                self.steps_pending = 0;
+                Ok(None)
+            }
+            Command::Step(n) => {
+                if !self.paused {
+                    return Err(ApiError::new(ErrorCode::FailedPrecondition, "step", "step needs a paused session (send Pause first)"));
+                }
+                self.steps_pending = self.steps_pending.saturating_add(n);
+                Ok(None)
+            }
+            Command::SetTickRate(rate) => {
+                let params = SimParams { rate_hz: rate, ..self.params };
+                params.validate()?;
+                for f in self.fabrics.values_mut() {
+                    f.solver.set_params(params)?;
+                }
+                self.params = params;
+                Ok(None)
+            }
+            Command::Camera { eye, target, fov_y_rad } => {
+                if let Some(c) = self.clients.get_mut(&client) {
+                    c.camera = Some((eye, target, fov_y_rad));
+                }
+                Ok(None)
+            }
+            Command::Subscribe { fabrics, rate_hz } => {
+                if let Some(bad) = fabrics.iter().find(|id| !self.fabrics.contains_key(id)) {
+                    return Err(ApiError::not_found("subscribe.fabric_ids", format!("no fabric {bad}")));
+                }
+                let every = if rate_hz <= 0.0 { 1 } else { ((self.params.rate_hz / rate_hz).round() as u32).max(1) };
+                if let Some(c) = self.clients.get_mut(&client) {
+                    let only = (!fabrics.is_empty()).then(|| fabrics.into_iter().collect());
+                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0 });
+                }
+                Ok(None)
+            }
+            Command::Unsubscribe { fabrics } => {
+                if let Some(c) = self.clients.get_mut(&client) {
+                    if fabrics.is_empty() {
+                        c.sub = None;
+                    } else if let Some(sub) = c.sub.as_mut() {
+                        match sub.only.as_mut() {
+                            Some(only) => fabrics.iter().for_each(|f| {
+                                only.remove(f);
+                            }),
+                            None => sub.except.extend(fabrics),
+                        }
+                    }
+                }
+                Ok(None)
+            }
+        }
+    }
+
+    fn step(&mut self) {
+        self.tick += 1;
+        let mut edits = Vec::new();
+        for f in self.fabrics.values_mut() {
+            let t0 = Instant::now();
+            let report = f.solver.tick(&self.scene);
+            f.stats = pb::TickStats {
+                kinetic_energy_j: report.kinetic_energy_j as f32,
+                max_strain_weft: report.max_strain[0],
+                max_strain_warp: report.max_strain[1],
+                step_ms: t0.elapsed().as_secs_f32() * 1e3,
+            };
+            if report.restored {
+                // A rollback may have mended links: resend the whole set.
+                edits.push((f.id, f.solver.connectivity().broken(), true));
+            } else if !report.torn.is_empty() {
+                edits.push((f.id, report.torn, false));
+            }
+        }
+        for (id, torn, reset) in edits {
+            // Stamped with the tick that tore them (already counted).
+            self.tick -= 1;
+            self.link_edits(id, &torn, &[], reset);
+            self.tick += 1;
+        }
+    }
+
+    fn publish(&mut self) {
+        // Who is due a frame this tick.
+        let mut due: Vec<ClientId> = Vec::new();
+        for (&id, c) in self.clients.iter_mut() {
+            if let Some(sub) = c.sub.as_mut() {
+                if sub.countdown == 0 {
+                    sub.countdown = sub.every - 1;
+                    due.push(id);
+                } else {
+                    sub.countdown -= 1;
+                }
+            }
+        }
+        if due.is_empty() {
+            return;
+        }
+        let colliders = self.collider_states();
+        let wind = api::wind_to_proto(&self.scene.wind);
+        let level = self.ctx.config.frame_compression_level;
+        let interval = self.ctx.config.keyframe_interval_ticks as u64;
+        let metrics = &self.ctx.metrics;
+        for f in self.fabrics.values_mut() {
+            let wanted: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id))).collect();
+            if wanted.is_empty() {
+                continue;
+            }
+            let points = f.points();
+            let species = f.solver.model().species() as u32;
+            let point_count = f.solver.spec().pair_count() as u32;
+            let time_s = self.tick as f64 / self.params.rate_hz as f64;
+            let (fid, pins, stats) = (f.id, f.pins(), f.stats);
+            let tick = self.tick;
+            let frame = |kind: pb::FrameKind, key_id: u64, grid: &Grid, predictor: u32, data: Vec<u8>| {
+                let g = |a: [f32; 3]| Some(pb::Vec3 { x: a[0], y: a[1], z: a[2] });
+                encode(pb::server_message::Body::Frame(pb::Frame {
+                    fabric_id: fid,
+                    tick,
+                    time_s,
+                    kind: kind as i32,
+                    key_id,
+                    grid_min: g(grid.min),
+                    grid_max: g(grid.max),
+                    point_count,
+                    particles_per_point: species,
+                    predictor,
+                    data,
+                    pins: pins.clone(),
+                    colliders: colliders.clone(),
+                    stats: Some(stats),
+                    wind: Some(wind.clone()),
+                }))
+            };
+            // A delta against the current keyframe, unless a new keyframe is due.
+            let stale = f.key.as_ref().is_none_or(|k| self.tick.saturating_sub(k.made_tick) >= interval);
+            let delta_q = if stale { None } else { f.key.as_ref().and_then(|k| k.grid.quantize(&points)) };
+            let delta = match delta_q {
+                Some(q) => {
+                    let k = f.key.as_ref().expect("delta needs a key");
+                    let data = codec::encode_delta(&q, &k.q, points.len(), level);
+                    Some(frame(pb::FrameKind::Delta, k.id, &k.grid, codec::DELTA_PREDICTOR, data))
+                }
+                None => {
+                    let grid = Grid::around(&points, 0.05);
+                    match grid.quantize(&points) {
+                        Some(q) => {
+                            let id = f.next_key;
+                            f.next_key += 1;
+                            let data = codec::encode_key(&q, points.len(), level);
+                            let bytes = frame(pb::FrameKind::Key, id, &grid, codec::KEY_PREDICTOR, data);
+                            f.key = Some(Key { id, made_tick: self.tick, grid, q, bytes });
+                            None
+                        }
+                        // Not finite: the solver rolls back next tick; send nothing now.
+                        None => continue,
+                    }
+                }
+            };
+            let key = f.key.as_ref().expect("a key exists here");
+            for id in wanted {
+                let c = self.clients.get_mut(&id).expect("due clients exist");
+                let mut queued = Vec::with_capacity(2);
+                if c.base.get(&f.id) != Some(&key.id) {
+                    queued.push(QueuedFrame { fabric: f.id, key: Some(key.id), bytes: key.bytes.clone() });
+                    c.base.insert(f.id, key.id);
+                }
+                if let Some(d) = &delta {
+                    queued.push(QueuedFrame { fabric: f.id, key: None, bytes: d.clone() });
+                }
+                for q in queued {
+                    if let Some(lost) = c.frames.push(q) {
+                        metrics.frames_dropped.inc();
+                        // A lost keyframe: its deltas are useless, send a key next time.
+                        if let Some(k) = lost.key {
+                            if c.base.get(&lost.fabric) == Some(&k) {
+                                c.base.remove(&lost.fabric);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn relabel(mut e: ApiError, field: &str) -> ApiError {
+    if e.code == ErrorCode::NotFound {
+        e.field = field.to_owned();
+    }
+    e
+}
+
+/// The draft after a region edit (see `DraftRegion` in the proto).
+fn edit_region(old: &Draft, spec: &twill_sim::FabricSpec, s0: u32, t0: u32, width: u32, height: u32, warp_up: &[u8]) -> ApiResult<Draft> {
+    let (s0, t0, w, h) = (s0 as usize, t0 as usize, width as usize, height as usize);
+    let mut draft = if s0 + w <= old.ends() && t0 + h <= old.picks() {
+        old.clone()
+    } else {
+        let (m, n) = (spec.warp_count, spec.weft_count);
+        if s0 + w > m || t0 + h > n {
+            return Err(ApiError::range("edit_weave.region", format!("region {w}×{h} at ({s0},{t0}) is outside the {m}×{n} fabric")));
+        }
+        let mut bits = Vec::with_capacity(m * n);
+        for t in 0..n {
+            for s in 0..m {
+                bits.push(u8::from(old.get(s as i64, t as i64)));
+            }
+        }
+        let mut d = Draft::custom(m, n, &bits)?;
+        d.warp_colours = (0..m).map(|s| old.warp_colour(s)).collect();
+        d.weft_colours = (0..n).map(|t| old.weft_colour(t)).collect();
+        d
+    };
+    for j in 0..h {
+        for i in 0..w {
+            draft.set((s0 + i) as i64, (t0 + j) as i64, warp_up[j * w + i] != 0);
+        }
+    }
+    Ok(draft)
+}
