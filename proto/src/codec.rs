@@ -109,25 +109,47 @@ fn put_varint(out: &mut Vec<u8>, mut u: u32) {
     out.push(u as u8);
 }
 
-/// Predicts each plane of `values` (planes of `plane_len`) with `predictor`
-/// (1 or 2), varint-codes the residuals and zlib-compresses them.
-pub fn encode_values(values: &[i32], plane_len: usize, predictor: u32, level: u8) -> Vec<u8> {
+/// The prediction of value `j` of a plane from the values before it.
+#[inline]
+fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
+    let at = |k: usize| v[k];
+    match predictor {
+        1 => if j >= 1 { at(j - 1) } else { 0 },
+        2 => match j {
+            0 => 0,
+            1 => at(0),
+            _ => at(j - 1).wrapping_mul(2).wrapping_sub(at(j - 2)),
+        },
+        _ => {
+            let (s, t) = (j % row, j / row);
+            match (s, t) {
+                (0, 0) => 0,
+                (_, 0) => at(j - 1),
+                (0, _) => at(j - row),
+                _ => at(j - 1).wrapping_add(at(j - row)).wrapping_sub(at(j - row - 1)),
+            }
+        }
+    }
+}
+
+/// Predicts each plane of `values` (planes of `plane_len`, rows of `row`)
+/// with `predictor` (1: previous value, 2: linear along the plane, 3:
+/// planar from the left, upper and upper-left neighbours), varint-codes the
+/// residuals and zlib-compresses them.
+pub fn encode_values(values: &[i32], plane_len: usize, row: usize, predictor: u32, level: u8) -> Vec<u8> {
     let mut raw = Vec::with_capacity(values.len() * 2);
+    let row = row.max(1);
     for plane in values.chunks(plane_len.max(1)) {
-        let (mut p1, mut p2) = (0i32, 0i32);
-        for &v in plane {
-            let guess = if predictor >= 2 { 2 * p1 - p2 } else { p1 };
-            put_varint(&mut raw, zigzag(v.wrapping_sub(guess)));
-            p2 = p1;
-            p1 = v;
+        for j in 0..plane.len() {
+            put_varint(&mut raw, zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))));
         }
     }
     miniz_oxide::deflate::compress_to_vec_zlib(&raw, level)
 }
 
 /// The inverse of [`encode_values`]: exactly `count` values.
-pub fn decode_values(data: &[u8], count: usize, plane_len: usize, predictor: u32) -> Result<Vec<i32>, CodecError> {
-    if !(1..=2).contains(&predictor) {
+pub fn decode_values(data: &[u8], count: usize, plane_len: usize, row: usize, predictor: u32) -> Result<Vec<i32>, CodecError> {
+    if !(1..=3).contains(&predictor) {
         return Err(CodecError::Predictor(predictor));
     }
     // A varint of a 32-bit value takes at most 5 bytes: a bigger output is
@@ -136,11 +158,8 @@ pub fn decode_values(data: &[u8], count: usize, plane_len: usize, predictor: u32
     let mut out = Vec::with_capacity(count);
     let mut bytes = raw.iter();
     let plane_len = plane_len.max(1);
-    let (mut p1, mut p2) = (0i32, 0i32);
+    let row = row.max(1);
     while out.len() < count {
-        if out.len() % plane_len == 0 {
-            (p1, p2) = (0, 0);
-        }
         let mut u: u32 = 0;
         let mut shift = 0;
         loop {
@@ -155,11 +174,10 @@ pub fn decode_values(data: &[u8], count: usize, plane_len: usize, predictor: u32
                 break;
             }
         }
-        let guess = if predictor >= 2 { p1.wrapping_mul(2).wrapping_sub(p2) } else { p1 };
-        let v = guess.wrapping_add(unzigzag(u));
-        out.push(v);
-        p2 = p1;
-        p1 = v;
+        let start = out.len() - out.len() % plane_len;
+        let j = out.len() - start;
+        let guess = predict(&out[start..], j, row, predictor);
+        out.push(guess.wrapping_add(unzigzag(u)));
     }
     if bytes.next().is_some() {
         return Err(CodecError::Length { got: count + 1, want: count });
@@ -167,29 +185,29 @@ pub fn decode_values(data: &[u8], count: usize, plane_len: usize, predictor: u32
     Ok(out)
 }
 
-/// Predictor used for keyframes: positions along a row are smooth, so a
-/// linear extrapolation leaves small residuals.
-pub const KEY_PREDICTOR: u32 = 2;
-/// Predictor used for deltas: neighbours move together.
-pub const DELTA_PREDICTOR: u32 = 1;
+/// The predictor the server uses, for keyframes and deltas alike: a fabric's
+/// positions (and their changes) are smooth over the weave grid, so the
+/// planar guess from three neighbours leaves small residuals.
+pub const PREDICTOR: u32 = 3;
 
-/// Keyframe data of quantized planes.
-pub fn encode_key(q: &[u16], plane_len: usize, level: u8) -> Vec<u8> {
+/// Keyframe data of quantized planes (planes of `plane_len` = points per
+/// species, rows of `row` = warp count).
+pub fn encode_key(q: &[u16], plane_len: usize, row: usize, level: u8) -> Vec<u8> {
     let v: Vec<i32> = q.iter().map(|&x| x as i32).collect();
-    encode_values(&v, plane_len, KEY_PREDICTOR, level)
+    encode_values(&v, plane_len, row, PREDICTOR, level)
 }
 
 /// Delta data of `q` against the keyframe's `base` (same grid, same length).
-pub fn encode_delta(q: &[u16], base: &[u16], plane_len: usize, level: u8) -> Vec<u8> {
+pub fn encode_delta(q: &[u16], base: &[u16], plane_len: usize, row: usize, level: u8) -> Vec<u8> {
     let v: Vec<i32> = q.iter().zip(base).map(|(&a, &b)| a as i32 - b as i32).collect();
-    encode_values(&v, plane_len, DELTA_PREDICTOR, level)
+    encode_values(&v, plane_len, row, PREDICTOR, level)
 }
 
 /// Quantized planes from a frame's data: `base` is the keyframe's planes for
-/// a delta, `None` for a keyframe.
-pub fn decode_q(data: &[u8], particle_count: usize, predictor: u32, base: Option<&[u16]>) -> Result<Vec<u16>, CodecError> {
+/// a delta, `None` for a keyframe. `particle_count` counts every particle.
+pub fn decode_q(data: &[u8], particle_count: usize, plane_len: usize, row: usize, predictor: u32, base: Option<&[u16]>) -> Result<Vec<u16>, CodecError> {
     let count = 3 * particle_count;
-    let v = decode_values(data, count, particle_count, predictor)?;
+    let v = decode_values(data, count, plane_len, row, predictor)?;
     let mut q = Vec::with_capacity(count);
     for (i, x) in v.into_iter().enumerate() {
         let x = x as i64 + base.map_or(0, |b| b.get(i).copied().unwrap_or(0) as i64);
@@ -213,15 +231,16 @@ impl FrameDecoder {
     pub fn decode(&mut self, frame: &crate::v1::Frame) -> Result<Vec<[f32; 3]>, CodecError> {
         use crate::v1::FrameKind;
         let count = frame.point_count as usize * frame.particles_per_point as usize;
+        let (plane, row) = (frame.point_count as usize, frame.row_length as usize);
         let v3 = |v: &Option<crate::v1::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
         let grid = Grid { min: v3(&frame.grid_min), max: v3(&frame.grid_max) };
         let q = if frame.kind == FrameKind::Key as i32 {
-            let q = decode_q(&frame.data, count, frame.predictor, None)?;
+            let q = decode_q(&frame.data, count, plane, row, frame.predictor, None)?;
             self.key = Some((frame.key_id, q.clone()));
             q
         } else {
             match &self.key {
-                Some((id, base)) if *id == frame.key_id && base.len() == 3 * count => decode_q(&frame.data, count, frame.predictor, Some(base))?,
+                Some((id, base)) if *id == frame.key_id && base.len() == 3 * count => decode_q(&frame.data, count, plane, row, frame.predictor, Some(base))?,
                 _ => return Err(CodecError::MissingBase(frame.key_id)),
             }
         };
@@ -246,8 +265,8 @@ mod tests {
         let pts: Vec<[f32; 3]> = (0..500).map(|i| [(i as f32 * 0.01).sin(), i as f32 * 1e-3, (i as f32 * 0.37).cos() * 0.1]).collect();
         let grid = Grid::around(&pts, 0.05);
         let q = grid.quantize(&pts).unwrap();
-        let data = encode_key(&q, pts.len(), 3);
-        let back = grid.dequantize(&decode_q(&data, pts.len(), KEY_PREDICTOR, None).unwrap());
+        let data = encode_key(&q, 250, 25, 3);
+        let back = grid.dequantize(&decode_q(&data, pts.len(), 250, 25, PREDICTOR, None).unwrap());
         let bound = grid.error_bound();
         for (a, b) in pts.iter().zip(&back) {
             for k in 0..3 {
@@ -256,8 +275,12 @@ mod tests {
         }
         let moved: Vec<[f32; 3]> = pts.iter().map(|p| [p[0] + 0.01, p[1] - 0.002, p[2]]).collect();
         let q2 = grid.quantize(&moved).unwrap();
-        let d = encode_delta(&q2, &q, pts.len(), 3);
-        assert_eq!(decode_q(&d, pts.len(), DELTA_PREDICTOR, Some(&q)).unwrap(), q2);
+        let d = encode_delta(&q2, &q, 250, 25, 3);
+        assert_eq!(decode_q(&d, pts.len(), 250, 25, PREDICTOR, Some(&q)).unwrap(), q2);
+        for predictor in 1..=3 {
+            let v: Vec<i32> = (0..300).map(|i| (i * i % 97) - 40).collect();
+            assert_eq!(decode_values(&encode_values(&v, 100, 10, predictor, 1), 300, 100, 10, predictor).unwrap(), v);
+        }
     }
 
     #[test]
@@ -269,9 +292,9 @@ mod tests {
 
     #[test]
     fn garbage_is_an_error_not_a_panic() {
-        assert!(decode_q(&[1, 2, 3], 10, 1, None).is_err());
-        let short = encode_values(&[1, 2, 3], 3, 1, 1);
-        assert!(matches!(decode_q(&short, 2, 1, None), Err(CodecError::Length { .. })));
-        assert_eq!(decode_values(&short, 3, 3, 7), Err(CodecError::Predictor(7)));
+        assert!(decode_q(&[1, 2, 3], 10, 10, 5, 1, None).is_err());
+        let short = encode_values(&[1, 2, 3], 3, 3, 1, 1);
+        assert!(matches!(decode_q(&short, 2, 2, 2, 1, None), Err(CodecError::Length { .. })));
+        assert_eq!(decode_values(&short, 3, 3, 3, 7), Err(CodecError::Predictor(7)));
     }
 }

@@ -54,6 +54,8 @@ impl std::fmt::Display for ApiError {
     }
 }
 
+impl std::error::Error for ApiError {}
+
 impl From<twill_sim::CommandError> for ApiError {
     fn from(e: twill_sim::CommandError) -> ApiError {
         use twill_sim::CommandError as E;

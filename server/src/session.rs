@@ -868,6 +868,7 @@ impl Session {
             let points = f.points();
             let species = f.solver.model().species() as u32;
             let point_count = f.solver.spec().pair_count() as u32;
+            let row = f.solver.spec().warp_count as u32;
             let time_s = self.tick as f64 / self.params.rate_hz as f64;
             let (fid, pins, stats) = (f.id, f.pins(), f.stats);
             let tick = self.tick;
@@ -889,6 +890,7 @@ impl Session {
                     colliders: colliders.clone(),
                     stats: Some(stats),
                     wind: Some(wind.clone()),
+                    row_length: row,
                 }))
             };
             // A delta against the current keyframe, unless a new keyframe is due.
@@ -897,8 +899,8 @@ impl Session {
             let delta = match delta_q {
                 Some(q) => {
                     let k = f.key.as_ref().expect("delta needs a key");
-                    let data = codec::encode_delta(&q, &k.q, points.len(), level);
-                    Some(frame(pb::FrameKind::Delta, k.id, &k.grid, codec::DELTA_PREDICTOR, data))
+                    let data = codec::encode_delta(&q, &k.q, point_count as usize, row as usize, level);
+                    Some(frame(pb::FrameKind::Delta, k.id, &k.grid, codec::PREDICTOR, data))
                 }
                 None => {
                     let grid = Grid::around(&points, 0.05);
@@ -906,8 +908,8 @@ impl Session {
                         Some(q) => {
                             let id = f.next_key;
                             f.next_key += 1;
-                            let data = codec::encode_key(&q, points.len(), level);
-                            let bytes = frame(pb::FrameKind::Key, id, &grid, codec::KEY_PREDICTOR, data);
+                            let data = codec::encode_key(&q, point_count as usize, row as usize, level);
+                            let bytes = frame(pb::FrameKind::Key, id, &grid, codec::PREDICTOR, data);
                             f.key = Some(Key { id, made_tick: self.tick, grid, q, bytes });
                             None
                         }

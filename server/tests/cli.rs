@@ -58,3 +58,52 @@ fn render_draws_the_swatch_at_three_scales() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `twill serve` on port 0: prints its address and the demo tokens, answers
+/// /healthz and /metrics, and exits cleanly on SIGTERM.
+#[test]
+fn serve_prints_its_address_and_stops_on_sigterm() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "8", "--editor-token", "e1", "--viewer-token", "v1"])
+        .env("TWILL_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start twill serve");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let addr = first.strip_prefix("twill listening on http://").unwrap_or_else(|| panic!("first line {first:?}")).to_owned();
+    let second = lines.next().unwrap().unwrap();
+    assert!(second.contains("viewer token v1") && second.contains("editor token e1"), "{second}");
+    let get = |path: &str| {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").unwrap();
+        let mut out = String::new();
+        s.read_to_string(&mut out).unwrap();
+        out
+    };
+    assert!(get("/healthz").ends_with("ok\n"));
+    // The demo session ticks at 60 Hz.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let metrics = get("/metrics");
+    for name in ["twill_sessions 1", "twill_particles 128", "twill_tick_duration_seconds_bucket", "twill_frames_dropped_total", "twill_bytes_out_total", "twill_commands_accepted_total 2"] {
+        assert!(metrics.contains(name), "{name} missing from\n{metrics}");
+    }
+    let ticks: f64 = metrics.lines().find_map(|l| l.strip_prefix("twill_ticks_total ")).unwrap().trim().parse().unwrap();
+    assert!(ticks >= 15.0, "{ticks} ticks in 0.5 s");
+    let kill = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit status {status}");
+}
+
+#[test]
+fn serve_refuses_a_bad_config_naming_the_field() {
+    let dir = std::env::temp_dir().join(format!("twill-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, "tick_rate_hz = 1000.0\n").unwrap();
+    let (ok, _, err) = twill(&["serve", "--addr", "127.0.0.1:0", "--config", path.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("tick_rate_hz"), "{err}");
+}
