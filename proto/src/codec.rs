@@ -140,8 +140,24 @@ pub fn encode_values(values: &[i32], plane_len: usize, row: usize, predictor: u3
     let mut raw = Vec::with_capacity(values.len() * 2);
     let row = row.max(1);
     for plane in values.chunks(plane_len.max(1)) {
-        for j in 0..plane.len() {
-            put_varint(&mut raw, zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))));
+        if predictor == 3 && plane.len() % row == 0 {
+            // The server's path, row by row without a division per value.
+            for (t, r) in plane.chunks(row).enumerate() {
+                let up = if t > 0 { &plane[(t - 1) * row..t * row] } else { &[][..] };
+                for s in 0..row {
+                    let guess = match (s, t) {
+                        (0, 0) => 0,
+                        (_, 0) => r[s - 1],
+                        (0, _) => up[0],
+                        _ => r[s - 1].wrapping_add(up[s]).wrapping_sub(up[s - 1]),
+                    };
+                    put_varint(&mut raw, zigzag(r[s].wrapping_sub(guess)));
+                }
+            }
+        } else {
+            for j in 0..plane.len() {
+                put_varint(&mut raw, zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))));
+            }
         }
     }
     miniz_oxide::deflate::compress_to_vec_zlib(&raw, level)

@@ -382,7 +382,7 @@ fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
             mat.interlace.damping_ratio = number(v, "create_fabric.material.interlace_damping_ratio", 0.0..=2.0)?;
         }
     }
-    let pl = c.placement.clone().unwrap_or_default();
+    let pl = c.placement.unwrap_or_default();
     let origin = match &pl.origin {
         Some(o) => point(o, "create_fabric.placement.origin")?,
         None => Vec3::new(0.0, 1.5, 0.0),

@@ -17,6 +17,8 @@ pub struct Metrics {
     pub tick_overruns: Counter,
     /// Wall time of a tick's work (commands, substeps, publishing), seconds.
     pub tick_duration: Histogram,
+    /// Wall time spent encoding one fabric's frame (quantize, predict, zlib), seconds.
+    pub frame_encode: Histogram,
     /// Wall time between the starts of consecutive ticks, seconds.
     pub tick_interval: Histogram,
     pub frames_sent: Counter,
@@ -41,6 +43,7 @@ impl Default for Metrics {
         // so a p99 within 2 ms of nominal can be read off), coarser beyond.
         let fine = (10..80).map(|i| i as f64 * 0.0005);
         let tick_interval = Histogram::new(fine.chain([0.05, 0.1, 0.25, 0.5, 1.0, 2.5]));
+        let frame_encode = Histogram::new(exponential_buckets(0.0001, 1.5, 20));
         let frames_sent = Counter::default();
         let frames_dropped = Counter::default();
         let bytes_out = Counter::default();
@@ -54,6 +57,7 @@ impl Default for Metrics {
         registry.register("tick_overruns", "Ticks whose work took longer than the tick period", tick_overruns.clone());
         registry.register("tick_duration_seconds", "Wall time of a tick's work", tick_duration.clone());
         registry.register("tick_interval_seconds", "Wall time between consecutive tick starts", tick_interval.clone());
+        registry.register("frame_encode_seconds", "Wall time encoding one fabric's frame", frame_encode.clone());
         registry.register("frames_sent", "Particle frames written to clients", frames_sent.clone());
         registry.register("frames_dropped", "Particle frames dropped because a client's queue was full", frames_dropped.clone());
         registry.register("bytes_out", "Bytes of WebSocket payload written to clients", bytes_out.clone());
@@ -69,6 +73,7 @@ impl Default for Metrics {
             tick_overruns,
             tick_duration,
             tick_interval,
+            frame_encode,
             frames_sent,
             frames_dropped,
             bytes_out,

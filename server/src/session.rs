@@ -471,11 +471,10 @@ impl Session {
     /// Queues a control message for one client; a full or closed queue marks
     /// it dead.
     fn send_to(&mut self, id: ClientId, bytes: Bytes) {
-        if let Some(c) = self.clients.get_mut(&id) {
-            if c.control.try_send(Outgoing::Message(bytes)).is_err() {
+        if let Some(c) = self.clients.get_mut(&id)
+            && c.control.try_send(Outgoing::Message(bytes)).is_err() {
                 c.dead = true;
             }
-        }
     }
 
     fn broadcast(&mut self, except: Option<ClientId>, bytes: Bytes) {
@@ -865,6 +864,7 @@ impl Session {
             if wanted.is_empty() {
                 continue;
             }
+            let encode_start = Instant::now();
             let points = f.points();
             let species = f.solver.model().species() as u32;
             let point_count = f.solver.spec().pair_count() as u32;
@@ -889,7 +889,7 @@ impl Session {
                     pins: pins.clone(),
                     colliders: colliders.clone(),
                     stats: Some(stats),
-                    wind: Some(wind.clone()),
+                    wind: Some(wind),
                     row_length: row,
                 }))
             };
@@ -918,6 +918,7 @@ impl Session {
                     }
                 }
             };
+            metrics.frame_encode.observe(encode_start.elapsed().as_secs_f64());
             let key = f.key.as_ref().expect("a key exists here");
             for id in wanted {
                 let c = self.clients.get_mut(&id).expect("due clients exist");
@@ -933,11 +934,10 @@ impl Session {
                     if let Some(lost) = c.frames.push(q) {
                         metrics.frames_dropped.inc();
                         // A lost keyframe: its deltas are useless, send a key next time.
-                        if let Some(k) = lost.key {
-                            if c.base.get(&lost.fabric) == Some(&k) {
+                        if let Some(k) = lost.key
+                            && c.base.get(&lost.fabric) == Some(&k) {
                                 c.base.remove(&lost.fabric);
                             }
-                        }
                     }
                 }
             }

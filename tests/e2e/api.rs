@@ -49,11 +49,10 @@ async fn frame_ticks(c: &mut Client, fabric: u32, span: Duration) -> Result<Vec<
     let end = tokio::time::Instant::now() + span;
     let mut ticks = Vec::new();
     while let Ok(m) = tokio::time::timeout_at(end, c.next()).await {
-        if let Some(Body::Frame(f)) = m?.body {
-            if f.fabric_id == fabric {
+        if let Some(Body::Frame(f)) = m?.body
+            && f.fabric_id == fabric {
                 ticks.push(f.tick);
             }
-        }
     }
     Ok(ticks)
 }
@@ -79,7 +78,7 @@ async fn welcome_carries_the_demo_session_and_frames_decode() -> Result<()> {
         let f = &w.fabrics[0];
         assert_eq!((f.warp_count, f.weft_count, f.particles_per_point), (16, 16, 2));
         assert_eq!(f.pins.len(), 16, "the top edge is pinned");
-        assert!(w.wind.as_ref().and_then(|w| w.velocity.clone()).is_some_and(|v| v.z > 1.0), "the demo breeze");
+        assert!(w.wind.as_ref().and_then(|w| w.velocity).is_some_and(|v| v.z > 1.0), "the demo breeze");
         assert!(w.clients.iter().any(|c| c.name == "alice"));
         let id = f.fabric_id;
         c.ok(cmd::subscribe_all(0.0)).await?;
@@ -195,7 +194,7 @@ async fn scene_weave_and_clock_commands_take_effect() -> Result<()> {
 
         // Wind.
         let wind = pb::Wind { velocity: cmd::v3(2.0, 0.0, -1.0), gust_amplitude: 0.2, gust_frequency_hz: 1.0, turbulence: 0.1, turbulence_scale_m: 0.3 };
-        let ack = c.ok(Command::SetWind(pb::SetWind { wind: Some(wind.clone()) })).await?;
+        let ack = c.ok(Command::SetWind(pb::SetWind { wind: Some(wind) })).await?;
         c.frame_at(id, ack.tick).await?;
         assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().wind.as_ref(), Some(&wind));
 
@@ -283,12 +282,11 @@ async fn other_clients_hear_each_command_and_late_joiners_get_the_state() -> Res
         let demo = alice.welcome.fabrics[0].fabric_id;
         // Alice hears Bob join.
         loop {
-            if let Some(Body::Event(e)) = alice.next().await?.body {
-                if let Some(pb::event::What::Joined(who)) = e.what {
+            if let Some(Body::Event(e)) = alice.next().await?.body
+                && let Some(pb::event::What::Joined(who)) = e.what {
                     assert_eq!((who.name.as_str(), who.role), ("bob", pb::Role::Viewer as i32));
                     break;
                 }
-            }
         }
         // Alice pins and cuts; Bob hears both, naming Alice.
         let pin_ack = alice.ok(cmd::pin(demo, 3, 15, None)).await?;
@@ -300,12 +298,11 @@ async fn other_clients_hear_each_command_and_late_joiners_get_the_state() -> Res
         let torn = cut_ack.outcome.clone().unwrap().torn.unwrap();
         let mut heard = Vec::new();
         while heard.len() < 2 {
-            if let Some(Body::Event(e)) = bob.next().await?.body {
-                if let Some(pb::event::What::Command(c)) = e.what {
+            if let Some(Body::Event(e)) = bob.next().await?.body
+                && let Some(pb::event::What::Command(c)) = e.what {
                     assert_eq!((e.client_id, e.client_name.as_str()), (alice.id(), "alice"));
                     heard.push((c.command.clone(), e.tick, e.outcome.clone()));
                 }
-            }
         }
         assert!(matches!(heard[0].0, Some(Command::Pin(_))));
         assert_eq!(heard[0].1, pin_ack.tick);
@@ -337,12 +334,11 @@ async fn other_clients_hear_each_command_and_late_joiners_get_the_state() -> Res
         let alice_id = alice.id();
         alice.close().await?;
         loop {
-            if let Some(Body::Event(e)) = bob.next().await?.body {
-                if let Some(pb::event::What::Left(who)) = e.what {
+            if let Some(Body::Event(e)) = bob.next().await?.body
+                && let Some(pb::event::What::Left(who)) = e.what {
                     assert_eq!(who.client_id, alice_id);
                     break;
                 }
-            }
         }
         server.shutdown().await
     })

@@ -40,7 +40,7 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         let ack = c.ok(create.command.clone().unwrap()).await?;
         let id = ack.outcome.unwrap().fabric_id;
         let created_at = ack.tick - 1;
-        c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere.clone()) })).await?;
+        c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere) })).await?;
         let Command::Tear(mut tear) = cut.clone() else { unreachable!() };
         tear.fabric_id = id;
         let torn = c.ok(Command::Tear(tear.clone())).await?.outcome.unwrap().torn.unwrap();

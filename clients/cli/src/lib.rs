@@ -167,11 +167,10 @@ impl Client {
     /// Reads until a frame of `fabric` that decodes, and returns its tick.
     pub async fn next_frame(&mut self, fabric: u32) -> Result<u64> {
         loop {
-            if let Some(Body::Frame(f)) = self.next().await?.body {
-                if f.fabric_id == fabric && self.fabrics.get(&fabric).is_some_and(|v| v.last_frame.as_ref().is_some_and(|l| l.tick == f.tick)) {
+            if let Some(Body::Frame(f)) = self.next().await?.body
+                && f.fabric_id == fabric && self.fabrics.get(&fabric).is_some_and(|v| v.last_frame.as_ref().is_some_and(|l| l.tick == f.tick)) {
                     return Ok(f.tick);
                 }
-            }
         }
     }
 
@@ -230,11 +229,10 @@ impl Client {
         match &msg.body {
             Some(Body::Ack(a)) => outcome_fabric(&mut self.fabrics, &a.outcome),
             Some(Body::Event(e)) => {
-                if let Some(pb::event::What::Command(c)) = &e.what {
-                    if let Some(Command::RemoveFabric(r)) = &c.command {
+                if let Some(pb::event::What::Command(c)) = &e.what
+                    && let Some(Command::RemoveFabric(r)) = &c.command {
                         self.fabrics.remove(&r.fabric_id);
                     }
-                }
                 outcome_fabric(&mut self.fabrics, &e.outcome)
             }
             Some(Body::LinkEdits(l)) => {

@@ -208,6 +208,26 @@ fn status_kb(pid: u32, key: &str) -> f64 {
     s.lines().find_map(|l| l.strip_prefix(key)).and_then(|v| v.split_whitespace().next()?.parse().ok()).unwrap_or(0.0)
 }
 
+/// The head of a `ServerMessage` holding a `Frame`: the fields the load
+/// benchmark counts, decoded without copying the position data (prost skips
+/// the fields a message type does not declare), so that 100 viewers in one
+/// process cost the machine little besides reading their sockets.
+#[derive(Clone, PartialEq, prost::Message)]
+struct FrameHead {
+    #[prost(enumeration = "pb::FrameKind", tag = "4")]
+    kind: i32,
+    #[prost(uint32, tag = "8")]
+    point_count: u32,
+    #[prost(uint32, tag = "9")]
+    particles_per_point: u32,
+}
+
+#[derive(Clone, PartialEq, prost::Message)]
+struct ServerHead {
+    #[prost(message, optional, tag = "5")]
+    frame: Option<FrameHead>,
+}
+
 #[derive(Default)]
 struct ViewerStats {
     frames: AtomicU64,
@@ -228,8 +248,8 @@ async fn viewer(url: String, rate: f32, stats: Arc<ViewerStats>, counting: Arc<A
         if !counting.load(Ordering::Relaxed) {
             continue;
         }
-        let m = pb::ServerMessage::decode(b.as_ref())?;
-        if let Some(Body::Frame(f)) = m.body {
+        let m = ServerHead::decode(b.as_ref())?;
+        if let Some(f) = m.frame {
             let particles = f.point_count as u64 * f.particles_per_point as u64;
             stats.frames.fetch_add(1, Ordering::Relaxed);
             // The whole WebSocket payload counts, not only the position data.
@@ -284,6 +304,7 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     let ms = |v: f64| v * 1e3;
     let (d0, d1) = (histogram(&m0, "twill_tick_duration_seconds"), histogram(&m1, "twill_tick_duration_seconds"));
     let (i0, i1) = (histogram(&m0, "twill_tick_interval_seconds"), histogram(&m1, "twill_tick_interval_seconds"));
+    let (e0, e1) = (histogram(&m0, "twill_frame_encode_seconds"), histogram(&m1, "twill_frame_encode_seconds"));
     let ticks = counter(&m1, "twill_ticks_total") - counter(&m0, "twill_ticks_total");
     let dropped = counter(&m1, "twill_frames_dropped_total") - counter(&m0, "twill_frames_dropped_total");
     let sent = counter(&m1, "twill_frames_sent_total") - counter(&m0, "twill_frames_sent_total");
@@ -295,6 +316,7 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
         "tick_rate_hz": ticks / wall,
         "tick_duration_ms_p50": ms(quantile(&d0, &d1, 0.5)),
         "tick_duration_ms_p99": ms(quantile(&d0, &d1, 0.99)),
+        "frame_encode_ms_p50": ms(quantile(&e0, &e1, 0.5)),
         "tick_interval_ms_p50": ms(quantile(&i0, &i1, 0.5)),
         "tick_interval_ms_p99": ms(quantile(&i0, &i1, 0.99)),
         "frames_per_client_per_s_mean": mean_fps,
@@ -313,6 +335,7 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
         println!("load: {}² fabric ({} particles), {} viewers at {} Hz, {:.1} s measured", args.size, 2 * args.size * args.size, args.clients, args.rate, wall);
         println!("  ticks/s               {:.1} (nominal 60)", ticks / wall);
         println!("  tick duration  p50/p99 {:.2} / {:.2} ms", ms(quantile(&d0, &d1, 0.5)), ms(quantile(&d0, &d1, 0.99)));
+        println!("  frame encode   p50     {:.2} ms (once per fabric per tick, shared by all viewers)", ms(quantile(&e0, &e1, 0.5)));
         println!("  tick interval  p50/p99 {:.2} / {:.2} ms (nominal 16.67; 0.5 ms histogram buckets)", ms(quantile(&i0, &i1, 0.5)), ms(quantile(&i0, &i1, 0.99)));
         println!("  frames/client/s       mean {mean_fps:.1}, min {min_fps:.1}");
         println!("  frames sent / dropped {sent} / {dropped}");
