@@ -518,3 +518,61 @@ async fn shutdown_closes_clients_with_a_reason() -> Result<()> {
     })
     .await
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
+    within(90, async {
+        let server = start(config()).await?;
+        let mut fast = editor(&server, "fast").await?;
+        // A 96² fabric: ~50 kB frames, so an unread socket fills in a second or two.
+        let big = Command::CreateFabric(pb::CreateFabric { warp_count: 96, weft_count: 96, pin_edge: pb::Edge::Top as i32, ..Default::default() });
+        let id = fast.ok(big).await?.outcome.unwrap().fabric_id;
+        let mut slow = viewer(&server, "slow").await?;
+        slow.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        fast.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        // `slow` reads nothing for 5 s; `fast` keeps up.
+        let t0 = fast.next_frame(id).await?;
+        let start = std::time::Instant::now();
+        let mut frames = 0;
+        while start.elapsed() < Duration::from_secs(5) {
+            fast.next_frame(id).await?;
+            frames += 1;
+        }
+        let t1 = fast.fabrics[&id].last_frame.as_ref().unwrap().tick;
+        let rate = frames as f64 / start.elapsed().as_secs_f64();
+        assert!(rate > 25.0, "the reading client got {rate:.1} frames/s");
+        assert!(t1 - t0 >= 125, "the session kept ticking: {} ticks in 5 s", t1 - t0);
+        let metrics = server.metrics();
+        let dropped: f64 = metrics.lines().find_map(|l| l.strip_prefix("twill_frames_dropped_total ")).unwrap().trim().parse()?;
+        assert!(dropped > 0.0, "the slow client's frames were dropped:\n{metrics}");
+        // Reading again, the slow client gets its ack and a frame it can decode.
+        let ack = slow.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.0, 2.0), target: cmd::v3(0.0, 1.0, 0.0), fov_y_rad: 1.0 })).await?;
+        let t = slow.frame_at(id, ack.tick).await?;
+        assert!(t >= ack.tick);
+        assert_eq!(slow.fabrics[&id].positions.len(), 2 * 96 * 96);
+        server.shutdown().await
+    })
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_session_refuses_the_next_client() -> Result<()> {
+    within(30, async {
+        let mut config = config();
+        config.limits.max_clients_per_session = 2;
+        let server = start(config).await?;
+        let _a = viewer(&server, "a").await?;
+        let _b = viewer(&server, "b").await?;
+        let refused = tokio_tungstenite::connect_async(url(&server, VIEWER, "c")).await;
+        match refused {
+            Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status().as_u16(), 503),
+            other => bail!("expected 503, got {:?}", other.map(|_| ())),
+        }
+        drop(_a);
+        // Once one leaves, there is room again.
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        viewer(&server, "d").await?;
+        server.shutdown().await
+    })
+    .await
+}
