@@ -96,8 +96,16 @@ pub struct Config {
     pub keyframe_interval_ticks: u32,
     /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1.
     pub frame_compression_level: u8,
+    /// Directory of the built browser viewer, served at `/` (default: the
+    /// source tree's `clients/web/dist`, which `scripts/run` builds).
+    pub web_root: PathBuf,
     pub limits: Limits,
     pub demo: DemoConfig,
+}
+
+/// Where `npm run build` in `clients/web` puts the viewer.
+pub fn default_web_root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../clients/web/dist"))
 }
 
 impl Default for Config {
@@ -108,6 +116,7 @@ impl Default for Config {
             allowed_origins: Vec::new(),
             keyframe_interval_ticks: 60,
             frame_compression_level: 1,
+            web_root: default_web_root(),
             limits: Limits::default(),
             demo: DemoConfig::default(),
         }
@@ -132,6 +141,9 @@ pub struct ServeArgs {
     /// Weave points per side of the demo fabric [default 64].
     #[arg(long, env = "TWILL_DEMO_SIZE")]
     pub demo_size: Option<u32>,
+    /// Directory of the built browser viewer [default: clients/web/dist].
+    #[arg(long, env = "TWILL_WEB_ROOT")]
+    pub web_root: Option<PathBuf>,
     /// Start without the demo session.
     #[arg(long, env = "TWILL_NO_DEMO")]
     pub no_demo: bool,
@@ -162,6 +174,9 @@ impl ServeArgs {
         config.allowed_origins.extend(self.allowed_origin.iter().filter(|o| !o.is_empty()).cloned());
         if let Some(s) = self.demo_size {
             config.demo.size = s;
+        }
+        if let Some(w) = &self.web_root {
+            config.web_root = w.clone();
         }
         if self.no_demo {
             config.demo.enabled = false;

@@ -60,8 +60,10 @@ fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
         if let Some((viewer, editor)) = &running.demo_tokens {
             let ws = |t: &str| format!("ws://{}{}?token={t}", running.addr, twill_proto::ws_path(twill_server::serve::DEMO_SESSION));
             println!("demo session: viewer token {viewer}, editor token {editor}");
-            println!("  editor: {}", ws(editor));
-            println!("  viewer: {}", ws(viewer));
+            println!("  browser, editing:   http://{}/?token={editor}&name=designer", running.addr);
+            println!("  browser, read only: http://{}/?token={viewer}&name=guest", running.addr);
+            println!("  WebSocket, editor:  {}", ws(editor));
+            println!("  WebSocket, viewer:  {}", ws(viewer));
         }
         use std::io::Write as _;
         std::io::stdout().flush()?;

@@ -142,9 +142,15 @@ pub async fn start(config: Config) -> Result<Running> {
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics))
         .route("/v1/sessions", get(sessions))
-        .route("/v1/sessions/{session}/ws", get(ws))
-        .route("/", get(index))
-        .with_state(app.clone());
+        .route("/v1/sessions/{session}/ws", get(ws));
+    let web_root = &ctx.config.web_root;
+    let router = if web_root.join("index.html").is_file() {
+        router.fallback_service(tower_http::services::ServeDir::new(web_root))
+    } else {
+        tracing::warn!(path = %web_root.display(), "browser viewer not built (scripts/run builds it); serving a landing page at /");
+        router.route("/", get(index))
+    };
+    let router = router.with_state(app.clone());
     let (stop, stopped) = oneshot::channel::<()>();
     let task = tokio::spawn(async move {
         axum::serve(listener, router)
@@ -174,8 +180,10 @@ async fn sessions(State(app): State<Arc<App>>) -> impl IntoResponse {
 async fn index() -> impl IntoResponse {
     (
         [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
-        "<!doctype html><title>twill</title><h1>twill</h1><p>The WebSocket API is at <code>/v1/sessions/{session}/ws?token=TOKEN</code>; \
-         see <code>proto/twill/v1/twill.proto</code>. Metrics: <a href=/metrics>/metrics</a>.</p>",
+        "<!doctype html><title>twill</title><h1>twill</h1><p>The browser viewer is not built: run <code>scripts/run</code> \
+         (or <code>npm ci && npm run build</code> in <code>clients/web</code>). The WebSocket API is at \
+         <code>/v1/sessions/{session}/ws?token=TOKEN</code>; see <code>proto/twill/v1/twill.proto</code>. \
+         Metrics: <a href=/metrics>/metrics</a>.</p>",
     )
 }
 

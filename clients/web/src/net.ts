@@ -1,0 +1,295 @@
+// The connection to a twill session: protobuf messages over one WebSocket,
+// the session state they describe, and the frame decoding the proto
+// specifies (16-bit grid, planar prediction, zigzag varints, zlib).
+
+import { create, fromBinary, toBinary, type MessageInitShape } from "@bufbuild/protobuf";
+import {
+  ClientMessageSchema,
+  ErrorCode,
+  FrameKind,
+  ServerMessageSchema,
+  type Ack,
+  type ClientInfo,
+  type ClientMessage,
+  type Error as PbError,
+  type Event,
+  type FabricInfo,
+  type Frame,
+  type ServerMessage,
+  type Welcome,
+} from "./gen/twill/v1/twill_pb";
+
+export * from "./gen/twill/v1/twill_pb";
+
+export type Command = MessageInitShape<typeof ClientMessageSchema>["command"];
+
+/** A refused command, with the server's code, field and message. */
+export class Refused extends Error {
+  constructor(public readonly error: PbError) {
+    super(`${ErrorCode[error.code] ?? error.code}${error.field ? " " + error.field : ""}: ${error.message}`);
+  }
+}
+
+async function inflate(data: Uint8Array): Promise<Uint8Array> {
+  const stream = new Blob([data as BlobPart]).stream().pipeThrough(new DecompressionStream("deflate"));
+  return new Uint8Array(await new Response(stream).arrayBuffer());
+}
+
+function residuals(raw: Uint8Array, count: number): Int32Array {
+  const out = new Int32Array(count);
+  let k = 0;
+  let u = 0;
+  let shift = 0;
+  for (let i = 0; i < raw.length; i++) {
+    const b = raw[i];
+    u += (b & 0x7f) * 2 ** shift;
+    shift += 7;
+    if (!(b & 0x80)) {
+      if (k >= count) throw new Error("frame holds more values than it says");
+      out[k++] = u % 2 === 0 ? u / 2 : -(u + 1) / 2; // zigzag back to signed
+      u = 0;
+      shift = 0;
+    }
+  }
+  if (k !== count) throw new Error(`frame holds ${k} values, expected ${count}`);
+  return out;
+}
+
+function unpredict(r: Int32Array, plane: number, row: number, predictor: number): Int32Array {
+  const v = new Int32Array(r.length);
+  for (let start = 0; start < r.length; start += plane) {
+    const end = Math.min(start + plane, r.length);
+    for (let i = start; i < end; i++) {
+      const j = i - start;
+      let g = 0;
+      if (predictor === 1) g = j >= 1 ? v[i - 1] : 0;
+      else if (predictor === 2) g = j === 0 ? 0 : j === 1 ? v[i - 1] : 2 * v[i - 1] - v[i - 2];
+      else {
+        const s = j % row;
+        const t = (j - s) / row;
+        if (s === 0 && t === 0) g = 0;
+        else if (t === 0) g = v[i - 1];
+        else if (s === 0) g = v[i - row];
+        else g = v[i - 1] + v[i - row] - v[i - row - 1];
+      }
+      v[i] = g + r[i];
+    }
+  }
+  return v;
+}
+
+/** Decodes the frames of one fabric; keeps its last keyframe. */
+export class FrameDecoder {
+  private keyId = -1n;
+  private keyQ: Int32Array | null = null;
+
+  /** Positions as x, y, z triples: weft particles, then warp particles. */
+  async decode(f: Frame): Promise<Float32Array | null> {
+    const n = f.pointCount * f.particlesPerPoint;
+    const values = unpredict(residuals(await inflate(f.data), 3 * n), f.pointCount, f.rowLength, f.predictor);
+    let q = values;
+    if (f.kind === FrameKind.KEY) {
+      this.keyId = f.keyId;
+      this.keyQ = values;
+    } else {
+      if (this.keyQ === null || this.keyId !== f.keyId) return null; // its keyframe was lost
+      q = new Int32Array(values.length);
+      for (let i = 0; i < q.length; i++) q[i] = values[i] + this.keyQ[i];
+    }
+    const lo = [f.gridMin?.x ?? 0, f.gridMin?.y ?? 0, f.gridMin?.z ?? 0];
+    const hi = [f.gridMax?.x ?? 0, f.gridMax?.y ?? 0, f.gridMax?.z ?? 0];
+    const out = new Float32Array(3 * n);
+    for (let a = 0; a < 3; a++) {
+      const step = (hi[a] - lo[a]) / 65535;
+      for (let i = 0; i < n; i++) out[3 * i + a] = lo[a] + q[a * n + i] * step;
+    }
+    return out;
+  }
+}
+
+/** What the viewer knows of one fabric. */
+export class FabricState {
+  tornWeft = new Set<number>();
+  tornWarp = new Set<number>();
+  positions: Float32Array | null = null;
+  frame: Frame | null = null;
+  decoder = new FrameDecoder();
+  /** Bumped whenever the torn set or the draft changes (topology). */
+  topology = 0;
+
+  constructor(public info: FabricInfo) {
+    this.setTorn(info);
+  }
+
+  setTorn(info: FabricInfo) {
+    this.tornWeft = new Set(info.torn?.weft ?? []);
+    this.tornWarp = new Set(info.torn?.warp ?? []);
+    this.topology++;
+  }
+}
+
+export interface Handlers {
+  frame?: (fabric: FabricState) => void;
+  event?: (e: Event) => void;
+  fabrics?: () => void;
+  clients?: () => void;
+  closed?: (why: string) => void;
+}
+
+export interface Stats {
+  frames: number;
+  bytes: number;
+  lastTick: bigint;
+  latencyMs: number;
+}
+
+/** One WebSocket to a session. */
+export class Session {
+  welcome!: Welcome;
+  fabrics = new Map<number, FabricState>();
+  clients = new Map<number, ClientInfo>();
+  stats: Stats = { frames: 0, bytes: 0, lastTick: 0n, latencyMs: NaN };
+  private seq = 0;
+  private waiting = new Map<number, { resolve: (a: Ack) => void; reject: (e: Refused) => void; sent: number }>();
+  private decoding = Promise.resolve();
+
+  private constructor(
+    private ws: WebSocket,
+    public handlers: Handlers,
+  ) {}
+
+  static connect(url: string, handlers: Handlers = {}): Promise<Session> {
+    return new Promise((resolve, reject) => {
+      const ws = new WebSocket(url);
+      ws.binaryType = "arraybuffer";
+      const s = new Session(ws, handlers);
+      let welcomed = false;
+      ws.onmessage = (ev) => {
+        const bytes = new Uint8Array(ev.data as ArrayBuffer);
+        s.stats.bytes += bytes.length;
+        const msg = fromBinary(ServerMessageSchema, bytes);
+        if (!welcomed) {
+          if (msg.body.case !== "welcome") return reject(new Error(`expected welcome, got ${msg.body.case}`));
+          welcomed = true;
+          s.onWelcome(msg.body.value);
+          resolve(s);
+          return;
+        }
+        s.onMessage(msg);
+      };
+      ws.onerror = () => {
+        if (!welcomed) reject(new Error(`could not connect to ${url}`));
+      };
+      ws.onclose = (ev) => {
+        if (!welcomed) reject(new Error(`refused (${ev.code}) ${ev.reason}`));
+        s.handlers.closed?.(ev.reason || `connection closed (${ev.code})`);
+      };
+    });
+  }
+
+  private onWelcome(w: Welcome) {
+    this.welcome = w;
+    for (const f of w.fabrics) this.fabrics.set(f.fabricId, new FabricState(f));
+    for (const c of w.clients) this.clients.set(c.clientId, c);
+  }
+
+  private applyOutcome(o: Ack["outcome"]) {
+    const info = o?.fabric;
+    if (!info) return;
+    const known = this.fabrics.get(info.fabricId);
+    if (known) {
+      const torn = known.info.torn;
+      known.info = info;
+      if (!info.torn) known.info.torn = torn;
+      known.topology++;
+    } else this.fabrics.set(info.fabricId, new FabricState(info));
+    this.handlers.fabrics?.();
+  }
+
+  private onMessage(msg: ServerMessage) {
+    const b = msg.body;
+    switch (b.case) {
+      case "ack": {
+        const w = this.waiting.get(b.value.seq);
+        this.applyOutcome(b.value.outcome);
+        if (w) {
+          this.waiting.delete(b.value.seq);
+          this.stats.latencyMs = performance.now() - w.sent;
+          w.resolve(b.value);
+        }
+        break;
+      }
+      case "error": {
+        const w = this.waiting.get(b.value.seq);
+        if (w) {
+          this.waiting.delete(b.value.seq);
+          this.stats.latencyMs = performance.now() - w.sent;
+          w.reject(new Refused(b.value));
+        }
+        break;
+      }
+      case "event": {
+        const e = b.value;
+        this.applyOutcome(e.outcome);
+        if (e.what.case === "joined") this.clients.set(e.what.value.clientId, e.what.value);
+        if (e.what.case === "left") this.clients.delete(e.what.value.clientId);
+        if (e.what.case === "joined" || e.what.case === "left") this.handlers.clients?.();
+        if (e.what.case === "command" && e.what.value.command.case === "removeFabric") {
+          this.fabrics.delete(e.what.value.command.value.fabricId);
+          this.handlers.fabrics?.();
+        }
+        this.handlers.event?.(e);
+        break;
+      }
+      case "linkEdits": {
+        const e = b.value;
+        const f = this.fabrics.get(e.fabricId);
+        if (!f) break;
+        if (e.reset) {
+          f.tornWeft.clear();
+          f.tornWarp.clear();
+        }
+        for (const i of e.torn?.weft ?? []) f.tornWeft.add(i);
+        for (const i of e.torn?.warp ?? []) f.tornWarp.add(i);
+        for (const i of e.mended?.weft ?? []) f.tornWeft.delete(i);
+        for (const i of e.mended?.warp ?? []) f.tornWarp.delete(i);
+        f.topology++;
+        break;
+      }
+      case "frame": {
+        const frame = b.value;
+        const f = this.fabrics.get(frame.fabricId);
+        if (!f) break;
+        this.stats.frames++;
+        this.stats.lastTick = frame.tick;
+        // Decode in arrival order (inflate is asynchronous).
+        this.decoding = this.decoding.then(async () => {
+          const p = await f.decoder.decode(frame);
+          if (p) {
+            f.positions = p;
+            f.frame = frame;
+            this.handlers.frame?.(f);
+          }
+        });
+        break;
+      }
+      case "closing":
+        this.handlers.closed?.(b.value.reason);
+        break;
+    }
+  }
+
+  /** Sends a command; resolves with its Ack, rejects with Refused. */
+  request(command: Command): Promise<Ack> {
+    const seq = ++this.seq;
+    const msg: ClientMessage = create(ClientMessageSchema, { seq, command });
+    return new Promise((resolve, reject) => {
+      this.waiting.set(seq, { resolve, reject, sent: performance.now() });
+      this.ws.send(toBinary(ClientMessageSchema, msg));
+    });
+  }
+
+  get canEdit(): boolean {
+    return this.welcome.role === 2; // Role.EDITOR
+  }
+}

@@ -1,0 +1,343 @@
+// The 3D view: three.js scene, camera, and the fabric drawn from particle
+// states — a lit panel mesh through the pair midpoints (panel scale) or a
+// line per yarn through its particles (yarn scale) — with torn links,
+// pins, colliders and a ground grid.
+
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import type { ColliderState, Draft } from "./net";
+import { FabricState } from "./net";
+
+export type Scale = "panel" | "yarn";
+
+function rgb(c: number): [number, number, number] {
+  return [((c >> 16) & 255) / 255, ((c >> 8) & 255) / 255, (c & 255) / 255];
+}
+
+/** Colour of weave point (s, t): the yarn on top there. */
+function pointColour(d: Draft | undefined, s: number, t: number): [number, number, number] {
+  if (!d || d.ends === 0) return [0.8, 0.8, 0.8];
+  const up = d.warpUp[(t % d.picks) * d.ends + (s % d.ends)] !== 0;
+  return up ? rgb(d.warpColours[s % d.ends] ?? 0x2b3f7a) : rgb(d.weftColours[t % d.picks] ?? 0xeeeeee);
+}
+
+class FabricDrawing {
+  readonly group = new THREE.Group();
+  readonly mesh: THREE.Mesh;
+  readonly yarns: THREE.LineSegments;
+  readonly tears: THREE.LineSegments;
+  private topology = -1;
+  private m: number;
+  private n: number;
+
+  constructor(public fabric: FabricState) {
+    const { warpCount: m, weftCount: n } = fabric.info;
+    this.m = m;
+    this.n = n;
+    const mid = new THREE.BufferGeometry();
+    mid.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));
+    mid.setAttribute("color", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));
+    this.mesh = new THREE.Mesh(mid, new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide, roughness: 0.85, metalness: 0 }));
+    this.mesh.name = `fabric-${fabric.info.fabricId}`;
+    const ppp = fabric.info.particlesPerPoint;
+    const yarn = new THREE.BufferGeometry();
+    yarn.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * m * n * ppp), 3));
+    yarn.setAttribute("color", new THREE.BufferAttribute(new Float32Array(3 * m * n * ppp), 3));
+    this.yarns = new THREE.LineSegments(yarn, new THREE.LineBasicMaterial({ vertexColors: true }));
+    const tear = new THREE.BufferGeometry();
+    this.tears = new THREE.LineSegments(tear, new THREE.LineBasicMaterial({ color: 0xff3030 }));
+    this.group.add(this.mesh, this.yarns, this.tears);
+  }
+
+  /** Index buffers and colours: rebuilt when links tear or the draft changes. */
+  private rebuildTopology() {
+    const f = this.fabric;
+    const { m, n } = this;
+    const d = f.info.draft;
+    const weftIntact = (s: number, t: number) => !f.tornWeft.has(t * (m - 1) + s);
+    const warpIntact = (s: number, t: number) => !f.tornWarp.has(t * m + s);
+    const tri: number[] = [];
+    for (let t = 0; t + 1 < n; t++) {
+      for (let s = 0; s + 1 < m; s++) {
+        // A cell is drawn when its four links are intact: no triangle spans a tear.
+        if (!(weftIntact(s, t) && weftIntact(s, t + 1) && warpIntact(s, t) && warpIntact(s + 1, t))) continue;
+        const a = t * m + s;
+        tri.push(a, a + 1, a + m, a + 1, a + m + 1, a + m);
+      }
+    }
+    this.mesh.geometry.setIndex(tri);
+    const col = this.mesh.geometry.getAttribute("color") as THREE.BufferAttribute;
+    for (let t = 0; t < n; t++) for (let s = 0; s < m; s++) col.setXYZ(t * m + s, ...pointColour(d, s, t));
+    col.needsUpdate = true;
+
+    // Yarn lines: weft yarns through the weft particles, warp yarns through
+    // the warp particles (the same particles for the single model).
+    const ppp = f.info.particlesPerPoint;
+    const warpBase = ppp === 2 ? m * n : 0;
+    const seg: number[] = [];
+    for (let t = 0; t < n; t++) for (let s = 0; s + 1 < m; s++) if (weftIntact(s, t)) seg.push(t * m + s, t * m + s + 1);
+    for (let t = 0; t + 1 < n; t++) for (let s = 0; s < m; s++) if (warpIntact(s, t)) seg.push(warpBase + t * m + s, warpBase + (t + 1) * m + s);
+    this.yarns.geometry.setIndex(seg);
+    const yc = this.yarns.geometry.getAttribute("color") as THREE.BufferAttribute;
+    for (let t = 0; t < n; t++) {
+      for (let s = 0; s < m; s++) {
+        const i = t * m + s;
+        const weft = d ? rgb(d.weftColours[t % Math.max(1, d.picks)] ?? 0xeeeeee) : [0.9, 0.9, 0.9];
+        const warp = d ? rgb(d.warpColours[s % Math.max(1, d.ends)] ?? 0x2b3f7a) : [0.2, 0.3, 0.6];
+        yc.setXYZ(i, weft[0], weft[1], weft[2]);
+        if (ppp === 2) yc.setXYZ(warpBase + i, warp[0], warp[1], warp[2]);
+      }
+    }
+    yc.needsUpdate = true;
+    this.topology = f.topology;
+  }
+
+  update() {
+    const f = this.fabric;
+    const p = f.positions;
+    if (!p) return;
+    if (this.topology !== f.topology) this.rebuildTopology();
+    const { m, n } = this;
+    const count = m * n;
+    const two = f.info.particlesPerPoint === 2;
+    const pos = this.mesh.geometry.getAttribute("position") as THREE.BufferAttribute;
+    const arr = pos.array as Float32Array;
+    for (let i = 0; i < count; i++) {
+      for (let a = 0; a < 3; a++) arr[3 * i + a] = two ? 0.5 * (p[3 * i + a] + p[3 * (count + i) + a]) : p[3 * i + a];
+    }
+    pos.needsUpdate = true;
+    this.mesh.geometry.computeVertexNormals();
+    this.mesh.geometry.computeBoundingSphere();
+    const yp = this.yarns.geometry.getAttribute("position") as THREE.BufferAttribute;
+    (yp.array as Float32Array).set(p.subarray(0, yp.array.length));
+    yp.needsUpdate = true;
+    this.yarns.geometry.computeBoundingSphere();
+    // Torn links in red, between their two weave points.
+    const tp: number[] = [];
+    const at = (i: number) => [arr[3 * i], arr[3 * i + 1], arr[3 * i + 2]];
+    for (const l of f.tornWeft) {
+      const t = Math.floor(l / (m - 1));
+      const s = l % (m - 1);
+      tp.push(...at(t * m + s), ...at(t * m + s + 1));
+    }
+    for (const l of f.tornWarp) tp.push(...at(l), ...at(l + m));
+    this.tears.geometry.setAttribute("position", new THREE.Float32BufferAttribute(tp, 3));
+  }
+
+  setScale(scale: Scale) {
+    this.mesh.visible = scale === "panel";
+    this.yarns.visible = scale === "yarn";
+  }
+
+  /** The weave point nearest a point on the panel mesh. */
+  nearestPoint(hit: THREE.Intersection): { s: number; t: number } | null {
+    if (!hit.face) return null;
+    const pos = this.mesh.geometry.getAttribute("position") as THREE.BufferAttribute;
+    let best = hit.face.a;
+    let bestD = Infinity;
+    for (const i of [hit.face.a, hit.face.b, hit.face.c]) {
+      const d = new THREE.Vector3().fromBufferAttribute(pos, i).distanceTo(hit.point);
+      if (d < bestD) {
+        bestD = d;
+        best = i;
+      }
+    }
+    return { s: best % this.m, t: Math.floor(best / this.m) };
+  }
+
+  dispose() {
+    this.mesh.geometry.dispose();
+    this.yarns.geometry.dispose();
+    this.tears.geometry.dispose();
+  }
+}
+
+export class View {
+  readonly renderer: THREE.WebGLRenderer;
+  readonly scene = new THREE.Scene();
+  readonly camera: THREE.PerspectiveCamera;
+  readonly controls: OrbitControls;
+  private drawings = new Map<number, FabricDrawing>();
+  private pins = new THREE.Group();
+  private colliders = new THREE.Group();
+  private colliderKey = "";
+  scale: Scale = "panel";
+  private framed = false;
+
+  constructor(private canvas: HTMLCanvasElement) {
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio);
+    this.scene.background = new THREE.Color(0x1d2026);
+    this.camera = new THREE.PerspectiveCamera(45, 1, 0.01, 100);
+    this.camera.position.set(0.6, 1.5, 1.6);
+    this.controls = new OrbitControls(this.camera, canvas);
+    this.controls.target.set(0, 1.3, 0);
+    this.controls.enableDamping = true;
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x445066, 1.2));
+    const sun = new THREE.DirectionalLight(0xffffff, 2.0);
+    sun.position.set(2, 4, 3);
+    this.scene.add(sun);
+    const grid = new THREE.GridHelper(4, 40, 0x5a6270, 0x353a44);
+    this.scene.add(grid, this.pins, this.colliders);
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    this.resize();
+    const loop = () => {
+      this.controls.update();
+      this.renderer.render(this.scene, this.camera);
+      requestAnimationFrame(loop);
+    };
+    requestAnimationFrame(loop);
+  }
+
+  private resize() {
+    const w = this.canvas.clientWidth || 800;
+    const h = this.canvas.clientHeight || 600;
+    this.renderer.setSize(w, h, false);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+  }
+
+  /** Adds, removes and updates fabrics to match `fabrics`. */
+  sync(fabrics: Map<number, FabricState>) {
+    for (const [id, d] of this.drawings) {
+      if (!fabrics.has(id) || fabrics.get(id) !== d.fabric) {
+        this.scene.remove(d.group);
+        d.dispose();
+        this.drawings.delete(id);
+      }
+    }
+    for (const [id, f] of fabrics) {
+      if (!this.drawings.has(id)) {
+        const d = new FabricDrawing(f);
+        d.setScale(this.scale);
+        this.drawings.set(id, d);
+        this.scene.add(d.group);
+      }
+    }
+  }
+
+  update(f: FabricState) {
+    const d = this.drawings.get(f.info.fabricId);
+    if (!d) return;
+    d.update();
+    if (!this.framed && d.mesh.geometry.boundingSphere) {
+      // Frame the first fabric seen.
+      const b = d.mesh.geometry.boundingSphere;
+      this.controls.target.copy(b.center);
+      this.camera.position.copy(b.center).add(new THREE.Vector3(0.5, 0.25, 1.0).normalize().multiplyScalar(b.radius * 3.2 + 0.1));
+      this.framed = true;
+    }
+    this.pins.clear();
+    for (const dd of this.drawings.values()) {
+      for (const p of dd.fabric.frame?.pins ?? []) {
+        const r = 0.35 * Math.min(dd.fabric.info.warpSpacingM, dd.fabric.info.weftSpacingM);
+        const m = new THREE.Mesh(new THREE.SphereGeometry(r, 8, 6), new THREE.MeshBasicMaterial({ color: 0xffc030 }));
+        m.position.set(p.target?.x ?? 0, p.target?.y ?? 0, p.target?.z ?? 0);
+        m.userData = { fabricId: dd.fabric.info.fabricId, pinId: p.pinId };
+        this.pins.add(m);
+      }
+    }
+    this.setColliders(f.frame?.colliders ?? []);
+  }
+
+  private setColliders(list: ColliderState[]) {
+    const key = JSON.stringify(list, (_k, v) => (typeof v === "bigint" ? v.toString() : v));
+    if (key === this.colliderKey) return;
+    this.colliderKey = key;
+    this.colliders.clear();
+    const mat = new THREE.MeshStandardMaterial({ color: 0x7aa2d6, transparent: true, opacity: 0.45 });
+    for (const c of list) {
+      const sh = c.collider?.shape;
+      if (!sh) continue;
+      let mesh: THREE.Object3D | null = null;
+      if (sh.case === "sphere") {
+        mesh = new THREE.Mesh(new THREE.SphereGeometry(sh.value.radius, 32, 16), mat);
+        mesh.position.set(sh.value.center?.x ?? 0, sh.value.center?.y ?? 0, sh.value.center?.z ?? 0);
+      } else if (sh.case === "box") {
+        const h = sh.value.halfExtents;
+        mesh = new THREE.Mesh(new THREE.BoxGeometry(2 * (h?.x ?? 0), 2 * (h?.y ?? 0), 2 * (h?.z ?? 0)), mat);
+        mesh.position.set(sh.value.center?.x ?? 0, sh.value.center?.y ?? 0, sh.value.center?.z ?? 0);
+        const r = sh.value.rotation;
+        if (r) mesh.quaternion.set(r.x, r.y, r.z, r.w);
+      } else if (sh.case === "capsule") {
+        const a = new THREE.Vector3(sh.value.a?.x, sh.value.a?.y, sh.value.a?.z);
+        const b = new THREE.Vector3(sh.value.b?.x, sh.value.b?.y, sh.value.b?.z);
+        mesh = new THREE.Mesh(new THREE.CapsuleGeometry(sh.value.radius, a.distanceTo(b), 8, 16), mat);
+        mesh.position.copy(a).add(b).multiplyScalar(0.5);
+        mesh.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
+      } else if (sh.case === "plane") {
+        const n = new THREE.Vector3(sh.value.normal?.x, sh.value.normal?.y, sh.value.normal?.z).normalize();
+        mesh = new THREE.Mesh(new THREE.PlaneGeometry(3, 3), new THREE.MeshStandardMaterial({ color: 0x7aa2d6, transparent: true, opacity: 0.2, side: THREE.DoubleSide }));
+        mesh.position.set(sh.value.point?.x ?? 0, sh.value.point?.y ?? 0, sh.value.point?.z ?? 0);
+        mesh.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), n);
+      }
+      if (mesh) this.colliders.add(mesh);
+    }
+  }
+
+  /** Moves the camera toward its target, keeping `keep` of the distance. */
+  zoom(keep: number) {
+    this.camera.position.sub(this.controls.target).multiplyScalar(keep).add(this.controls.target);
+  }
+
+  setScale(scale: Scale) {
+    this.scale = scale;
+    for (const d of this.drawings.values()) d.setScale(scale);
+  }
+
+  private ray(ev: { clientX: number; clientY: number }): THREE.Raycaster {
+    const r = this.canvas.getBoundingClientRect();
+    const ndc = new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1, -((ev.clientY - r.top) / r.height) * 2 + 1);
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(ndc, this.camera);
+    return ray;
+  }
+
+  /** The fabric and weave point under the pointer. */
+  pickPoint(ev: { clientX: number; clientY: number }): { fabricId: number; s: number; t: number; point: THREE.Vector3 } | null {
+    const ray = this.ray(ev);
+    let best: { fabricId: number; s: number; t: number; point: THREE.Vector3; d: number } | null = null;
+    for (const [id, d] of this.drawings) {
+      const hits = ray.intersectObject(d.mesh, false);
+      if (hits.length && (!best || hits[0].distance < best.d)) {
+        const p = d.nearestPoint(hits[0]);
+        if (p) best = { fabricId: id, ...p, point: hits[0].point, d: hits[0].distance };
+      }
+    }
+    return best;
+  }
+
+  /** The pin within 12 px of the pointer on screen, nearest first. */
+  pickPin(ev: { clientX: number; clientY: number }): { fabricId: number; pinId: number; at: THREE.Vector3 } | null {
+    const r = this.canvas.getBoundingClientRect();
+    let best: { fabricId: number; pinId: number; at: THREE.Vector3; d: number } | null = null;
+    for (const o of this.pins.children) {
+      const v = o.position.clone().project(this.camera);
+      const x = r.left + ((v.x + 1) / 2) * r.width;
+      const y = r.top + ((1 - v.y) / 2) * r.height;
+      const d = Math.hypot(x - ev.clientX, y - ev.clientY);
+      if (d < 12 && (!best || d < best.d)) {
+        const u = o.userData as { fabricId: number; pinId: number };
+        best = { ...u, at: o.position.clone(), d };
+      }
+    }
+    return best && { fabricId: best.fabricId, pinId: best.pinId, at: best.at };
+  }
+
+  /** Where the pointer ray meets the plane through `through` facing the camera. */
+  onViewPlane(ev: { clientX: number; clientY: number }, through: THREE.Vector3): THREE.Vector3 | null {
+    const normal = this.camera.getWorldDirection(new THREE.Vector3());
+    const plane = new THREE.Plane().setFromNormalAndCoplanarPoint(normal, through);
+    return this.ray(ev).ray.intersectPlane(plane, new THREE.Vector3());
+  }
+
+  /** The centre of the fabrics' bounding spheres (for cut strokes). */
+  fabricCentre(): THREE.Vector3 {
+    for (const d of this.drawings.values()) if (d.mesh.geometry.boundingSphere) return d.mesh.geometry.boundingSphere.center.clone();
+    return this.controls.target.clone();
+  }
+
+  viewDirection(): THREE.Vector3 {
+    return this.camera.getWorldDirection(new THREE.Vector3());
+  }
+}
