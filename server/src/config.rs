@@ -99,8 +99,32 @@ pub struct Config {
     /// Directory of the built browser viewer, served at `/` (default: the
     /// source tree's `clients/web/dist`, which `scripts/run` builds).
     pub web_root: PathBuf,
+    /// Where sessions are saved (snapshot + journal per session) and restored
+    /// from at start. Default none: sessions live in memory only.
+    pub state_dir: Option<PathBuf>,
+    /// Seconds between snapshots of a saved session (default 10); accepted
+    /// edits are journaled in between.
+    pub snapshot_interval_s: f32,
+    /// This instance's name in metrics and logs (default: the host name).
+    pub instance_id: String,
+    /// The URL clients reach this instance at, when it differs from the
+    /// listen address (behind a gateway), e.g. `https://fabric.example.com`.
+    pub public_url: Option<String>,
+    /// Bearer token for `POST /v1/sessions` (creating sessions). Default
+    /// none: only the demo session (and saved ones) exist.
+    pub admin_token: Option<String>,
     pub limits: Limits,
     pub demo: DemoConfig,
+}
+
+/// The host name (`/etc/hostname`, `$HOSTNAME`), or "twill".
+pub fn default_instance_id() -> String {
+    std::fs::read_to_string("/etc/hostname")
+        .ok()
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "twill".to_owned())
 }
 
 /// Where `npm run build` in `clients/web` puts the viewer.
@@ -117,6 +141,11 @@ impl Default for Config {
             keyframe_interval_ticks: 60,
             frame_compression_level: 1,
             web_root: default_web_root(),
+            state_dir: None,
+            snapshot_interval_s: 10.0,
+            instance_id: default_instance_id(),
+            public_url: None,
+            admin_token: None,
             limits: Limits::default(),
             demo: DemoConfig::default(),
         }
@@ -144,6 +173,18 @@ pub struct ServeArgs {
     /// Directory of the built browser viewer [default: clients/web/dist].
     #[arg(long, env = "TWILL_WEB_ROOT")]
     pub web_root: Option<PathBuf>,
+    /// Save sessions here and restore them at start [default: not saved].
+    #[arg(long, env = "TWILL_STATE_DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// This instance's name in metrics and logs [default: host name].
+    #[arg(long, env = "TWILL_INSTANCE_ID")]
+    pub instance_id: Option<String>,
+    /// The public base URL printed and listed for clients (behind a gateway).
+    #[arg(long, env = "TWILL_PUBLIC_URL")]
+    pub public_url: Option<String>,
+    /// Bearer token that allows `POST /v1/sessions` [default: none, disabled].
+    #[arg(long, env = "TWILL_ADMIN_TOKEN")]
+    pub admin_token: Option<String>,
     /// Start without the demo session.
     #[arg(long, env = "TWILL_NO_DEMO")]
     pub no_demo: bool,
@@ -178,6 +219,18 @@ impl ServeArgs {
         if let Some(w) = &self.web_root {
             config.web_root = w.clone();
         }
+        if self.state_dir.is_some() {
+            config.state_dir = self.state_dir.clone();
+        }
+        if let Some(i) = &self.instance_id {
+            config.instance_id = i.clone();
+        }
+        if self.public_url.is_some() {
+            config.public_url = self.public_url.clone();
+        }
+        if self.admin_token.is_some() {
+            config.admin_token = self.admin_token.clone();
+        }
         if self.no_demo {
             config.demo.enabled = false;
         }
@@ -205,6 +258,9 @@ impl Config {
         }
         if self.limits.frame_queue == 0 || self.limits.control_queue == 0 {
             anyhow::bail!("limits.frame_queue and limits.control_queue must be at least 1");
+        }
+        if !(self.snapshot_interval_s.is_finite() && self.snapshot_interval_s >= 0.1) {
+            anyhow::bail!("snapshot_interval_s = {} must be at least 0.1", self.snapshot_interval_s);
         }
         if self.demo.enabled && !(3..=1024).contains(&self.demo.size) {
             anyhow::bail!("demo.size = {} is outside 3..=1024", self.demo.size);

@@ -12,3 +12,4 @@ pub mod demo;
 pub mod metrics;
 pub mod serve;
 pub mod session;
+pub mod store;

@@ -58,10 +58,12 @@ fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
         // Machine-readable first line: tests and scripts read the address from it.
         println!("twill listening on http://{}", running.addr);
         if let Some((viewer, editor)) = &running.demo_tokens {
-            let ws = |t: &str| format!("ws://{}{}?token={t}", running.addr, twill_proto::ws_path(twill_server::serve::DEMO_SESSION));
+            let base = &running.base_url;
+            let ws_base = base.replacen("http", "ws", 1);
+            let ws = |t: &str| format!("{ws_base}{}?token={t}", twill_proto::ws_path(twill_server::serve::DEMO_SESSION));
             println!("demo session: viewer token {viewer}, editor token {editor}");
-            println!("  browser, editing:   http://{}/?token={editor}&name=designer", running.addr);
-            println!("  browser, read only: http://{}/?token={viewer}&name=guest", running.addr);
+            println!("  browser, editing:   {base}/?token={editor}&name=designer");
+            println!("  browser, read only: {base}/?token={viewer}&name=guest");
             println!("  WebSocket, editor:  {}", ws(editor));
             println!("  WebSocket, viewer:  {}", ws(viewer));
         }

@@ -31,7 +31,16 @@ pub struct Metrics {
 
 impl Default for Metrics {
     fn default() -> Self {
+        Metrics::new("twill")
+    }
+}
+
+impl Metrics {
+    /// Metrics of the instance named `instance` (exported as
+    /// `twill_instance_info{instance="…"} 1`).
+    pub fn new(instance: &str) -> Self {
         let mut registry = Registry::with_prefix("twill");
+        registry.register("instance", "This server instance", prometheus_client::metrics::info::Info::new(vec![("instance".to_owned(), instance.to_owned())]));
         let sessions = Gauge::default();
         let clients = Gauge::default();
         let particles = Gauge::default();
@@ -82,9 +91,7 @@ impl Default for Metrics {
             connections_refused,
         }
     }
-}
 
-impl Metrics {
     /// The Prometheus text exposition of every metric.
     pub fn render(&self) -> String {
         let mut out = String::new();

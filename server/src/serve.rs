@@ -41,15 +41,45 @@ struct App {
     sessions: RwLock<HashMap<String, Arc<SessionHandle>>>,
 }
 
+/// Session names are path segments and directory names: 1..=64 of
+/// `A-Z a-z 0-9 _ -`.
+pub fn valid_session_name(name: &str) -> bool {
+    (1..=64).contains(&name.len()) && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
 impl App {
+    /// A running session, or a saved one restored now (an instance taking
+    /// over the sessions of one that left).
     fn session(&self, name: &str) -> Option<Arc<SessionHandle>> {
-        self.sessions.read().unwrap_or_else(|e| e.into_inner()).get(name).cloned()
+        if let Some(s) = self.sessions.read().unwrap_or_else(|e| e.into_inner()).get(name).cloned() {
+            return Some(s);
+        }
+        let root = self.ctx.config.state_dir.as_ref()?;
+        if !valid_session_name(name) || !crate::store::Store::exists(root, name) || self.ctx.shutting_down.load(Ordering::SeqCst) {
+            return None;
+        }
+        let mut sessions = self.sessions.write().unwrap_or_else(|e| e.into_inner());
+        if let Some(s) = sessions.get(name) {
+            return Some(s.clone());
+        }
+        match SessionHandle::spawn(name, None, None, self.ctx.clone()) {
+            Ok(s) => {
+                sessions.insert(name.to_owned(), s.clone());
+                Some(s)
+            }
+            Err(e) => {
+                tracing::error!(session = name, error = %e, "restoring a saved session failed");
+                None
+            }
+        }
     }
 }
 
 /// A running server.
 pub struct Running {
     pub addr: SocketAddr,
+    /// The base URL clients use: the configured public URL, or `http://addr`.
+    pub base_url: String,
     /// The demo session's (viewer, editor) tokens, if it runs.
     pub demo_tokens: Option<(String, String)>,
     app: Arc<App>,
@@ -128,20 +158,20 @@ pub async fn start(config: Config) -> Result<Running> {
     let app = Arc::new(App { ctx: ctx.clone(), sessions: RwLock::new(HashMap::new()) });
     let mut demo_tokens = None;
     if ctx.config.demo.enabled {
-        let viewer = ctx.config.demo.viewer_token.clone().unwrap_or_else(random_token);
-        let editor = ctx.config.demo.editor_token.clone().unwrap_or_else(random_token);
-        let session = SessionHandle::spawn(DEMO_SESSION, viewer.clone(), editor.clone(), ctx.clone())?;
-        for msg in crate::demo::demo_commands(ctx.config.demo.size) {
-            let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
-            session.command(SERVER_CLIENT, msg, cmd);
+        let session = SessionHandle::spawn(DEMO_SESSION, ctx.config.demo.viewer_token.clone(), ctx.config.demo.editor_token.clone(), ctx.clone())?;
+        if !session.restored {
+            for msg in crate::demo::demo_commands(ctx.config.demo.size) {
+                let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
+                session.command(SERVER_CLIENT, msg, cmd);
+            }
         }
+        demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
         app.sessions.write().unwrap_or_else(|e| e.into_inner()).insert(DEMO_SESSION.to_owned(), session);
-        demo_tokens = Some((viewer, editor));
     }
     let router = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics))
-        .route("/v1/sessions", get(sessions))
+        .route("/v1/sessions", get(sessions).post(create_session))
         .route("/v1/sessions/{session}/ws", get(ws));
     let web_root = &ctx.config.web_root;
     let router = if web_root.join("index.html").is_file() {
@@ -159,7 +189,9 @@ pub async fn start(config: Config) -> Result<Running> {
             })
             .await
     });
-    Ok(Running { addr, demo_tokens, app, stop: Some(stop), task })
+    let base_url = ctx.config.public_url.clone().map(|u| u.trim_end_matches('/').to_owned()).unwrap_or_else(|| format!("http://{addr}"));
+    tracing::info!(instance = %ctx.config.instance_id, %addr, %base_url, "listening");
+    Ok(Running { addr, base_url, demo_tokens, app, stop: Some(stop), task })
 }
 
 async fn metrics(State(app): State<Arc<App>>) -> impl IntoResponse {
@@ -172,9 +204,58 @@ async fn sessions(State(app): State<Arc<App>>) -> impl IntoResponse {
         .read()
         .unwrap_or_else(|e| e.into_inner())
         .values()
-        .map(|s| serde_json::json!({ "name": s.name, "ws": twill_proto::ws_path(&s.name) }))
+        .map(|s| {
+            let path = twill_proto::ws_path(&s.name);
+            let ws = match &app.ctx.config.public_url {
+                Some(base) => format!("{}{path}", base.trim_end_matches('/').replacen("http", "ws", 1)),
+                None => path,
+            };
+            serde_json::json!({ "name": s.name, "ws": ws, "instance": app.ctx.config.instance_id })
+        })
         .collect();
     ([(header::CONTENT_TYPE, "application/json")], serde_json::to_string(&list).unwrap_or_default())
+}
+
+#[derive(Deserialize)]
+struct NewSession {
+    name: String,
+    viewer_token: Option<String>,
+    editor_token: Option<String>,
+}
+
+/// `POST /v1/sessions` with `Authorization: Bearer ADMIN_TOKEN` and a JSON
+/// body `{"name": …, "viewer_token"?: …, "editor_token"?: …}`: starts an
+/// empty session (or restores a saved one of that name) and answers its
+/// tokens and WebSocket path.
+async fn create_session(State(app): State<Arc<App>>, headers: HeaderMap, body: axum::body::Bytes) -> Response {
+    let Some(admin) = app.ctx.config.admin_token.as_deref() else {
+        return (StatusCode::FORBIDDEN, "creating sessions is disabled (no admin token configured)\n").into_response();
+    };
+    let bearer = headers.get(header::AUTHORIZATION).and_then(|h| h.to_str().ok()).and_then(|h| h.strip_prefix("Bearer "));
+    if bearer != Some(admin) {
+        return (StatusCode::UNAUTHORIZED, "Authorization: Bearer ADMIN_TOKEN is required\n").into_response();
+    }
+    let req: NewSession = match serde_json::from_slice(&body) {
+        Ok(r) => r,
+        Err(e) => return (StatusCode::BAD_REQUEST, format!("body: {e}\n")).into_response(),
+    };
+    if !valid_session_name(&req.name) {
+        return (StatusCode::BAD_REQUEST, "name: 1..=64 of A-Z a-z 0-9 _ -\n").into_response();
+    }
+    if app.ctx.shutting_down.load(Ordering::SeqCst) {
+        return (StatusCode::SERVICE_UNAVAILABLE, "draining: no new sessions\n").into_response();
+    }
+    let mut sessions = app.sessions.write().unwrap_or_else(|e| e.into_inner());
+    if sessions.contains_key(&req.name) {
+        return (StatusCode::CONFLICT, format!("session {:?} exists\n", req.name)).into_response();
+    }
+    let s = match SessionHandle::spawn(&req.name, req.viewer_token, req.editor_token, app.ctx.clone()) {
+        Ok(s) => s,
+        Err(e) => return (StatusCode::INTERNAL_SERVER_ERROR, format!("starting the session: {e}\n")).into_response(),
+    };
+    sessions.insert(req.name.clone(), s.clone());
+    let json = serde_json::json!({ "name": s.name, "viewer_token": s.viewer_token, "editor_token": s.editor_token, "ws": twill_proto::ws_path(&s.name), "restored": s.restored });
+    (StatusCode::CREATED, [(header::CONTENT_TYPE, "application/json")], json.to_string()).into_response()
 }
 
 async fn index() -> impl IntoResponse {

@@ -28,6 +28,7 @@ use twill_sim::{CpuSolver, Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, S
 use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
 use crate::config::Config;
 use crate::metrics::Metrics;
+use crate::store::{FabricSnapshot, Record, SNAPSHOT_VERSION, SessionSnapshot, Store};
 
 use pb::ErrorCode;
 
@@ -44,7 +45,7 @@ pub struct ServerCtx {
 
 impl ServerCtx {
     pub fn new(config: Config) -> Arc<ServerCtx> {
-        Arc::new(ServerCtx { config, metrics: Metrics::default(), particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false) })
+        Arc::new(ServerCtx { metrics: Metrics::new(&config.instance_id), config, particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false) })
     }
 }
 
@@ -113,6 +114,8 @@ pub struct SessionHandle {
     pub name: String,
     pub viewer_token: String,
     pub editor_token: String,
+    /// It was restored from saved state (rather than started empty).
+    pub restored: bool,
     tx: Mutex<Sender<Inbound>>,
     clients: Arc<AtomicU32>,
     next_client: AtomicU32,
@@ -124,17 +127,41 @@ pub struct SessionHandle {
 pub const SERVER_CLIENT: ClientId = 0;
 
 impl SessionHandle {
-    /// Starts a session's thread.
-    pub fn spawn(name: &str, viewer_token: String, editor_token: String, ctx: Arc<ServerCtx>) -> std::io::Result<Arc<SessionHandle>> {
+    /// Starts a session's thread. With a state directory configured, a saved
+    /// session of this name is restored (its tokens too, unless given here)
+    /// and the session is saved from then on.
+    pub fn spawn(name: &str, viewer_token: Option<String>, editor_token: Option<String>, ctx: Arc<ServerCtx>) -> std::io::Result<Arc<SessionHandle>> {
         let (tx, rx) = channel();
         let clients = Arc::new(AtomicU32::new(0));
-        let session = Session::new(name, rx, ctx.clone());
+        let mut session = Session::new(name, rx, ctx.clone());
+        let mut restored = false;
+        let (mut viewer, mut editor) = (viewer_token, editor_token);
+        if let Some(root) = &ctx.config.state_dir {
+            let store = Store::open(root, name)?;
+            if let Some((snap, records)) = store.load()? {
+                viewer = viewer.or_else(|| Some(snap.viewer_token.clone()));
+                editor = editor.or_else(|| Some(snap.editor_token.clone()));
+                let n = records.len();
+                session.restore(snap, records).map_err(std::io::Error::other)?;
+                tracing::info!(session = name, tick = session.tick, replayed = n, "session restored");
+                restored = true;
+            }
+            session.store = Some(store);
+        }
+        let viewer = viewer.unwrap_or_else(crate::serve::random_token);
+        let editor = editor.unwrap_or_else(crate::serve::random_token);
+        session.tokens = (viewer.clone(), editor.clone());
+        if !restored {
+            // The journal starts from this empty session.
+            session.save();
+        }
         let thread = std::thread::Builder::new().name(format!("session-{name}")).spawn(move || session.run())?;
         ctx.metrics.sessions.inc();
         Ok(Arc::new(SessionHandle {
             name: name.to_owned(),
-            viewer_token,
-            editor_token,
+            viewer_token: viewer,
+            editor_token: editor,
+            restored,
             tx: Mutex::new(tx),
             clients,
             next_client: AtomicU32::new(1),
@@ -263,6 +290,9 @@ impl Client {
 
 struct Session {
     name: String,
+    tokens: (String, String),
+    store: Option<Store>,
+    last_save: Instant,
     rx: Receiver<Inbound>,
     ctx: Arc<ServerCtx>,
     tick: u64,
@@ -383,6 +413,9 @@ impl Session {
         let params = SimParams { rate_hz: ctx.config.tick_rate_hz, ..SimParams::default() };
         Session {
             name: name.to_owned(),
+            tokens: (String::new(), String::new()),
+            store: None,
+            last_save: Instant::now(),
             rx,
             ctx,
             tick: 0,
@@ -434,6 +467,9 @@ impl Session {
             }
             self.publish();
             self.reap();
+            if self.store.is_some() && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s {
+                self.save();
+            }
 
             let period = Duration::from_secs_f32(1.0 / self.params.rate_hz);
             let work = start.elapsed();
@@ -456,7 +492,88 @@ impl Session {
         }
     }
 
+    /// The whole session as a snapshot.
+    fn snapshot(&self) -> SessionSnapshot {
+        SessionSnapshot {
+            version: SNAPSHOT_VERSION,
+            name: self.name.clone(),
+            viewer_token: self.tokens.0.clone(),
+            editor_token: self.tokens.1.clone(),
+            tick: self.tick,
+            params: self.params,
+            paused: self.paused,
+            steps_pending: self.steps_pending,
+            wind: self.scene.wind,
+            colliders: self.collider_ids.iter().copied().zip(self.scene.colliders.iter().copied()).collect(),
+            next_collider: self.next_collider,
+            fabrics: self
+                .fabrics
+                .values()
+                .map(|f| FabricSnapshot { id: f.id, name: f.name.clone(), preset: f.preset.clone(), pin_edge: f.pin_edge, state: f.solver.save() })
+                .collect(),
+            next_fabric: self.next_fabric,
+        }
+    }
+
+    /// Writes a snapshot (and empties the journal), if the session is saved.
+    fn save(&mut self) {
+        if self.store.is_none() {
+            return;
+        }
+        let snap = self.snapshot();
+        let t0 = Instant::now();
+        if let Some(store) = self.store.as_mut() {
+            match store.snapshot(&snap) {
+                Ok(()) => tracing::debug!(session = %self.name, tick = self.tick, ms = t0.elapsed().as_secs_f64() * 1e3, "session saved"),
+                Err(e) => tracing::error!(session = %self.name, error = %e, "saving the session failed"),
+            }
+        }
+        self.last_save = Instant::now();
+    }
+
+    /// Rebuilds a saved session: its snapshot, then every journaled edit
+    /// replayed at its tick (the solver is deterministic).
+    fn restore(&mut self, snap: SessionSnapshot, records: Vec<Record>) -> Result<(), String> {
+        self.tick = snap.tick;
+        self.params = snap.params;
+        self.paused = snap.paused;
+        self.steps_pending = snap.steps_pending;
+        self.scene.wind = snap.wind;
+        self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
+        self.scene.colliders = snap.colliders.iter().map(|c| c.1).collect();
+        self.next_collider = snap.next_collider;
+        self.next_fabric = snap.next_fabric;
+        for f in snap.fabrics {
+            let mut solver = CpuSolver::new(f.state.spec.clone(), f.state.model, f.state.params).map_err(|e| format!("fabric {}: {e}", f.id))?;
+            solver.load(&f.state).map_err(|e| format!("fabric {}: {e}", f.id))?;
+            let particles = particle_count(solver.spec(), solver.model());
+            self.particles += particles;
+            self.ctx.particles.fetch_add(particles, Ordering::SeqCst);
+            self.ctx.metrics.particles.inc_by(particles as i64);
+            self.fabrics.insert(f.id, Fabric { id: f.id, name: f.name, preset: f.preset, solver, pin_edge: f.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default() });
+        }
+        for r in records {
+            while self.tick < r.tick {
+                if self.paused {
+                    self.steps_pending = self.steps_pending.saturating_sub(1);
+                }
+                self.step();
+            }
+            match api::validate(&r.msg) {
+                Ok(cmd) => {
+                    if let Err(e) = self.apply(r.client, cmd) {
+                        tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer applies");
+                    }
+                }
+                Err(e) => tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer validates"),
+            }
+        }
+        Ok(())
+    }
+
     fn close_all(&mut self, reason: &str) {
+        // Draining: saved before the clients go.
+        self.save();
         let closing = encode(pb::server_message::Body::Closing(pb::Closing { reason: reason.to_owned() }));
         for c in self.clients.values() {
             let _ = c.control.try_send(Outgoing::Message(closing.clone()));
@@ -523,6 +640,14 @@ impl Session {
                 match self.apply(client, cmd) {
                     Ok(outcome) => {
                         self.ctx.metrics.commands_accepted.inc();
+                        if shared {
+                            // Journaled before the ack: what a client was told
+                            // happened survives a crash.
+                            if let Some(store) = self.store.as_mut()
+                                && let Err(e) = store.append(self.tick, client, &msg) {
+                                    tracing::error!(session = %self.name, error = %e, "journal write failed");
+                                }
+                        }
                         let ack = pb::Ack { seq: msg.seq, tick, outcome: outcome.clone() };
                         self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
                         if shared {

@@ -48,11 +48,10 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
     // The watcher heard the browser's edits as events naming it.
     let mut heard = Vec::new();
     while let Some(m) = watcher.next_within(Duration::from_millis(200)).await? {
-        if let Some(Body::Event(e)) = m.body {
-            if let Some(twill_proto::v1::event::What::Command(c)) = e.what {
+        if let Some(Body::Event(e)) = m.body
+            && let Some(twill_proto::v1::event::What::Command(c)) = e.what {
                 heard.push((e.client_name, c.command));
             }
-        }
     }
     assert!(heard.iter().any(|(n, c)| n == "designer" && matches!(c, Some(twill_client::Command::Pin(_)))), "{heard:?}");
     assert!(heard.iter().any(|(n, c)| n == "designer" && matches!(c, Some(twill_client::Command::Tear(_)))));
