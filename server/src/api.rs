@@ -130,6 +130,32 @@ pub struct LinkIndices {
     pub warp: Vec<u32>,
 }
 
+/// A geometry subscription's level-of-detail settings, checked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeometrySub {
+    pub lod: twill_sim::tessellate::Lod,
+    pub ribbons: bool,
+}
+
+/// Most vertices a geometry frame may be asked for.
+pub const MAX_VERTEX_BUDGET: u32 = 5_000_000;
+
+fn geometry_sub(g: Option<&pb::GeometryOptions>) -> ApiResult<GeometrySub> {
+    let g = g.copied().unwrap_or_default();
+    let default = twill_sim::tessellate::Lod::default();
+    let patch = if g.patch == 0 { default.patch } else if (1..=256).contains(&g.patch) { g.patch as usize } else { return Err(ApiError::range("subscribe.geometry.patch", format!("patch = {} is outside 1..=256", g.patch))) };
+    let d_micro = if g.d_micro == 0.0 { default.d_micro } else { number(g.d_micro, "subscribe.geometry.d_micro", 0.0..=1e6)? };
+    let d_meso = if g.d_meso == 0.0 { default.d_meso } else { number(g.d_meso, "subscribe.geometry.d_meso", 0.0..=1e6)? };
+    if d_micro > d_meso {
+        return Err(ApiError::invalid("subscribe.geometry.d_micro", format!("d_micro {d_micro} is above d_meso {d_meso}")));
+    }
+    let budget = if g.vertex_budget == 0 { 250_000 } else { g.vertex_budget };
+    if budget > MAX_VERTEX_BUDGET {
+        return Err(ApiError::range("subscribe.geometry.vertex_budget", format!("{budget} is over {MAX_VERTEX_BUDGET}")));
+    }
+    Ok(GeometrySub { lod: twill_sim::tessellate::Lod { patch, d_micro, d_meso, vertex_budget: Some(budget as usize) }, ribbons: g.ribbons })
+}
+
 /// A command that passed every check that needs no session state.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Command {
@@ -152,7 +178,7 @@ pub enum Command {
     Step(u32),
     SetTickRate(f32),
     Camera { eye: Vec3, target: Vec3, fov_y_rad: f32 },
-    Subscribe { fabrics: Vec<u32>, rate_hz: f32 },
+    Subscribe { fabrics: Vec<u32>, rate_hz: f32, geometry: Option<GeometrySub> },
     Unsubscribe { fabrics: Vec<u32> },
 }
 
@@ -548,7 +574,13 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
         }
         Pb::SetTickRate(c) => Command::SetTickRate(number(c.rate_hz, "set_tick_rate.rate_hz", TICK_RATE_RANGE)?),
         Pb::Camera(c) => Command::Camera { eye: vec3(&c.eye, "camera.eye")?, target: vec3(&c.target, "camera.target")?, fov_y_rad: number(c.fov_y_rad, "camera.fov_y_rad", 0.0..=std::f32::consts::PI)? },
-        Pb::Subscribe(c) => Command::Subscribe { fabrics: c.fabric_ids.clone(), rate_hz: number(c.rate_hz, "subscribe.rate_hz", 0.0..=240.0)? },
+        Pb::Subscribe(c) => {
+            let geometry = match known::<pb::StreamKind>(c.kind, "subscribe.kind")? {
+                pb::StreamKind::Geometry => Some(geometry_sub(c.geometry.as_ref())?),
+                _ => None,
+            };
+            Command::Subscribe { fabrics: c.fabric_ids.clone(), rate_hz: number(c.rate_hz, "subscribe.rate_hz", 0.0..=240.0)?, geometry }
+        }
         Pb::Unsubscribe(c) => Command::Unsubscribe { fabrics: c.fabric_ids.clone() },
     })
 }

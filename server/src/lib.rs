@@ -9,6 +9,7 @@
 pub mod api;
 pub mod config;
 pub mod demo;
+pub mod geometry;
 pub mod metrics;
 pub mod serve;
 pub mod session;

@@ -61,6 +61,8 @@ struct QueuedFrame {
     fabric: u32,
     /// `Some(id)` for a keyframe.
     key: Option<u64>,
+    /// `Some(id)` for a geometry frame carrying topology `id`.
+    topology: Option<u64>,
     bytes: Bytes,
 }
 
@@ -253,6 +255,8 @@ struct Fabric {
     key: Option<Key>,
     next_key: u64,
     stats: pb::TickStats,
+    /// Bumped whenever links or the draft change: geometry topology follows it.
+    topology: u64,
 }
 
 struct Subscription {
@@ -261,6 +265,8 @@ struct Subscription {
     except: BTreeSet<u32>,
     every: u32,
     countdown: u32,
+    /// `Some`: tessellated geometry instead of particle frames.
+    geometry: Option<api::GeometrySub>,
 }
 
 impl Subscription {
@@ -277,6 +283,8 @@ struct Client {
     sub: Option<Subscription>,
     /// The keyframe id each fabric's deltas can be sent against.
     base: HashMap<u32, u64>,
+    /// The geometry topology each fabric's frames can be sent without.
+    topology_sent: HashMap<u32, u64>,
     camera: Option<(Vec3, Vec3, f32)>,
     /// Its control queue overflowed or closed: removed at the end of the tick.
     dead: bool,
@@ -550,7 +558,7 @@ impl Session {
             self.particles += particles;
             self.ctx.particles.fetch_add(particles, Ordering::SeqCst);
             self.ctx.metrics.particles.inc_by(particles as i64);
-            self.fabrics.insert(f.id, Fabric { id: f.id, name: f.name, preset: f.preset, solver, pin_edge: f.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default() });
+            self.fabrics.insert(f.id, Fabric { id: f.id, name: f.name, preset: f.preset, solver, pin_edge: f.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default(), topology: 0 });
         }
         for r in records {
             while self.tick < r.tick {
@@ -621,7 +629,7 @@ impl Session {
     fn handle(&mut self, m: Inbound) {
         match m {
             Inbound::Join { id, name, role, control, frames } => {
-                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), camera: None, dead: false };
+                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), topology_sent: HashMap::new(), camera: None, dead: false };
                 let info = client.info(id);
                 self.clients.insert(id, client);
                 let welcome = self.welcome(id, role);
@@ -704,7 +712,8 @@ impl Session {
     }
 
     fn link_edits(&mut self, fabric: u32, torn: &[LinkId], mended: &[LinkId], reset: bool) {
-        let Some(f) = self.fabrics.get(&fabric) else { return };
+        let Some(f) = self.fabrics.get_mut(&fabric) else { return };
+        f.topology += 1;
         let m = f.m();
         let edits = pb::LinkEdits { fabric_id: fabric, tick: self.tick + 1, torn: Some(link_indices(torn, m)), mended: Some(link_indices(mended, m)), reset };
         self.broadcast(None, encode(pb::server_message::Body::LinkEdits(edits)));
@@ -753,7 +762,7 @@ impl Session {
                 let id = self.next_fabric;
                 self.next_fabric += 1;
                 let name = if c.name.is_empty() { format!("fabric {id}") } else { c.name };
-                let f = Fabric { id, name, preset: c.preset, solver, pin_edge: c.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default() };
+                let f = Fabric { id, name, preset: c.preset, solver, pin_edge: c.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default(), topology: 0 };
                 let info = f.info();
                 self.fabrics.insert(id, f);
                 outcome(pb::Outcome { fabric_id: id, fabric: Some(info), ..Default::default() })
@@ -838,6 +847,7 @@ impl Session {
                     WeaveEdit::Region { s0, t0, width, height, warp_up } => edit_region(&old, f.solver.spec(), s0, t0, width, height, &warp_up)?,
                 };
                 f.solver.set_draft(draft)?;
+                f.topology += 1;
                 outcome(pb::Outcome { fabric_id: fabric, fabric: Some(f.info()), ..Default::default() })
             }
             Command::AddCollider(c) => {
@@ -907,14 +917,15 @@ impl Session {
                 }
                 Ok(None)
             }
-            Command::Subscribe { fabrics, rate_hz } => {
+            Command::Subscribe { fabrics, rate_hz, geometry } => {
                 if let Some(bad) = fabrics.iter().find(|id| !self.fabrics.contains_key(id)) {
                     return Err(ApiError::not_found("subscribe.fabric_ids", format!("no fabric {bad}")));
                 }
                 let every = if rate_hz <= 0.0 { 1 } else { ((self.params.rate_hz / rate_hz).round() as u32).max(1) };
                 if let Some(c) = self.clients.get_mut(&client) {
                     let only = (!fabrics.is_empty()).then(|| fabrics.into_iter().collect());
-                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0 });
+                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0, geometry });
+                    c.topology_sent.clear();
                 }
                 Ok(None)
             }
@@ -985,7 +996,11 @@ impl Session {
         let interval = self.ctx.config.keyframe_interval_ticks as u64;
         let metrics = &self.ctx.metrics;
         for f in self.fabrics.values_mut() {
-            let wanted: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id))).collect();
+            let wanted: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_none())).collect();
+            let wants_geometry: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_some())).collect();
+            if !wants_geometry.is_empty() {
+                publish_geometry(f, self.tick, &wants_geometry, &mut self.clients, level, metrics);
+            }
             if wanted.is_empty() {
                 continue;
             }
@@ -1049,11 +1064,11 @@ impl Session {
                 let c = self.clients.get_mut(&id).expect("due clients exist");
                 let mut queued = Vec::with_capacity(2);
                 if c.base.get(&f.id) != Some(&key.id) {
-                    queued.push(QueuedFrame { fabric: f.id, key: Some(key.id), bytes: key.bytes.clone() });
+                    queued.push(QueuedFrame { fabric: f.id, key: Some(key.id), topology: None, bytes: key.bytes.clone() });
                     c.base.insert(f.id, key.id);
                 }
                 if let Some(d) = &delta {
-                    queued.push(QueuedFrame { fabric: f.id, key: None, bytes: d.clone() });
+                    queued.push(QueuedFrame { fabric: f.id, key: None, topology: None, bytes: d.clone() });
                 }
                 for q in queued {
                     if let Some(lost) = c.frames.push(q) {
@@ -1064,6 +1079,56 @@ impl Session {
                                 c.base.remove(&lost.fabric);
                             }
                     }
+                }
+            }
+        }
+    }
+}
+
+/// Geometry frames of `f` for the clients in `ids`: one tessellation per
+/// distinct plan (patch scales and options), shared by the clients that
+/// have it; the topology goes to each client once per topology.
+fn publish_geometry(f: &Fabric, tick: u64, ids: &[ClientId], clients: &mut BTreeMap<ClientId, Client>, level: u8, metrics: &Metrics) {
+    let particles = f.solver.particles();
+    if !particles.is_finite() {
+        return;
+    }
+    let spec = f.solver.spec();
+    let fabric = twill_sim::tessellate::Fabric {
+        particles: &particles,
+        connectivity: f.solver.connectivity(),
+        draft: &spec.draft,
+        spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+        yarn_diameter_m: spec.yarn_diameter_m,
+    };
+    let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
+    for id in ids {
+        let Some(c) = clients.get_mut(id) else { continue };
+        let Some(sub) = c.sub.as_ref().and_then(|s| s.geometry) else { continue };
+        let eye = c.camera.map(|(e, _, _)| e);
+        let (patches, options) = crate::geometry::plan(&fabric, eye, &sub);
+        let topology = crate::geometry::topology_id(&patches, sub.ribbons, f.topology);
+        // Ribbons face the eye, so their positions depend on it.
+        let key = (topology, sub.ribbons.then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)));
+        let t0 = Instant::now();
+        let encoded = cache.entry(key).or_insert_with(|| crate::geometry::encode(f.id, tick, &fabric, &patches, &options, topology, level));
+        metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
+        let first = c.topology_sent.get(&f.id) != Some(&topology);
+        let bytes = if first { encoded.with_topology.clone() } else { encoded.without_topology.clone() };
+        if first {
+            c.topology_sent.insert(f.id, topology);
+        }
+        if let Some(lost) = c.frames.push(QueuedFrame { fabric: f.id, key: None, topology: first.then_some(topology), bytes }) {
+            metrics.frames_dropped.inc();
+            // A lost topology: send it again with the next frame.
+            if let Some(t) = lost.topology {
+                if c.topology_sent.get(&lost.fabric) == Some(&t) {
+                    c.topology_sent.remove(&lost.fabric);
+                }
+            }
+            if let Some(k) = lost.key {
+                if c.base.get(&lost.fabric) == Some(&k) {
+                    c.base.remove(&lost.fabric);
                 }
             }
         }

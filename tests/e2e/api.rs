@@ -106,7 +106,7 @@ async fn pins_hold_move_and_release() -> Result<()> {
         let id = ack.outcome.as_ref().unwrap().fabric_id;
         assert!(ack.tick > 0);
         assert_eq!(c.fabrics[&id].info.pins.len(), M as usize);
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 60.0 })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 60.0, ..Default::default() })).await?;
 
         let target = [-0.05, 1.35, 0.05];
         let ack = c.ok(cmd::pin(id, 0, M - 1, cmd::v3(target[0], target[1], target[2]))).await?;
@@ -144,7 +144,7 @@ async fn a_cut_tears_links_separates_the_fabric_and_reset_restores_it() -> Resul
         let mut c = editor(&server, "alice").await?;
         c.ok(calm()).await?;
         let id = c.ok(curtain()).await?.outcome.unwrap().fabric_id;
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
         c.next_frame(id).await?;
         // A horizontal stroke between rows t = 11 and t = 12, across the width.
         let y = 1.5 - 0.115;
@@ -190,7 +190,7 @@ async fn scene_weave_and_clock_commands_take_effect() -> Result<()> {
         let server = start(config()).await?;
         let mut c = editor(&server, "alice").await?;
         let id = c.ok(curtain()).await?.outcome.unwrap().fabric_id;
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
 
         // Wind.
         let wind = pb::Wind { velocity: cmd::v3(2.0, 0.0, -1.0), gust_amplitude: 0.2, gust_frequency_hz: 1.0, turbulence: 0.1, turbulence_scale_m: 0.3 };
@@ -528,8 +528,8 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         let big = Command::CreateFabric(pb::CreateFabric { warp_count: 96, weft_count: 96, pin_edge: pb::Edge::Top as i32, ..Default::default() });
         let id = fast.ok(big).await?.outcome.unwrap().fabric_id;
         let mut slow = viewer(&server, "slow").await?;
-        slow.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
-        fast.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        slow.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
+        fast.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
         // `slow` reads nothing for 5 s; `fast` keeps up.
         let t0 = fast.next_frame(id).await?;
         let start = std::time::Instant::now();

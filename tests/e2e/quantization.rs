@@ -54,7 +54,7 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         assert_eq!(local.cut(&cut)?.len(), 16);
         let rest = local.particles().point(0, 0);
 
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0 })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
         c.ok(Command::Step(pb::Step { ticks: 90 })).await?;
         let (mut checked, mut worst, mut keys, mut deltas) = (0, 0.0f32, 0, 0);
         let mut delta_bytes = 0usize;

@@ -59,6 +59,59 @@ impl FabricView {
     }
 }
 
+/// A geometry stream of one fabric, decoded.
+#[derive(Default, Clone)]
+pub struct GeometryView {
+    pub topology_id: u64,
+    pub topology: Option<pb::Topology>,
+    /// Decoded topology: triangle indices and RGBA colours.
+    pub indices: Vec<u32>,
+    pub colors: Vec<[u8; 4]>,
+    /// The last frame's vertices (triangle vertices, then line vertices) and
+    /// triangle normals.
+    pub positions: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    pub tick: u64,
+    /// Frames received, and how many of them carried a topology.
+    pub frames: u64,
+    pub topologies: u64,
+    pub grid: Option<twill_proto::codec::Grid>,
+}
+
+fn inflate(data: &[u8], limit: usize) -> Result<Vec<u8>> {
+    miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, limit).map_err(|e| anyhow!("zlib: {:?}", e.status))
+}
+
+impl GeometryView {
+    fn apply(&mut self, g: &pb::GeometryFrame) -> Result<()> {
+        if let Some(t) = &g.topology {
+            let idx = inflate(&t.indices, 4 * t.index_count as usize + 16)?;
+            self.indices = idx.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let n = (t.triangle_vertices + t.line_vertices) as usize;
+            let col = inflate(&t.colors, 4 * n + 16)?;
+            self.colors = col.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+            self.topology = Some(t.clone());
+            self.topology_id = g.topology_id;
+            self.topologies += 1;
+        }
+        if g.topology_id != self.topology_id || self.topology.is_none() {
+            bail!("geometry frame of topology {} without it", g.topology_id);
+        }
+        let n = g.vertex_count as usize;
+        let v3 = |v: &Option<pb::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+        let grid = twill_proto::codec::Grid { min: v3(&g.grid_min), max: v3(&g.grid_max) };
+        let q = twill_proto::codec::decode_q(&g.positions, n, n, 1, 1, None)?;
+        self.positions = grid.dequantize(&q);
+        let tri = self.topology.as_ref().map_or(0, |t| t.triangle_vertices as usize);
+        let nb = inflate(&g.normals, 3 * tri + 16)?;
+        self.normals = nb.chunks_exact(3).map(|c| [c[0] as i8 as f32 / 127.0, c[1] as i8 as f32 / 127.0, c[2] as i8 as f32 / 127.0]).collect();
+        self.grid = Some(grid);
+        self.tick = g.tick;
+        self.frames += 1;
+        Ok(())
+    }
+}
+
 /// A connected client.
 pub struct Client {
     socket: Socket,
@@ -68,6 +121,8 @@ pub struct Client {
     pub fabrics: BTreeMap<u32, FabricView>,
     /// Frames that could not be decoded (a delta whose keyframe was lost).
     pub undecodable_frames: u64,
+    /// Geometry streams by fabric.
+    pub geometry: BTreeMap<u32, GeometryView>,
 }
 
 /// The WebSocket URL of a session on a server at `http://addr`.
@@ -79,7 +134,7 @@ impl Client {
     /// Connects and reads the `Welcome`.
     pub async fn connect(url: &str) -> Result<Client> {
         let (socket, _) = tokio_tungstenite::connect_async(url).await.with_context(|| format!("connecting to {url}"))?;
-        let mut c = Client { socket, seq: 0, buffered: VecDeque::new(), welcome: pb::Welcome::default(), fabrics: BTreeMap::new(), undecodable_frames: 0 };
+        let mut c = Client { socket, seq: 0, buffered: VecDeque::new(), welcome: pb::Welcome::default(), fabrics: BTreeMap::new(), undecodable_frames: 0, geometry: BTreeMap::new() };
         match c.read().await?.body {
             Some(Body::Welcome(w)) => {
                 for f in &w.fabrics {
@@ -255,6 +310,11 @@ impl Client {
                     }
                 }
             }
+            Some(Body::Geometry(g)) => {
+                if self.geometry.entry(g.fabric_id).or_default().apply(g).is_err() {
+                    self.undecodable_frames += 1;
+                }
+            }
             Some(Body::Frame(f)) => {
                 if let Some(v) = self.fabrics.get_mut(&f.fabric_id) {
                     match v.decoder.decode(f) {
@@ -284,7 +344,7 @@ pub mod cmd {
     }
 
     pub fn subscribe_all(rate_hz: f32) -> Command {
-        Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz })
+        Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz, ..Default::default() })
     }
 
     pub fn pin(fabric_id: u32, s: u32, t: u32, target: Option<pb::Vec3>) -> Command {

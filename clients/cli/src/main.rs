@@ -240,7 +240,7 @@ struct ViewerStats {
 
 async fn viewer(url: String, rate: f32, stats: Arc<ViewerStats>, counting: Arc<AtomicBool>, stop: Arc<AtomicBool>) -> Result<()> {
     let (mut ws, _) = tokio_tungstenite::connect_async(&url).await?;
-    let sub = pb::ClientMessage { seq: 1, command: Some(Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz: rate })) };
+    let sub = pb::ClientMessage { seq: 1, command: Some(Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz: rate, ..Default::default() })) };
     ws.send(Message::Binary(sub.encode_to_vec().into())).await?;
     while !stop.load(Ordering::Relaxed) {
         let Ok(Some(msg)) = tokio::time::timeout(Duration::from_millis(500), ws.next()).await else { continue };
