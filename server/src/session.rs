@@ -265,6 +265,8 @@ struct Subscription {
     except: BTreeSet<u32>,
     every: u32,
     countdown: u32,
+    /// Which Subscribe this is (a new one resends geometry topology).
+    epoch: u64,
     /// `Some`: tessellated geometry instead of particle frames.
     geometry: Option<api::GeometrySub>,
 }
@@ -283,8 +285,6 @@ struct Client {
     sub: Option<Subscription>,
     /// The keyframe id each fabric's deltas can be sent against.
     base: HashMap<u32, u64>,
-    /// The geometry topology each fabric's frames can be sent without.
-    topology_sent: HashMap<u32, u64>,
     camera: Option<(Vec3, Vec3, f32)>,
     /// Its control queue overflowed or closed: removed at the end of the tick.
     dead: bool,
@@ -298,6 +298,8 @@ impl Client {
 
 struct Session {
     name: String,
+    geometry_tx: std::sync::mpsc::SyncSender<GeometryJob>,
+    next_epoch: u64,
     tokens: (String, String),
     store: Option<Store>,
     last_save: Instant,
@@ -419,7 +421,15 @@ impl Fabric {
 impl Session {
     fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
         let params = SimParams { rate_hz: ctx.config.tick_rate_hz, ..SimParams::default() };
+        let (geometry_tx, geometry_rx) = std::sync::mpsc::sync_channel(1);
+        let worker_ctx = ctx.clone();
+        // If the worker cannot start, geometry frames are counted as dropped.
+        if let Err(e) = std::thread::Builder::new().name(format!("geometry-{name}")).spawn(move || geometry_worker(geometry_rx, worker_ctx)) {
+            tracing::error!(session = name, error = %e, "no geometry worker");
+        }
         Session {
+            geometry_tx,
+            next_epoch: 0,
             name: name.to_owned(),
             tokens: (String::new(), String::new()),
             store: None,
@@ -629,7 +639,7 @@ impl Session {
     fn handle(&mut self, m: Inbound) {
         match m {
             Inbound::Join { id, name, role, control, frames } => {
-                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), topology_sent: HashMap::new(), camera: None, dead: false };
+                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), camera: None, dead: false };
                 let info = client.info(id);
                 self.clients.insert(id, client);
                 let welcome = self.welcome(id, role);
@@ -924,8 +934,8 @@ impl Session {
                 let every = if rate_hz <= 0.0 { 1 } else { ((self.params.rate_hz / rate_hz).round() as u32).max(1) };
                 if let Some(c) = self.clients.get_mut(&client) {
                     let only = (!fabrics.is_empty()).then(|| fabrics.into_iter().collect());
-                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0, geometry });
-                    c.topology_sent.clear();
+                    self.next_epoch += 1;
+                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0, epoch: self.next_epoch, geometry });
                 }
                 Ok(None)
             }
@@ -999,7 +1009,33 @@ impl Session {
             let wanted: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_none())).collect();
             let wants_geometry: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_some())).collect();
             if !wants_geometry.is_empty() {
-                publish_geometry(f, self.tick, &wants_geometry, &mut self.clients, level, metrics);
+                let particles = f.solver.particles();
+                if particles.is_finite() {
+                    let spec = f.solver.spec();
+                    let clients = wants_geometry
+                        .iter()
+                        .filter_map(|id| {
+                            let c = &self.clients[id];
+                            let sub = c.sub.as_ref()?;
+                            Some((*id, sub.epoch, c.camera.map(|(e, _, _)| e), sub.geometry?, c.frames.clone()))
+                        })
+                        .collect();
+                    let job = GeometryJob {
+                        fabric: f.id,
+                        tick: self.tick,
+                        topology: f.topology,
+                        particles,
+                        connectivity: f.solver.connectivity().clone(),
+                        draft: spec.draft.clone(),
+                        spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+                        yarn_diameter_m: spec.yarn_diameter_m,
+                        clients,
+                    };
+                    if self.geometry_tx.try_send(job).is_err() {
+                        // The worker is still on an earlier frame.
+                        metrics.frames_dropped.inc_by(wants_geometry.len() as u64);
+                    }
+                }
             }
             if wanted.is_empty() {
                 continue;
@@ -1085,53 +1121,58 @@ impl Session {
     }
 }
 
-/// Geometry frames of `f` for the clients in `ids`: one tessellation per
-/// distinct plan (patch scales and options), shared by the clients that
-/// have it; the topology goes to each client once per topology.
-fn publish_geometry(f: &Fabric, tick: u64, ids: &[ClientId], clients: &mut BTreeMap<ClientId, Client>, level: u8, metrics: &Metrics) {
-    let particles = f.solver.particles();
-    if !particles.is_finite() {
-        return;
-    }
-    let spec = f.solver.spec();
-    let fabric = twill_sim::tessellate::Fabric {
-        particles: &particles,
-        connectivity: f.solver.connectivity(),
-        draft: &spec.draft,
-        spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
-        yarn_diameter_m: spec.yarn_diameter_m,
-    };
-    let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
-    for id in ids {
-        let Some(c) = clients.get_mut(id) else { continue };
-        let Some(sub) = c.sub.as_ref().and_then(|s| s.geometry) else { continue };
-        let eye = c.camera.map(|(e, _, _)| e);
-        let (patches, options) = crate::geometry::plan(&fabric, eye, &sub);
-        let topology = crate::geometry::topology_id(&patches, sub.ribbons, f.topology);
-        // Ribbons face the eye, so their positions depend on it.
-        let key = (topology, sub.ribbons.then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)));
-        let t0 = Instant::now();
-        let encoded = cache.entry(key).or_insert_with(|| crate::geometry::encode(f.id, tick, &fabric, &patches, &options, topology, level));
-        metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
-        let first = c.topology_sent.get(&f.id) != Some(&topology);
-        let bytes = if first { encoded.with_topology.clone() } else { encoded.without_topology.clone() };
-        if first {
-            c.topology_sent.insert(f.id, topology);
-        }
-        if let Some(lost) = c.frames.push(QueuedFrame { fabric: f.id, key: None, topology: first.then_some(topology), bytes }) {
-            metrics.frames_dropped.inc();
-            // A lost topology: send it again with the next frame.
-            if let Some(t) = lost.topology {
-                if c.topology_sent.get(&lost.fabric) == Some(&t) {
-                    c.topology_sent.remove(&lost.fabric);
+/// One fabric's geometry to tessellate for some clients, handed from the
+/// session thread to its geometry worker (an owned copy of the state).
+struct GeometryJob {
+    fabric: u32,
+    tick: u64,
+    topology: u64,
+    particles: twill_sim::Particles,
+    connectivity: twill_sim::Connectivity,
+    draft: Draft,
+    spacing_m: (f32, f32),
+    yarn_diameter_m: f32,
+    /// Client, its subscription epoch, eye, settings and frame queue.
+    clients: Vec<(ClientId, u64, Option<Vec3>, api::GeometrySub, Arc<FrameQueue>)>,
+}
+
+/// Tessellation runs here, off the session thread, so a geometry client
+/// never delays the tick: the session hands over one job at a time and, while
+/// the worker is busy, skips (and counts) geometry frames.
+fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
+    let level = ctx.config.frame_compression_level;
+    let metrics = &ctx.metrics;
+    // (client, fabric) → (subscription epoch, topology sent).
+    let mut sent: HashMap<(ClientId, u32), (u64, u64)> = HashMap::new();
+    while let Ok(job) = rx.recv() {
+        let fabric = twill_sim::tessellate::Fabric { particles: &job.particles, connectivity: &job.connectivity, draft: &job.draft, spacing_m: job.spacing_m, yarn_diameter_m: job.yarn_diameter_m };
+        let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
+        for (id, epoch, eye, sub, frames) in &job.clients {
+            let (patches, options) = crate::geometry::plan(&fabric, *eye, sub);
+            let topology = crate::geometry::topology_id(&patches, sub.ribbons, job.topology);
+            // Ribbons face the eye, so their positions depend on it.
+            let key = (topology, sub.ribbons.then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)));
+            let t0 = Instant::now();
+            let encoded = cache.entry(key).or_insert_with(|| crate::geometry::encode(job.fabric, job.tick, &fabric, &patches, &options, topology, level));
+            metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
+            let first = sent.get(&(*id, job.fabric)) != Some(&(*epoch, topology));
+            let bytes = if first { encoded.with_topology.clone() } else { encoded.without_topology.clone() };
+            if first {
+                sent.insert((*id, job.fabric), (*epoch, topology));
+            }
+            if let Some(lost) = frames.push(QueuedFrame { fabric: job.fabric, key: None, topology: first.then_some(topology), bytes }) {
+                metrics.frames_dropped.inc();
+                // A lost topology: send it again with the next frame.
+                if let Some(t) = lost.topology {
+                    if sent.get(&(*id, lost.fabric)) == Some(&(*epoch, t)) {
+                        sent.remove(&(*id, lost.fabric));
+                    }
                 }
             }
-            if let Some(k) = lost.key {
-                if c.base.get(&lost.fabric) == Some(&k) {
-                    c.base.remove(&lost.fabric);
-                }
-            }
         }
+        // Forget clients that no longer subscribe to this fabric.
+        let live: BTreeSet<ClientId> = job.clients.iter().map(|c| c.0).collect();
+        sent.retain(|(c, f), _| *f != job.fabric || live.contains(c));
     }
 }
 

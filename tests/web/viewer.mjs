@@ -99,6 +99,15 @@ try {
   await a.waitForTimeout(700);
   await a.screenshot({ path: path.join(shots, "viewer-yarn.png") });
 
+  // Server LOD: the page subscribes to geometry; tubes and fibers arrive.
+  await a.check("#scale-server");
+  // Back out to where the patches are yarn tubes (d between 40 and 400).
+  await hook(a, () => window.twill.zoom(2.0));
+  const g0 = await hook(a, () => window.twill.frames);
+  await waitFor(a, (n) => window.twill.frames > n + 10, g0);
+  await a.waitForTimeout(800);
+  await a.screenshot({ path: path.join(shots, "viewer-server-lod.png") });
+
   // A viewer: no editing controls, and clicking the fabric sends nothing.
   const v = await open(process.env.TWILL_VIEWER, "guest");
   assert.equal(await hook(v, () => window.twill.role), "viewer");

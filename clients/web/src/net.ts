@@ -15,6 +15,7 @@ import {
   type Event,
   type FabricInfo,
   type Frame,
+  type GeometryFrame,
   type ServerMessage,
   type Welcome,
 } from "./gen/twill/v1/twill_pb";
@@ -107,6 +108,48 @@ export class FrameDecoder {
   }
 }
 
+/** A server-tessellated fabric (a GEOMETRY subscription), decoded. */
+export class GeometryState {
+  topologyId = 0n;
+  indices = new Uint32Array(0);
+  colors: Uint8Array = new Uint8Array(0);
+  stripOffsets: number[] = [];
+  triangleVertices = 0;
+  lineVertices = 0;
+  positions = new Float32Array(0);
+  normals = new Float32Array(0);
+  /** Bumped when the topology changes. */
+  topology = 0;
+
+  async apply(g: GeometryFrame): Promise<boolean> {
+    if (g.topology) {
+      const t = g.topology;
+      const idx = await inflate(t.indices);
+      this.indices = new Uint32Array(idx.buffer, idx.byteOffset, idx.byteLength / 4).slice();
+      this.colors = await inflate(t.colors);
+      this.stripOffsets = t.stripOffsets;
+      this.triangleVertices = t.triangleVertices;
+      this.lineVertices = t.lineVertices;
+      this.topologyId = g.topologyId;
+      this.topology++;
+    }
+    if (g.topologyId !== this.topologyId) return false; // its topology was lost
+    const n = g.vertexCount;
+    const q = unpredict(residuals(await inflate(g.positions), 3 * n), n, 1, 1);
+    const lo = [g.gridMin?.x ?? 0, g.gridMin?.y ?? 0, g.gridMin?.z ?? 0];
+    const hi = [g.gridMax?.x ?? 0, g.gridMax?.y ?? 0, g.gridMax?.z ?? 0];
+    const pos = new Float32Array(3 * n);
+    for (let a = 0; a < 3; a++) {
+      const step = (hi[a] - lo[a]) / 65535;
+      for (let i = 0; i < n; i++) pos[3 * i + a] = lo[a] + q[a * n + i] * step;
+    }
+    this.positions = pos;
+    const nb = new Int8Array((await inflate(g.normals)).buffer);
+    this.normals = Float32Array.from(nb, (v) => v / 127);
+    return true;
+  }
+}
+
 /** What the viewer knows of one fabric. */
 export class FabricState {
   tornWeft = new Set<number>();
@@ -130,6 +173,7 @@ export class FabricState {
 
 export interface Handlers {
   frame?: (fabric: FabricState) => void;
+  geometry?: (fabricId: number, g: GeometryState) => void;
   event?: (e: Event) => void;
   fabrics?: () => void;
   clients?: () => void;
@@ -147,6 +191,7 @@ export interface Stats {
 export class Session {
   welcome!: Welcome;
   fabrics = new Map<number, FabricState>();
+  geometry = new Map<number, GeometryState>();
   clients = new Map<number, ClientInfo>();
   stats: Stats = { frames: 0, bytes: 0, lastTick: 0n, latencyMs: NaN };
   private seq = 0;
@@ -270,6 +315,21 @@ export class Session {
             f.frame = frame;
             this.handlers.frame?.(f);
           }
+        });
+        break;
+      }
+      case "geometry": {
+        const g = b.value;
+        this.stats.frames++;
+        this.stats.lastTick = g.tick;
+        let st = this.geometry.get(g.fabricId);
+        if (!st) {
+          st = new GeometryState();
+          this.geometry.set(g.fabricId, st);
+        }
+        const state = st;
+        this.decoding = this.decoding.then(async () => {
+          if (await state.apply(g)) this.handlers.geometry?.(g.fabricId, state);
         });
         break;
       }

@@ -6,9 +6,52 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import type { ColliderState, Draft } from "./net";
-import { FabricState } from "./net";
+import { FabricState, GeometryState } from "./net";
 
-export type Scale = "panel" | "yarn";
+/** panel / yarn: drawn here from particles; server: tessellated by the server by LOD. */
+export type Scale = "panel" | "yarn" | "server";
+
+/** A fabric as the server tessellates it: triangles (panel, yarn tubes) and fiber strips. */
+class GeometryDrawing {
+  readonly group = new THREE.Group();
+  readonly mesh = new THREE.Mesh(new THREE.BufferGeometry(), new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide, roughness: 0.8 }));
+  readonly lines = new THREE.LineSegments(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ vertexColors: true }));
+  private topology = -1;
+
+  constructor() {
+    this.group.add(this.mesh, this.lines);
+  }
+
+  update(g: GeometryState) {
+    const tv = g.triangleVertices;
+    if (this.topology !== g.topology) {
+      this.mesh.geometry.dispose();
+      this.lines.geometry.dispose();
+      const mg = new THREE.BufferGeometry();
+      mg.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * tv), 3));
+      mg.setAttribute("normal", new THREE.BufferAttribute(new Float32Array(3 * tv), 3));
+      mg.setAttribute("color", new THREE.BufferAttribute(g.colors.slice(0, 4 * tv), 4, true));
+      mg.setIndex(new THREE.BufferAttribute(g.indices, 1));
+      this.mesh.geometry = mg;
+      const lg = new THREE.BufferGeometry();
+      lg.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * g.lineVertices), 3));
+      lg.setAttribute("color", new THREE.BufferAttribute(g.colors.slice(4 * tv), 4, true));
+      const seg: number[] = [];
+      for (let k = 0; k + 1 < g.stripOffsets.length; k++) for (let i = g.stripOffsets[k]; i + 1 < g.stripOffsets[k + 1]; i++) seg.push(i, i + 1);
+      lg.setIndex(seg);
+      this.lines.geometry = lg;
+      this.topology = g.topology;
+    }
+    (this.mesh.geometry.getAttribute("position").array as Float32Array).set(g.positions.subarray(0, 3 * tv));
+    this.mesh.geometry.getAttribute("position").needsUpdate = true;
+    (this.mesh.geometry.getAttribute("normal").array as Float32Array).set(g.normals.subarray(0, 3 * tv));
+    this.mesh.geometry.getAttribute("normal").needsUpdate = true;
+    this.mesh.geometry.computeBoundingSphere();
+    (this.lines.geometry.getAttribute("position").array as Float32Array).set(g.positions.subarray(3 * tv));
+    this.lines.geometry.getAttribute("position").needsUpdate = true;
+    this.lines.geometry.computeBoundingSphere();
+  }
+}
 
 function rgb(c: number): [number, number, number] {
   return [((c >> 16) & 255) / 255, ((c >> 8) & 255) / 255, (c & 255) / 255];
@@ -158,6 +201,7 @@ export class View {
   readonly camera: THREE.PerspectiveCamera;
   readonly controls: OrbitControls;
   private drawings = new Map<number, FabricDrawing>();
+  private served = new Map<number, GeometryDrawing>();
   private pins = new THREE.Group();
   private colliders = new THREE.Group();
   private colliderKey = "";
@@ -282,7 +326,23 @@ export class View {
 
   setScale(scale: Scale) {
     this.scale = scale;
-    for (const d of this.drawings.values()) d.setScale(scale);
+    for (const d of this.drawings.values()) {
+      d.setScale(scale);
+      d.group.visible = scale !== "server";
+    }
+    for (const g of this.served.values()) g.group.visible = scale === "server";
+  }
+
+  /** Draws a fabric from server geometry. */
+  updateGeometry(fabricId: number, g: GeometryState) {
+    let d = this.served.get(fabricId);
+    if (!d) {
+      d = new GeometryDrawing();
+      this.served.set(fabricId, d);
+      this.scene.add(d.group);
+    }
+    d.group.visible = this.scale === "server";
+    d.update(g);
   }
 
   private ray(ev: { clientX: number; clientY: number }): THREE.Raycaster {
