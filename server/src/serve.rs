@@ -316,7 +316,8 @@ async fn ws(State(app): State<Arc<App>>, Path(session): Path<String>, Query(q): 
     // Messages up to the limit are read and answered (TOO_LARGE past the
     // configured limit); the transport's hard cap sits above it.
     let max = app.ctx.config.limits.max_message_bytes as usize;
-    upgrade.max_message_size(2 * max + 4096).max_frame_size(2 * max + 4096).on_upgrade(move |socket| connection(socket, app, s, role, name))
+    let span = tracing::info_span!("client", instance = %app.ctx.config.instance_id, session = %s.name, name = %name);
+    upgrade.max_message_size(2 * max + 4096).max_frame_size(2 * max + 4096).on_upgrade(move |socket| tracing::Instrument::instrument(connection(socket, app, s, role, name), span))
 }
 
 fn error_bytes(e: &ApiError, seq: u32) -> axum::body::Bytes {

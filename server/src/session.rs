@@ -451,6 +451,8 @@ impl Session {
     }
 
     fn run(mut self) {
+        let span = tracing::info_span!("session", instance = %self.ctx.config.instance_id, session = %self.name);
+        let _entered = span.enter();
         let mut next = Instant::now();
         let mut last_start: Option<Instant> = None;
         let mut inbox = Vec::new();

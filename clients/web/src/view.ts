@@ -57,11 +57,16 @@ function rgb(c: number): [number, number, number] {
   return [((c >> 16) & 255) / 255, ((c >> 8) & 255) / 255, (c & 255) / 255];
 }
 
-/** Colour of weave point (s, t): the yarn on top there. */
+/** Colour of weave point (s, t): the yarn on top there, mixed a little
+ * with the other, as a panel seen from a distance blends them (a pure
+ * per-point checkerboard aliases into moiré stripes). */
 function pointColour(d: Draft | undefined, s: number, t: number): [number, number, number] {
   if (!d || d.ends === 0) return [0.8, 0.8, 0.8];
   const up = d.warpUp[(t % d.picks) * d.ends + (s % d.ends)] !== 0;
-  return up ? rgb(d.warpColours[s % d.ends] ?? 0x2b3f7a) : rgb(d.weftColours[t % d.picks] ?? 0xeeeeee);
+  const warp = rgb(d.warpColours[s % d.ends] ?? 0x2b3f7a);
+  const weft = rgb(d.weftColours[t % d.picks] ?? 0xeeeeee);
+  const [top, under] = up ? [warp, weft] : [weft, warp];
+  return [0, 1, 2].map((k) => 0.6 * top[k] + 0.4 * under[k]) as [number, number, number];
 }
 
 class FabricDrawing {
