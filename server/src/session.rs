@@ -1019,7 +1019,7 @@ impl Session {
                         .filter_map(|id| {
                             let c = &self.clients[id];
                             let sub = c.sub.as_ref()?;
-                            Some((*id, sub.epoch, c.camera.map(|(e, _, _)| e), sub.geometry?, c.frames.clone()))
+                            Some(GeometryClient { id: *id, epoch: sub.epoch, eye: c.camera.map(|(e, _, _)| e), sub: sub.geometry?, frames: c.frames.clone() })
                         })
                         .collect();
                     let job = GeometryJob {
@@ -1134,8 +1134,17 @@ struct GeometryJob {
     draft: Draft,
     spacing_m: (f32, f32),
     yarn_diameter_m: f32,
-    /// Client, its subscription epoch, eye, settings and frame queue.
-    clients: Vec<(ClientId, u64, Option<Vec3>, api::GeometrySub, Arc<FrameQueue>)>,
+    clients: Vec<GeometryClient>,
+}
+
+/// A geometry subscriber as the worker needs it.
+struct GeometryClient {
+    id: ClientId,
+    /// Its subscription's epoch: a new Subscribe resends the topology.
+    epoch: u64,
+    eye: Option<Vec3>,
+    sub: api::GeometrySub,
+    frames: Arc<FrameQueue>,
 }
 
 /// Tessellation runs here, off the session thread, so a geometry client
@@ -1149,7 +1158,7 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
     while let Ok(job) = rx.recv() {
         let fabric = twill_sim::tessellate::Fabric { particles: &job.particles, connectivity: &job.connectivity, draft: &job.draft, spacing_m: job.spacing_m, yarn_diameter_m: job.yarn_diameter_m };
         let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
-        for (id, epoch, eye, sub, frames) in &job.clients {
+        for GeometryClient { id, epoch, eye, sub, frames } in &job.clients {
             let (patches, options) = crate::geometry::plan(&fabric, *eye, sub);
             let topology = crate::geometry::topology_id(&patches, sub.ribbons, job.topology);
             // Ribbons face the eye, so their positions depend on it.
@@ -1165,15 +1174,14 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
             if let Some(lost) = frames.push(QueuedFrame { fabric: job.fabric, key: None, topology: first.then_some(topology), bytes }) {
                 metrics.frames_dropped.inc();
                 // A lost topology: send it again with the next frame.
-                if let Some(t) = lost.topology {
-                    if sent.get(&(*id, lost.fabric)) == Some(&(*epoch, t)) {
+                if let Some(t) = lost.topology
+                    && sent.get(&(*id, lost.fabric)) == Some(&(*epoch, t)) {
                         sent.remove(&(*id, lost.fabric));
                     }
-                }
             }
         }
         // Forget clients that no longer subscribe to this fabric.
-        let live: BTreeSet<ClientId> = job.clients.iter().map(|c| c.0).collect();
+        let live: BTreeSet<ClientId> = job.clients.iter().map(|c| c.id).collect();
         sent.retain(|(c, f), _| *f != job.fabric || live.contains(c));
     }
 }

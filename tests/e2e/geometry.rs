@@ -16,14 +16,13 @@ const M: u32 = 32;
 /// `old` arrives (an LOD switch or a tear); returns it.
 async fn new_topology(c: &mut Client, fabric: u32, old: u64) -> Result<pb::Topology> {
     for _ in 0..600 {
-        if let Some(Body::Geometry(g)) = c.next().await?.body {
-            if g.fabric_id == fabric && g.topology_id != old {
+        if let Some(Body::Geometry(g)) = c.next().await?.body
+            && g.fabric_id == fabric && g.topology_id != old {
                 match g.topology {
                     Some(t) => return Ok(t),
                     None => bail!("topology {} arrived without its buffers", g.topology_id),
                 }
             }
-        }
     }
     bail!("no new topology in 600 messages")
 }

@@ -310,11 +310,10 @@ impl Client {
                     }
                 }
             }
-            Some(Body::Geometry(g)) => {
-                if self.geometry.entry(g.fabric_id).or_default().apply(g).is_err() {
+            Some(Body::Geometry(g))
+                if self.geometry.entry(g.fabric_id).or_default().apply(g).is_err() => {
                     self.undecodable_frames += 1;
                 }
-            }
             Some(Body::Frame(f)) => {
                 if let Some(v) = self.fabrics.get_mut(&f.fabric_id) {
                     match v.decoder.decode(f) {
