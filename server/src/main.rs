@@ -50,7 +50,7 @@ struct ServeOnly {
 }
 
 fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::try_from_env("TWILL_LOG").unwrap_or_else(|_| "info".into())).init();
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(tracing_subscriber::EnvFilter::try_from_env("TWILL_LOG").unwrap_or_else(|_| "info".into())).init();
     let config = args.resolve()?;
     // Every log line names this instance (several run behind one gateway).
     let _instance = tracing::info_span!("twill", instance = %config.instance_id).entered();
