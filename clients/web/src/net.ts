@@ -17,6 +17,7 @@ import {
   type Frame,
   type GeometryFrame,
   type ServerMessage,
+  type Vec3,
   type Welcome,
 } from "./gen/twill/v1/twill_pb";
 
@@ -97,15 +98,20 @@ export class FrameDecoder {
       q = new Int32Array(values.length);
       for (let i = 0; i < q.length; i++) q[i] = values[i] + this.keyQ[i];
     }
-    const lo = [f.gridMin?.x ?? 0, f.gridMin?.y ?? 0, f.gridMin?.z ?? 0];
-    const hi = [f.gridMax?.x ?? 0, f.gridMax?.y ?? 0, f.gridMax?.z ?? 0];
-    const out = new Float32Array(3 * n);
-    for (let a = 0; a < 3; a++) {
-      const step = (hi[a] - lo[a]) / 65535;
-      for (let i = 0; i < n; i++) out[3 * i + a] = lo[a] + q[a * n + i] * step;
-    }
-    return out;
+    return dequantize(q, n, f.gridMin, f.gridMax);
   }
+}
+
+/** x, y, z triples from quantized planes (x of every point, then y, then z) on the grid box. */
+function dequantize(q: Int32Array, n: number, min: Vec3 | undefined, max: Vec3 | undefined): Float32Array {
+  const lo = [min?.x ?? 0, min?.y ?? 0, min?.z ?? 0];
+  const hi = [max?.x ?? 0, max?.y ?? 0, max?.z ?? 0];
+  const out = new Float32Array(3 * n);
+  for (let a = 0; a < 3; a++) {
+    const step = (hi[a] - lo[a]) / 65535;
+    for (let i = 0; i < n; i++) out[3 * i + a] = lo[a] + q[a * n + i] * step;
+  }
+  return out;
 }
 
 /** A server-tessellated fabric (a GEOMETRY subscription), decoded. */
@@ -116,8 +122,8 @@ export class GeometryState {
   stripOffsets: number[] = [];
   triangleVertices = 0;
   lineVertices = 0;
-  positions = new Float32Array(0);
-  normals = new Float32Array(0);
+  positions: Float32Array = new Float32Array(0);
+  normals: Float32Array = new Float32Array(0);
   /** Bumped when the topology changes. */
   topology = 0;
 
@@ -136,14 +142,7 @@ export class GeometryState {
     if (g.topologyId !== this.topologyId) return false; // its topology was lost
     const n = g.vertexCount;
     const q = unpredict(residuals(await inflate(g.positions), 3 * n), n, 1, 1);
-    const lo = [g.gridMin?.x ?? 0, g.gridMin?.y ?? 0, g.gridMin?.z ?? 0];
-    const hi = [g.gridMax?.x ?? 0, g.gridMax?.y ?? 0, g.gridMax?.z ?? 0];
-    const pos = new Float32Array(3 * n);
-    for (let a = 0; a < 3; a++) {
-      const step = (hi[a] - lo[a]) / 65535;
-      for (let i = 0; i < n; i++) pos[3 * i + a] = lo[a] + q[a * n + i] * step;
-    }
-    this.positions = pos;
+    this.positions = dequantize(q, n, g.gridMin, g.gridMax);
     const nb = new Int8Array((await inflate(g.normals)).buffer);
     this.normals = Float32Array.from(nb, (v) => v / 127);
     return true;
