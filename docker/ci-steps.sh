@@ -15,7 +15,7 @@ cargo build --release --locked -p twill-server --bin twill
 # Runtime: the image's layout under a temporary root.
 root="$(mktemp -d)"
 trap 'kill "${pid:-}" 2>/dev/null || true; rm -rf "$root"' EXIT
-install -D -m 0755 target/release/twill "$root/usr/local/bin/twill"
+install -D -m 0755 "${CARGO_TARGET_DIR:-target}/release/twill" "$root/usr/local/bin/twill"
 mkdir -p "$root/usr/share/twill/web" "$root/var/lib/twill"
 cp -r clients/web/dist/. "$root/usr/share/twill/web/"
 
