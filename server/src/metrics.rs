@@ -15,6 +15,8 @@ pub struct Metrics {
     pub particles: Gauge,
     pub ticks: Counter,
     pub tick_overruns: Counter,
+    /// Fabric ticks whose state went non-finite and was rolled back.
+    pub rollbacks: Counter,
     /// Wall time of a tick's work (commands, substeps, publishing), seconds.
     pub tick_duration: Histogram,
     /// Wall time spent encoding one fabric's frame (quantize, predict, zlib), seconds.
@@ -46,6 +48,7 @@ impl Metrics {
         let particles = Gauge::default();
         let ticks = Counter::default();
         let tick_overruns = Counter::default();
+        let rollbacks = Counter::default();
         // 0.25 ms .. ~0.5 s
         let tick_duration = Histogram::new(exponential_buckets(0.00025, 2.0, 12));
         // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
@@ -64,6 +67,7 @@ impl Metrics {
         registry.register("particles", "Particles simulated over all sessions", particles.clone());
         registry.register("ticks", "Session ticks run", ticks.clone());
         registry.register("tick_overruns", "Ticks whose work took longer than the tick period", tick_overruns.clone());
+        registry.register("rollbacks", "Fabric ticks rolled back after the state went non-finite", rollbacks.clone());
         registry.register("tick_duration_seconds", "Wall time of a tick's work", tick_duration.clone());
         registry.register("tick_interval_seconds", "Wall time between consecutive tick starts", tick_interval.clone());
         registry.register("frame_encode_seconds", "Wall time encoding one fabric's frame", frame_encode.clone());
@@ -80,6 +84,7 @@ impl Metrics {
             particles,
             ticks,
             tick_overruns,
+            rollbacks,
             tick_duration,
             tick_interval,
             frame_encode,

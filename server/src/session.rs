@@ -972,6 +972,7 @@ impl Session {
                 step_ms: t0.elapsed().as_secs_f32() * 1e3,
             };
             if report.restored {
+                self.ctx.metrics.rollbacks.inc();
                 // A rollback may have mended links: resend the whole set.
                 edits.push((f.id, f.solver.connectivity().broken(), true));
             } else if !report.torn.is_empty() {

@@ -74,9 +74,17 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
     let mut worst = 0.0f32;
     for _ in 0..30 {
         check.next_frame(demo).await?;
-        worst = worst.max(dist(check.fabrics[&demo].point(s, t).unwrap(), drag));
+        // Pieces cut loose fall without a floor, so the frame's grid box (and
+        // the quantization step) grows: compare against the frame's bound.
+        let fr = check.fabrics[&demo].last_frame.as_ref().unwrap();
+        let v3 = |v: &Option<twill_proto::v1::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+        let bound = twill_proto::codec::Grid { min: v3(&fr.grid_min), max: v3(&fr.grid_max) }.error_bound();
+        let slack = (bound[0].powi(2) + bound[1].powi(2) + bound[2].powi(2)).sqrt();
+        worst = worst.max(dist(check.fabrics[&demo].point(s, t).unwrap(), drag) - slack);
     }
-    eprintln!("pinned point within {worst} m of the drag target over 30 frames");
-    assert!(worst < 3e-3, "the pinned point holds where it was dragged: {worst} m off");
+    let metrics = server.metrics();
+    let rollbacks = metrics.lines().find_map(|l| l.strip_prefix("twill_rollbacks_total ")).unwrap_or("?").trim().to_owned();
+    eprintln!("pinned point within {worst} m (beyond the quantization bound) of the drag target over 30 frames; rollbacks so far: {rollbacks}");
+    assert!(worst < 1e-4, "the pinned point holds where it was dragged: {worst} m off beyond the frame's error bound (rollbacks so far: {rollbacks})");
     server.shutdown().await
 }
