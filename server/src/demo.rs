@@ -34,7 +34,8 @@ pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
 
 /// The demo session's setup, as the API commands a client would send: a
 /// `size`² cotton plain-weave curtain (5 mm weave points) hung by its top edge
-/// in a gusting 1.5 m/s breeze.
+/// in a gusting 1.5 m/s breeze, over a floor at y = 0 (where the viewer draws
+/// its ground grid) that catches pieces cut loose.
 pub fn demo_commands(size: u32) -> Vec<pb::ClientMessage> {
     use pb::client_message::Command as C;
     let spacing = 5e-3;
@@ -60,7 +61,17 @@ pub fn demo_commands(size: u32) -> Vec<pb::ClientMessage> {
                 wind: Some(pb::Wind { velocity: Some(pb::Vec3 { x: 0.0, y: 0.0, z: 1.5 }), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }),
             })),
         },
+        pb::ClientMessage { seq: 3, command: Some(C::AddCollider(pb::AddCollider { collider: Some(floor()) })) },
     ]
+}
+
+/// The demo's floor: the plane y = 0.
+pub fn floor() -> pb::Collider {
+    pb::Collider {
+        shape: Some(pb::collider::Shape::Plane(pb::Plane { point: Some(pb::Vec3 { x: 0.0, y: 0.0, z: 0.0 }), normal: Some(pb::Vec3 { x: 0.0, y: 1.0, z: 0.0 }) })),
+        thickness_m: 0.001,
+        friction: 0.6,
+    }
 }
 
 pub fn run(args: DemoArgs) -> Result<()> {

@@ -86,7 +86,7 @@ fn serve_prints_its_address_and_stops_on_sigterm() {
     // The demo session ticks at 60 Hz.
     std::thread::sleep(std::time::Duration::from_millis(500));
     let metrics = get("/metrics");
-    for name in ["twill_sessions 1", "twill_particles 128", "twill_tick_duration_seconds_bucket", "twill_frames_dropped_total", "twill_bytes_out_total", "twill_commands_accepted_total 2"] {
+    for name in ["twill_sessions 1", "twill_particles 128", "twill_tick_duration_seconds_bucket", "twill_frames_dropped_total", "twill_bytes_out_total", "twill_commands_accepted_total 3"] {
         assert!(metrics.contains(name), "{name} missing from\n{metrics}");
     }
     let ticks: f64 = metrics.lines().find_map(|l| l.strip_prefix("twill_ticks_total ")).unwrap().trim().parse().unwrap();

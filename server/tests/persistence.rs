@@ -66,8 +66,9 @@ async fn acknowledged_edits_survive_kill_9() -> Result<()> {
     let w = &c2.welcome;
     assert!(w.tick >= cut.tick - 1, "restored at tick {} (the cut was acked for {})", w.tick, cut.tick);
     assert_eq!(w.wind, Some(wind));
-    assert_eq!(w.colliders.len(), 1);
-    assert_eq!(w.colliders[0].collider, Some(sphere));
+    // The demo's floor, then ours.
+    assert_eq!(w.colliders.len(), 2);
+    assert_eq!(w.colliders[1].collider, Some(sphere));
     let f = w.fabrics.iter().find(|f| f.fabric_id == demo).context("the demo fabric")?;
     let p = f.pins.iter().find(|p| p.pin_id == pin.outcome.as_ref().unwrap().pin_ids[0]).context("the pin")?;
     assert_eq!((p.s, p.t, p.target), (3, 15, cmd::v3(0.02, 1.45, 0.03)));

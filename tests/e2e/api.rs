@@ -203,13 +203,17 @@ async fn scene_weave_and_clock_commands_take_effect() -> Result<()> {
         let ack = c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere(0.1)) })).await?;
         let cid = ack.outcome.unwrap().collider_id;
         c.frame_at(id, ack.tick).await?;
-        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders, vec![pb::ColliderState { collider_id: cid, collider: Some(sphere(0.1)) }]);
+        // The demo session's floor is collider 1; ours comes after it.
+        let mine = |c: &twill_client::Client| c.fabrics[&id].last_frame.as_ref().unwrap().colliders.iter().filter(|s| s.collider_id == cid).map(|s| s.collider).collect::<Vec<_>>();
+        assert_eq!(mine(&c), vec![Some(sphere(0.1))]);
+        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders[0].collider, Some(twill_server::demo::floor()));
         let ack = c.ok(Command::MoveCollider(pb::MoveCollider { collider_id: cid, collider: Some(sphere(0.2)) })).await?;
         c.frame_at(id, ack.tick).await?;
-        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders[0].collider, Some(sphere(0.2)));
+        assert_eq!(mine(&c), vec![Some(sphere(0.2))]);
         let ack = c.ok(Command::RemoveCollider(pb::RemoveCollider { collider_id: cid })).await?;
         c.frame_at(id, ack.tick).await?;
-        assert!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders.is_empty());
+        assert!(mine(&c).is_empty());
+        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders.len(), 1, "the floor stays");
         let e = refused(&mut c, Command::RemoveCollider(pb::RemoveCollider { collider_id: cid })).await?;
         assert_eq!((code(&e), e.field.as_str()), (ErrorCode::NotFound, "remove_collider.collider_id"));
 

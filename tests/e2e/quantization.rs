@@ -49,7 +49,8 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         // The same fabric, scene and cut, locally, through the same validation.
         let api::Command::CreateFabric(spec) = api::validate(&create)? else { unreachable!() };
         let mut local = CpuSolver::new(spec.spec, spec.model, SimParams::default())?;
-        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&sphere, "c")?] };
+        // The session's colliders in its order: the demo's floor, then the sphere.
+        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&twill_server::demo::floor(), "f")?, api::collider(&sphere, "c")?] };
         let api::Command::Cut { cut, .. } = api::validate(&pb::ClientMessage { seq: 0, command: Some(Command::Tear(tear)) })? else { unreachable!() };
         assert_eq!(local.cut(&cut)?.len(), 16);
         let rest = local.particles().point(0, 0);
