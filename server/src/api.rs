@@ -428,7 +428,11 @@ fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
 
 pub fn wind(w: &pb::Wind, field: &str) -> ApiResult<Wind> {
     let wind = Wind {
-        velocity: vec3(&w.velocity, &format!("{field}.velocity")).or_else(|e| if w.velocity.is_none() { Ok(Vec3::ZERO) } else { Err(e) })?,
+        // No velocity: still air.
+        velocity: match &w.velocity {
+            Some(v) => point(v, &format!("{field}.velocity"))?,
+            None => Vec3::ZERO,
+        },
         gust_amplitude: w.gust_amplitude,
         gust_frequency_hz: w.gust_frequency_hz,
         turbulence: w.turbulence,

@@ -723,12 +723,32 @@ impl Session {
         self.collider_ids.iter().position(|&c| c == id).ok_or_else(|| ApiError::not_found(field, format!("no collider {id}")))
     }
 
-    fn link_edits(&mut self, fabric: u32, torn: &[LinkId], mended: &[LinkId], reset: bool) {
+    /// Tells every client that links of `fabric` changed at `tick`.
+    fn link_edits(&mut self, fabric: u32, tick: u64, torn: &[LinkId], mended: &[LinkId], reset: bool) {
         let Some(f) = self.fabrics.get_mut(&fabric) else { return };
         f.topology += 1;
         let m = f.m();
-        let edits = pb::LinkEdits { fabric_id: fabric, tick: self.tick + 1, torn: Some(link_indices(torn, m)), mended: Some(link_indices(mended, m)), reset };
+        let edits = pb::LinkEdits { fabric_id: fabric, tick, torn: Some(link_indices(torn, m)), mended: Some(link_indices(mended, m)), reset };
         self.broadcast(None, encode(pb::server_message::Body::LinkEdits(edits)));
+    }
+
+    /// Tears (`tear`) or mends links given by wire index; the links that
+    /// changed go back in the outcome and to everyone as `LinkEdits`.
+    fn set_links(&mut self, fabric: u32, links: &LinkIndices, tear: bool) -> ApiResult<Option<pb::Outcome>> {
+        let field = if tear { "tear" } else { "mend" };
+        let f = self.fabric(fabric, &format!("{field}.fabric_id"))?;
+        let spec = f.solver.spec();
+        let ids = links_from_indices(links, spec.warp_count, spec.weft_count, &format!("{field}.links"))?;
+        let changed = if tear { f.solver.tear_links(&ids)? } else { f.solver.mend_links(&ids)? };
+        let out = Some(link_indices(&changed, f.m()));
+        let tick = self.tick + 1;
+        if tear {
+            self.link_edits(fabric, tick, &changed, &[], false);
+            Ok(Some(pb::Outcome { fabric_id: fabric, torn: out, ..Default::default() }))
+        } else {
+            self.link_edits(fabric, tick, &[], &changed, false);
+            Ok(Some(pb::Outcome { fabric_id: fabric, mended: out, ..Default::default() }))
+        }
     }
 
     fn apply(&mut self, client: ClientId, cmd: Command) -> ApiResult<Option<pb::Outcome>> {
@@ -824,27 +844,11 @@ impl Session {
                 let f = self.fabric(fabric, "tear.fabric_id")?;
                 let torn = f.solver.cut(&cut)?;
                 let links = link_indices(&torn, f.m());
-                self.link_edits(fabric, &torn, &[], false);
+                self.link_edits(fabric, self.tick + 1, &torn, &[], false);
                 outcome(pb::Outcome { fabric_id: fabric, torn: Some(links), ..Default::default() })
             }
-            Command::TearLinks { fabric, links } => {
-                let f = self.fabric(fabric, "tear.fabric_id")?;
-                let spec = f.solver.spec();
-                let ids = links_from_indices(&links, spec.warp_count, spec.weft_count, "tear.links")?;
-                let torn = f.solver.tear_links(&ids)?;
-                let out = link_indices(&torn, f.m());
-                self.link_edits(fabric, &torn, &[], false);
-                outcome(pb::Outcome { fabric_id: fabric, torn: Some(out), ..Default::default() })
-            }
-            Command::Mend { fabric, links } => {
-                let f = self.fabric(fabric, "mend.fabric_id")?;
-                let spec = f.solver.spec();
-                let ids = links_from_indices(&links, spec.warp_count, spec.weft_count, "mend.links")?;
-                let mended = f.solver.mend_links(&ids)?;
-                let out = link_indices(&mended, f.m());
-                self.link_edits(fabric, &[], &mended, false);
-                outcome(pb::Outcome { fabric_id: fabric, mended: Some(out), ..Default::default() })
-            }
+            Command::TearLinks { fabric, links } => self.set_links(fabric, &links, true),
+            Command::Mend { fabric, links } => self.set_links(fabric, &links, false),
             Command::EditWeave { fabric, edit } => {
                 let f = self.fabric(fabric, "edit_weave.fabric_id")?;
                 let old = f.solver.spec().draft.clone();
@@ -894,7 +898,7 @@ impl Session {
                     }
                     f.key = None;
                     info = Some(f.info());
-                    self.link_edits(id, &[], &[], true);
+                    self.link_edits(id, self.tick + 1, &[], &[], true);
                 }
                 outcome(pb::Outcome { fabric_id: which.unwrap_or(0), fabric: if which.is_some() { info } else { None }, ..Default::default() })
             }
@@ -980,10 +984,8 @@ impl Session {
             }
         }
         for (id, torn, reset) in edits {
-            // Stamped with the tick that tore them (already counted).
-            self.tick -= 1;
-            self.link_edits(id, &torn, &[], reset);
-            self.tick += 1;
+            // Stamped with the tick that tore them.
+            self.link_edits(id, self.tick, &torn, &[], reset);
         }
     }
 
