@@ -40,10 +40,20 @@ fn zlib(bytes: &[u8], level: u8) -> Vec<u8> {
     miniz_oxide::deflate::compress_to_vec_zlib(bytes, level)
 }
 
-/// A geometry frame, encoded twice: with its topology and without.
+/// A geometry frame: its positions and normals encoded at once; the
+/// frame with its topology (indices, colours, strips) built only if some
+/// client needs it, and then once.
 pub struct Encoded {
-    pub with_topology: Bytes,
+    frame: pb::GeometryFrame,
     pub without_topology: Bytes,
+    geometry: tessellate::Geometry,
+    patches: Vec<Patch>,
+    level: u8,
+    with_topology: std::cell::OnceCell<Bytes>,
+}
+
+fn body(f: pb::GeometryFrame) -> Bytes {
+    Bytes::from(pb::ServerMessage { body: Some(pb::server_message::Body::Geometry(f)) }.encode_to_vec())
 }
 
 pub fn encode(fabric_id: u32, tick: u64, fabric: &Fabric, patches: &[Patch], options: &Options, topology_id: u64, level: u8) -> Encoded {
@@ -58,7 +68,7 @@ pub fn encode(fabric_id: u32, tick: u64, fabric: &Fabric, patches: &[Patch], opt
     let positions = codec::encode_values(&values, points.len(), 1, 1, level);
     let normals: Vec<u8> = tri.normals.iter().flat_map(|n| n.map(|c| (c.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8)).collect();
     let v3 = |a: [f32; 3]| Some(pb::Vec3 { x: a[0], y: a[1], z: a[2] });
-    let mut frame = pb::GeometryFrame {
+    let frame = pb::GeometryFrame {
         fabric_id,
         tick,
         topology_id,
@@ -69,27 +79,37 @@ pub fn encode(fabric_id: u32, tick: u64, fabric: &Fabric, patches: &[Patch], opt
         positions,
         normals: zlib(&normals, level),
     };
-    let body = |f: pb::GeometryFrame| Bytes::from(pb::ServerMessage { body: Some(pb::server_message::Body::Geometry(f)) }.encode_to_vec());
-    let without_topology = body(frame.clone());
-    let indices: Vec<u8> = tri.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-    let colors: Vec<u8> = tri.colors.iter().chain(lines.colors.iter()).flatten().copied().collect();
-    let scale = |s: Scale| match s {
-        Scale::Panel => pb::Scale::Panel,
-        Scale::Yarn => pb::Scale::Yarn,
-        Scale::Fiber => pb::Scale::Fiber,
-    } as i32;
-    let mut strip_offsets = lines.strip_offsets.clone();
-    if strip_offsets.last() != Some(&(lines.positions.len() as u32)) {
-        strip_offsets.push(lines.positions.len() as u32);
+    Encoded { without_topology: body(frame.clone()), frame, geometry: g, patches: patches.to_vec(), level, with_topology: std::cell::OnceCell::new() }
+}
+
+impl Encoded {
+    /// The frame with its topology.
+    pub fn with_topology(&self) -> Bytes {
+        self.with_topology
+            .get_or_init(|| {
+                let (tri, lines, level) = (&self.geometry.triangles, &self.geometry.lines, self.level);
+                let indices: Vec<u8> = tri.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+                let colors: Vec<u8> = tri.colors.iter().chain(lines.colors.iter()).flatten().copied().collect();
+                let scale = |s: Scale| match s {
+                    Scale::Panel => pb::Scale::Panel,
+                    Scale::Yarn => pb::Scale::Yarn,
+                    Scale::Fiber => pb::Scale::Fiber,
+                } as i32;
+                let mut strip_offsets = lines.strip_offsets.clone();
+                if strip_offsets.last() != Some(&(lines.positions.len() as u32)) {
+                    strip_offsets.push(lines.positions.len() as u32);
+                }
+                let topology = pb::Topology {
+                    indices: zlib(&indices, level),
+                    colors: zlib(&colors, level),
+                    strip_offsets,
+                    patches: self.patches.iter().map(|p| pb::PatchScale { s0: p.region.s0 as u32, s1: p.region.s1 as u32, t0: p.region.t0 as u32, t1: p.region.t1 as u32, scale: scale(p.scale) }).collect(),
+                    triangle_vertices: tri.positions.len() as u32,
+                    line_vertices: lines.positions.len() as u32,
+                    index_count: tri.indices.len() as u32,
+                };
+                body(pb::GeometryFrame { topology: Some(topology), ..self.frame.clone() })
+            })
+            .clone()
     }
-    frame.topology = Some(pb::Topology {
-        indices: zlib(&indices, level),
-        colors: zlib(&colors, level),
-        strip_offsets,
-        patches: patches.iter().map(|p| pb::PatchScale { s0: p.region.s0 as u32, s1: p.region.s1 as u32, t0: p.region.t0 as u32, t1: p.region.t1 as u32, scale: scale(p.scale) }).collect(),
-        triangle_vertices: tri.positions.len() as u32,
-        line_vertices: lines.positions.len() as u32,
-        index_count: tri.indices.len() as u32,
-    });
-    Encoded { with_topology: body(frame), without_topology }
 }

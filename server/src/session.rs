@@ -1170,7 +1170,7 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
             let encoded = cache.entry(key).or_insert_with(|| crate::geometry::encode(job.fabric, job.tick, &fabric, &patches, &options, topology, level));
             metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
             let first = sent.get(&(*id, job.fabric)) != Some(&(*epoch, topology));
-            let bytes = if first { encoded.with_topology.clone() } else { encoded.without_topology.clone() };
+            let bytes = if first { encoded.with_topology() } else { encoded.without_topology.clone() };
             if first {
                 sent.insert((*id, job.fabric), (*epoch, topology));
             }
