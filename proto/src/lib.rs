@@ -12,6 +12,8 @@ pub mod codec;
 pub mod v1 {
     #![allow(clippy::all)]
     include!(concat!(env!("OUT_DIR"), "/twill.v1.rs"));
+    #[cfg(feature = "json")]
+    include!(concat!(env!("OUT_DIR"), "/twill.v1.serde.rs"));
 }
 
 /// The WebSocket path of a session's API.

@@ -1,0 +1,71 @@
+//! What the session hands the stream each tick: owned copies, so the stream's
+//! thread never touches the solver.
+
+use glam::Vec3;
+use twill_sim::{Collider, Connectivity, Draft, Particles, Solver, Wind};
+
+/// One tick of a session.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub tick: u64,
+    /// Simulated time, s.
+    pub time_s: f64,
+    pub wind: Wind,
+    pub colliders: Vec<ColliderFrame>,
+    pub fabrics: Vec<FabricFrame>,
+    /// Wall time the tick spent stepping its fabrics, ms.
+    pub tick_ms: f32,
+    /// Substeps per tick (for `stats/substep_ms`).
+    pub substeps: u32,
+}
+
+/// A collider with its session id.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ColliderFrame {
+    pub id: u32,
+    pub collider: Collider,
+}
+
+/// One fabric at the end of a tick.
+#[derive(Clone, Debug)]
+pub struct FabricFrame {
+    pub id: u32,
+    pub name: String,
+    pub particles: Particles,
+    pub connectivity: Connectivity,
+    pub draft: Draft,
+    /// Rest distance between neighbouring warp yarns / weft yarns, m.
+    pub spacing_m: (f32, f32),
+    pub yarn_diameter_m: f32,
+    /// Pinned weave points, where they are now.
+    pub pins: Vec<Vec3>,
+    /// Changes whenever the links or the draft change (the session's
+    /// topology counter): the mesh's indices and colours are logged again.
+    pub topology: u64,
+    pub kinetic_energy_j: f32,
+    /// Largest strain of an intact weft / warp stretch link.
+    pub max_strain: [f32; 2],
+}
+
+impl FabricFrame {
+    /// A copy of what `solver` holds now. `topology` is the caller's
+    /// counter of link and draft changes; the statistics are the last tick's.
+    pub fn of(id: u32, name: &str, solver: &dyn Solver, topology: u64, kinetic_energy_j: f32, max_strain: [f32; 2]) -> FabricFrame {
+        let particles = solver.particles();
+        let spec = solver.spec();
+        let pins = solver.pins().into_iter().map(|(_, p)| particles.point(p.s, p.t)).collect();
+        FabricFrame {
+            id,
+            name: name.to_owned(),
+            connectivity: solver.connectivity().clone(),
+            draft: spec.draft.clone(),
+            spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+            yarn_diameter_m: spec.yarn_diameter_m,
+            pins,
+            topology,
+            kinetic_energy_j,
+            max_strain,
+            particles,
+        }
+    }
+}
