@@ -180,6 +180,23 @@ pub enum Command {
     Camera { eye: Vec3, target: Vec3, fov_y_rad: f32 },
     Subscribe { fabrics: Vec<u32>, rate_hz: f32, geometry: Option<GeometrySub> },
     Unsubscribe { fabrics: Vec<u32> },
+    AttachRerun(RerunAttach),
+    DetachRerun,
+}
+
+/// Where `AttachRerun` sends the stream, as the client named it (the session
+/// resolves it against its configuration).
+#[derive(Clone, Debug, PartialEq)]
+pub enum RerunWhere {
+    Connect(String),
+    ServePort(u16),
+    SaveFile(String),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct RerunAttach {
+    pub target: RerunWhere,
+    pub options: twill_rerun::Options,
 }
 
 impl Command {
@@ -192,6 +209,12 @@ impl Command {
     /// own camera and subscriptions do not).
     pub fn is_shared(&self) -> bool {
         !self.viewer_may()
+    }
+
+    /// Whether a saved session journals it for replay: edits of the
+    /// simulation do; a Rerun stream is the instance's, not the session's.
+    pub fn is_journaled(&self) -> bool {
+        self.is_shared() && !matches!(self, Command::AttachRerun(_) | Command::DetachRerun)
     }
 }
 
@@ -586,7 +609,44 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
             Command::Subscribe { fabrics: c.fabric_ids.clone(), rate_hz: number(c.rate_hz, "subscribe.rate_hz", 0.0..=240.0)?, geometry }
         }
         Pb::Unsubscribe(c) => Command::Unsubscribe { fabrics: c.fabric_ids.clone() },
+        Pb::AttachRerun(c) => Command::AttachRerun(attach_rerun(c)?),
+        Pb::DetachRerun(_) => Command::DetachRerun,
     })
+}
+
+fn attach_rerun(c: &pb::AttachRerun) -> ApiResult<RerunAttach> {
+    use pb::attach_rerun::Target as T;
+    use twill_sim::tessellate::Scale;
+    let target = match c.target.as_ref().ok_or_else(|| ApiError::missing("attach_rerun.target"))? {
+        T::ConnectUrl(url) => {
+            twill_rerun::Target::Connect { url: url.clone() }.validate().map_err(|e| ApiError::invalid("attach_rerun.connect_url", e.to_string()))?;
+            RerunWhere::Connect(url.clone())
+        }
+        T::ServePort(port) => {
+            if !(1024..=65535).contains(port) {
+                return Err(ApiError::range("attach_rerun.serve_port", format!("port {port} is outside 1024..=65535")));
+            }
+            RerunWhere::ServePort(*port as u16)
+        }
+        T::SaveFile(name) => {
+            let plain = !name.is_empty() && name.len() <= 128 && !name.starts_with('.') && name.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch));
+            if !plain || !name.ends_with(".rrd") {
+                return Err(ApiError::invalid("attach_rerun.save_file", format!("{name:?} is not a plain file name ending in .rrd (letters, digits, - _ . only)")));
+            }
+            RerunWhere::SaveFile(name.clone())
+        }
+    };
+    let scale = match known::<pb::Scale>(c.scale, "attach_rerun.scale")? {
+        _ if c.particles_only => None,
+        pb::Scale::Unspecified | pb::Scale::Panel => Some(Scale::Panel),
+        pb::Scale::Yarn => Some(Scale::Yarn),
+        pb::Scale::Fiber => Some(Scale::Fiber),
+    };
+    if c.every > 600 {
+        return Err(ApiError::range("attach_rerun.every", format!("every = {} is outside 0..=600", c.every)));
+    }
+    let color_by = if c.color_by_strain { twill_rerun::ColorBy::Strain } else { twill_rerun::ColorBy::Yarn };
+    Ok(RerunAttach { target, options: twill_rerun::Options { scale, color_by, every: c.every.max(1) } })
 }
 
 #[cfg(test)]

@@ -36,6 +36,11 @@ pub struct BenchArgs {
     /// each scale, and vertices per second.
     #[arg(long)]
     pub tessellation: bool,
+    /// Measure the Rerun stream instead: per frame of the bench fabric, the
+    /// copy on the session thread, and logging to an .rrd (particles only;
+    /// particles and the panel mesh), in ms and bytes, against one tick.
+    #[arg(long)]
+    pub rerun: bool,
 }
 
 #[derive(Serialize)]
@@ -152,9 +157,95 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// One Rerun stream measurement.
+#[derive(Serialize)]
+struct RerunRow {
+    /// "particles" or "particles+mesh".
+    logged: &'static str,
+    size: usize,
+    /// Building the frame (owned copies) on the session thread, ms.
+    copy_ms: f64,
+    /// Logging it and flushing to the file on the stream's thread, ms.
+    log_ms: f64,
+    bytes_per_frame: f64,
+    /// The bench fabric's tick (8 substeps) measured in the same run, ms.
+    tick_ms: f64,
+    /// copy_ms / tick_ms: what the tick itself pays.
+    session_share: f64,
+    /// log_ms / tick_ms: the stream thread's work per tick of stepping.
+    stream_ratio: f64,
+}
+
+fn run_rerun(args: &BenchArgs) -> Result<()> {
+    use twill_sim::tessellate::Scale;
+    let dir = std::env::temp_dir().join(format!("twill-bench-rerun-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    if !args.json {
+        println!("twill bench --rerun: the bench curtain, one frame per tick logged to an .rrd file (no viewer), {} thread(s)", rayon::current_num_threads());
+        println!("{:>15} {:>6} {:>9} {:>9} {:>12} {:>9} {:>10} {:>10}", "logged", "size", "copy ms", "log ms", "bytes/frame", "tick ms", "copy/tick", "log/tick");
+    }
+    for &size in &args.sizes {
+        let mut solver = bench_solver(Model::Pair, size)?;
+        let scene = bench_scene();
+        for _ in 0..30 {
+            solver.tick(&scene);
+        }
+        for (logged, scale) in [("particles", None), ("particles+mesh", Some(Scale::Panel))] {
+            let path = dir.join(format!("{size}-{logged}.rrd"));
+            let rec = twill_rerun::rerun::RecordingStreamBuilder::new("twill-bench").save(&path)?;
+            let mut recorder = twill_rerun::Recorder::new(rec, twill_rerun::Options { scale, ..Default::default() });
+            let (mut copy, mut log, mut tick) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
+            let mut frames = 0u32;
+            let start = Instant::now();
+            while frames < 3 || start.elapsed().as_secs_f64() < args.seconds {
+                let t0 = Instant::now();
+                let report = solver.tick(&scene);
+                let t1 = Instant::now();
+                let fabric = twill_rerun::FabricFrame::of(1, "bench", &solver, 0, report.kinetic_energy_j as f32, report.max_strain);
+                let frame = twill_rerun::Frame { tick: report.tick, time_s: report.time_s, wind: scene.wind, colliders: Vec::new(), fabrics: vec![fabric], tick_ms: 0.0, substeps: solver.params().substeps };
+                let t2 = Instant::now();
+                recorder.log(&frame)?;
+                recorder.stream().flush_blocking()?;
+                let t3 = Instant::now();
+                tick += t1 - t0;
+                copy += t2 - t1;
+                log += t3 - t2;
+                frames += 1;
+            }
+            drop(recorder);
+            let bytes = std::fs::metadata(&path)?.len() as f64;
+            let per = |d: Duration| 1e3 * d.as_secs_f64() / frames as f64;
+            let row = RerunRow {
+                logged,
+                size,
+                copy_ms: per(copy),
+                log_ms: per(log),
+                bytes_per_frame: bytes / frames as f64,
+                tick_ms: per(tick),
+                session_share: copy.as_secs_f64() / tick.as_secs_f64(),
+                stream_ratio: log.as_secs_f64() / tick.as_secs_f64(),
+            };
+            std::fs::remove_file(&path).ok();
+            if args.json {
+                println!("{}", serde_json::to_string(&row)?);
+            } else {
+                println!(
+                    "{:>15} {:>5}² {:>9.2} {:>9.2} {:>12.0} {:>9.2} {:>10.3} {:>10.2}",
+                    row.logged, row.size, row.copy_ms, row.log_ms, row.bytes_per_frame, row.tick_ms, row.session_share, row.stream_ratio
+                );
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
     if args.tessellation {
         return run_tessellation(&args);
+    }
+    if args.rerun {
+        return run_rerun(&args);
     }
     if args.backend != "cpu" {
         bail!("backend {:?} is not available in this build (only cpu)", args.backend);

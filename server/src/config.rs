@@ -62,6 +62,32 @@ impl Default for Limits {
     }
 }
 
+/// Rerun streams (README "Rerun").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RerunConfig {
+    /// Stream every session to Rerun from its start: `connect[:URL]` (a
+    /// running viewer), `serve[:HOST:PORT]` (host a gRPC server; each further
+    /// session takes the next port), `save:PATH.rrd` (`{session}` in PATH is
+    /// the session's name; without it, sessions after the first get
+    /// `-NAME` before `.rrd`). Default none: only `AttachRerun` starts one.
+    pub stream: Option<String>,
+    /// Host `serve` binds for `AttachRerun { serve_port }` (default
+    /// 127.0.0.1: viewers on this machine only).
+    pub bind: String,
+    /// History a `serve` stream keeps for late viewers (default 512MiB).
+    pub memory_limit: String,
+    /// What is logged: geometry scale and colours (default panel mesh,
+    /// colours by yarn, every tick).
+    pub log: twill_rerun::Options,
+}
+
+impl Default for RerunConfig {
+    fn default() -> Self {
+        RerunConfig { stream: None, bind: "127.0.0.1".into(), memory_limit: "512MiB".into(), log: twill_rerun::Options::default() }
+    }
+}
+
 /// The demo session created at start.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -115,6 +141,7 @@ pub struct Config {
     pub admin_token: Option<String>,
     pub limits: Limits,
     pub demo: DemoConfig,
+    pub rerun: RerunConfig,
 }
 
 /// The host name (`/etc/hostname`, `$HOSTNAME`), or "twill".
@@ -148,6 +175,7 @@ impl Default for Config {
             admin_token: None,
             limits: Limits::default(),
             demo: DemoConfig::default(),
+            rerun: RerunConfig::default(),
         }
     }
 }
@@ -194,6 +222,25 @@ pub struct ServeArgs {
     /// Demo session editor token [default: random].
     #[arg(long, env = "TWILL_EDITOR_TOKEN")]
     pub editor_token: Option<String>,
+    /// Stream every session to Rerun: connect[:URL] | serve[:HOST:PORT] |
+    /// save:PATH.rrd [default: none].
+    #[arg(long, env = "TWILL_RERUN")]
+    pub rerun: Option<String>,
+    /// Geometry in the Rerun stream: panel, yarn, fiber or none [default panel].
+    #[arg(long, env = "TWILL_RERUN_SCALE")]
+    pub rerun_scale: Option<String>,
+}
+
+/// `panel`, `yarn`, `fiber` or `none`.
+pub fn parse_scale(s: &str) -> Result<Option<twill_sim::tessellate::Scale>> {
+    use twill_sim::tessellate::Scale;
+    Ok(match s {
+        "panel" => Some(Scale::Panel),
+        "yarn" => Some(Scale::Yarn),
+        "fiber" => Some(Scale::Fiber),
+        "none" => None,
+        _ => anyhow::bail!("scale `{s}`: expected panel, yarn, fiber or none"),
+    })
 }
 
 impl ServeArgs {
@@ -240,6 +287,12 @@ impl ServeArgs {
         if self.editor_token.is_some() {
             config.demo.editor_token = self.editor_token.clone();
         }
+        if self.rerun.is_some() {
+            config.rerun.stream = self.rerun.clone();
+        }
+        if let Some(scale) = &self.rerun_scale {
+            config.rerun.log.scale = parse_scale(scale)?;
+        }
         config.validate()?;
         Ok(config)
     }
@@ -261,6 +314,14 @@ impl Config {
         }
         if !(self.snapshot_interval_s.is_finite() && self.snapshot_interval_s >= 0.1) {
             anyhow::bail!("snapshot_interval_s = {} must be at least 0.1", self.snapshot_interval_s);
+        }
+        if let Some(stream) = &self.rerun.stream {
+            stream.parse::<twill_rerun::Target>()?.validate()?;
+        }
+        self.rerun.bind.parse::<std::net::IpAddr>().with_context(|| format!("rerun.bind = {:?} is not an IP address", self.rerun.bind))?;
+        twill_rerun::rerun::MemoryLimit::parse(&self.rerun.memory_limit).map_err(|_| anyhow::anyhow!("rerun.memory_limit = {:?}: expected e.g. 512MiB", self.rerun.memory_limit))?;
+        if !(1..=600).contains(&self.rerun.log.every) {
+            anyhow::bail!("rerun.log.every = {} is outside 1..=600", self.rerun.log.every);
         }
         if self.demo.enabled && !(3..=1024).contains(&self.demo.size) {
             anyhow::bail!("demo.size = {} is outside 3..=1024", self.demo.size);

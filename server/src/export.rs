@@ -41,8 +41,9 @@ impl From<ScaleArg> for Scale {
 
 #[derive(Args, Debug)]
 pub struct ExportArgs {
-    /// A scenario file (arrives with `twill bake`); none: the demo fabric
-    /// after 2 simulated seconds.
+    /// A scenario file (.toml or .json, see server/scenarios/), exported at
+    /// its end, every fabric in one file; none: the demo fabric after 2
+    /// simulated seconds.
     pub scenario: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "panel")]
     pub scale: ScaleArg,
@@ -55,13 +56,19 @@ pub struct ExportArgs {
 }
 
 pub fn run(args: ExportArgs) -> Result<()> {
-    if let Some(path) = &args.scenario {
-        bail!("scenario files are not supported yet (they arrive with `twill bake`): {}", path.display());
-    }
     format_of(&args.out)?;
-    let (mut solver, scene) = demo::demo_fabric(args.size)?;
-    step(&mut solver, &scene, 120);
-    let geometry = geometry_of(&solver, args.scale.into());
+    let geometry = match &args.scenario {
+        Some(path) => {
+            let scenario = twill_server::scenario::Scenario::load(path)?;
+            let offline = crate::bake::run_scenario(&scenario, None, |_| {})?;
+            crate::bake::geometry(&offline, args.scale.into())
+        }
+        None => {
+            let (mut solver, scene) = demo::demo_fabric(args.size)?;
+            step(&mut solver, &scene, 120);
+            geometry_of(&solver, args.scale.into())
+        }
+    };
     write(&geometry, &args.out)?;
     println!(
         "wrote {}: {} triangles, {} line strips, {} vertices",

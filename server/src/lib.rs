@@ -11,6 +11,7 @@ pub mod config;
 pub mod demo;
 pub mod geometry;
 pub mod metrics;
+pub mod scenario;
 pub mod serve;
 pub mod session;
 pub mod store;

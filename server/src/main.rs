@@ -6,6 +6,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod bake;
 mod bench;
 mod export;
 mod render;
@@ -20,7 +21,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the server (the default): the demo session and the WebSocket API.
-    Serve(twill_server::config::ServeArgs),
+    Serve(Box<twill_server::config::ServeArgs>),
     /// Run the demo fabric (hanging plain-weave cotton in the wind) in real
     /// time and print its state once a second.
     Demo(twill_server::demo::DemoArgs),
@@ -28,18 +29,22 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Export a fabric tessellated at one scale as .glb or .obj.
     Export(export::ExportArgs),
+    /// Run a scenario file offline as fast as it can and record it for the
+    /// Rerun viewer (.rrd), optionally with the last frame as .glb.
+    Bake(bake::BakeArgs),
     /// Draw a denim swatch at the panel, yarn and fiber scales to PNG files.
     Render(render::RenderArgs),
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command.unwrap_or_else(|| Command::Serve(ServeOnly::parse_from(["twill"]).args)) {
-        Command::Serve(args) => serve(args),
+    match cli.command.unwrap_or_else(|| Command::Serve(Box::new(ServeOnly::parse_from(["twill"]).args))) {
+        Command::Serve(args) => serve(*args),
         Command::Demo(args) => twill_server::demo::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
         Command::Render(args) => render::run(args),
+        Command::Bake(args) => bake::run(args),
     }
 }
 

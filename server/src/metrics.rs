@@ -29,6 +29,12 @@ pub struct Metrics {
     pub commands_accepted: Counter,
     pub commands_rejected: Counter,
     pub connections_refused: Counter,
+    /// Frames handed to Rerun streams, and those dropped because a stream's
+    /// worker was still busy (a slow viewer or disk).
+    pub rerun_frames: Counter,
+    pub rerun_frames_dropped: Counter,
+    /// Rerun streams running.
+    pub rerun_streams: Gauge,
 }
 
 impl Default for Metrics {
@@ -62,6 +68,12 @@ impl Metrics {
         let commands_accepted = Counter::default();
         let commands_rejected = Counter::default();
         let connections_refused = Counter::default();
+        let rerun_frames = Counter::default();
+        let rerun_frames_dropped = Counter::default();
+        let rerun_streams = Gauge::default();
+        registry.register("rerun_frames", "Session frames handed to Rerun streams", rerun_frames.clone());
+        registry.register("rerun_frames_dropped", "Rerun frames dropped because the stream was still busy", rerun_frames_dropped.clone());
+        registry.register("rerun_streams", "Rerun streams running", rerun_streams.clone());
         registry.register("sessions", "Sessions running", sessions.clone());
         registry.register("clients", "WebSocket clients connected", clients.clone());
         registry.register("particles", "Particles simulated over all sessions", particles.clone());
@@ -94,6 +106,9 @@ impl Metrics {
             commands_accepted,
             commands_rejected,
             connections_refused,
+            rerun_frames,
+            rerun_frames_dropped,
+            rerun_streams,
         }
     }
 

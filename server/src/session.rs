@@ -41,11 +41,14 @@ pub struct ServerCtx {
     /// Particles over every session, against `limits.max_particles_per_server`.
     pub particles: AtomicU64,
     pub shutting_down: AtomicBool,
+    /// Sessions streamed by `rerun.stream` so far (each `serve` stream takes
+    /// the next port, each `save` the next file).
+    pub rerun_streams: AtomicU32,
 }
 
 impl ServerCtx {
     pub fn new(config: Config) -> Arc<ServerCtx> {
-        Arc::new(ServerCtx { metrics: Metrics::new(&config.instance_id), config, particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false) })
+        Arc::new(ServerCtx { metrics: Metrics::new(&config.instance_id), config, particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false), rerun_streams: AtomicU32::new(0) })
     }
 }
 
@@ -157,6 +160,7 @@ impl SessionHandle {
             // The journal starts from this empty session.
             session.save();
         }
+        session.start_configured_rerun();
         let thread = std::thread::Builder::new().name(format!("session-{name}")).spawn(move || session.run())?;
         ctx.metrics.sessions.inc();
         Ok(Arc::new(SessionHandle {
@@ -316,6 +320,11 @@ struct Session {
     next_fabric: u32,
     clients: BTreeMap<ClientId, Client>,
     particles: u64,
+    /// Simulated seconds (ticks at the rates they ran at).
+    time_s: f64,
+    /// Wall time of the last tick's stepping, ms.
+    step_ms: f32,
+    rerun: Option<twill_rerun::Stream>,
 }
 
 fn v3(v: Vec3) -> Option<pb::Vec3> {
@@ -447,7 +456,95 @@ impl Session {
             next_fabric: 1,
             clients: BTreeMap::new(),
             particles: 0,
+            time_s: 0.0,
+            step_ms: 0.0,
+            rerun: None,
         }
+    }
+
+    /// Starts the stream `rerun.stream` asks for every session, if any.
+    fn start_configured_rerun(&mut self) {
+        let Some(spec) = self.ctx.config.rerun.stream.clone() else { return };
+        let nth = self.ctx.rerun_streams.fetch_add(1, Ordering::SeqCst);
+        let target = match spec.parse::<twill_rerun::Target>() {
+            Ok(twill_rerun::Target::Serve { addr, .. }) => nth_target(twill_rerun::Target::Serve { addr, memory_limit: self.ctx.config.rerun.memory_limit.clone() }, &self.name, nth),
+            Ok(t) => nth_target(t, &self.name, nth),
+            Err(e) => {
+                tracing::error!(session = %self.name, error = %e, "no rerun stream");
+                return;
+            }
+        };
+        match twill_rerun::Stream::start(target.clone(), &self.name, self.ctx.config.rerun.log) {
+            Ok(stream) => {
+                tracing::info!(session = %self.name, rerun = %target, viewer = target.viewer_url().unwrap_or_default(), "rerun stream started");
+                self.ctx.metrics.rerun_streams.inc();
+                self.rerun = Some(stream);
+            }
+            Err(e) => tracing::error!(session = %self.name, error = %e, "no rerun stream"),
+        }
+    }
+
+    /// Replaces (or ends) the session's Rerun stream.
+    fn set_rerun(&mut self, stream: Option<twill_rerun::Stream>) {
+        if stream.is_some() {
+            self.ctx.metrics.rerun_streams.inc();
+        }
+        if let Some(old) = std::mem::replace(&mut self.rerun, stream) {
+            self.ctx.metrics.rerun_streams.dec();
+            // A file is closed before the ack (it must be complete when the
+            // client hears it is); a viewer's stream may take a while to
+            // flush to a slow viewer, so it ends on a thread of its own.
+            if matches!(old.target(), twill_rerun::Target::Save { .. }) {
+                old.finish();
+            } else {
+                std::thread::spawn(move || old.finish());
+            }
+        }
+    }
+
+    /// Hands this tick to the Rerun stream, if there is one and it is due.
+    fn record(&mut self) {
+        let Some(stream) = &self.rerun else { return };
+        let every = stream_every(stream);
+        if !self.tick.is_multiple_of(every as u64) {
+            return;
+        }
+        let frame = self.rerun_frame();
+        self.ctx.metrics.rerun_frames.inc();
+        if !stream.offer(frame) {
+            self.ctx.metrics.rerun_frames_dropped.inc();
+        }
+    }
+
+    /// The session as the Rerun stream logs it: owned copies.
+    fn rerun_frame(&self) -> twill_rerun::Frame {
+        let fabrics = self
+            .fabrics
+            .values()
+            .map(|f| twill_rerun::FabricFrame::of(f.id, &f.name, &f.solver, f.topology, f.stats.kinetic_energy_j, [f.stats.max_strain_weft, f.stats.max_strain_warp]))
+            .collect();
+        twill_rerun::Frame {
+            tick: self.tick,
+            time_s: self.time_s,
+            wind: self.scene.wind,
+            colliders: self.collider_ids.iter().zip(&self.scene.colliders).map(|(&id, &collider)| twill_rerun::ColliderFrame { id, collider }).collect(),
+            fabrics,
+            tick_ms: self.step_ms,
+            substeps: self.params.substeps,
+        }
+    }
+
+    /// Where an `AttachRerun` goes, under this server's configuration.
+    fn rerun_target(&self, target: &api::RerunWhere) -> ApiResult<twill_rerun::Target> {
+        let config = &self.ctx.config.rerun;
+        Ok(match target {
+            api::RerunWhere::Connect(url) => twill_rerun::Target::Connect { url: url.clone() },
+            api::RerunWhere::ServePort(port) => twill_rerun::Target::Serve { addr: std::net::SocketAddr::new(config.bind.parse().unwrap_or([127, 0, 0, 1].into()), *port).to_string(), memory_limit: config.memory_limit.clone() },
+            api::RerunWhere::SaveFile(name) => {
+                let dir = self.ctx.config.state_dir.as_ref().ok_or_else(|| ApiError::new(ErrorCode::FailedPrecondition, "attach_rerun.save_file", "this server keeps no files (start it with --state-dir to record .rrd files)"))?;
+                twill_rerun::Target::Save { path: dir.join("recordings").join(name) }
+            }
+        })
     }
 
     fn run(mut self) {
@@ -486,6 +583,7 @@ impl Session {
                 self.step();
             }
             self.publish();
+            self.record();
             self.reap();
             if self.store.is_some() && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s {
                 self.save();
@@ -563,6 +661,7 @@ impl Session {
         self.scene.colliders = snap.colliders.iter().map(|c| c.1).collect();
         self.next_collider = snap.next_collider;
         self.next_fabric = snap.next_fabric;
+        self.time_s = snap.fabrics.first().map_or(snap.tick as f64 * snap.params.tick_secs() as f64, |f| f.state.time_s);
         for f in snap.fabrics {
             let mut solver = CpuSolver::new(f.state.spec.clone(), f.state.model, f.state.params).map_err(|e| format!("fabric {}: {e}", f.id))?;
             solver.load(&f.state).map_err(|e| format!("fabric {}: {e}", f.id))?;
@@ -592,8 +691,9 @@ impl Session {
     }
 
     fn close_all(&mut self, reason: &str) {
-        // Draining: saved before the clients go.
+        // Draining: saved before the clients go; a recording is closed.
         self.save();
+        self.set_rerun(None);
         let closing = encode(pb::server_message::Body::Closing(pb::Closing { reason: reason.to_owned() }));
         for c in self.clients.values() {
             let _ = c.control.try_send(Outgoing::Message(closing.clone()));
@@ -656,11 +756,12 @@ impl Session {
             }
             Inbound::Command { client, msg, cmd } => {
                 let shared = cmd.is_shared();
+                let journaled = cmd.is_journaled();
                 let tick = self.tick + 1;
                 match self.apply(client, cmd) {
                     Ok(outcome) => {
                         self.ctx.metrics.commands_accepted.inc();
-                        if shared {
+                        if journaled {
                             // Journaled before the ack: what a client was told
                             // happened survives a crash.
                             if let Some(store) = self.store.as_mut()
@@ -945,6 +1046,31 @@ impl Session {
                 }
                 Ok(None)
             }
+            Command::AttachRerun(attach) => {
+                let target = self.rerun_target(&attach.target)?;
+                let field = match attach.target {
+                    api::RerunWhere::Connect(_) => "attach_rerun.connect_url",
+                    api::RerunWhere::ServePort(_) => "attach_rerun.serve_port",
+                    api::RerunWhere::SaveFile(_) => "attach_rerun.save_file",
+                };
+                // A stream being replaced lets go of its port or file first.
+                self.set_rerun(None);
+                let stream = twill_rerun::Stream::start(target.clone(), &self.name, attach.options).map_err(|e| ApiError::new(ErrorCode::FailedPrecondition, field, e.to_string()))?;
+                let rerun = match &target {
+                    twill_rerun::Target::Save { path } => path.display().to_string(),
+                    t => t.viewer_url().unwrap_or_default(),
+                };
+                tracing::info!(session = %self.name, rerun = %target, "rerun stream attached");
+                self.set_rerun(Some(stream));
+                outcome(pb::Outcome { rerun, ..Default::default() })
+            }
+            Command::DetachRerun => {
+                if self.rerun.is_none() {
+                    return Err(ApiError::new(ErrorCode::FailedPrecondition, "detach_rerun", "this session has no Rerun stream"));
+                }
+                self.set_rerun(None);
+                Ok(None)
+            }
             Command::Unsubscribe { fabrics } => {
                 if let Some(c) = self.clients.get_mut(&client) {
                     if fabrics.is_empty() {
@@ -965,6 +1091,8 @@ impl Session {
 
     fn step(&mut self) {
         self.tick += 1;
+        self.time_s += self.params.tick_secs() as f64;
+        let t_step = Instant::now();
         let mut edits = Vec::new();
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();
@@ -983,6 +1111,7 @@ impl Session {
                 edits.push((f.id, report.torn, false));
             }
         }
+        self.step_ms = t_step.elapsed().as_secs_f32() * 1e3;
         for (id, torn, reset) in edits {
             // Stamped with the tick that tore them.
             self.link_edits(id, self.tick, &torn, &[], reset);
@@ -1189,6 +1318,112 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
     }
 }
 
+/// A session with no thread and no clients, stepped as fast as the caller
+/// steps it: scenarios (`twill bake`, `twill export`) run through the same
+/// command handling as a live session.
+pub struct Offline {
+    session: Session,
+    // Keeps the session's inbox open (nothing is ever sent to it).
+    _inbox: Sender<Inbound>,
+}
+
+impl Offline {
+    pub fn new(name: &str, config: crate::config::Config) -> Offline {
+        let (tx, rx) = channel();
+        let mut session = Session::new(name, rx, ServerCtx::new(config));
+        session.params.rate_hz = session.ctx.config.tick_rate_hz;
+        Offline { session, _inbox: tx }
+    }
+
+    /// Validates and applies one command, as the server would for an editor.
+    pub fn command(&mut self, msg: &pb::ClientMessage) -> ApiResult<Option<pb::Outcome>> {
+        let cmd = api::validate(msg)?;
+        self.session.apply(SERVER_CLIENT, cmd)
+    }
+
+    /// One tick (unless paused with no steps pending), then the tick's frame
+    /// to the Rerun stream, if one is attached (waiting for room: offline,
+    /// nothing is dropped).
+    pub fn tick(&mut self) {
+        let s = &mut self.session;
+        if !s.paused || s.steps_pending > 0 {
+            s.steps_pending = s.steps_pending.saturating_sub(1);
+            s.step();
+        } else {
+            s.tick += 1;
+        }
+        if let Some(stream) = &s.rerun
+            && s.tick.is_multiple_of(stream_every(stream) as u64)
+        {
+            stream.send(s.rerun_frame());
+        }
+    }
+
+    pub fn attach_rerun(&mut self, stream: twill_rerun::Stream) {
+        self.session.set_rerun(Some(stream));
+    }
+
+    /// Ends the Rerun stream, if any: everything logged, the file closed.
+    pub fn finish_rerun(&mut self) -> Option<Arc<twill_rerun::Counters>> {
+        let stream = self.session.rerun.take()?;
+        let counters = stream.counters().clone();
+        stream.finish();
+        Some(counters)
+    }
+
+    pub fn tick_count(&self) -> u64 {
+        self.session.tick
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.session.time_s
+    }
+
+    /// The fabrics' solvers, by id.
+    pub fn solvers(&self) -> impl Iterator<Item = (u32, &CpuSolver)> {
+        self.session.fabrics.values().map(|f| (f.id, &f.solver))
+    }
+
+    /// The tick's frame as a Rerun stream gets it.
+    pub fn rerun_frame(&self) -> twill_rerun::Frame {
+        self.session.rerun_frame()
+    }
+}
+
+fn stream_every(stream: &twill_rerun::Stream) -> u32 {
+    stream.options().every.max(1)
+}
+
+/// The `nth` session's share of a server-wide Rerun target: the next port
+/// for `serve`, a file of its own for `save`.
+fn nth_target(target: twill_rerun::Target, session: &str, nth: u32) -> twill_rerun::Target {
+    use twill_rerun::Target;
+    match target {
+        Target::Serve { addr, memory_limit } => {
+            let addr = match addr.parse::<std::net::SocketAddr>() {
+                Ok(mut a) => {
+                    a.set_port(a.port().saturating_add(nth as u16));
+                    a.to_string()
+                }
+                Err(_) => addr,
+            };
+            Target::Serve { addr, memory_limit }
+        }
+        Target::Save { path } => {
+            let text = path.to_string_lossy();
+            let safe: String = session.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+            if text.contains("{session}") {
+                Target::Save { path: text.replace("{session}", &safe).into() }
+            } else if nth == 0 {
+                Target::Save { path }
+            } else {
+                Target::Save { path: path.with_file_name(format!("{}-{safe}.rrd", path.file_stem().unwrap_or_default().to_string_lossy())) }
+            }
+        }
+        t => t,
+    }
+}
+
 fn relabel(mut e: ApiError, field: &str) -> ApiError {
     if e.code == ErrorCode::NotFound {
         e.field = field.to_owned();
@@ -1223,4 +1458,21 @@ fn edit_region(old: &Draft, spec: &twill_sim::FabricSpec, s0: u32, t0: u32, widt
         }
     }
     Ok(draft)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_session_gets_its_own_share_of_a_server_wide_rerun_target() {
+        use twill_rerun::Target;
+        let serve = Target::Serve { addr: "127.0.0.1:9876".into(), memory_limit: "1GiB".into() };
+        assert_eq!(nth_target(serve.clone(), "demo", 0), serve);
+        assert_eq!(nth_target(serve, "b", 2), Target::Serve { addr: "127.0.0.1:9878".into(), memory_limit: "1GiB".into() });
+        let save = Target::Save { path: "rec/twill.rrd".into() };
+        assert_eq!(nth_target(save.clone(), "demo", 0), save);
+        assert_eq!(nth_target(save, "fit 2", 1), Target::Save { path: "rec/twill-fit_2.rrd".into() });
+        assert_eq!(nth_target(Target::Save { path: "{session}.rrd".into() }, "a/b", 0), Target::Save { path: "a_b.rrd".into() });
+    }
 }

@@ -1,0 +1,175 @@
+//! Scenario files: a session written down. A name, how long to run, and a
+//! timed list of commands, each exactly a `twill.v1.ClientMessage` in the
+//! proto3 JSON mapping (field names as in the `.proto` or lowerCamelCase,
+//! enum values by name), in TOML or JSON. `twill bake` and `twill export`
+//! run them offline; `server/scenarios/` has examples.
+//!
+//! ```toml
+//! name = "drape over a sphere"
+//! seconds = 3.0
+//!
+//! [[command]]
+//! at_s = 0.0
+//! create_fabric = { warp_count = 64, weft_count = 64, placement = { kind = "PLACEMENT_KIND_FLAT", origin = { x = -0.16, y = 0.8, z = 0.16 } } }
+//!
+//! [[command]]
+//! add_collider = { collider = { sphere = { center = { y = 0.5 }, radius = 0.15 }, friction = 0.5 } }
+//! ```
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use serde::Deserialize;
+use twill_proto::v1 as pb;
+
+use crate::api;
+
+/// Longest scenario, simulated seconds.
+pub const MAX_SECONDS: f64 = 3600.0;
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Simulated seconds to run.
+    pub seconds: f64,
+    /// Ticks per simulated second (default 60).
+    #[serde(default = "default_rate")]
+    pub tick_rate_hz: f32,
+    /// In order of `at_s`; commands at the same time in file order.
+    #[serde(default, rename = "command")]
+    pub commands: Vec<Timed>,
+}
+
+fn default_rate() -> f32 {
+    60.0
+}
+
+/// One command and when it is sent.
+#[derive(Clone, Debug)]
+pub struct Timed {
+    /// Simulated time it is applied at, s (before that tick is stepped).
+    pub at_s: f64,
+    pub message: pb::ClientMessage,
+}
+
+/// By hand rather than `#[serde(flatten)]`: a flattened struct silently
+/// skips keys it does not know, and a misspelt command must be an error.
+impl<'de> Deserialize<'de> for Timed {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Timed, D::Error> {
+        use serde::de::Error;
+        let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+        let at_s = match map.remove("at_s") {
+            None => 0.0,
+            Some(v) => v.as_f64().ok_or_else(|| D::Error::custom(format!("at_s = {v}: expected seconds")))?,
+        };
+        let message = pb::ClientMessage::deserialize(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+        Ok(Timed { at_s, message })
+    }
+}
+
+impl Scenario {
+    /// Reads a `.toml` or `.json` scenario and checks every command the way
+    /// the API would.
+    pub fn load(path: &Path) -> Result<Scenario> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let scenario: Scenario = match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?,
+            Some("toml") => toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?,
+            _ => bail!("{}: a scenario is a .toml or .json file", path.display()),
+        };
+        scenario.validate().with_context(|| format!("in {}", path.display()))?;
+        Ok(scenario)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(self.seconds > 0.0 && self.seconds <= MAX_SECONDS) {
+            bail!("seconds = {} is outside (0, {MAX_SECONDS}]", self.seconds);
+        }
+        if !api::TICK_RATE_RANGE.contains(&self.tick_rate_hz) {
+            bail!("tick_rate_hz = {} is outside 1..=240", self.tick_rate_hz);
+        }
+        for (i, c) in self.commands.iter().enumerate() {
+            if !(c.at_s >= 0.0 && c.at_s <= self.seconds) {
+                bail!("command[{i}]: at_s = {} is outside 0..={}", c.at_s, self.seconds);
+            }
+            api::validate(&c.message).map_err(|e| anyhow::anyhow!("command[{i}] (at {} s): {e}", c.at_s))?;
+        }
+        Ok(())
+    }
+
+    /// Ticks to run.
+    pub fn ticks(&self) -> u64 {
+        (self.seconds * self.tick_rate_hz as f64).round() as u64
+    }
+
+    /// The tick before which a command at `at_s` is applied: the tick its
+    /// time falls in (`⌊at_s · rate⌋`), the last one for `at_s = seconds`.
+    pub fn due_tick(&self, at_s: f64) -> u64 {
+        ((at_s * self.tick_rate_hz as f64 + 1e-9).floor() as u64).min(self.ticks().saturating_sub(1))
+    }
+
+    /// The commands applied before tick `tick + 1` is stepped, in order of
+    /// time, then file order.
+    pub fn due(&self, tick: u64) -> impl Iterator<Item = (usize, &Timed)> {
+        let mut order: Vec<(usize, &Timed)> = self.commands.iter().enumerate().filter(|(_, c)| self.due_tick(c.at_s) == tick).collect();
+        order.sort_by(|a, b| a.1.at_s.total_cmp(&b.1.at_s).then(a.0.cmp(&b.0)));
+        order.into_iter()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_scenarios_load() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            assert!(s.commands.iter().any(|c| matches!(c.message.command, Some(pb::client_message::Command::CreateFabric(_)))), "{}", path.display());
+            n += 1;
+        }
+        assert!(n >= 3, "{n} scenarios");
+    }
+
+    #[test]
+    fn commands_are_the_api_messages() {
+        let text = r#"
+            name = "t"
+            seconds = 1.0
+            [[command]]
+            create_fabric = { warp_count = 8, weft_count = 8, placement = { kind = "PLACEMENT_KIND_FLAT" } }
+            [[command]]
+            at_s = 0.5
+            set_wind = { wind = { velocity = { z = 2.0 } } }
+        "#;
+        let s: Scenario = toml::from_str(text).unwrap();
+        s.validate().unwrap();
+        let Some(pb::client_message::Command::CreateFabric(c)) = &s.commands[0].message.command else { panic!("{:?}", s.commands[0]) };
+        assert_eq!((c.warp_count, c.placement.as_ref().unwrap().kind), (8, pb::PlacementKind::Flat as i32));
+        // Each command once, at the tick its time falls in.
+        let at: Vec<Vec<usize>> = (0..s.ticks()).map(|t| s.due(t).map(|(i, _)| i).collect()).collect();
+        assert_eq!(at[0], vec![0]);
+        assert_eq!(at[30], vec![1]);
+        assert_eq!(at.iter().map(Vec::len).sum::<usize>(), 2);
+    }
+
+    #[test]
+    fn bad_commands_name_the_field() {
+        let text = "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabric = { warp_count = 1, weft_count = 8 }\n";
+        let s: Scenario = toml::from_str(text).unwrap();
+        let e = format!("{:#}", s.validate().unwrap_err());
+        assert!(e.contains("command[0]") && e.contains("warp_count"), "{e}");
+        let unknown = "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabrik = {}\n";
+        let e = toml::from_str::<Scenario>(unknown).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("create_fabrik"), "{e}");
+        let misspelt_field = "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabric = { warp_cont = 8 }\n";
+        let e = toml::from_str::<Scenario>(misspelt_field).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("warp_cont"), "{e}");
+    }
+}
