@@ -14,7 +14,24 @@ cargo build --release --locked -p twill-server --bin twill
 
 # Runtime: the image's layout under a temporary root.
 root="$(mktemp -d)"
-trap 'kill "${pid:-}" 2>/dev/null || true; rm -rf "$root"' EXIT
+trap 'kill "${pid:-}" "${rerun_pid:-}" "${join_pid:-}" 2>/dev/null || true; rm -rf "$root"' EXIT
+free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+
+# The compose stack's Rerun service (docker/rerun.Dockerfile): its install
+# and its command, on free loopback ports instead of 9876 and 9090. (It
+# runs as this user: the wheel lives in this user's Python.)
+python3 -m pip install --quiet --disable-pip-version-check -r tests/rerun/requirements.txt
+rerun_cli="$(python3 -c 'import rerun, pathlib; print(pathlib.Path(rerun.__file__).parent.parent / "rerun_cli" / "rerun")')"
+grpc_port="$(free_port)"
+web_port="$(free_port)"
+RERUN_ANALYTICS=0 "$rerun_cli" --serve-web --bind 127.0.0.1 --port "$grpc_port" --web-viewer-port "$web_port" --server-memory-limit 1GiB >"$root/rerun.log" 2>&1 &
+rerun_pid=$!
+# Its HEALTHCHECK.
+for _ in $(seq 100); do
+    python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$web_port/')" 2>/dev/null && break
+    sleep 0.2
+done
+curl -fsS "http://127.0.0.1:$web_port/" | grep -q "Rerun" || { echo "ci-steps: the Rerun web viewer is not served" >&2; cat "$root/rerun.log" >&2; exit 1; }
 install -D -m 0755 "${CARGO_TARGET_DIR:-target}/release/twill" "$root/usr/local/bin/twill"
 mkdir -p "$root/usr/share/twill/web" "$root/var/lib/twill"
 cp -r clients/web/dist/. "$root/usr/share/twill/web/"
@@ -30,6 +47,7 @@ out="$root/stdout"
 # The image listens on 0.0.0.0:7878; here a free loopback port.
 env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" \
     TWILL_ADDR=127.0.0.1:0 TWILL_WEB_ROOT="$root/usr/share/twill/web" TWILL_STATE_DIR="$root/var/lib/twill" TWILL_LOG=warn \
+    TWILL_RERUN="connect:rerun+http://127.0.0.1:$grpc_port/proxy" \
     "${run_as[@]}" "$root/usr/local/bin/twill" serve >"$out" &
 pid=$!
 for _ in $(seq 100); do
@@ -43,9 +61,24 @@ curl -fsS "$base/healthz" >/dev/null
 # The viewer is inside.
 curl -fsS "$base/" | grep -q "twill viewer"
 curl -fsS "$base/app.js" >/dev/null
+# compose: the demo session streams into the Rerun proxy. A viewer joining
+# the proxy (as the web viewer does) receives it.
+sleep 2
+RERUN_ANALYTICS=0 "$rerun_cli" --save "$root/joined.rrd" --bind 127.0.0.1 --port "$(free_port)" "rerun+http://127.0.0.1:$grpc_port/proxy" >/dev/null 2>&1 &
+join_pid=$!
+sleep 3
+kill -INT "$join_pid"
+wait "$join_pid" || true
+join_pid=
+frames="$(python3 tests/rerun/summarize_rrd.py "$root/joined.rrd" 2>/dev/null | python3 -c 'import json, sys; s = json.load(sys.stdin); print(s["entities"].get("/world/fabrics/1/weft", {}).get("rows", 0))')"
+[ "$frames" -gt 0 ] || { echo "ci-steps: no twill frames reached the Rerun proxy" >&2; exit 1; }
 # STOPSIGNAL SIGTERM: drains, saves, exits 0.
 kill -TERM "$pid"
 wait "$pid"
 pid=
 [ -s "$root/var/lib/twill/demo/snapshot.bin" ] || { echo "ci-steps: no saved session after SIGTERM" >&2; exit 1; }
-echo "ci-steps: image steps ran: built, served as uid ${run_as:+10001}$( [ -z "${run_as[*]}" ] && id -u ), healthy, drained"
+# The Rerun service's STOPSIGNAL SIGINT.
+kill -INT "$rerun_pid"
+wait "$rerun_pid" || true
+rerun_pid=
+echo "ci-steps: image steps ran: built, served as uid ${run_as:+10001}$( [ -z "${run_as[*]}" ] && id -u ), healthy, streamed $frames frames to the Rerun proxy, drained"

@@ -1,9 +1,12 @@
-# A local stack: the twill server with its viewer, sessions saved in a named
-# volume, the port bound to localhost only.
+# A local stack: the twill server with its browser viewer, and the Rerun web
+# viewer that every session streams into; sessions saved in a named volume,
+# ports bound to localhost only.
 #   docker compose -f docker/compose.yaml up --build
-# then open the browser URL the server prints (docker compose logs twill).
-# The Rerun web viewer joins this file with the Rerun issue: the server
-# cannot stream to Rerun yet.
+# then open
+#   the twill viewer: the browser URL the server prints (docker compose logs twill)
+#   Rerun:            http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy
+# (the Rerun web viewer runs in your browser and reads the gRPC proxy on
+# 9876 directly, so both ports are published).
 name: twill
 services:
   twill:
@@ -18,10 +21,25 @@ services:
       # Fixed demo tokens, so the URLs survive restarts; change them.
       TWILL_EDITOR_TOKEN: "change-me-editor"
       TWILL_VIEWER_TOKEN: "change-me-viewer"
+      # Every session streams to the Rerun proxy (and reconnects if it restarts).
+      TWILL_RERUN: "connect:rerun+http://rerun:9876/proxy"
     volumes:
       - twill-state:/var/lib/twill
+    depends_on:
+      rerun:
+        condition: service_healthy
     stop_signal: SIGTERM
     stop_grace_period: 10s
+    restart: unless-stopped
+  rerun:
+    build:
+      context: ..
+      dockerfile: docker/rerun.Dockerfile
+    image: twill-rerun:latest
+    ports:
+      - "127.0.0.1:9090:9090"
+      - "127.0.0.1:9876:9876"
+    stop_signal: SIGINT
     restart: unless-stopped
 volumes:
   twill-state: {}
