@@ -125,6 +125,10 @@ fn metric(text: &str, name: &str) -> f64 {
     text.lines().find_map(|l| l.strip_prefix(name).and_then(|r| r.strip_prefix(' '))).and_then(|v| v.trim().parse().ok()).unwrap_or(f64::NAN)
 }
 
+/// These tests run one at a time: each counts ticks or frames against wall
+/// time, and the others' receivers and servers would compete for the cores.
+static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 const WEFT: &str = "/world/fabrics/1/weft";
 const MESH: &str = "/world/fabrics/1/mesh";
 
@@ -134,6 +138,7 @@ async fn sleep(s: f64) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn connect_mode_streams_to_a_viewer_and_reconnects_when_it_comes_back() -> Result<()> {
+    let _serial = SERIAL.lock().await;
     let d = temp("connect");
     let port = free_port();
     let first = Receiver::listen(port, &d.join("first.rrd"))?;
@@ -167,6 +172,7 @@ async fn connect_mode_streams_to_a_viewer_and_reconnects_when_it_comes_back() ->
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn serve_mode_gives_a_late_viewer_the_history() -> Result<()> {
+    let _serial = SERIAL.lock().await;
     let d = temp("serve");
     let port = free_port();
     let mut config = config();
@@ -211,10 +217,12 @@ async fn ticks_over(server: &twill_server::serve::Running, secs: f64) -> f64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stalled_viewer_does_not_touch_the_tick() -> Result<()> {
+    let _serial = SERIAL.lock().await;
     let (port, _stall) = stalled_viewer();
     let mut config = config();
-    // A fabric big enough that logging a frame is real work (128² panel mesh).
-    config.demo.size = 128;
+    // 64²: the tick has room to spare on two cores, so a lower tick count
+    // means the tick waited, not that the cores were busy.
+    config.demo.size = 64;
     let server = start(config).await?;
     let mut editor = editor(&server, "engineer").await?;
     sleep(1.0).await;
@@ -238,6 +246,7 @@ async fn a_stalled_viewer_does_not_touch_the_tick() -> Result<()> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
+    let _serial = SERIAL.lock().await;
     let d = temp("api");
     let mut config = config();
     config.state_dir = Some(d.clone());
