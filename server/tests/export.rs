@@ -64,7 +64,20 @@ fn export_refuses_unknown_formats_and_scenarios() {
     let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "--out", "/tmp/fabric.stl"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("use .glb or .obj"));
-    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "flag.toml", "--out", "/tmp/fabric.glb"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "no-such-scenario.toml", "--out", "/tmp/fabric.glb"]).output().unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not supported yet"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scenario.toml"));
+}
+
+#[test]
+fn a_scenario_exports_every_fabric_at_its_end() {
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/tie.toml");
+    let path = std::env::temp_dir().join(format!("twill-tie-{}.glb", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", scenario, "--scale", "panel", "--out"]).arg(&path).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    // Both blades, whole: 2·17·79 + 2·9·69 triangles, 18·80 + 10·70 vertices.
+    assert!(stdout.contains("3928 triangles") && stdout.contains("2140 vertices"), "{stdout}");
+    assert_eq!(&std::fs::read(&path).unwrap()[..4], b"glTF");
+    std::fs::remove_file(&path).ok();
 }
