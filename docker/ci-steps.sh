@@ -16,11 +16,23 @@ cargo build --release --locked -p twill-server --bin twill
 root="$(mktemp -d)"
 trap 'kill "${pid:-}" "${rerun_pid:-}" "${join_pid:-}" 2>/dev/null || true; rm -rf "$root"' EXIT
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+# SIGTERM (the Rerun service's STOPSIGNAL), then wait for the exit (at most
+# 20 s: a process that ignores its stop signal is a failure).
+stop_term() {
+    kill -TERM "$1"
+    for _ in $(seq 200); do
+        kill -0 "$1" 2>/dev/null || { wait "$1" || true; return 0; }
+        sleep 0.1
+    done
+    echo "ci-steps: pid $1 ignored SIGTERM" >&2
+    kill -KILL "$1"
+    exit 1
+}
 
 # The compose stack's Rerun service (docker/rerun.Dockerfile): its install
 # and its command, on free loopback ports instead of 9876 and 9090. (It
 # runs as this user: the wheel lives in this user's Python.)
-python3 -m pip install --quiet --disable-pip-version-check -r tests/rerun/requirements.txt
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/rerun/requirements.txt
 rerun_cli="$(python3 -c 'import rerun, pathlib; print(pathlib.Path(rerun.__file__).parent.parent / "rerun_cli" / "rerun")')"
 grpc_port="$(free_port)"
 web_port="$(free_port)"
@@ -67,8 +79,7 @@ sleep 2
 RERUN_ANALYTICS=0 "$rerun_cli" --save "$root/joined.rrd" --bind 127.0.0.1 --port "$(free_port)" "rerun+http://127.0.0.1:$grpc_port/proxy" >/dev/null 2>&1 &
 join_pid=$!
 sleep 3
-kill -INT "$join_pid"
-wait "$join_pid" || true
+stop_term "$join_pid"
 join_pid=
 frames="$(python3 tests/rerun/summarize_rrd.py "$root/joined.rrd" 2>/dev/null | python3 -c 'import json, sys; s = json.load(sys.stdin); print(s["entities"].get("/world/fabrics/1/weft", {}).get("rows", 0))')"
 [ "$frames" -gt 0 ] || { echo "ci-steps: no twill frames reached the Rerun proxy" >&2; exit 1; }
@@ -77,8 +88,7 @@ kill -TERM "$pid"
 wait "$pid"
 pid=
 [ -s "$root/var/lib/twill/demo/snapshot.bin" ] || { echo "ci-steps: no saved session after SIGTERM" >&2; exit 1; }
-# The Rerun service's STOPSIGNAL SIGINT.
-kill -INT "$rerun_pid"
-wait "$rerun_pid" || true
+# The Rerun service's STOPSIGNAL.
+stop_term "$rerun_pid"
 rerun_pid=
 echo "ci-steps: image steps ran: built, served as uid ${run_as:+10001}$( [ -z "${run_as[*]}" ] && id -u ), healthy, streamed $frames frames to the Rerun proxy, drained"

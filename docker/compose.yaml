@@ -36,10 +36,12 @@ services:
       context: ..
       dockerfile: docker/rerun.Dockerfile
     image: twill-rerun:latest
+    # An init as PID 1 hands the stop signal to the CLI.
+    init: true
     ports:
       - "127.0.0.1:9090:9090"
       - "127.0.0.1:9876:9876"
-    stop_signal: SIGINT
+    stop_signal: SIGTERM
     restart: unless-stopped
 volumes:
   twill-state: {}

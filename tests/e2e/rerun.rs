@@ -78,12 +78,14 @@ impl Receiver {
         Ok(Receiver { child, save: save.to_owned() })
     }
 
-    /// SIGINT (rerun closes the file properly), then the summary of what it saved.
+    /// SIGTERM, then the summary of what it saved. (Not SIGINT: a process
+    /// started from a shell's background job inherits SIGINT ignored, and
+    /// the CLI then keeps running.)
     fn stop(mut self) -> Result<Value> {
-        Process::new("kill").args(["-INT", &self.child.id().to_string()]).status()?;
+        Process::new("kill").args(["-TERM", &self.child.id().to_string()]).status()?;
         let deadline = Instant::now() + Duration::from_secs(20);
         while self.child.try_wait()?.is_none() {
-            ensure!(Instant::now() < deadline, "rerun did not exit on SIGINT");
+            ensure!(Instant::now() < deadline, "rerun did not exit on SIGTERM");
             std::thread::sleep(Duration::from_millis(50));
         }
         summary(&self.save)
