@@ -43,7 +43,9 @@ for _ in $(seq 100); do
     python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$web_port/')" 2>/dev/null && break
     sleep 0.2
 done
-curl -fsS "http://127.0.0.1:$web_port/" | grep -q "Rerun" || { echo "ci-steps: the Rerun web viewer is not served" >&2; cat "$root/rerun.log" >&2; exit 1; }
+# (grep reads the whole page: `curl | grep -q` fails under pipefail when
+# grep stops reading early.)
+grep -q "Rerun" <<<"$(curl -fsS "http://127.0.0.1:$web_port/")" || { echo "ci-steps: the Rerun web viewer is not served" >&2; cat "$root/rerun.log" >&2; exit 1; }
 install -D -m 0755 "${CARGO_TARGET_DIR:-target}/release/twill" "$root/usr/local/bin/twill"
 mkdir -p "$root/usr/share/twill/web" "$root/var/lib/twill"
 cp -r clients/web/dist/. "$root/usr/share/twill/web/"
@@ -71,7 +73,7 @@ base="$(sed -n 's/^twill listening on //p' "$out")"
 # HEALTHCHECK.
 curl -fsS "$base/healthz" >/dev/null
 # The viewer is inside.
-curl -fsS "$base/" | grep -q "twill viewer"
+grep -q "twill viewer" <<<"$(curl -fsS "$base/")"
 curl -fsS "$base/app.js" >/dev/null
 # compose: the demo session streams into the Rerun proxy. A viewer joining
 # the proxy (as the web viewer does) receives it.

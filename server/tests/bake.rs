@@ -157,3 +157,37 @@ fn bake_refuses_bad_scenarios_with_the_command_and_field() {
     let out = Command::new(env!("CARGO_BIN_EXE_twill")).arg("bake").arg(root().join("server/scenarios/flag.toml")).arg("--out").arg(d.join("flag.txt")).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains(".rrd"));
 }
+
+#[test]
+fn single_model_particles_and_a_removed_fabric_are_recorded() {
+    let d = dir("single");
+    // JSON this time: the same ClientMessage mapping as TOML.
+    let scenario = d.join("single.json");
+    std::fs::write(
+        &scenario,
+        r#"{
+            "name": "single and removal",
+            "seconds": 1.0,
+            "command": [
+                {"create_fabric": {"warp_count": 12, "weft_count": 10, "placement": {"kind": "PLACEMENT_KIND_FLAT"}}},
+                {"createFabric": {"warpCount": 8, "weftCount": 8, "model": "MODEL_SINGLE"}},
+                {"at_s": 0.5, "remove_fabric": {"fabric_id": 1}}
+            ]
+        }"#,
+    )
+    .unwrap();
+    let rrd = d.join("single.rrd");
+    let run = Command::new(env!("CARGO_BIN_EXE_twill")).arg("bake").arg(&scenario).arg("--out").arg(&rrd).arg("--quiet").output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    verify(&rrd);
+    let s = summary(&rrd);
+    // The single model has one particle per weave point, on its own path.
+    assert_eq!(column(&s, "/world/fabrics/2/particles", "Points3D:positions"), (60, 64, 64));
+    assert!(s["entities"]["/world/fabrics/2/weft"].is_null());
+    // Fabric 1 is logged until it is removed at 0.5 s (the end of tick 30,
+    // so before tick 31 is stepped), then cleared.
+    let (rows, _, _) = column(&s, "/world/fabrics/1/weft", "Points3D:positions");
+    assert_eq!(rows, 30, "ticks 1..=30");
+    assert_eq!(column(&s, "/world/fabrics/1", "Clear:is_recursive").0, 1);
+    assert_eq!(column(&s, "/stats/fabrics/1", "Clear:is_recursive").0, 1);
+}
