@@ -1053,8 +1053,12 @@ impl Session {
                     api::RerunWhere::ServePort(_) => "attach_rerun.serve_port",
                     api::RerunWhere::SaveFile(_) => "attach_rerun.save_file",
                 };
-                // A stream being replaced lets go of its port or file first.
-                self.set_rerun(None);
+                // Re-attaching to the stream's own port or file: the old one
+                // lets go of it first. Otherwise the new one starts first, so
+                // a refusal leaves the old one running.
+                if self.rerun.as_ref().is_some_and(|old| old.target() == &target) {
+                    self.set_rerun(None);
+                }
                 let stream = twill_rerun::Stream::start(target.clone(), &self.name, attach.options).map_err(|e| ApiError::new(ErrorCode::FailedPrecondition, field, e.to_string()))?;
                 let rerun = match &target {
                     twill_rerun::Target::Save { path } => path.display().to_string(),

@@ -274,6 +274,12 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
     let ack = editor.ok(save("inspect.rrd")).await?;
     let path = d.join("recordings/inspect.rrd");
     ensure!(ack.outcome.as_ref().map(|o| o.rerun.as_str()) == Some(path.to_str().unwrap()), "{ack:?}");
+    // A replacement that cannot start (its port is taken) is refused, naming
+    // the port, and leaves the recording running (the detach below finds it).
+    let taken = TcpListener::bind("127.0.0.1:0")?;
+    let port = taken.local_addr()?.port();
+    let e = editor.request(Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::ServePort(port as u32)), ..Default::default() })).await?.err().context("a taken port")?;
+    ensure!(e.code == pb::ErrorCode::FailedPrecondition as i32 && e.field == "attach_rerun.serve_port" && e.message.contains(&port.to_string()), "{e:?}");
     // The others hear of it.
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
