@@ -477,8 +477,7 @@ impl Session {
         match twill_rerun::Stream::start(target.clone(), &self.name, self.ctx.config.rerun.log) {
             Ok(stream) => {
                 tracing::info!(session = %self.name, rerun = %target, viewer = target.viewer_url().unwrap_or_default(), "rerun stream started");
-                self.ctx.metrics.rerun_streams.inc();
-                self.rerun = Some(stream);
+                self.set_rerun(Some(stream));
             }
             Err(e) => tracing::error!(session = %self.name, error = %e, "no rerun stream"),
         }
@@ -502,13 +501,25 @@ impl Session {
         }
     }
 
-    /// Hands this tick to the Rerun stream, if there is one and it is due.
-    fn record(&mut self) {
-        let Some(stream) = &self.rerun else { return };
-        let every = stream_every(stream);
-        if !self.tick.is_multiple_of(every as u64) {
-            return;
+    /// Steps, unless paused with no steps pending; whether it stepped.
+    fn advance(&mut self) -> bool {
+        if self.paused && self.steps_pending == 0 {
+            return false;
         }
+        self.steps_pending = self.steps_pending.saturating_sub(1);
+        self.step();
+        true
+    }
+
+    /// The Rerun stream, if there is one and this tick is due to it.
+    fn rerun_due(&self) -> Option<&twill_rerun::Stream> {
+        let stream = self.rerun.as_ref()?;
+        self.tick.is_multiple_of(stream.options().every.max(1) as u64).then_some(stream)
+    }
+
+    /// Hands this tick to the Rerun stream, if there is one and it is due.
+    fn record(&self) {
+        let Some(stream) = self.rerun_due() else { return };
         let frame = self.rerun_frame();
         self.ctx.metrics.rerun_frames.inc();
         if !stream.offer(frame) {
@@ -578,12 +589,12 @@ impl Session {
             for m in inbox.drain(..) {
                 self.handle(m);
             }
-            if !self.paused || self.steps_pending > 0 {
-                self.steps_pending = self.steps_pending.saturating_sub(1);
-                self.step();
-            }
+            let stepped = self.advance();
             self.publish();
-            self.record();
+            // A paused session has nothing new for the recording.
+            if stepped {
+                self.record();
+            }
             self.reap();
             if self.store.is_some() && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s {
                 self.save();
@@ -1350,14 +1361,8 @@ impl Offline {
     /// nothing is dropped).
     pub fn tick(&mut self) {
         let s = &mut self.session;
-        if !s.paused || s.steps_pending > 0 {
-            s.steps_pending = s.steps_pending.saturating_sub(1);
-            s.step();
-        } else {
-            s.tick += 1;
-        }
-        if let Some(stream) = &s.rerun
-            && s.tick.is_multiple_of(stream_every(stream) as u64)
+        if s.advance()
+            && let Some(stream) = s.rerun_due()
         {
             stream.send(s.rerun_frame());
         }
@@ -1392,10 +1397,6 @@ impl Offline {
     pub fn rerun_frame(&self) -> twill_rerun::Frame {
         self.session.rerun_frame()
     }
-}
-
-fn stream_every(stream: &twill_rerun::Stream) -> u32 {
-    stream.options().every.max(1)
 }
 
 /// The `nth` session's share of a server-wide Rerun target: the next port

@@ -48,34 +48,31 @@ struct Receiver {
 }
 
 impl Receiver {
-    /// Listens on `port` for SDKs that connect.
-    fn listen(port: u16, save: &Path) -> Result<Receiver> {
+    /// The CLI with `args`, saving what it receives to `save`.
+    fn spawn(args: &[&str], save: &Path) -> Result<Receiver> {
         let child = Process::new(rerun_cli()?)
-            .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+            .args(args)
+            .arg("--save")
             .arg(save)
-            .env("RERUN_ANALYTICS", "0")
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("starting rerun")?;
-        let r = Receiver { child, save: save.to_owned() };
-        wait_listening(port)?;
-        Ok(r)
-    }
-
-    /// Joins a gRPC server (`serve` mode) as a viewer does.
-    fn join(url: &str, save: &Path) -> Result<Receiver> {
-        // It also hosts a gRPC server of its own: on a free port, not 9876.
-        let child = Process::new(rerun_cli()?)
-            .args(["--bind", "127.0.0.1", "--port", &free_port().to_string(), "--save"])
-            .arg(save)
-            .arg(url)
             .env("RERUN_ANALYTICS", "0")
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .context("starting rerun")?;
         Ok(Receiver { child, save: save.to_owned() })
+    }
+
+    /// Listens on `port` for SDKs that connect.
+    fn listen(port: u16, save: &Path) -> Result<Receiver> {
+        let r = Receiver::spawn(&["--bind", "127.0.0.1", "--port", &port.to_string()], save)?;
+        wait_listening(port)?;
+        Ok(r)
+    }
+
+    /// Joins a gRPC server (`serve` mode) as a viewer does. It also hosts a
+    /// gRPC server of its own: on a free port, not 9876.
+    fn join(url: &str, save: &Path) -> Result<Receiver> {
+        Receiver::spawn(&["--bind", "127.0.0.1", "--port", &free_port().to_string(), url], save)
     }
 
     /// SIGTERM, then the summary of what it saved. (Not SIGINT: a process
