@@ -12,6 +12,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // serde impls in the proto3 JSON mapping (lowerCamelCase or proto field
     // names, enum values by name), compiled in with feature `json`.
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR")?);
-    pbjson_build::Builder::new().register_descriptors(&bytes)?.out_dir(&out).build(&[".twill"])?;
+    pbjson_build::Builder::new()
+        .register_descriptors(&bytes)?
+        .out_dir(&out)
+        .build(&[".twill"])?;
     Ok(())
 }

@@ -52,7 +52,10 @@ impl Grid {
         }
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max);
         let margin = (0.25 * extent).max(min_margin);
-        Grid { min: lo.map(|v| v - margin), max: hi.map(|v| v + margin) }
+        Grid {
+            min: lo.map(|v| v - margin),
+            max: hi.map(|v| v + margin),
+        }
     }
 
     /// The largest decoding error on each axis, m: half a grid step.
@@ -89,7 +92,9 @@ impl Grid {
     pub fn dequantize(&self, q: &[u16]) -> Vec<[f32; 3]> {
         let n = q.len() / 3;
         let step: [f32; 3] = std::array::from_fn(|a| (self.max[a] - self.min[a]) / Q_MAX);
-        (0..n).map(|i| std::array::from_fn(|a| self.min[a] + q[a * n + i] as f32 * step[a])).collect()
+        (0..n)
+            .map(|i| std::array::from_fn(|a| self.min[a] + q[a * n + i] as f32 * step[a]))
+            .collect()
     }
 }
 
@@ -114,7 +119,13 @@ fn put_varint(out: &mut Vec<u8>, mut u: u32) {
 fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
     let at = |k: usize| v[k];
     match predictor {
-        1 => if j >= 1 { at(j - 1) } else { 0 },
+        1 => {
+            if j >= 1 {
+                at(j - 1)
+            } else {
+                0
+            }
+        }
         2 => match j {
             0 => 0,
             1 => at(0),
@@ -126,7 +137,9 @@ fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
                 (0, 0) => 0,
                 (_, 0) => at(j - 1),
                 (0, _) => at(j - row),
-                _ => at(j - 1).wrapping_add(at(j - row)).wrapping_sub(at(j - row - 1)),
+                _ => at(j - 1)
+                    .wrapping_add(at(j - row))
+                    .wrapping_sub(at(j - row - 1)),
             }
         }
     }
@@ -136,14 +149,24 @@ fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
 /// with `predictor` (1: previous value, 2: linear along the plane, 3:
 /// planar from the left, upper and upper-left neighbours), varint-codes the
 /// residuals and zlib-compresses them.
-pub fn encode_values(values: &[i32], plane_len: usize, row: usize, predictor: u32, level: u8) -> Vec<u8> {
+pub fn encode_values(
+    values: &[i32],
+    plane_len: usize,
+    row: usize,
+    predictor: u32,
+    level: u8,
+) -> Vec<u8> {
     let mut raw = Vec::with_capacity(values.len() * 2);
     let row = row.max(1);
     for plane in values.chunks(plane_len.max(1)) {
         if predictor == 3 && plane.len() % row == 0 {
             // The server's path, row by row without a division per value.
             for (t, r) in plane.chunks(row).enumerate() {
-                let up = if t > 0 { &plane[(t - 1) * row..t * row] } else { &[][..] };
+                let up = if t > 0 {
+                    &plane[(t - 1) * row..t * row]
+                } else {
+                    &[][..]
+                };
                 for s in 0..row {
                     let guess = match (s, t) {
                         (0, 0) => 0,
@@ -156,7 +179,10 @@ pub fn encode_values(values: &[i32], plane_len: usize, row: usize, predictor: u3
             }
         } else {
             for j in 0..plane.len() {
-                put_varint(&mut raw, zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))));
+                put_varint(
+                    &mut raw,
+                    zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))),
+                );
             }
         }
     }
@@ -164,13 +190,20 @@ pub fn encode_values(values: &[i32], plane_len: usize, row: usize, predictor: u3
 }
 
 /// The inverse of [`encode_values`]: exactly `count` values.
-pub fn decode_values(data: &[u8], count: usize, plane_len: usize, row: usize, predictor: u32) -> Result<Vec<i32>, CodecError> {
+pub fn decode_values(
+    data: &[u8],
+    count: usize,
+    plane_len: usize,
+    row: usize,
+    predictor: u32,
+) -> Result<Vec<i32>, CodecError> {
     if !(1..=3).contains(&predictor) {
         return Err(CodecError::Predictor(predictor));
     }
     // A varint of a 32-bit value takes at most 5 bytes: a bigger output is
     // not a frame of this size (and a zlib bomb stops here).
-    let raw = miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, count * 5 + 16).map_err(|e| CodecError::Zlib(format!("{:?}", e.status)))?;
+    let raw = miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, count * 5 + 16)
+        .map_err(|e| CodecError::Zlib(format!("{:?}", e.status)))?;
     let mut out = Vec::with_capacity(count);
     let mut bytes = raw.iter();
     let plane_len = plane_len.max(1);
@@ -180,7 +213,10 @@ pub fn decode_values(data: &[u8], count: usize, plane_len: usize, row: usize, pr
         let mut shift = 0;
         loop {
             let Some(&b) = bytes.next() else {
-                return Err(CodecError::Length { got: out.len(), want: count });
+                return Err(CodecError::Length {
+                    got: out.len(),
+                    want: count,
+                });
             };
             if shift < 32 {
                 u |= ((b & 0x7f) as u32) << shift;
@@ -196,7 +232,10 @@ pub fn decode_values(data: &[u8], count: usize, plane_len: usize, row: usize, pr
         out.push(guess.wrapping_add(unzigzag(u)));
     }
     if bytes.next().is_some() {
-        return Err(CodecError::Length { got: count + 1, want: count });
+        return Err(CodecError::Length {
+            got: count + 1,
+            want: count,
+        });
     }
     Ok(out)
 }
@@ -215,13 +254,24 @@ pub fn encode_key(q: &[u16], plane_len: usize, row: usize, level: u8) -> Vec<u8>
 
 /// Delta data of `q` against the keyframe's `base` (same grid, same length).
 pub fn encode_delta(q: &[u16], base: &[u16], plane_len: usize, row: usize, level: u8) -> Vec<u8> {
-    let v: Vec<i32> = q.iter().zip(base).map(|(&a, &b)| a as i32 - b as i32).collect();
+    let v: Vec<i32> = q
+        .iter()
+        .zip(base)
+        .map(|(&a, &b)| a as i32 - b as i32)
+        .collect();
     encode_values(&v, plane_len, row, PREDICTOR, level)
 }
 
 /// Quantized planes from a frame's data: `base` is the keyframe's planes for
 /// a delta, `None` for a keyframe. `particle_count` counts every particle.
-pub fn decode_q(data: &[u8], particle_count: usize, plane_len: usize, row: usize, predictor: u32, base: Option<&[u16]>) -> Result<Vec<u16>, CodecError> {
+pub fn decode_q(
+    data: &[u8],
+    particle_count: usize,
+    plane_len: usize,
+    row: usize,
+    predictor: u32,
+    base: Option<&[u16]>,
+) -> Result<Vec<u16>, CodecError> {
     let count = 3 * particle_count;
     let v = decode_values(data, count, plane_len, row, predictor)?;
     let mut q = Vec::with_capacity(count);
@@ -249,14 +299,19 @@ impl FrameDecoder {
         let count = frame.point_count as usize * frame.particles_per_point as usize;
         let (plane, row) = (frame.point_count as usize, frame.row_length as usize);
         let v3 = |v: &Option<crate::v1::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
-        let grid = Grid { min: v3(&frame.grid_min), max: v3(&frame.grid_max) };
+        let grid = Grid {
+            min: v3(&frame.grid_min),
+            max: v3(&frame.grid_max),
+        };
         let q = if frame.kind == FrameKind::Key as i32 {
             let q = decode_q(&frame.data, count, plane, row, frame.predictor, None)?;
             self.key = Some((frame.key_id, q.clone()));
             q
         } else {
             match &self.key {
-                Some((id, base)) if *id == frame.key_id && base.len() == 3 * count => decode_q(&frame.data, count, plane, row, frame.predictor, Some(base))?,
+                Some((id, base)) if *id == frame.key_id && base.len() == 3 * count => {
+                    decode_q(&frame.data, count, plane, row, frame.predictor, Some(base))?
+                }
                 _ => return Err(CodecError::MissingBase(frame.key_id)),
             }
         };
@@ -278,7 +333,15 @@ mod tests {
 
     #[test]
     fn key_and_delta_round_trip_within_the_bound() {
-        let pts: Vec<[f32; 3]> = (0..500).map(|i| [(i as f32 * 0.01).sin(), i as f32 * 1e-3, (i as f32 * 0.37).cos() * 0.1]).collect();
+        let pts: Vec<[f32; 3]> = (0..500)
+            .map(|i| {
+                [
+                    (i as f32 * 0.01).sin(),
+                    i as f32 * 1e-3,
+                    (i as f32 * 0.37).cos() * 0.1,
+                ]
+            })
+            .collect();
         let grid = Grid::around(&pts, 0.05);
         let q = grid.quantize(&pts).unwrap();
         let data = encode_key(&q, 250, 25, 3);
@@ -286,22 +349,44 @@ mod tests {
         let bound = grid.error_bound();
         for (a, b) in pts.iter().zip(&back) {
             for k in 0..3 {
-                assert!((a[k] - b[k]).abs() <= bound[k] * 1.001 + 1e-6, "{a:?} {b:?}");
+                assert!(
+                    (a[k] - b[k]).abs() <= bound[k] * 1.001 + 1e-6,
+                    "{a:?} {b:?}"
+                );
             }
         }
-        let moved: Vec<[f32; 3]> = pts.iter().map(|p| [p[0] + 0.01, p[1] - 0.002, p[2]]).collect();
+        let moved: Vec<[f32; 3]> = pts
+            .iter()
+            .map(|p| [p[0] + 0.01, p[1] - 0.002, p[2]])
+            .collect();
         let q2 = grid.quantize(&moved).unwrap();
         let d = encode_delta(&q2, &q, 250, 25, 3);
-        assert_eq!(decode_q(&d, pts.len(), 250, 25, PREDICTOR, Some(&q)).unwrap(), q2);
+        assert_eq!(
+            decode_q(&d, pts.len(), 250, 25, PREDICTOR, Some(&q)).unwrap(),
+            q2
+        );
         for predictor in 1..=3 {
             let v: Vec<i32> = (0..300).map(|i| (i * i % 97) - 40).collect();
-            assert_eq!(decode_values(&encode_values(&v, 100, 10, predictor, 1), 300, 100, 10, predictor).unwrap(), v);
+            assert_eq!(
+                decode_values(
+                    &encode_values(&v, 100, 10, predictor, 1),
+                    300,
+                    100,
+                    10,
+                    predictor
+                )
+                .unwrap(),
+                v
+            );
         }
     }
 
     #[test]
     fn outside_the_grid_or_nan_does_not_quantize() {
-        let grid = Grid { min: [0.0; 3], max: [1.0; 3] };
+        let grid = Grid {
+            min: [0.0; 3],
+            max: [1.0; 3],
+        };
         assert!(grid.quantize(&[[1.5, 0.0, 0.0]]).is_none());
         assert!(grid.quantize(&[[f32::NAN, 0.0, 0.0]]).is_none());
     }
@@ -310,7 +395,13 @@ mod tests {
     fn garbage_is_an_error_not_a_panic() {
         assert!(decode_q(&[1, 2, 3], 10, 10, 5, 1, None).is_err());
         let short = encode_values(&[1, 2, 3], 3, 3, 1, 1);
-        assert!(matches!(decode_q(&short, 2, 2, 2, 1, None), Err(CodecError::Length { .. })));
-        assert_eq!(decode_values(&short, 3, 3, 3, 7), Err(CodecError::Predictor(7)));
+        assert!(matches!(
+            decode_q(&short, 2, 2, 2, 1, None),
+            Err(CodecError::Length { .. })
+        ));
+        assert_eq!(
+            decode_values(&short, 3, 3, 3, 7),
+            Err(CodecError::Predictor(7))
+        );
     }
 }

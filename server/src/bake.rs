@@ -58,15 +58,24 @@ pub struct BakeArgs {
 /// the tick its time falls in, then the tick. `each` sees the session after
 /// every tick. A command the session refuses stops the run with its error.
 /// With `rerun`, every tick is recorded to it.
-pub fn run_scenario(scenario: &Scenario, rerun: Option<twill_rerun::Stream>, mut each: impl FnMut(&mut Offline)) -> Result<Offline> {
-    let config = Config { tick_rate_hz: scenario.tick_rate_hz, ..Config::default() };
+pub fn run_scenario(
+    scenario: &Scenario,
+    rerun: Option<twill_rerun::Stream>,
+    mut each: impl FnMut(&mut Offline),
+) -> Result<Offline> {
+    let config = Config {
+        tick_rate_hz: scenario.tick_rate_hz,
+        ..Config::default()
+    };
     let mut offline = Offline::new(&scenario.name, config);
     if let Some(stream) = rerun {
         offline.attach_rerun(stream);
     }
     for tick in 0..scenario.ticks() {
         for (i, c) in scenario.due(tick) {
-            offline.command(&c.message).map_err(|e| anyhow::anyhow!("command[{i}] (at {} s, tick {tick}): {e}", c.at_s))?;
+            offline
+                .command(&c.message)
+                .map_err(|e| anyhow::anyhow!("command[{i}] (at {} s, tick {tick}): {e}", c.at_s))?;
         }
         offline.tick();
         each(&mut offline);
@@ -80,14 +89,18 @@ pub fn geometry(offline: &Offline, scale: Scale) -> Geometry {
     for (_, solver) in offline.solvers() {
         let g = export::geometry_of(solver, scale);
         let base = all.triangles.positions.len() as u32;
-        all.triangles.indices.extend(g.triangles.indices.iter().map(|i| i + base));
+        all.triangles
+            .indices
+            .extend(g.triangles.indices.iter().map(|i| i + base));
         all.triangles.positions.extend(g.triangles.positions);
         all.triangles.normals.extend(g.triangles.normals);
         all.triangles.colors.extend(g.triangles.colors);
         all.triangles.uvs.extend(g.triangles.uvs);
         let lbase = all.lines.positions.len() as u32;
         let skip = usize::from(!all.lines.strip_offsets.is_empty());
-        all.lines.strip_offsets.extend(g.lines.strip_offsets.iter().skip(skip).map(|o| o + lbase));
+        all.lines
+            .strip_offsets
+            .extend(g.lines.strip_offsets.iter().skip(skip).map(|o| o + lbase));
         all.lines.positions.extend(g.lines.positions);
         all.lines.colors.extend(g.lines.colors);
     }
@@ -96,7 +109,10 @@ pub fn geometry(offline: &Offline, scale: Scale) -> Geometry {
 
 pub fn run(args: BakeArgs) -> Result<()> {
     if args.out.extension().is_none_or(|e| e != "rrd") {
-        bail!("--out {}: the recording must be an .rrd file", args.out.display());
+        bail!(
+            "--out {}: the recording must be an .rrd file",
+            args.out.display()
+        );
     }
     if !(1..=600).contains(&args.every) {
         bail!("--every {} is outside 1..=600", args.every);
@@ -115,19 +131,44 @@ pub fn run(args: BakeArgs) -> Result<()> {
         },
         every: args.every,
     };
-    let stream = twill_rerun::Stream::start(twill_rerun::Target::Save { path: args.out.clone() }, &scenario.name, options)?;
+    let stream = twill_rerun::Stream::start(
+        twill_rerun::Target::Save {
+            path: args.out.clone(),
+        },
+        &scenario.name,
+        options,
+    )?;
     let ticks = scenario.ticks();
-    let bar = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(ticks) };
-    bar.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ticks, {elapsed} (eta {eta})").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()).progress_chars("=> "));
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(ticks)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} ticks, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
     bar.set_message(scenario.name.clone());
     let t0 = Instant::now();
     let mut offline = run_scenario(&scenario, Some(stream), |_| bar.inc(1))?;
     bar.finish_and_clear();
-    let counters = offline.finish_rerun().context("the Rerun stream went away")?;
+    let counters = offline
+        .finish_rerun()
+        .context("the Rerun stream went away")?;
     let elapsed = t0.elapsed().as_secs_f64();
-    let (logged, dropped, errors) = (counters.get(&counters.logged), counters.get(&counters.dropped), counters.get(&counters.errors));
+    let (logged, dropped, errors) = (
+        counters.get(&counters.logged),
+        counters.get(&counters.dropped),
+        counters.get(&counters.errors),
+    );
     if dropped + errors > 0 {
-        bail!("{dropped} frames dropped and {errors} refused while recording {}", args.out.display());
+        bail!(
+            "{dropped} frames dropped and {errors} refused while recording {}",
+            args.out.display()
+        );
     }
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
     println!(
@@ -147,6 +188,12 @@ pub fn run(args: BakeArgs) -> Result<()> {
 fn write_last(offline: &Offline, scale: Scale, path: &Path) -> Result<()> {
     let g = geometry(offline, scale);
     export::write(&g, path)?;
-    println!("wrote {}: {} triangles, {} line strips, {} vertices", path.display(), g.triangles.indices.len() / 3, g.lines.strip_count(), g.vertex_count());
+    println!(
+        "wrote {}: {} triangles, {} line strips, {} vertices",
+        path.display(),
+        g.triangles.indices.len() / 3,
+        g.lines.strip_count(),
+        g.vertex_count()
+    );
     Ok(())
 }

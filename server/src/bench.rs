@@ -10,7 +10,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use glam::Vec3;
 use serde::Serialize;
-use twill_sim::{CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
+use twill_sim::{
+    CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset,
+};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -63,7 +65,8 @@ struct Row {
 /// the same whole fabric (a tear changes the work per tick).
 pub fn bench_solver(model: Model, size: usize) -> Result<CpuSolver> {
     let cotton = preset("cotton-plain").context("cotton preset")?;
-    let mut spec = FabricSpec::panel(&cotton, size, size, 4e-3).with_placement(Placement::hanging(Vec3::new(0.0, 2.0, 0.0)));
+    let mut spec = FabricSpec::panel(&cotton, size, size, 4e-3)
+        .with_placement(Placement::hanging(Vec3::new(0.0, 2.0, 0.0)));
     spec.material.weft.tear_strain = f32::INFINITY;
     spec.material.warp.tear_strain = f32::INFINITY;
     let mut solver = CpuSolver::new(spec, model, SimParams::default())?;
@@ -73,13 +76,21 @@ pub fn bench_solver(model: Model, size: usize) -> Result<CpuSolver> {
 
 pub fn bench_scene() -> Scene {
     Scene {
-        wind: Wind { velocity: Vec3::new(0.0, 0.0, 2.0), gust_amplitude: 0.5, gust_frequency_hz: 0.5, turbulence: 0.2, turbulence_scale_m: 0.3 },
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 2.0),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.5,
+            turbulence: 0.2,
+            turbulence_scale_m: 0.3,
+        },
         colliders: Vec::new(),
     }
 }
 
 fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Row> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     let mut solver = bench_solver(model, size)?;
     let scene = bench_scene();
     let particles = model.species() * size * size;
@@ -97,7 +108,11 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
         }
         let elapsed = start.elapsed().as_secs_f64();
         if std::env::var_os("TWILL_BENCH_DEBUG").is_some() {
-            eprintln!("{} {size}: {} torn links, {ticks} ticks", model.name(), solver.connectivity().broken().len());
+            eprintln!(
+                "{} {size}: {} torn links, {ticks} ticks",
+                model.name(),
+                solver.connectivity().broken().len()
+            );
         }
         let substeps_per_s = ticks as f64 * substeps / elapsed;
         Ok(Row {
@@ -128,8 +143,14 @@ struct TessRow {
 fn run_tessellation(args: &BenchArgs) -> Result<()> {
     use twill_sim::tessellate::Scale;
     if !args.json {
-        println!("twill bench --tessellation: the bench curtain after 30 ticks, whole fabric at one scale, {} thread(s)", rayon::current_num_threads());
-        println!("{:>6} {:>6} {:>10} {:>12} {:>14} {:>10}", "scale", "size", "ms/frame", "vertices", "vertices/s", "of a tick");
+        println!(
+            "twill bench --tessellation: the bench curtain after 30 ticks, whole fabric at one scale, {} thread(s)",
+            rayon::current_num_threads()
+        );
+        println!(
+            "{:>6} {:>6} {:>10} {:>12} {:>14} {:>10}",
+            "scale", "size", "ms/frame", "vertices", "vertices/s", "of a tick"
+        );
     }
     for &size in &args.sizes {
         let mut solver = bench_solver(Model::Pair, size)?;
@@ -137,7 +158,11 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
         for _ in 0..30 {
             solver.tick(&scene);
         }
-        for (name, scale) in [("panel", Scale::Panel), ("yarn", Scale::Yarn), ("fiber", Scale::Fiber)] {
+        for (name, scale) in [
+            ("panel", Scale::Panel),
+            ("yarn", Scale::Yarn),
+            ("fiber", Scale::Fiber),
+        ] {
             let start = Instant::now();
             let mut frames = 0u32;
             let mut vertices = 0;
@@ -146,11 +171,26 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
                 frames += 1;
             }
             let ms = 1e3 * start.elapsed().as_secs_f64() / frames as f64;
-            let row = TessRow { scale: name, size, ms_per_frame: ms, vertices, vertices_per_s: vertices as f64 / (ms / 1e3), tick_fraction: ms / (1e3 / 60.0) };
+            let row = TessRow {
+                scale: name,
+                size,
+                ms_per_frame: ms,
+                vertices,
+                vertices_per_s: vertices as f64 / (ms / 1e3),
+                tick_fraction: ms / (1e3 / 60.0),
+            };
             if args.json {
                 println!("{}", serde_json::to_string(&row)?);
             } else {
-                println!("{:>6} {:>5}² {:>10.2} {:>12} {:>13.1}M {:>9.2}", row.scale, row.size, row.ms_per_frame, row.vertices, row.vertices_per_s / 1e6, row.tick_fraction);
+                println!(
+                    "{:>6} {:>5}² {:>10.2} {:>12} {:>13.1}M {:>9.2}",
+                    row.scale,
+                    row.size,
+                    row.ms_per_frame,
+                    row.vertices,
+                    row.vertices_per_s / 1e6,
+                    row.tick_fraction
+                );
             }
         }
     }
@@ -181,8 +221,21 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
     let dir = std::env::temp_dir().join(format!("twill-bench-rerun-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     if !args.json {
-        println!("twill bench --rerun: the bench curtain, one frame per tick logged to an .rrd file (no viewer), {} thread(s)", rayon::current_num_threads());
-        println!("{:>15} {:>6} {:>9} {:>9} {:>12} {:>9} {:>10} {:>10}", "logged", "size", "copy ms", "log ms", "bytes/frame", "tick ms", "copy/tick", "log/tick");
+        println!(
+            "twill bench --rerun: the bench curtain, one frame per tick logged to an .rrd file (no viewer), {} thread(s)",
+            rayon::current_num_threads()
+        );
+        println!(
+            "{:>15} {:>6} {:>9} {:>9} {:>12} {:>9} {:>10} {:>10}",
+            "logged",
+            "size",
+            "copy ms",
+            "log ms",
+            "bytes/frame",
+            "tick ms",
+            "copy/tick",
+            "log/tick"
+        );
     }
     for &size in &args.sizes {
         let mut solver = bench_solver(Model::Pair, size)?;
@@ -193,7 +246,13 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
         for (logged, scale) in [("particles", None), ("particles+mesh", Some(Scale::Panel))] {
             let path = dir.join(format!("{size}-{logged}.rrd"));
             let rec = twill_rerun::rerun::RecordingStreamBuilder::new("twill-bench").save(&path)?;
-            let mut recorder = twill_rerun::Recorder::new(rec, twill_rerun::Options { scale, ..Default::default() });
+            let mut recorder = twill_rerun::Recorder::new(
+                rec,
+                twill_rerun::Options {
+                    scale,
+                    ..Default::default()
+                },
+            );
             let (mut copy, mut log, mut tick) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
             let mut frames = 0u32;
             let start = Instant::now();
@@ -201,8 +260,23 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
                 let t0 = Instant::now();
                 let report = solver.tick(&scene);
                 let t1 = Instant::now();
-                let fabric = twill_rerun::FabricFrame::of(1, "bench", &solver, 0, report.kinetic_energy_j as f32, report.max_strain);
-                let frame = twill_rerun::Frame { tick: report.tick, time_s: report.time_s, wind: scene.wind, colliders: Vec::new(), fabrics: vec![fabric], tick_ms: 0.0, substeps: solver.params().substeps };
+                let fabric = twill_rerun::FabricFrame::of(
+                    1,
+                    "bench",
+                    &solver,
+                    0,
+                    report.kinetic_energy_j as f32,
+                    report.max_strain,
+                );
+                let frame = twill_rerun::Frame {
+                    tick: report.tick,
+                    time_s: report.time_s,
+                    wind: scene.wind,
+                    colliders: Vec::new(),
+                    fabrics: vec![fabric],
+                    tick_ms: 0.0,
+                    substeps: solver.params().substeps,
+                };
                 let t2 = Instant::now();
                 recorder.log(&frame)?;
                 recorder.stream().flush_blocking()?;
@@ -231,7 +305,14 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
             } else {
                 println!(
                     "{:>15} {:>5}² {:>9.2} {:>9.2} {:>12.0} {:>9.2} {:>10.3} {:>10.2}",
-                    row.logged, row.size, row.copy_ms, row.log_ms, row.bytes_per_frame, row.tick_ms, row.session_share, row.stream_ratio
+                    row.logged,
+                    row.size,
+                    row.copy_ms,
+                    row.log_ms,
+                    row.bytes_per_frame,
+                    row.tick_ms,
+                    row.session_share,
+                    row.stream_ratio
                 );
             }
         }
@@ -248,7 +329,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         return run_rerun(&args);
     }
     if args.backend != "cpu" {
-        bail!("backend {:?} is not available in this build (only cpu)", args.backend);
+        bail!(
+            "backend {:?} is not available in this build (only cpu)",
+            args.backend
+        );
     }
     let models: Vec<Model> = args
         .models
@@ -260,17 +344,33 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut threads = args.threads.unwrap_or_else(|| if all > 1 { vec![1, all] } else { vec![1] });
+    let mut threads = args
+        .threads
+        .unwrap_or_else(|| if all > 1 { vec![1, all] } else { vec![1] });
     threads.dedup();
     if !args.json {
-        println!("twill bench: cpu backend, {all} cores, cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing, 60 Hz × 8 substeps");
-        println!("{:>6} {:>6} {:>7} {:>14} {:>16} {:>9}", "model", "size", "threads", "substeps/s", "particle upd/s", "tick ms");
+        println!(
+            "twill bench: cpu backend, {all} cores, cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing, 60 Hz × 8 substeps"
+        );
+        println!(
+            "{:>6} {:>6} {:>7} {:>14} {:>16} {:>9}",
+            "model", "size", "threads", "substeps/s", "particle upd/s", "tick ms"
+        );
     }
     for &size in &args.sizes {
         for &t in &threads {
-            let mut rows = models.iter().map(|&model| measure(model, size, t, args.seconds)).collect::<Result<Vec<Row>>>()?;
-            let rate = |name: &str| rows.iter().find(|r| r.model == name).map(|r| r.substeps_per_s);
-            let ratio = rate("pair").zip(rate("single")).map(|(pair, single)| pair / single);
+            let mut rows = models
+                .iter()
+                .map(|&model| measure(model, size, t, args.seconds))
+                .collect::<Result<Vec<Row>>>()?;
+            let rate = |name: &str| {
+                rows.iter()
+                    .find(|r| r.model == name)
+                    .map(|r| r.substeps_per_s)
+            };
+            let ratio = rate("pair")
+                .zip(rate("single"))
+                .map(|(pair, single)| pair / single);
             for row in &mut rows {
                 row.pair_single_ratio = ratio;
                 if args.json {
@@ -278,12 +378,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 } else {
                     println!(
                         "{:>6} {:>5}² {:>7} {:>14.0} {:>15.1}M {:>9.2}",
-                        row.model, row.size, row.threads, row.substeps_per_s, row.particle_updates_per_s / 1e6, row.tick_ms
+                        row.model,
+                        row.size,
+                        row.threads,
+                        row.substeps_per_s,
+                        row.particle_updates_per_s / 1e6,
+                        row.tick_ms
                     );
                 }
             }
             if let (Some(ratio), false) = (ratio, args.json) {
-                println!("{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)", "ratio", size, t, ratio);
+                println!(
+                    "{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)",
+                    "ratio", size, t, ratio
+                );
             }
         }
     }

@@ -84,7 +84,12 @@ pub struct RerunConfig {
 
 impl Default for RerunConfig {
     fn default() -> Self {
-        RerunConfig { stream: None, bind: "127.0.0.1".into(), memory_limit: "512MiB".into(), log: twill_rerun::Options::default() }
+        RerunConfig {
+            stream: None,
+            bind: "127.0.0.1".into(),
+            memory_limit: "512MiB".into(),
+            log: twill_rerun::Options::default(),
+        }
     }
 }
 
@@ -103,7 +108,12 @@ pub struct DemoConfig {
 
 impl Default for DemoConfig {
     fn default() -> Self {
-        DemoConfig { enabled: true, size: 64, viewer_token: None, editor_token: None }
+        DemoConfig {
+            enabled: true,
+            size: 64,
+            viewer_token: None,
+            editor_token: None,
+        }
     }
 }
 
@@ -248,7 +258,8 @@ impl ServeArgs {
     pub fn resolve(&self) -> Result<Config> {
         let mut config = match &self.config {
             Some(path) => {
-                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
                 toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?
             }
             None => Config::default(),
@@ -259,7 +270,12 @@ impl ServeArgs {
         if let Some(r) = self.tick_rate {
             config.tick_rate_hz = r;
         }
-        config.allowed_origins.extend(self.allowed_origin.iter().filter(|o| !o.is_empty()).cloned());
+        config.allowed_origins.extend(
+            self.allowed_origin
+                .iter()
+                .filter(|o| !o.is_empty())
+                .cloned(),
+        );
         if let Some(s) = self.demo_size {
             config.demo.size = s;
         }
@@ -304,7 +320,10 @@ impl Config {
             anyhow::bail!("tick_rate_hz = {} is outside 1..=240", self.tick_rate_hz);
         }
         if !(1..=9).contains(&self.frame_compression_level) {
-            anyhow::bail!("frame_compression_level = {} is outside 1..=9", self.frame_compression_level);
+            anyhow::bail!(
+                "frame_compression_level = {} is outside 1..=9",
+                self.frame_compression_level
+            );
         }
         if self.keyframe_interval_ticks == 0 {
             anyhow::bail!("keyframe_interval_ticks must be at least 1");
@@ -313,15 +332,29 @@ impl Config {
             anyhow::bail!("limits.frame_queue and limits.control_queue must be at least 1");
         }
         if !(self.snapshot_interval_s.is_finite() && self.snapshot_interval_s >= 0.1) {
-            anyhow::bail!("snapshot_interval_s = {} must be at least 0.1", self.snapshot_interval_s);
+            anyhow::bail!(
+                "snapshot_interval_s = {} must be at least 0.1",
+                self.snapshot_interval_s
+            );
         }
         if let Some(stream) = &self.rerun.stream {
             stream.parse::<twill_rerun::Target>()?.validate()?;
         }
-        self.rerun.bind.parse::<std::net::IpAddr>().with_context(|| format!("rerun.bind = {:?} is not an IP address", self.rerun.bind))?;
-        twill_rerun::rerun::MemoryLimit::parse(&self.rerun.memory_limit).map_err(|_| anyhow::anyhow!("rerun.memory_limit = {:?}: expected e.g. 512MiB", self.rerun.memory_limit))?;
+        self.rerun
+            .bind
+            .parse::<std::net::IpAddr>()
+            .with_context(|| format!("rerun.bind = {:?} is not an IP address", self.rerun.bind))?;
+        twill_rerun::rerun::MemoryLimit::parse(&self.rerun.memory_limit).map_err(|_| {
+            anyhow::anyhow!(
+                "rerun.memory_limit = {:?}: expected e.g. 512MiB",
+                self.rerun.memory_limit
+            )
+        })?;
         if !(1..=600).contains(&self.rerun.log.every) {
-            anyhow::bail!("rerun.log.every = {} is outside 1..=600", self.rerun.log.every);
+            anyhow::bail!(
+                "rerun.log.every = {} is outside 1..=600",
+                self.rerun.log.every
+            );
         }
         if self.demo.enabled && !(3..=1024).contains(&self.demo.size) {
             anyhow::bail!("demo.size = {} is outside 3..=1024", self.demo.size);
@@ -339,10 +372,25 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("twill-config-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("twill.toml");
-        std::fs::write(&path, "tick_rate_hz = 30.0\n[limits]\nmax_clients_per_session = 3\n[demo]\nsize = 16\n").unwrap();
-        let args = ServeArgs { config: Some(path.clone()), demo_size: Some(20), ..Default::default() };
+        std::fs::write(
+            &path,
+            "tick_rate_hz = 30.0\n[limits]\nmax_clients_per_session = 3\n[demo]\nsize = 16\n",
+        )
+        .unwrap();
+        let args = ServeArgs {
+            config: Some(path.clone()),
+            demo_size: Some(20),
+            ..Default::default()
+        };
         let c = args.resolve().unwrap();
-        assert_eq!((c.tick_rate_hz, c.limits.max_clients_per_session, c.demo.size), (30.0, 3, 20));
+        assert_eq!(
+            (
+                c.tick_rate_hz,
+                c.limits.max_clients_per_session,
+                c.demo.size
+            ),
+            (30.0, 3, 20)
+        );
         assert_eq!(c.addr, Config::default().addr);
         std::fs::write(&path, "tick_rat = 30.0\n").unwrap();
         let err = format!("{:#}", args.resolve().unwrap_err());

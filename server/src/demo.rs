@@ -8,7 +8,9 @@ use anyhow::Result;
 use clap::Args;
 use glam::Vec3;
 use twill_proto::v1 as pb;
-use twill_sim::{CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
+use twill_sim::{
+    CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset,
+};
 
 #[derive(Args, Debug, Default)]
 pub struct DemoArgs {
@@ -24,11 +26,21 @@ pub struct DemoArgs {
 /// edge, and the gusting breeze it hangs in.
 pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
     let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;
-    let spec = FabricSpec::panel(&cotton, size, size, 5e-3).with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
+    let spec = FabricSpec::panel(&cotton, size, size, 5e-3)
+        .with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
     let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::default())?;
     // Hung along its top edge, like a curtain on a rod.
     solver.pin_edge(Edge::First)?;
-    let scene = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: Vec::new() };
+    let scene = Scene {
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 1.5),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.4,
+            turbulence: 0.3,
+            turbulence_scale_m: 0.2,
+        },
+        colliders: Vec::new(),
+    };
     Ok((solver, scene))
 }
 
@@ -49,7 +61,15 @@ pub fn demo_commands(size: u32) -> Vec<pb::ClientMessage> {
                 weft_count: size,
                 preset: "cotton-plain".into(),
                 spacing_m: spacing,
-                placement: Some(pb::Placement { kind: pb::PlacementKind::Hanging as i32, origin: Some(pb::Vec3 { x: -half_width, y: 1.5, z: 0.0 }), rotation: None }),
+                placement: Some(pb::Placement {
+                    kind: pb::PlacementKind::Hanging as i32,
+                    origin: Some(pb::Vec3 {
+                        x: -half_width,
+                        y: 1.5,
+                        z: 0.0,
+                    }),
+                    rotation: None,
+                }),
                 model: pb::Model::Pair as i32,
                 pin_edge: pb::Edge::Top as i32,
                 ..Default::default()
@@ -58,17 +78,43 @@ pub fn demo_commands(size: u32) -> Vec<pb::ClientMessage> {
         pb::ClientMessage {
             seq: 2,
             command: Some(C::SetWind(pb::SetWind {
-                wind: Some(pb::Wind { velocity: Some(pb::Vec3 { x: 0.0, y: 0.0, z: 1.5 }), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }),
+                wind: Some(pb::Wind {
+                    velocity: Some(pb::Vec3 {
+                        x: 0.0,
+                        y: 0.0,
+                        z: 1.5,
+                    }),
+                    gust_amplitude: 0.5,
+                    gust_frequency_hz: 0.4,
+                    turbulence: 0.3,
+                    turbulence_scale_m: 0.2,
+                }),
             })),
         },
-        pb::ClientMessage { seq: 3, command: Some(C::AddCollider(pb::AddCollider { collider: Some(floor()) })) },
+        pb::ClientMessage {
+            seq: 3,
+            command: Some(C::AddCollider(pb::AddCollider {
+                collider: Some(floor()),
+            })),
+        },
     ]
 }
 
 /// The demo's floor: the plane y = 0.
 pub fn floor() -> pb::Collider {
     pb::Collider {
-        shape: Some(pb::collider::Shape::Plane(pb::Plane { point: Some(pb::Vec3 { x: 0.0, y: 0.0, z: 0.0 }), normal: Some(pb::Vec3 { x: 0.0, y: 1.0, z: 0.0 }) })),
+        shape: Some(pb::collider::Shape::Plane(pb::Plane {
+            point: Some(pb::Vec3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            }),
+            normal: Some(pb::Vec3 {
+                x: 0.0,
+                y: 1.0,
+                z: 0.0,
+            }),
+        })),
         thickness_m: 0.001,
         friction: 0.6,
     }
@@ -78,7 +124,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let size = if args.size == 0 { 64 } else { args.size };
     let (mut solver, scene) = demo_fabric(size)?;
     let params = *solver.params();
-    println!("twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps", params.rate_hz, params.substeps);
+    println!(
+        "twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps",
+        params.rate_hz, params.substeps
+    );
     println!("(headless: the simulation core alone; `twill serve` runs it behind the API)");
     let tick = Duration::from_secs_f32(params.tick_secs());
     let start = Instant::now();
@@ -92,7 +141,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
             let p = solver.particles();
             println!(
                 "t={:>6.1}s  kinetic={:.2e} J  max strain weft/warp={:.3}/{:.3}  torn links={}  bottom centre={:.3}  cpu {:.0}% of real time",
-                report.time_s, report.kinetic_energy_j, report.max_strain[0], report.max_strain[1], solver.connectivity().broken().len(), p.point(size / 2, size - 1),
+                report.time_s,
+                report.kinetic_energy_j,
+                report.max_strain[0],
+                report.max_strain[1],
+                solver.connectivity().broken().len(),
+                p.point(size / 2, size - 1),
                 100.0 * busy.as_secs_f64() / start.elapsed().as_secs_f64().max(1e-9)
             );
         }

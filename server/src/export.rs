@@ -18,7 +18,7 @@ use gltf_json as json;
 use json::validation::Checked::Valid;
 use json::validation::USize64;
 use twill_sim::tessellate::{self, Fabric, Geometry, Options, Scale};
-use twill_sim::{Solver, Scene};
+use twill_sim::{Scene, Solver};
 
 use twill_server::demo;
 
@@ -107,10 +107,18 @@ enum Format {
 }
 
 fn format_of(path: &Path) -> Result<Format> {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("glb") => Ok(Format::Glb),
         Some("obj") => Ok(Format::Obj),
-        _ => bail!("unknown export format for {} (use .glb or .obj)", path.display()),
+        _ => bail!(
+            "unknown export format for {} (use .glb or .obj)",
+            path.display()
+        ),
     }
 }
 
@@ -129,7 +137,12 @@ struct Bin {
 }
 
 impl Bin {
-    fn push<T: bytemuck::NoUninit>(&mut self, root: &mut json::Root, data: &[T], target: json::buffer::Target) -> json::Index<json::buffer::View> {
+    fn push<T: bytemuck::NoUninit>(
+        &mut self,
+        root: &mut json::Root,
+        data: &[T],
+        target: json::buffer::Target,
+    ) -> json::Index<json::buffer::View> {
         let offset = self.bytes.len();
         self.bytes.extend_from_slice(bytemuck::cast_slice(data));
         while !self.bytes.len().is_multiple_of(4) {
@@ -171,15 +184,32 @@ fn accessor(
     })
 }
 
-type Attributes = BTreeMap<json::validation::Checked<json::mesh::Semantic>, json::Index<json::Accessor>>;
+type Attributes =
+    BTreeMap<json::validation::Checked<json::mesh::Semantic>, json::Index<json::Accessor>>;
 
-fn primitive(attributes: Attributes, indices: json::Index<json::Accessor>, mode: json::mesh::Mode) -> json::mesh::Primitive {
-    json::mesh::Primitive { attributes, extensions: Default::default(), extras: Default::default(), indices: Some(indices), material: None, mode: Valid(mode), targets: None }
+fn primitive(
+    attributes: Attributes,
+    indices: json::Index<json::Accessor>,
+    mode: json::mesh::Mode,
+) -> json::mesh::Primitive {
+    json::mesh::Primitive {
+        attributes,
+        extensions: Default::default(),
+        extras: Default::default(),
+        indices: Some(indices),
+        material: None,
+        mode: Valid(mode),
+        targets: None,
+    }
 }
 
 fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
-    let lo = points.iter().fold(Vec3::splat(f32::INFINITY), |a, p| a.min(Vec3::from(*p)));
-    let hi = points.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(Vec3::from(*p)));
+    let lo = points
+        .iter()
+        .fold(Vec3::splat(f32::INFINITY), |a, p| a.min(Vec3::from(*p)));
+    let hi = points
+        .iter()
+        .fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(Vec3::from(*p)));
     (lo.to_array(), hi.to_array())
 }
 
@@ -194,15 +224,51 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
     if !tri.indices.is_empty() {
         let mut attributes = BTreeMap::new();
         let v = bin.push(&mut root, &tri.positions, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::Positions), accessor(&mut root, v, tri.positions.len(), C::F32, T::Vec3, false, Some(bounds(&tri.positions))));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Positions),
+            accessor(
+                &mut root,
+                v,
+                tri.positions.len(),
+                C::F32,
+                T::Vec3,
+                false,
+                Some(bounds(&tri.positions)),
+            ),
+        );
         let v = bin.push(&mut root, &tri.normals, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::Normals), accessor(&mut root, v, tri.normals.len(), C::F32, T::Vec3, false, None));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Normals),
+            accessor(
+                &mut root,
+                v,
+                tri.normals.len(),
+                C::F32,
+                T::Vec3,
+                false,
+                None,
+            ),
+        );
         let v = bin.push(&mut root, &tri.colors, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor(&mut root, v, tri.colors.len(), C::U8, T::Vec4, true, None));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Colors(0)),
+            accessor(&mut root, v, tri.colors.len(), C::U8, T::Vec4, true, None),
+        );
         let v = bin.push(&mut root, &tri.uvs, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), accessor(&mut root, v, tri.uvs.len(), C::F32, T::Vec2, false, None));
+        attributes.insert(
+            Valid(json::mesh::Semantic::TexCoords(0)),
+            accessor(&mut root, v, tri.uvs.len(), C::F32, T::Vec2, false, None),
+        );
         let v = bin.push(&mut root, &tri.indices, Target::ElementArrayBuffer);
-        let indices = accessor(&mut root, v, tri.indices.len(), C::U32, T::Scalar, false, None);
+        let indices = accessor(
+            &mut root,
+            v,
+            tri.indices.len(),
+            C::U32,
+            T::Scalar,
+            false,
+            None,
+        );
         primitives.push(primitive(attributes, indices, json::mesh::Mode::Triangles));
     }
     let lines = &geometry.lines;
@@ -216,9 +282,23 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
         }
         let mut attributes = BTreeMap::new();
         let v = bin.push(&mut root, &lines.positions, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::Positions), accessor(&mut root, v, lines.positions.len(), C::F32, T::Vec3, false, Some(bounds(&lines.positions))));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Positions),
+            accessor(
+                &mut root,
+                v,
+                lines.positions.len(),
+                C::F32,
+                T::Vec3,
+                false,
+                Some(bounds(&lines.positions)),
+            ),
+        );
         let v = bin.push(&mut root, &lines.colors, Target::ArrayBuffer);
-        attributes.insert(Valid(json::mesh::Semantic::Colors(0)), accessor(&mut root, v, lines.colors.len(), C::U8, T::Vec4, true, None));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Colors(0)),
+            accessor(&mut root, v, lines.colors.len(), C::U8, T::Vec4, true, None),
+        );
         let v = bin.push(&mut root, &segments, Target::ElementArrayBuffer);
         let indices = accessor(&mut root, v, segments.len(), C::U32, T::Scalar, false, None);
         primitives.push(primitive(attributes, indices, json::mesh::Mode::Lines));
@@ -226,16 +306,37 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
     if primitives.is_empty() {
         bail!("nothing to export: the geometry is empty");
     }
-    root.push(json::Buffer { byte_length: USize64::from(bin.bytes.len()), extensions: Default::default(), extras: Default::default(), uri: None });
-    let mesh = root.push(json::Mesh { extensions: Default::default(), extras: Default::default(), primitives, weights: None });
-    let node = root.push(json::Node { mesh: Some(mesh), ..Default::default() });
-    let scene = root.push(json::Scene { extensions: Default::default(), extras: Default::default(), nodes: vec![node] });
+    root.push(json::Buffer {
+        byte_length: USize64::from(bin.bytes.len()),
+        extensions: Default::default(),
+        extras: Default::default(),
+        uri: None,
+    });
+    let mesh = root.push(json::Mesh {
+        extensions: Default::default(),
+        extras: Default::default(),
+        primitives,
+        weights: None,
+    });
+    let node = root.push(json::Node {
+        mesh: Some(mesh),
+        ..Default::default()
+    });
+    let scene = root.push(json::Scene {
+        extensions: Default::default(),
+        extras: Default::default(),
+        nodes: vec![node],
+    });
     root.scene = Some(scene);
     root.asset.generator = Some(format!("twill {}", env!("CARGO_PKG_VERSION")));
     let json_string = json::serialize::to_string(&root).context("serialising glTF JSON")?;
     let length = 12 + 8 + json_string.len().next_multiple_of(4) + 8 + bin.bytes.len();
     let glb = gltf::binary::Glb {
-        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: u32::try_from(length).context("a .glb is limited to 4 GiB")? },
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: u32::try_from(length).context("a .glb is limited to 4 GiB")?,
+        },
         json: Cow::Owned(json_string.into_bytes()),
         bin: Some(Cow::Owned(bin.bytes)),
     };
@@ -250,7 +351,11 @@ pub fn obj(geometry: &Geometry) -> String {
     let colour = |c: [u8; 4]| c.map(|x| x as f32 / 255.0);
     for (p, c) in tri.positions.iter().zip(&tri.colors) {
         let c = colour(*c);
-        let _ = writeln!(out, "v {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2]);
+        let _ = writeln!(
+            out,
+            "v {} {} {} {} {} {}",
+            p[0], p[1], p[2], c[0], c[1], c[2]
+        );
     }
     for uv in &tri.uvs {
         let _ = writeln!(out, "vt {} {}", uv[0], uv[1]);
@@ -266,7 +371,11 @@ pub fn obj(geometry: &Geometry) -> String {
     let lines = &geometry.lines;
     for (p, c) in lines.positions.iter().zip(&lines.colors) {
         let c = colour(*c);
-        let _ = writeln!(out, "v {} {} {} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2]);
+        let _ = writeln!(
+            out,
+            "v {} {} {} {} {} {}",
+            p[0], p[1], p[2], c[0], c[1], c[2]
+        );
     }
     for w in lines.strip_offsets.windows(2) {
         out.push('l');

@@ -18,7 +18,14 @@ use crate::api::GeometrySub;
 pub fn plan(fabric: &Fabric, eye: Option<Vec3>, sub: &GeometrySub) -> (Vec<Patch>, Options) {
     // Without a camera every patch is far away: panel quads.
     let eye_or_far = eye.unwrap_or(Vec3::splat(1e9));
-    let options = Options { yarn_style: if sub.ribbons { YarnStyle::Ribbon { eye: eye_or_far } } else { YarnStyle::Tube }, ..Options::default() };
+    let options = Options {
+        yarn_style: if sub.ribbons {
+            YarnStyle::Ribbon { eye: eye_or_far }
+        } else {
+            YarnStyle::Tube
+        },
+        ..Options::default()
+    };
     let patches = tessellate::choose(fabric, eye_or_far, &sub.lod, &options);
     (patches, options)
 }
@@ -30,7 +37,14 @@ pub fn topology_id(patches: &[Patch], ribbons: bool, fabric_topology: u64) -> u6
     fabric_topology.hash(&mut h);
     ribbons.hash(&mut h);
     for p in patches {
-        (p.region.s0, p.region.s1, p.region.t0, p.region.t1, p.scale as u8).hash(&mut h);
+        (
+            p.region.s0,
+            p.region.s1,
+            p.region.t0,
+            p.region.t1,
+            p.scale as u8,
+        )
+            .hash(&mut h);
     }
     // 0 never names a topology.
     h.finish().max(1)
@@ -53,21 +67,51 @@ pub struct Encoded {
 }
 
 fn body(f: pb::GeometryFrame) -> Bytes {
-    Bytes::from(pb::ServerMessage { body: Some(pb::server_message::Body::Geometry(f)) }.encode_to_vec())
+    Bytes::from(
+        pb::ServerMessage {
+            body: Some(pb::server_message::Body::Geometry(f)),
+        }
+        .encode_to_vec(),
+    )
 }
 
-pub fn encode(fabric_id: u32, tick: u64, fabric: &Fabric, patches: &[Patch], options: &Options, topology_id: u64, level: u8) -> Encoded {
+pub fn encode(
+    fabric_id: u32,
+    tick: u64,
+    fabric: &Fabric,
+    patches: &[Patch],
+    options: &Options,
+    topology_id: u64,
+    level: u8,
+) -> Encoded {
     let g = tessellate::tessellate(fabric, patches, options);
     let (tri, lines) = (&g.triangles, &g.lines);
-    let points: Vec<[f32; 3]> = tri.positions.iter().chain(lines.positions.iter()).copied().collect();
+    let points: Vec<[f32; 3]> = tri
+        .positions
+        .iter()
+        .chain(lines.positions.iter())
+        .copied()
+        .collect();
     let grid = Grid::around(&points, 0.01);
     // Tessellated positions are finite when the particles are (the session
     // skips non-finite states before this).
-    let q = grid.quantize(&points).unwrap_or_else(|| vec![0; 3 * points.len()]);
+    let q = grid
+        .quantize(&points)
+        .unwrap_or_else(|| vec![0; 3 * points.len()]);
     let values: Vec<i32> = q.iter().map(|&v| v as i32).collect();
     let positions = codec::encode_values(&values, points.len(), 1, 1, level);
-    let normals: Vec<u8> = tri.normals.iter().flat_map(|n| n.map(|c| (c.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8)).collect();
-    let v3 = |a: [f32; 3]| Some(pb::Vec3 { x: a[0], y: a[1], z: a[2] });
+    let normals: Vec<u8> = tri
+        .normals
+        .iter()
+        .flat_map(|n| n.map(|c| (c.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8))
+        .collect();
+    let v3 = |a: [f32; 3]| {
+        Some(pb::Vec3 {
+            x: a[0],
+            y: a[1],
+            z: a[2],
+        })
+    };
     let frame = pb::GeometryFrame {
         fabric_id,
         tick,
@@ -79,7 +123,14 @@ pub fn encode(fabric_id: u32, tick: u64, fabric: &Fabric, patches: &[Patch], opt
         positions,
         normals: zlib(&normals, level),
     };
-    Encoded { without_topology: body(frame.clone()), frame, geometry: g, patches: patches.to_vec(), level, with_topology: std::cell::OnceCell::new() }
+    Encoded {
+        without_topology: body(frame.clone()),
+        frame,
+        geometry: g,
+        patches: patches.to_vec(),
+        level,
+        with_topology: std::cell::OnceCell::new(),
+    }
 }
 
 impl Encoded {
@@ -87,9 +138,16 @@ impl Encoded {
     pub fn with_topology(&self) -> Bytes {
         self.with_topology
             .get_or_init(|| {
-                let (tri, lines, level) = (&self.geometry.triangles, &self.geometry.lines, self.level);
+                let (tri, lines, level) =
+                    (&self.geometry.triangles, &self.geometry.lines, self.level);
                 let indices: Vec<u8> = tri.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-                let colors: Vec<u8> = tri.colors.iter().chain(lines.colors.iter()).flatten().copied().collect();
+                let colors: Vec<u8> = tri
+                    .colors
+                    .iter()
+                    .chain(lines.colors.iter())
+                    .flatten()
+                    .copied()
+                    .collect();
                 let scale = |s: Scale| match s {
                     Scale::Panel => pb::Scale::Panel,
                     Scale::Yarn => pb::Scale::Yarn,
@@ -103,12 +161,25 @@ impl Encoded {
                     indices: zlib(&indices, level),
                     colors: zlib(&colors, level),
                     strip_offsets,
-                    patches: self.patches.iter().map(|p| pb::PatchScale { s0: p.region.s0 as u32, s1: p.region.s1 as u32, t0: p.region.t0 as u32, t1: p.region.t1 as u32, scale: scale(p.scale) }).collect(),
+                    patches: self
+                        .patches
+                        .iter()
+                        .map(|p| pb::PatchScale {
+                            s0: p.region.s0 as u32,
+                            s1: p.region.s1 as u32,
+                            t0: p.region.t0 as u32,
+                            t1: p.region.t1 as u32,
+                            scale: scale(p.scale),
+                        })
+                        .collect(),
                     triangle_vertices: tri.positions.len() as u32,
                     line_vertices: lines.positions.len() as u32,
                     index_count: tri.indices.len() as u32,
                 };
-                body(pb::GeometryFrame { topology: Some(topology), ..self.frame.clone() })
+                body(pb::GeometryFrame {
+                    topology: Some(topology),
+                    ..self.frame.clone()
+                })
             })
             .clone()
     }

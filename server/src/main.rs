@@ -12,7 +12,11 @@ mod export;
 mod render;
 
 #[derive(Parser)]
-#[command(name = "twill", version, about = "Woven-fabric simulation server (particle pair system)")]
+#[command(
+    name = "twill",
+    version,
+    about = "Woven-fabric simulation server (particle pair system)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -38,7 +42,10 @@ enum Command {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command.unwrap_or_else(|| Command::Serve(Box::new(ServeOnly::parse_from(["twill"]).args))) {
+    match cli
+        .command
+        .unwrap_or_else(|| Command::Serve(Box::new(ServeOnly::parse_from(["twill"]).args)))
+    {
         Command::Serve(args) => serve(*args),
         Command::Demo(args) => twill_server::demo::run(args),
         Command::Bench(args) => bench::run(args),
@@ -55,11 +62,20 @@ struct ServeOnly {
 }
 
 fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
-    tracing_subscriber::fmt().with_writer(std::io::stderr).with_env_filter(tracing_subscriber::EnvFilter::try_from_env("TWILL_LOG").unwrap_or_else(|_| "info".into())).init();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("TWILL_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
+        .init();
     let config = args.resolve()?;
     // Every log line names this instance (several run behind one gateway).
     let _instance = tracing::info_span!("twill", instance = %config.instance_id).entered();
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().thread_name("twill-io").build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("twill-io")
+        .build()?;
     runtime.block_on(async move {
         let running = twill_server::serve::start(config).await?;
         // Machine-readable first line: tests and scripts read the address from it.
@@ -67,7 +83,12 @@ fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
         if let Some((viewer, editor)) = &running.demo_tokens {
             let base = &running.base_url;
             let ws_base = base.replacen("http", "ws", 1);
-            let ws = |t: &str| format!("{ws_base}{}?token={t}", twill_proto::ws_path(twill_server::serve::DEMO_SESSION));
+            let ws = |t: &str| {
+                format!(
+                    "{ws_base}{}?token={t}",
+                    twill_proto::ws_path(twill_server::serve::DEMO_SESSION)
+                )
+            };
             println!("demo session: viewer token {viewer}, editor token {editor}");
             println!("  browser, editing:   {base}/?token={editor}&name=designer");
             println!("  browser, read only: {base}/?token={viewer}&name=guest");

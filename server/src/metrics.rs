@@ -48,7 +48,14 @@ impl Metrics {
     /// `twill_instance_info{instance="…"} 1`).
     pub fn new(instance: &str) -> Self {
         let mut registry = Registry::with_prefix("twill");
-        registry.register("instance", "This server instance", prometheus_client::metrics::info::Info::new(vec![("instance".to_owned(), instance.to_owned())]));
+        registry.register(
+            "instance",
+            "This server instance",
+            prometheus_client::metrics::info::Info::new(vec![(
+                "instance".to_owned(),
+                instance.to_owned(),
+            )]),
+        );
         let sessions = Gauge::default();
         let clients = Gauge::default();
         let particles = Gauge::default();
@@ -71,24 +78,84 @@ impl Metrics {
         let rerun_frames = Counter::default();
         let rerun_frames_dropped = Counter::default();
         let rerun_streams = Gauge::default();
-        registry.register("rerun_frames", "Session frames handed to Rerun streams", rerun_frames.clone());
-        registry.register("rerun_frames_dropped", "Rerun frames dropped because the stream was still busy", rerun_frames_dropped.clone());
-        registry.register("rerun_streams", "Rerun streams running", rerun_streams.clone());
+        registry.register(
+            "rerun_frames",
+            "Session frames handed to Rerun streams",
+            rerun_frames.clone(),
+        );
+        registry.register(
+            "rerun_frames_dropped",
+            "Rerun frames dropped because the stream was still busy",
+            rerun_frames_dropped.clone(),
+        );
+        registry.register(
+            "rerun_streams",
+            "Rerun streams running",
+            rerun_streams.clone(),
+        );
         registry.register("sessions", "Sessions running", sessions.clone());
         registry.register("clients", "WebSocket clients connected", clients.clone());
-        registry.register("particles", "Particles simulated over all sessions", particles.clone());
+        registry.register(
+            "particles",
+            "Particles simulated over all sessions",
+            particles.clone(),
+        );
         registry.register("ticks", "Session ticks run", ticks.clone());
-        registry.register("tick_overruns", "Ticks whose work took longer than the tick period", tick_overruns.clone());
-        registry.register("rollbacks", "Fabric ticks rolled back after the state went non-finite", rollbacks.clone());
-        registry.register("tick_duration_seconds", "Wall time of a tick's work", tick_duration.clone());
-        registry.register("tick_interval_seconds", "Wall time between consecutive tick starts", tick_interval.clone());
-        registry.register("frame_encode_seconds", "Wall time encoding one fabric's frame", frame_encode.clone());
-        registry.register("frames_sent", "Particle frames written to clients", frames_sent.clone());
-        registry.register("frames_dropped", "Particle frames dropped because a client's queue was full", frames_dropped.clone());
-        registry.register("bytes_out", "Bytes of WebSocket payload written to clients", bytes_out.clone());
-        registry.register("commands_accepted", "Client commands acknowledged", commands_accepted.clone());
-        registry.register("commands_rejected", "Client messages answered with an error", commands_rejected.clone());
-        registry.register("connections_refused", "WebSocket handshakes refused (token, origin, limits)", connections_refused.clone());
+        registry.register(
+            "tick_overruns",
+            "Ticks whose work took longer than the tick period",
+            tick_overruns.clone(),
+        );
+        registry.register(
+            "rollbacks",
+            "Fabric ticks rolled back after the state went non-finite",
+            rollbacks.clone(),
+        );
+        registry.register(
+            "tick_duration_seconds",
+            "Wall time of a tick's work",
+            tick_duration.clone(),
+        );
+        registry.register(
+            "tick_interval_seconds",
+            "Wall time between consecutive tick starts",
+            tick_interval.clone(),
+        );
+        registry.register(
+            "frame_encode_seconds",
+            "Wall time encoding one fabric's frame",
+            frame_encode.clone(),
+        );
+        registry.register(
+            "frames_sent",
+            "Particle frames written to clients",
+            frames_sent.clone(),
+        );
+        registry.register(
+            "frames_dropped",
+            "Particle frames dropped because a client's queue was full",
+            frames_dropped.clone(),
+        );
+        registry.register(
+            "bytes_out",
+            "Bytes of WebSocket payload written to clients",
+            bytes_out.clone(),
+        );
+        registry.register(
+            "commands_accepted",
+            "Client commands acknowledged",
+            commands_accepted.clone(),
+        );
+        registry.register(
+            "commands_rejected",
+            "Client messages answered with an error",
+            commands_rejected.clone(),
+        );
+        registry.register(
+            "connections_refused",
+            "WebSocket handshakes refused (token, origin, limits)",
+            connections_refused.clone(),
+        );
         Metrics {
             registry,
             sessions,

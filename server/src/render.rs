@@ -12,7 +12,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use glam::{Mat4, Vec3, Vec4};
 use twill_sim::tessellate::{Geometry, Scale};
-use twill_sim::{Collider, CpuSolver, FabricSpec, Model, Placement, Scene, Shape, SimParams, Solver, preset};
+use twill_sim::{
+    Collider, CpuSolver, FabricSpec, Model, Placement, Scene, Shape, SimParams, Solver, preset,
+};
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
@@ -47,7 +49,12 @@ const BACKGROUND: [u8; 3] = [236, 238, 242];
 impl Picture {
     pub fn new(width: u32, height: u32) -> Picture {
         let n = (width * height) as usize;
-        Picture { width, height, rgb: BACKGROUND.repeat(n), depth: vec![f32::INFINITY; n] }
+        Picture {
+            width,
+            height,
+            rgb: BACKGROUND.repeat(n),
+            depth: vec![f32::INFINITY; n],
+        }
     }
 
     /// Fraction of pixels not background.
@@ -68,7 +75,8 @@ impl Picture {
     }
 
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let file =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
@@ -91,7 +99,11 @@ pub fn draw(geometry: &Geometry, camera: &Camera, picture: &mut Picture) {
             return None;
         }
         let ndc = c.truncate() / c.w;
-        Some(Vec3::new((ndc.x * 0.5 + 0.5) * w, (0.5 - ndc.y * 0.5) * h, ndc.z))
+        Some(Vec3::new(
+            (ndc.x * 0.5 + 0.5) * w,
+            (0.5 - ndc.y * 0.5) * h,
+            ndc.z,
+        ))
     };
     let light = (camera.eye - camera.target).normalize() + Vec3::new(0.3, 0.6, 0.2);
     let light = light.normalize();
@@ -108,14 +120,30 @@ pub fn draw(geometry: &Geometry, camera: &Camera, picture: &mut Picture) {
         })
         .collect();
     for f in tri.indices.chunks(3) {
-        let (Some(a), Some(b), Some(c)) = (screen[f[0] as usize], screen[f[1] as usize], screen[f[2] as usize]) else { continue };
+        let (Some(a), Some(b), Some(c)) = (
+            screen[f[0] as usize],
+            screen[f[1] as usize],
+            screen[f[2] as usize],
+        ) else {
+            continue;
+        };
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
         if area.abs() < 1e-12 {
             continue;
         }
-        let (x0, x1) = (a.x.min(b.x).min(c.x).floor().max(0.0) as i32, a.x.max(b.x).max(c.x).ceil().min(w - 1.0) as i32);
-        let (y0, y1) = (a.y.min(b.y).min(c.y).floor().max(0.0) as i32, a.y.max(b.y).max(c.y).ceil().min(h - 1.0) as i32);
-        let [sa, sb, sc] = [shade[f[0] as usize], shade[f[1] as usize], shade[f[2] as usize]];
+        let (x0, x1) = (
+            a.x.min(b.x).min(c.x).floor().max(0.0) as i32,
+            a.x.max(b.x).max(c.x).ceil().min(w - 1.0) as i32,
+        );
+        let (y0, y1) = (
+            a.y.min(b.y).min(c.y).floor().max(0.0) as i32,
+            a.y.max(b.y).max(c.y).ceil().min(h - 1.0) as i32,
+        );
+        let [sa, sb, sc] = [
+            shade[f[0] as usize],
+            shade[f[1] as usize],
+            shade[f[2] as usize],
+        ];
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
@@ -127,7 +155,8 @@ pub fn draw(geometry: &Geometry, camera: &Camera, picture: &mut Picture) {
                     continue;
                 }
                 let z = wa * a.z + wb * b.z + wc * c.z;
-                let colour = [0, 1, 2].map(|k| (wa * sa[k] + wb * sb[k] + wc * sc[k]).clamp(0.0, 255.0) as u8);
+                let colour = [0, 1, 2]
+                    .map(|k| (wa * sa[k] + wb * sb[k] + wc * sc[k]).clamp(0.0, 255.0) as u8);
                 picture.plot(x, y, z, colour);
             }
         }
@@ -135,7 +164,12 @@ pub fn draw(geometry: &Geometry, camera: &Camera, picture: &mut Picture) {
     let lines = &geometry.lines;
     for strip in lines.strip_offsets.windows(2) {
         for i in strip[0] as usize..(strip[1] as usize).saturating_sub(1) {
-            let (Some(a), Some(b)) = (to_screen(lines.positions[i]), to_screen(lines.positions[i + 1])) else { continue };
+            let (Some(a), Some(b)) = (
+                to_screen(lines.positions[i]),
+                to_screen(lines.positions[i + 1]),
+            ) else {
+                continue;
+            };
             let c = lines.colors[i];
             let steps = (b.x - a.x).abs().max((b.y - a.y).abs()).ceil().max(1.0) as i32;
             for k in 0..=steps {
@@ -155,7 +189,13 @@ pub fn swatch() -> Result<CpuSolver> {
     let half = 0.5 * 23.0 * spec.warp_spacing_m;
     spec.placement = Placement::flat(Vec3::new(-half, 0.0125, half));
     let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::default())?;
-    let scene = Scene { colliders: vec![Collider::new(Shape::Sphere { center: Vec3::ZERO, radius: 0.012 })], ..Scene::default() };
+    let scene = Scene {
+        colliders: vec![Collider::new(Shape::Sphere {
+            center: Vec3::ZERO,
+            radius: 0.012,
+        })],
+        ..Scene::default()
+    };
     for _ in 0..60 {
         solver.tick(&scene);
     }
@@ -163,17 +203,30 @@ pub fn swatch() -> Result<CpuSolver> {
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("creating {}", args.out_dir.display()))?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("creating {}", args.out_dir.display()))?;
     let solver = swatch()?;
     let centre = solver.particles().point(12, 12);
-    for (name, scale, distance) in [("panel", Scale::Panel, 0.02), ("yarn", Scale::Yarn, 0.010), ("fiber", Scale::Fiber, 0.005)] {
+    for (name, scale, distance) in [
+        ("panel", Scale::Panel, 0.02),
+        ("yarn", Scale::Yarn, 0.010),
+        ("fiber", Scale::Fiber, 0.005),
+    ] {
         let geometry = crate::export::geometry_of(&solver, scale);
-        let camera = Camera { eye: centre + Vec3::new(0.35, 1.0, 0.6).normalize() * distance, target: centre, fov_y_rad: 45f32.to_radians() };
+        let camera = Camera {
+            eye: centre + Vec3::new(0.35, 1.0, 0.6).normalize() * distance,
+            target: centre,
+            fov_y_rad: 45f32.to_radians(),
+        };
         let mut picture = Picture::new(args.width, args.height);
         draw(&geometry, &camera, &mut picture);
         let path = args.out_dir.join(format!("{name}.png"));
         picture.write_png(&path)?;
-        println!("wrote {} ({:.0}% covered)", path.display(), 100.0 * picture.coverage());
+        println!(
+            "wrote {} ({:.0}% covered)",
+            path.display(),
+            100.0 * picture.coverage()
+        );
     }
     Ok(())
 }

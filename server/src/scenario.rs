@@ -63,9 +63,12 @@ impl<'de> Deserialize<'de> for Timed {
         let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
         let at_s = match map.remove("at_s") {
             None => 0.0,
-            Some(v) => v.as_f64().ok_or_else(|| D::Error::custom(format!("at_s = {v}: expected seconds")))?,
+            Some(v) => v
+                .as_f64()
+                .ok_or_else(|| D::Error::custom(format!("at_s = {v}: expected seconds")))?,
         };
-        let message = pb::ClientMessage::deserialize(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+        let message = pb::ClientMessage::deserialize(serde_json::Value::Object(map))
+            .map_err(D::Error::custom)?;
         Ok(Timed { at_s, message })
     }
 }
@@ -74,13 +77,19 @@ impl Scenario {
     /// Reads a `.toml` or `.json` scenario and checks every command the way
     /// the API would.
     pub fn load(path: &Path) -> Result<Scenario> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let scenario: Scenario = match path.extension().and_then(|e| e.to_str()) {
-            Some("json") => serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?,
-            Some("toml") => toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?,
+            Some("json") => serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", path.display()))?,
+            Some("toml") => {
+                toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?
+            }
             _ => bail!("{}: a scenario is a .toml or .json file", path.display()),
         };
-        scenario.validate().with_context(|| format!("in {}", path.display()))?;
+        scenario
+            .validate()
+            .with_context(|| format!("in {}", path.display()))?;
         Ok(scenario)
     }
 
@@ -93,9 +102,14 @@ impl Scenario {
         }
         for (i, c) in self.commands.iter().enumerate() {
             if !(c.at_s >= 0.0 && c.at_s <= self.seconds) {
-                bail!("command[{i}]: at_s = {} is outside 0..={}", c.at_s, self.seconds);
+                bail!(
+                    "command[{i}]: at_s = {} is outside 0..={}",
+                    c.at_s,
+                    self.seconds
+                );
             }
-            api::validate(&c.message).map_err(|e| anyhow::anyhow!("command[{i}] (at {} s): {e}", c.at_s))?;
+            api::validate(&c.message)
+                .map_err(|e| anyhow::anyhow!("command[{i}] (at {} s): {e}", c.at_s))?;
         }
         Ok(())
     }
@@ -108,13 +122,19 @@ impl Scenario {
     /// The tick before which a command at `at_s` is applied: the tick its
     /// time falls in (`⌊at_s · rate⌋`), the last one for `at_s = seconds`.
     pub fn due_tick(&self, at_s: f64) -> u64 {
-        ((at_s * self.tick_rate_hz as f64 + 1e-9).floor() as u64).min(self.ticks().saturating_sub(1))
+        ((at_s * self.tick_rate_hz as f64 + 1e-9).floor() as u64)
+            .min(self.ticks().saturating_sub(1))
     }
 
     /// The commands applied before tick `tick + 1` is stepped, in order of
     /// time, then file order.
     pub fn due(&self, tick: u64) -> impl Iterator<Item = (usize, &Timed)> {
-        let mut order: Vec<(usize, &Timed)> = self.commands.iter().enumerate().filter(|(_, c)| self.due_tick(c.at_s) == tick).collect();
+        let mut order: Vec<(usize, &Timed)> = self
+            .commands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| self.due_tick(c.at_s) == tick)
+            .collect();
         order.sort_by(|a, b| a.1.at_s.total_cmp(&b.1.at_s).then(a.0.cmp(&b.0)));
         order.into_iter()
     }
@@ -131,7 +151,14 @@ mod tests {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
-            assert!(s.commands.iter().any(|c| matches!(c.message.command, Some(pb::client_message::Command::CreateFabric(_)))), "{}", path.display());
+            assert!(
+                s.commands.iter().any(|c| matches!(
+                    c.message.command,
+                    Some(pb::client_message::Command::CreateFabric(_))
+                )),
+                "{}",
+                path.display()
+            );
             n += 1;
         }
         assert!(n >= 3, "{n} scenarios");
@@ -150,10 +177,18 @@ mod tests {
         "#;
         let s: Scenario = toml::from_str(text).unwrap();
         s.validate().unwrap();
-        let Some(pb::client_message::Command::CreateFabric(c)) = &s.commands[0].message.command else { panic!("{:?}", s.commands[0]) };
-        assert_eq!((c.warp_count, c.placement.as_ref().unwrap().kind), (8, pb::PlacementKind::Flat as i32));
+        let Some(pb::client_message::Command::CreateFabric(c)) = &s.commands[0].message.command
+        else {
+            panic!("{:?}", s.commands[0])
+        };
+        assert_eq!(
+            (c.warp_count, c.placement.as_ref().unwrap().kind),
+            (8, pb::PlacementKind::Flat as i32)
+        );
         // Each command once, at the tick its time falls in.
-        let at: Vec<Vec<usize>> = (0..s.ticks()).map(|t| s.due(t).map(|(i, _)| i).collect()).collect();
+        let at: Vec<Vec<usize>> = (0..s.ticks())
+            .map(|t| s.due(t).map(|(i, _)| i).collect())
+            .collect();
         assert_eq!(at[0], vec![0]);
         assert_eq!(at[30], vec![1]);
         assert_eq!(at.iter().map(Vec::len).sum::<usize>(), 2);
@@ -166,10 +201,17 @@ mod tests {
         let e = format!("{:#}", s.validate().unwrap_err());
         assert!(e.contains("command[0]") && e.contains("warp_count"), "{e}");
         let unknown = "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabrik = {}\n";
-        let e = toml::from_str::<Scenario>(unknown).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = toml::from_str::<Scenario>(unknown)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("create_fabrik"), "{e}");
-        let misspelt_field = "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabric = { warp_cont = 8 }\n";
-        let e = toml::from_str::<Scenario>(misspelt_field).err().map(|e| e.to_string()).unwrap_or_default();
+        let misspelt_field =
+            "name = \"t\"\nseconds = 1.0\n[[command]]\ncreate_fabric = { warp_cont = 8 }\n";
+        let e = toml::from_str::<Scenario>(misspelt_field)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("warp_cont"), "{e}");
     }
 }

@@ -44,18 +44,30 @@ struct App {
 /// Session names are path segments and directory names: 1..=64 of
 /// `A-Z a-z 0-9 _ -`.
 pub fn valid_session_name(name: &str) -> bool {
-    (1..=64).contains(&name.len()) && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
 impl App {
     /// A running session, or a saved one restored now (an instance taking
     /// over the sessions of one that left).
     fn session(&self, name: &str) -> Option<Arc<SessionHandle>> {
-        if let Some(s) = self.sessions.read().unwrap_or_else(|e| e.into_inner()).get(name).cloned() {
+        if let Some(s) = self
+            .sessions
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(name)
+            .cloned()
+        {
             return Some(s);
         }
         let root = self.ctx.config.state_dir.as_ref()?;
-        if !valid_session_name(name) || !crate::store::Store::exists(root, name) || self.ctx.shutting_down.load(Ordering::SeqCst) {
+        if !valid_session_name(name)
+            || !crate::store::Store::exists(root, name)
+            || self.ctx.shutting_down.load(Ordering::SeqCst)
+        {
             return None;
         }
         let mut sessions = self.sessions.write().unwrap_or_else(|e| e.into_inner());
@@ -96,7 +108,14 @@ impl Running {
     /// and close its clients with a reason, then wait for the connections.
     pub async fn shutdown(mut self) -> Result<()> {
         self.app.ctx.shutting_down.store(true, Ordering::SeqCst);
-        let sessions: Vec<_> = self.app.sessions.read().unwrap_or_else(|e| e.into_inner()).values().cloned().collect();
+        let sessions: Vec<_> = self
+            .app
+            .sessions
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .cloned()
+            .collect();
         tokio::task::spawn_blocking(move || sessions.iter().for_each(|s| s.join_thread())).await?;
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
@@ -152,13 +171,23 @@ pub fn random_token() -> String {
 
 /// Binds, starts the demo session (if configured) and serves in the background.
 pub async fn start(config: Config) -> Result<Running> {
-    let listener = tokio::net::TcpListener::bind(config.addr).await.with_context(|| format!("binding {}", config.addr))?;
+    let listener = tokio::net::TcpListener::bind(config.addr)
+        .await
+        .with_context(|| format!("binding {}", config.addr))?;
     let addr = listener.local_addr()?;
     let ctx = ServerCtx::new(config);
-    let app = Arc::new(App { ctx: ctx.clone(), sessions: RwLock::new(HashMap::new()) });
+    let app = Arc::new(App {
+        ctx: ctx.clone(),
+        sessions: RwLock::new(HashMap::new()),
+    });
     let mut demo_tokens = None;
     if ctx.config.demo.enabled {
-        let session = SessionHandle::spawn(DEMO_SESSION, ctx.config.demo.viewer_token.clone(), ctx.config.demo.editor_token.clone(), ctx.clone())?;
+        let session = SessionHandle::spawn(
+            DEMO_SESSION,
+            ctx.config.demo.viewer_token.clone(),
+            ctx.config.demo.editor_token.clone(),
+            ctx.clone(),
+        )?;
         if !session.restored {
             for msg in crate::demo::demo_commands(ctx.config.demo.size) {
                 let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
@@ -166,7 +195,10 @@ pub async fn start(config: Config) -> Result<Running> {
             }
         }
         demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
-        app.sessions.write().unwrap_or_else(|e| e.into_inner()).insert(DEMO_SESSION.to_owned(), session);
+        app.sessions
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(DEMO_SESSION.to_owned(), session);
     }
     let router = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
@@ -189,13 +221,31 @@ pub async fn start(config: Config) -> Result<Running> {
             })
             .await
     });
-    let base_url = ctx.config.public_url.clone().map(|u| u.trim_end_matches('/').to_owned()).unwrap_or_else(|| format!("http://{addr}"));
+    let base_url = ctx
+        .config
+        .public_url
+        .clone()
+        .map(|u| u.trim_end_matches('/').to_owned())
+        .unwrap_or_else(|| format!("http://{addr}"));
     tracing::info!(instance = %ctx.config.instance_id, %addr, %base_url, "listening");
-    Ok(Running { addr, base_url, demo_tokens, app, stop: Some(stop), task })
+    Ok(Running {
+        addr,
+        base_url,
+        demo_tokens,
+        app,
+        stop: Some(stop),
+        task,
+    })
 }
 
 async fn metrics(State(app): State<Arc<App>>) -> impl IntoResponse {
-    ([(header::CONTENT_TYPE, "application/openmetrics-text; version=1.0.0; charset=utf-8")], app.ctx.metrics.render())
+    (
+        [(
+            header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        app.ctx.metrics.render(),
+    )
 }
 
 async fn sessions(State(app): State<Arc<App>>) -> impl IntoResponse {
@@ -207,13 +257,19 @@ async fn sessions(State(app): State<Arc<App>>) -> impl IntoResponse {
         .map(|s| {
             let path = twill_proto::ws_path(&s.name);
             let ws = match &app.ctx.config.public_url {
-                Some(base) => format!("{}{path}", base.trim_end_matches('/').replacen("http", "ws", 1)),
+                Some(base) => format!(
+                    "{}{path}",
+                    base.trim_end_matches('/').replacen("http", "ws", 1)
+                ),
                 None => path,
             };
             serde_json::json!({ "name": s.name, "ws": ws, "instance": app.ctx.config.instance_id })
         })
         .collect();
-    ([(header::CONTENT_TYPE, "application/json")], serde_json::to_string(&list).unwrap_or_default())
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        serde_json::to_string(&list).unwrap_or_default(),
+    )
 }
 
 #[derive(Deserialize)]
@@ -227,13 +283,28 @@ struct NewSession {
 /// body `{"name": …, "viewer_token"?: …, "editor_token"?: …}`: starts an
 /// empty session (or restores a saved one of that name) and answers its
 /// tokens and WebSocket path.
-async fn create_session(State(app): State<Arc<App>>, headers: HeaderMap, body: axum::body::Bytes) -> Response {
+async fn create_session(
+    State(app): State<Arc<App>>,
+    headers: HeaderMap,
+    body: axum::body::Bytes,
+) -> Response {
     let Some(admin) = app.ctx.config.admin_token.as_deref() else {
-        return (StatusCode::FORBIDDEN, "creating sessions is disabled (no admin token configured)\n").into_response();
+        return (
+            StatusCode::FORBIDDEN,
+            "creating sessions is disabled (no admin token configured)\n",
+        )
+            .into_response();
     };
-    let bearer = headers.get(header::AUTHORIZATION).and_then(|h| h.to_str().ok()).and_then(|h| h.strip_prefix("Bearer "));
+    let bearer = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|h| h.to_str().ok())
+        .and_then(|h| h.strip_prefix("Bearer "));
     if bearer != Some(admin) {
-        return (StatusCode::UNAUTHORIZED, "Authorization: Bearer ADMIN_TOKEN is required\n").into_response();
+        return (
+            StatusCode::UNAUTHORIZED,
+            "Authorization: Bearer ADMIN_TOKEN is required\n",
+        )
+            .into_response();
     }
     let req: NewSession = match serde_json::from_slice(&body) {
         Ok(r) => r,
@@ -243,19 +314,43 @@ async fn create_session(State(app): State<Arc<App>>, headers: HeaderMap, body: a
         return (StatusCode::BAD_REQUEST, "name: 1..=64 of A-Z a-z 0-9 _ -\n").into_response();
     }
     if app.ctx.shutting_down.load(Ordering::SeqCst) {
-        return (StatusCode::SERVICE_UNAVAILABLE, "draining: no new sessions\n").into_response();
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            "draining: no new sessions\n",
+        )
+            .into_response();
     }
     let mut sessions = app.sessions.write().unwrap_or_else(|e| e.into_inner());
     if sessions.contains_key(&req.name) {
-        return (StatusCode::CONFLICT, format!("session {:?} exists\n", req.name)).into_response();
+        return (
+            StatusCode::CONFLICT,
+            format!("session {:?} exists\n", req.name),
+        )
+            .into_response();
     }
-    let s = match SessionHandle::spawn(&req.name, req.viewer_token, req.editor_token, app.ctx.clone()) {
+    let s = match SessionHandle::spawn(
+        &req.name,
+        req.viewer_token,
+        req.editor_token,
+        app.ctx.clone(),
+    ) {
         Ok(s) => s,
-        Err(e) => return (StatusCode::INTERNAL_SERVER_ERROR, format!("starting the session: {e}\n")).into_response(),
+        Err(e) => {
+            return (
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("starting the session: {e}\n"),
+            )
+                .into_response();
+        }
     };
     sessions.insert(req.name.clone(), s.clone());
     let json = serde_json::json!({ "name": s.name, "viewer_token": s.viewer_token, "editor_token": s.editor_token, "ws": twill_proto::ws_path(&s.name), "restored": s.restored });
-    (StatusCode::CREATED, [(header::CONTENT_TYPE, "application/json")], json.to_string()).into_response()
+    (
+        StatusCode::CREATED,
+        [(header::CONTENT_TYPE, "application/json")],
+        json.to_string(),
+    )
+        .into_response()
 }
 
 async fn index() -> impl IntoResponse {
@@ -276,13 +371,23 @@ struct WsQuery {
 
 /// Same-origin (the Origin's host:port is the request's Host) or listed.
 fn origin_allowed(headers: &HeaderMap, allowed: &[String]) -> bool {
-    let Some(origin) = headers.get(header::ORIGIN) else { return true };
-    let Ok(origin) = origin.to_str() else { return false };
+    let Some(origin) = headers.get(header::ORIGIN) else {
+        return true;
+    };
+    let Ok(origin) = origin.to_str() else {
+        return false;
+    };
     if allowed.iter().any(|a| a == "*" || a == origin) {
         return true;
     }
-    let host = headers.get(header::HOST).and_then(|h| h.to_str().ok()).unwrap_or("");
-    let origin_host = origin.strip_prefix("http://").or_else(|| origin.strip_prefix("https://")).unwrap_or("");
+    let host = headers
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .unwrap_or("");
+    let origin_host = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .unwrap_or("");
     !host.is_empty() && origin_host == host
 }
 
@@ -292,36 +397,81 @@ fn refuse(app: &App, status: StatusCode, why: String) -> Response {
     (status, why).into_response()
 }
 
-async fn ws(State(app): State<Arc<App>>, Path(session): Path<String>, Query(q): Query<WsQuery>, headers: HeaderMap, upgrade: WebSocketUpgrade) -> Response {
+async fn ws(
+    State(app): State<Arc<App>>,
+    Path(session): Path<String>,
+    Query(q): Query<WsQuery>,
+    headers: HeaderMap,
+    upgrade: WebSocketUpgrade,
+) -> Response {
     let Some(s) = app.session(&session) else {
-        return refuse(&app, StatusCode::NOT_FOUND, format!("no session {session:?}\n"));
+        return refuse(
+            &app,
+            StatusCode::NOT_FOUND,
+            format!("no session {session:?}\n"),
+        );
     };
     if !origin_allowed(&headers, &app.ctx.config.allowed_origins) {
-        let origin = headers.get(header::ORIGIN).and_then(|o| o.to_str().ok()).unwrap_or("?").to_owned();
-        return refuse(&app, StatusCode::FORBIDDEN, format!("origin {origin} is not allowed\n"));
+        let origin = headers
+            .get(header::ORIGIN)
+            .and_then(|o| o.to_str().ok())
+            .unwrap_or("?")
+            .to_owned();
+        return refuse(
+            &app,
+            StatusCode::FORBIDDEN,
+            format!("origin {origin} is not allowed\n"),
+        );
     }
     let Some(role) = q.token.as_deref().and_then(|t| s.role_of(t)) else {
-        return refuse(&app, StatusCode::UNAUTHORIZED, format!("a valid viewer or editor token for session {session:?} is required (?token=...)\n"));
+        return refuse(
+            &app,
+            StatusCode::UNAUTHORIZED,
+            format!(
+                "a valid viewer or editor token for session {session:?} is required (?token=...)\n"
+            ),
+        );
     };
     let name = q.name.unwrap_or_default();
     if name.chars().count() > MAX_NAME_CHARS {
-        return refuse(&app, StatusCode::BAD_REQUEST, format!("name is longer than {MAX_NAME_CHARS} characters\n"));
+        return refuse(
+            &app,
+            StatusCode::BAD_REQUEST,
+            format!("name is longer than {MAX_NAME_CHARS} characters\n"),
+        );
     }
     if s.is_full() {
-        return refuse(&app, StatusCode::SERVICE_UNAVAILABLE, format!("session {session:?} is full\n"));
+        return refuse(
+            &app,
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("session {session:?} is full\n"),
+        );
     }
     if app.ctx.shutting_down.load(Ordering::SeqCst) {
-        return refuse(&app, StatusCode::SERVICE_UNAVAILABLE, "server shutting down\n".into());
+        return refuse(
+            &app,
+            StatusCode::SERVICE_UNAVAILABLE,
+            "server shutting down\n".into(),
+        );
     }
     // Messages up to the limit are read and answered (TOO_LARGE past the
     // configured limit); the transport's hard cap sits above it.
     let max = app.ctx.config.limits.max_message_bytes as usize;
     let span = tracing::info_span!("client", instance = %app.ctx.config.instance_id, session = %s.name, name = %name);
-    upgrade.max_message_size(2 * max + 4096).max_frame_size(2 * max + 4096).on_upgrade(move |socket| tracing::Instrument::instrument(connection(socket, app, s, role, name), span))
+    upgrade
+        .max_message_size(2 * max + 4096)
+        .max_frame_size(2 * max + 4096)
+        .on_upgrade(move |socket| {
+            tracing::Instrument::instrument(connection(socket, app, s, role, name), span)
+        })
 }
 
 fn error_bytes(e: &ApiError, seq: u32) -> axum::body::Bytes {
-    pb::ServerMessage { body: Some(pb::server_message::Body::Error(e.to_proto(seq))) }.encode_to_vec().into()
+    pb::ServerMessage {
+        body: Some(pb::server_message::Body::Error(e.to_proto(seq))),
+    }
+    .encode_to_vec()
+    .into()
 }
 
 /// A token bucket: `rate` per second, up to `burst` at once.
@@ -346,33 +496,64 @@ impl Bucket {
     }
 }
 
-async fn connection(socket: WebSocket, app: Arc<App>, session: Arc<SessionHandle>, role: pb::Role, name: String) {
+async fn connection(
+    socket: WebSocket,
+    app: Arc<App>,
+    session: Arc<SessionHandle>,
+    role: pb::Role,
+    name: String,
+) {
     let (mut sink, mut stream) = socket.split();
     let link = match session.join(name, role) {
         Ok(l) => l,
         Err(e) => {
             let _ = sink.send(Message::Binary(error_bytes(&e, 0))).await;
-            let _ = sink.send(Message::Close(Some(CloseFrame { code: 1013, reason: e.message.into() }))).await;
+            let _ = sink
+                .send(Message::Close(Some(CloseFrame {
+                    code: 1013,
+                    reason: e.message.into(),
+                })))
+                .await;
             return;
         }
     };
-    let ClientLink { id, control_tx, control, frames } = link;
+    let ClientLink {
+        id,
+        control_tx,
+        control,
+        frames,
+    } = link;
     let ctx = app.ctx.clone();
     let writer = tokio::spawn(write_loop(sink, control, frames, ctx.clone()));
     let limits = &ctx.config.limits;
-    let mut bucket = Bucket { tokens: limits.command_burst as f64, rate: limits.commands_per_second as f64, burst: limits.command_burst as f64, last: Instant::now() };
+    let mut bucket = Bucket {
+        tokens: limits.command_burst as f64,
+        rate: limits.commands_per_second as f64,
+        burst: limits.command_burst as f64,
+        last: Instant::now(),
+    };
     let mut refusals = 0u32;
     let mut linger = false;
     let refuse = |e: ApiError, seq: u32, refusals: &mut u32| -> bool {
         ctx.metrics.commands_rejected.inc();
         *refusals += 1;
-        control_tx.try_send(Outgoing::Message(error_bytes(&e, seq))).is_ok()
+        control_tx
+            .try_send(Outgoing::Message(error_bytes(&e, seq)))
+            .is_ok()
     };
     while let Some(msg) = stream.next().await {
         let bytes = match msg {
             Ok(Message::Binary(b)) => b,
             Ok(Message::Text(_)) => {
-                if !refuse(ApiError::new(ErrorCode::Malformed, "", "text frames are not part of the API: send binary twill.v1.ClientMessage frames"), 0, &mut refusals) {
+                if !refuse(
+                    ApiError::new(
+                        ErrorCode::Malformed,
+                        "",
+                        "text frames are not part of the API: send binary twill.v1.ClientMessage frames",
+                    ),
+                    0,
+                    &mut refusals,
+                ) {
                     break;
                 }
                 continue;
@@ -382,7 +563,10 @@ async fn connection(socket: WebSocket, app: Arc<App>, session: Arc<SessionHandle
             Err(e) => {
                 // Past the transport's hard size cap, or a broken frame.
                 let reason = format!("unreadable WebSocket message: {e}");
-                let _ = control_tx.try_send(Outgoing::Message(error_bytes(&ApiError::new(ErrorCode::TooLarge, "", reason.clone()), 0)));
+                let _ = control_tx.try_send(Outgoing::Message(error_bytes(
+                    &ApiError::new(ErrorCode::TooLarge, "", reason.clone()),
+                    0,
+                )));
                 let _ = control_tx.try_send(Outgoing::Close(1009, truncate(&reason, 120)));
                 linger = true;
                 break;
@@ -390,13 +574,26 @@ async fn connection(socket: WebSocket, app: Arc<App>, session: Arc<SessionHandle
         };
         if refusals >= limits.max_refusals_in_a_row {
             let reason = format!("{refusals} refused messages in a row");
-            let closing = pb::ServerMessage { body: Some(pb::server_message::Body::Closing(pb::Closing { reason: reason.clone() })) }.encode_to_vec();
+            let closing = pb::ServerMessage {
+                body: Some(pb::server_message::Body::Closing(pb::Closing {
+                    reason: reason.clone(),
+                })),
+            }
+            .encode_to_vec();
             let _ = control_tx.try_send(Outgoing::Message(closing.into()));
             let _ = control_tx.try_send(Outgoing::Close(1008, reason));
             break;
         }
         if bytes.len() > limits.max_message_bytes as usize {
-            let e = ApiError::new(ErrorCode::TooLarge, "", format!("message of {} bytes is over the limit of {}", bytes.len(), limits.max_message_bytes));
+            let e = ApiError::new(
+                ErrorCode::TooLarge,
+                "",
+                format!(
+                    "message of {} bytes is over the limit of {}",
+                    bytes.len(),
+                    limits.max_message_bytes
+                ),
+            );
             if !refuse(e, 0, &mut refusals) {
                 break;
             }
@@ -404,7 +601,14 @@ async fn connection(socket: WebSocket, app: Arc<App>, session: Arc<SessionHandle
         }
         if !bucket.take() {
             let seq = api::decode(&bytes).map(|m| m.seq).unwrap_or(0);
-            let e = ApiError::new(ErrorCode::RateLimited, "", format!("over {} commands per second (burst {}); command dropped", limits.commands_per_second, limits.command_burst));
+            let e = ApiError::new(
+                ErrorCode::RateLimited,
+                "",
+                format!(
+                    "over {} commands per second (burst {}); command dropped",
+                    limits.commands_per_second, limits.command_burst
+                ),
+            );
             if !refuse(e, seq, &mut refusals) {
                 break;
             }
@@ -422,7 +626,11 @@ async fn connection(socket: WebSocket, app: Arc<App>, session: Arc<SessionHandle
         let seq = msg.seq;
         match api::validate(&msg) {
             Ok(cmd) if role != pb::Role::Editor && !cmd.viewer_may() => {
-                let e = ApiError::new(ErrorCode::PermissionDenied, "", "this client joined with the viewer token: it may only subscribe and set its camera");
+                let e = ApiError::new(
+                    ErrorCode::PermissionDenied,
+                    "",
+                    "this client joined with the viewer token: it may only subscribe and set its camera",
+                );
                 if !refuse(e, seq, &mut refusals) {
                     break;
                 }
@@ -456,7 +664,12 @@ fn truncate(s: &str, max: usize) -> String {
     s.chars().take(max).collect()
 }
 
-async fn write_loop(mut sink: futures_util::stream::SplitSink<WebSocket, Message>, mut control: tokio::sync::mpsc::Receiver<Outgoing>, frames: Arc<crate::session::FrameQueue>, ctx: Arc<ServerCtx>) {
+async fn write_loop(
+    mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
+    mut control: tokio::sync::mpsc::Receiver<Outgoing>,
+    frames: Arc<crate::session::FrameQueue>,
+    ctx: Arc<ServerCtx>,
+) {
     let m = &ctx.metrics;
     loop {
         tokio::select! {

@@ -23,7 +23,9 @@ use prost::Message;
 use tokio::sync::{Notify, mpsc};
 use twill_proto::codec::{self, Grid};
 use twill_proto::v1 as pb;
-use twill_sim::{CpuSolver, Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver};
+use twill_sim::{
+    CpuSolver, Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver,
+};
 
 use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
 use crate::config::Config;
@@ -48,7 +50,13 @@ pub struct ServerCtx {
 
 impl ServerCtx {
     pub fn new(config: Config) -> Arc<ServerCtx> {
-        Arc::new(ServerCtx { metrics: Metrics::new(&config.instance_id), config, particles: AtomicU64::new(0), shutting_down: AtomicBool::new(false), rerun_streams: AtomicU32::new(0) })
+        Arc::new(ServerCtx {
+            metrics: Metrics::new(&config.instance_id),
+            config,
+            particles: AtomicU64::new(0),
+            shutting_down: AtomicBool::new(false),
+            rerun_streams: AtomicU32::new(0),
+        })
     }
 }
 
@@ -78,13 +86,21 @@ pub struct FrameQueue {
 
 impl FrameQueue {
     fn new(cap: usize) -> FrameQueue {
-        FrameQueue { inner: Mutex::new(VecDeque::with_capacity(cap)), cap: cap.max(1), notify: Notify::new() }
+        FrameQueue {
+            inner: Mutex::new(VecDeque::with_capacity(cap)),
+            cap: cap.max(1),
+            notify: Notify::new(),
+        }
     }
 
     /// Queues a frame; returns the frame it pushed out, if the queue was full.
     fn push(&self, frame: QueuedFrame) -> Option<QueuedFrame> {
         let mut q = self.inner.lock().unwrap_or_else(|e| e.into_inner());
-        let dropped = if q.len() >= self.cap { q.pop_front() } else { None };
+        let dropped = if q.len() >= self.cap {
+            q.pop_front()
+        } else {
+            None
+        };
         q.push_back(frame);
         drop(q);
         self.notify.notify_one();
@@ -93,7 +109,11 @@ impl FrameQueue {
 
     /// The oldest queued frame.
     pub fn pop(&self) -> Option<Bytes> {
-        self.inner.lock().unwrap_or_else(|e| e.into_inner()).pop_front().map(|f| f.bytes)
+        self.inner
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .pop_front()
+            .map(|f| f.bytes)
     }
 }
 
@@ -109,9 +129,21 @@ pub struct ClientLink {
 
 /// What connections send a session.
 pub enum Inbound {
-    Join { id: ClientId, name: String, role: pb::Role, control: mpsc::Sender<Outgoing>, frames: Arc<FrameQueue> },
-    Leave { id: ClientId },
-    Command { client: ClientId, msg: Box<pb::ClientMessage>, cmd: Command },
+    Join {
+        id: ClientId,
+        name: String,
+        role: pb::Role,
+        control: mpsc::Sender<Outgoing>,
+        frames: Arc<FrameQueue>,
+    },
+    Leave {
+        id: ClientId,
+    },
+    Command {
+        client: ClientId,
+        msg: Box<pb::ClientMessage>,
+        cmd: Command,
+    },
 }
 
 /// The async side's handle on a session.
@@ -135,7 +167,12 @@ impl SessionHandle {
     /// Starts a session's thread. With a state directory configured, a saved
     /// session of this name is restored (its tokens too, unless given here)
     /// and the session is saved from then on.
-    pub fn spawn(name: &str, viewer_token: Option<String>, editor_token: Option<String>, ctx: Arc<ServerCtx>) -> std::io::Result<Arc<SessionHandle>> {
+    pub fn spawn(
+        name: &str,
+        viewer_token: Option<String>,
+        editor_token: Option<String>,
+        ctx: Arc<ServerCtx>,
+    ) -> std::io::Result<Arc<SessionHandle>> {
         let (tx, rx) = channel();
         let clients = Arc::new(AtomicU32::new(0));
         let mut session = Session::new(name, rx, ctx.clone());
@@ -147,8 +184,15 @@ impl SessionHandle {
                 viewer = viewer.or_else(|| Some(snap.viewer_token.clone()));
                 editor = editor.or_else(|| Some(snap.editor_token.clone()));
                 let n = records.len();
-                session.restore(snap, records).map_err(std::io::Error::other)?;
-                tracing::info!(session = name, tick = session.tick, replayed = n, "session restored");
+                session
+                    .restore(snap, records)
+                    .map_err(std::io::Error::other)?;
+                tracing::info!(
+                    session = name,
+                    tick = session.tick,
+                    replayed = n,
+                    "session restored"
+                );
                 restored = true;
             }
             session.store = Some(store);
@@ -161,7 +205,9 @@ impl SessionHandle {
             session.save();
         }
         session.start_configured_rerun();
-        let thread = std::thread::Builder::new().name(format!("session-{name}")).spawn(move || session.run())?;
+        let thread = std::thread::Builder::new()
+            .name(format!("session-{name}"))
+            .spawn(move || session.run())?;
         ctx.metrics.sessions.inc();
         Ok(Arc::new(SessionHandle {
             name: name.to_owned(),
@@ -179,7 +225,13 @@ impl SessionHandle {
     /// The role a token grants in this session.
     pub fn role_of(&self, token: &str) -> Option<pb::Role> {
         // Compare without an early exit, so timing tells nothing about a token.
-        let eq = |a: &str, b: &str| a.len() == b.len() && a.bytes().zip(b.bytes()).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0;
+        let eq = |a: &str, b: &str| {
+            a.len() == b.len()
+                && a.bytes()
+                    .zip(b.bytes())
+                    .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+                    == 0
+        };
         if eq(token, &self.editor_token) {
             Some(pb::Role::Editor)
         } else if eq(token, &self.viewer_token) {
@@ -206,14 +258,29 @@ impl SessionHandle {
         let max = limits.max_clients_per_session;
         if self.clients.fetch_add(1, Ordering::SeqCst) >= max {
             self.clients.fetch_sub(1, Ordering::SeqCst);
-            return Err(ApiError::new(ErrorCode::LimitExceeded, "", format!("session {} is full ({max} clients)", self.name)));
+            return Err(ApiError::new(
+                ErrorCode::LimitExceeded,
+                "",
+                format!("session {} is full ({max} clients)", self.name),
+            ));
         }
         let id = self.next_client.fetch_add(1, Ordering::SeqCst);
         let (control_tx, control) = mpsc::channel(limits.control_queue);
         let frames = Arc::new(FrameQueue::new(limits.frame_queue));
         self.ctx.metrics.clients.inc();
-        self.send(Inbound::Join { id, name, role, control: control_tx.clone(), frames: frames.clone() });
-        Ok(ClientLink { id, control_tx, control, frames })
+        self.send(Inbound::Join {
+            id,
+            name,
+            role,
+            control: control_tx.clone(),
+            frames: frames.clone(),
+        });
+        Ok(ClientLink {
+            id,
+            control_tx,
+            control,
+            frames,
+        })
     }
 
     pub fn leave(&self, id: ClientId) {
@@ -223,7 +290,11 @@ impl SessionHandle {
     }
 
     pub fn command(&self, client: ClientId, msg: pb::ClientMessage, cmd: Command) {
-        self.send(Inbound::Command { client, msg: Box::new(msg), cmd });
+        self.send(Inbound::Command {
+            client,
+            msg: Box::new(msg),
+            cmd,
+        });
     }
 
     /// Waits for the session thread to finish its tick and close its clients
@@ -296,7 +367,11 @@ struct Client {
 
 impl Client {
     fn info(&self, id: ClientId) -> pb::ClientInfo {
-        pb::ClientInfo { client_id: id, name: self.name.clone(), role: self.role as i32 }
+        pb::ClientInfo {
+            client_id: id,
+            name: self.name.clone(),
+            role: self.role as i32,
+        }
     }
 }
 
@@ -328,7 +403,11 @@ struct Session {
 }
 
 fn v3(v: Vec3) -> Option<pb::Vec3> {
-    Some(pb::Vec3 { x: v.x, y: v.y, z: v.z })
+    Some(pb::Vec3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    })
 }
 
 fn encode(body: pb::server_message::Body) -> Bytes {
@@ -348,22 +427,47 @@ fn link_indices(links: &[LinkId], m: usize) -> pb::Links {
 }
 
 /// Wire link indices as links of an `m`×`n` fabric.
-fn links_from_indices(links: &LinkIndices, m: usize, n: usize, field: &str) -> ApiResult<Vec<LinkId>> {
+fn links_from_indices(
+    links: &LinkIndices,
+    m: usize,
+    n: usize,
+    field: &str,
+) -> ApiResult<Vec<LinkId>> {
     let (m32, n32) = (m as u32, n as u32);
     let mut out = Vec::with_capacity(links.weft.len() + links.warp.len());
     for &i in &links.weft {
         let (s, t) = (i % (m32 - 1), i / (m32 - 1));
         if t >= n32 {
-            return Err(ApiError::range(format!("{field}.weft"), format!("weft link {i} is outside the {m}×{n} fabric ({} weft links)", (m - 1) * n)));
+            return Err(ApiError::range(
+                format!("{field}.weft"),
+                format!(
+                    "weft link {i} is outside the {m}×{n} fabric ({} weft links)",
+                    (m - 1) * n
+                ),
+            ));
         }
-        out.push(LinkId { dir: LinkDir::Weft, s, t });
+        out.push(LinkId {
+            dir: LinkDir::Weft,
+            s,
+            t,
+        });
     }
     for &i in &links.warp {
         let (s, t) = (i % m32, i / m32);
         if t >= n32 - 1 {
-            return Err(ApiError::range(format!("{field}.warp"), format!("warp link {i} is outside the {m}×{n} fabric ({} warp links)", m * (n - 1))));
+            return Err(ApiError::range(
+                format!("{field}.warp"),
+                format!(
+                    "warp link {i} is outside the {m}×{n} fabric ({} warp links)",
+                    m * (n - 1)
+                ),
+            ));
         }
-        out.push(LinkId { dir: LinkDir::Warp, s, t });
+        out.push(LinkId {
+            dir: LinkDir::Warp,
+            s,
+            t,
+        });
     }
     Ok(out)
 }
@@ -385,7 +489,13 @@ impl Fabric {
         self.solver
             .pins()
             .into_iter()
-            .map(|(id, p)| pb::PinState { pin_id: id, s: p.s as u32, t: p.t as u32, which: pin_which(p.which) as i32, target: p.target.and_then(v3) })
+            .map(|(id, p)| pb::PinState {
+                pin_id: id,
+                s: p.s as u32,
+                t: p.t as u32,
+                which: pin_which(p.which) as i32,
+                target: p.target.and_then(v3),
+            })
             .collect()
     }
 
@@ -408,14 +518,23 @@ impl Fabric {
             preset: self.preset.clone(),
             draft: Some(api::draft_to_proto(&spec.draft)),
             pins: self.pins(),
-            torn: Some(link_indices(&self.solver.connectivity().broken(), spec.warp_count)),
+            torn: Some(link_indices(
+                &self.solver.connectivity().broken(),
+                spec.warp_count,
+            )),
         }
     }
 
     fn check_point(&self, s: u32, t: u32, field: &str) -> ApiResult<()> {
         let spec = self.solver.spec();
         if s as usize >= spec.warp_count || t as usize >= spec.weft_count {
-            return Err(ApiError::range(field, format!("weave point ({s},{t}) is outside the {}×{} fabric", spec.warp_count, spec.weft_count)));
+            return Err(ApiError::range(
+                field,
+                format!(
+                    "weave point ({s},{t}) is outside the {}×{} fabric",
+                    spec.warp_count, spec.weft_count
+                ),
+            ));
         }
         Ok(())
     }
@@ -423,17 +542,27 @@ impl Fabric {
     /// Every particle, weft species first, as the frame layout wants.
     fn points(&self) -> Vec<[f32; 3]> {
         let p = self.solver.particles();
-        p.weft.iter().chain(p.warp.iter()).map(|v| v.to_array()).collect()
+        p.weft
+            .iter()
+            .chain(p.warp.iter())
+            .map(|v| v.to_array())
+            .collect()
     }
 }
 
 impl Session {
     fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
-        let params = SimParams { rate_hz: ctx.config.tick_rate_hz, ..SimParams::default() };
+        let params = SimParams {
+            rate_hz: ctx.config.tick_rate_hz,
+            ..SimParams::default()
+        };
         let (geometry_tx, geometry_rx) = std::sync::mpsc::sync_channel(1);
         let worker_ctx = ctx.clone();
         // If the worker cannot start, geometry frames are counted as dropped.
-        if let Err(e) = std::thread::Builder::new().name(format!("geometry-{name}")).spawn(move || geometry_worker(geometry_rx, worker_ctx)) {
+        if let Err(e) = std::thread::Builder::new()
+            .name(format!("geometry-{name}"))
+            .spawn(move || geometry_worker(geometry_rx, worker_ctx))
+        {
             tracing::error!(session = name, error = %e, "no geometry worker");
         }
         Session {
@@ -464,10 +593,19 @@ impl Session {
 
     /// Starts the stream `rerun.stream` asks for every session, if any.
     fn start_configured_rerun(&mut self) {
-        let Some(spec) = self.ctx.config.rerun.stream.clone() else { return };
+        let Some(spec) = self.ctx.config.rerun.stream.clone() else {
+            return;
+        };
         let nth = self.ctx.rerun_streams.fetch_add(1, Ordering::SeqCst);
         let target = match spec.parse::<twill_rerun::Target>() {
-            Ok(twill_rerun::Target::Serve { addr, .. }) => nth_target(twill_rerun::Target::Serve { addr, memory_limit: self.ctx.config.rerun.memory_limit.clone() }, &self.name, nth),
+            Ok(twill_rerun::Target::Serve { addr, .. }) => nth_target(
+                twill_rerun::Target::Serve {
+                    addr,
+                    memory_limit: self.ctx.config.rerun.memory_limit.clone(),
+                },
+                &self.name,
+                nth,
+            ),
             Ok(t) => nth_target(t, &self.name, nth),
             Err(e) => {
                 tracing::error!(session = %self.name, error = %e, "no rerun stream");
@@ -514,12 +652,16 @@ impl Session {
     /// The Rerun stream, if there is one and this tick is due to it.
     fn rerun_due(&self) -> Option<&twill_rerun::Stream> {
         let stream = self.rerun.as_ref()?;
-        self.tick.is_multiple_of(stream.options().every.max(1) as u64).then_some(stream)
+        self.tick
+            .is_multiple_of(stream.options().every.max(1) as u64)
+            .then_some(stream)
     }
 
     /// Hands this tick to the Rerun stream, if there is one and it is due.
     fn record(&self) {
-        let Some(stream) = self.rerun_due() else { return };
+        let Some(stream) = self.rerun_due() else {
+            return;
+        };
         let frame = self.rerun_frame();
         self.ctx.metrics.rerun_frames.inc();
         if !stream.offer(frame) {
@@ -532,13 +674,27 @@ impl Session {
         let fabrics = self
             .fabrics
             .values()
-            .map(|f| twill_rerun::FabricFrame::of(f.id, &f.name, &f.solver, f.topology, f.stats.kinetic_energy_j, [f.stats.max_strain_weft, f.stats.max_strain_warp]))
+            .map(|f| {
+                twill_rerun::FabricFrame::of(
+                    f.id,
+                    &f.name,
+                    &f.solver,
+                    f.topology,
+                    f.stats.kinetic_energy_j,
+                    [f.stats.max_strain_weft, f.stats.max_strain_warp],
+                )
+            })
             .collect();
         twill_rerun::Frame {
             tick: self.tick,
             time_s: self.time_s,
             wind: self.scene.wind,
-            colliders: self.collider_ids.iter().zip(&self.scene.colliders).map(|(&id, &collider)| twill_rerun::ColliderFrame { id, collider }).collect(),
+            colliders: self
+                .collider_ids
+                .iter()
+                .zip(&self.scene.colliders)
+                .map(|(&id, &collider)| twill_rerun::ColliderFrame { id, collider })
+                .collect(),
             fabrics,
             tick_ms: self.step_ms,
             substeps: self.params.substeps,
@@ -550,10 +706,19 @@ impl Session {
         let config = &self.ctx.config.rerun;
         Ok(match target {
             api::RerunWhere::Connect(url) => twill_rerun::Target::Connect { url: url.clone() },
-            api::RerunWhere::ServePort(port) => twill_rerun::Target::Serve { addr: std::net::SocketAddr::new(config.bind.parse().unwrap_or([127, 0, 0, 1].into()), *port).to_string(), memory_limit: config.memory_limit.clone() },
+            api::RerunWhere::ServePort(port) => twill_rerun::Target::Serve {
+                addr: std::net::SocketAddr::new(
+                    config.bind.parse().unwrap_or([127, 0, 0, 1].into()),
+                    *port,
+                )
+                .to_string(),
+                memory_limit: config.memory_limit.clone(),
+            },
             api::RerunWhere::SaveFile(name) => {
                 let dir = self.ctx.config.state_dir.as_ref().ok_or_else(|| ApiError::new(ErrorCode::FailedPrecondition, "attach_rerun.save_file", "this server keeps no files (start it with --state-dir to record .rrd files)"))?;
-                twill_rerun::Target::Save { path: dir.join("recordings").join(name) }
+                twill_rerun::Target::Save {
+                    path: dir.join("recordings").join(name),
+                }
             }
         })
     }
@@ -582,7 +747,10 @@ impl Session {
             }
             let start = Instant::now();
             if let Some(prev) = last_start {
-                self.ctx.metrics.tick_interval.observe((start - prev).as_secs_f64());
+                self.ctx
+                    .metrics
+                    .tick_interval
+                    .observe((start - prev).as_secs_f64());
             }
             last_start = Some(start);
 
@@ -596,7 +764,9 @@ impl Session {
                 self.record();
             }
             self.reap();
-            if self.store.is_some() && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s {
+            if self.store.is_some()
+                && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s
+            {
                 self.save();
             }
 
@@ -633,12 +803,23 @@ impl Session {
             paused: self.paused,
             steps_pending: self.steps_pending,
             wind: self.scene.wind,
-            colliders: self.collider_ids.iter().copied().zip(self.scene.colliders.iter().copied()).collect(),
+            colliders: self
+                .collider_ids
+                .iter()
+                .copied()
+                .zip(self.scene.colliders.iter().copied())
+                .collect(),
             next_collider: self.next_collider,
             fabrics: self
                 .fabrics
                 .values()
-                .map(|f| FabricSnapshot { id: f.id, name: f.name.clone(), preset: f.preset.clone(), pin_edge: f.pin_edge, state: f.solver.save() })
+                .map(|f| FabricSnapshot {
+                    id: f.id,
+                    name: f.name.clone(),
+                    preset: f.preset.clone(),
+                    pin_edge: f.pin_edge,
+                    state: f.solver.save(),
+                })
                 .collect(),
             next_fabric: self.next_fabric,
         }
@@ -653,8 +834,12 @@ impl Session {
         let t0 = Instant::now();
         if let Some(store) = self.store.as_mut() {
             match store.snapshot(&snap) {
-                Ok(()) => tracing::debug!(session = %self.name, tick = self.tick, ms = t0.elapsed().as_secs_f64() * 1e3, "session saved"),
-                Err(e) => tracing::error!(session = %self.name, error = %e, "saving the session failed"),
+                Ok(()) => {
+                    tracing::debug!(session = %self.name, tick = self.tick, ms = t0.elapsed().as_secs_f64() * 1e3, "session saved")
+                }
+                Err(e) => {
+                    tracing::error!(session = %self.name, error = %e, "saving the session failed")
+                }
             }
         }
         self.last_save = Instant::now();
@@ -672,15 +857,37 @@ impl Session {
         self.scene.colliders = snap.colliders.iter().map(|c| c.1).collect();
         self.next_collider = snap.next_collider;
         self.next_fabric = snap.next_fabric;
-        self.time_s = snap.fabrics.first().map_or(snap.tick as f64 * snap.params.tick_secs() as f64, |f| f.state.time_s);
+        self.time_s = snap
+            .fabrics
+            .first()
+            .map_or(snap.tick as f64 * snap.params.tick_secs() as f64, |f| {
+                f.state.time_s
+            });
         for f in snap.fabrics {
-            let mut solver = CpuSolver::new(f.state.spec.clone(), f.state.model, f.state.params).map_err(|e| format!("fabric {}: {e}", f.id))?;
-            solver.load(&f.state).map_err(|e| format!("fabric {}: {e}", f.id))?;
+            let mut solver = CpuSolver::new(f.state.spec.clone(), f.state.model, f.state.params)
+                .map_err(|e| format!("fabric {}: {e}", f.id))?;
+            solver
+                .load(&f.state)
+                .map_err(|e| format!("fabric {}: {e}", f.id))?;
             let particles = particle_count(solver.spec(), solver.model());
             self.particles += particles;
             self.ctx.particles.fetch_add(particles, Ordering::SeqCst);
             self.ctx.metrics.particles.inc_by(particles as i64);
-            self.fabrics.insert(f.id, Fabric { id: f.id, name: f.name, preset: f.preset, solver, pin_edge: f.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default(), topology: 0 });
+            self.fabrics.insert(
+                f.id,
+                Fabric {
+                    id: f.id,
+                    name: f.name,
+                    preset: f.preset,
+                    solver,
+                    pin_edge: f.pin_edge,
+                    particles,
+                    key: None,
+                    next_key: 1,
+                    stats: pb::TickStats::default(),
+                    topology: 0,
+                },
+            );
         }
         for r in records {
             while self.tick < r.tick {
@@ -695,7 +902,9 @@ impl Session {
                         tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer applies");
                     }
                 }
-                Err(e) => tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer validates"),
+                Err(e) => {
+                    tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer validates")
+                }
             }
         }
         Ok(())
@@ -705,13 +914,17 @@ impl Session {
         // Draining: saved before the clients go; a recording is closed.
         self.save();
         self.set_rerun(None);
-        let closing = encode(pb::server_message::Body::Closing(pb::Closing { reason: reason.to_owned() }));
+        let closing = encode(pb::server_message::Body::Closing(pb::Closing {
+            reason: reason.to_owned(),
+        }));
         for c in self.clients.values() {
             let _ = c.control.try_send(Outgoing::Message(closing.clone()));
             let _ = c.control.try_send(Outgoing::Close(1001, reason.to_owned()));
         }
         self.clients.clear();
-        self.ctx.particles.fetch_sub(self.particles, Ordering::SeqCst);
+        self.ctx
+            .particles
+            .fetch_sub(self.particles, Ordering::SeqCst);
         self.ctx.metrics.particles.dec_by(self.particles as i64);
         self.ctx.metrics.sessions.dec();
     }
@@ -720,44 +933,84 @@ impl Session {
     /// it dead.
     fn send_to(&mut self, id: ClientId, bytes: Bytes) {
         if let Some(c) = self.clients.get_mut(&id)
-            && c.control.try_send(Outgoing::Message(bytes)).is_err() {
-                c.dead = true;
-            }
+            && c.control.try_send(Outgoing::Message(bytes)).is_err()
+        {
+            c.dead = true;
+        }
     }
 
     fn broadcast(&mut self, except: Option<ClientId>, bytes: Bytes) {
         for (&id, c) in self.clients.iter_mut() {
-            if Some(id) != except && c.control.try_send(Outgoing::Message(bytes.clone())).is_err() {
+            if Some(id) != except
+                && c.control
+                    .try_send(Outgoing::Message(bytes.clone()))
+                    .is_err()
+            {
                 c.dead = true;
             }
         }
     }
 
     fn reap(&mut self) {
-        let dead: Vec<ClientId> = self.clients.iter().filter(|(_, c)| c.dead).map(|(&id, _)| id).collect();
+        let dead: Vec<ClientId> = self
+            .clients
+            .iter()
+            .filter(|(_, c)| c.dead)
+            .map(|(&id, _)| id)
+            .collect();
         for id in dead {
             if let Some(c) = self.clients.remove(&id) {
                 // Tell it why, if the queue has room left at all.
-                let _ = c.control.try_send(Outgoing::Close(1008, "client too slow: control queue full".into()));
+                let _ = c.control.try_send(Outgoing::Close(
+                    1008,
+                    "client too slow: control queue full".into(),
+                ));
                 self.announce_left(id, c);
             }
         }
     }
 
     fn announce_left(&mut self, id: ClientId, c: Client) {
-        let ev = pb::Event { client_id: id, client_name: c.name.clone(), tick: self.tick, what: Some(pb::event::What::Left(c.info(id))), outcome: None };
+        let ev = pb::Event {
+            client_id: id,
+            client_name: c.name.clone(),
+            tick: self.tick,
+            what: Some(pb::event::What::Left(c.info(id))),
+            outcome: None,
+        };
         self.broadcast(None, encode(pb::server_message::Body::Event(ev)));
     }
 
     fn handle(&mut self, m: Inbound) {
         match m {
-            Inbound::Join { id, name, role, control, frames } => {
-                let client = Client { name, role, control, frames, sub: None, base: HashMap::new(), camera: None, dead: false };
+            Inbound::Join {
+                id,
+                name,
+                role,
+                control,
+                frames,
+            } => {
+                let client = Client {
+                    name,
+                    role,
+                    control,
+                    frames,
+                    sub: None,
+                    base: HashMap::new(),
+                    camera: None,
+                    dead: false,
+                };
                 let info = client.info(id);
                 self.clients.insert(id, client);
                 let welcome = self.welcome(id, role);
                 self.send_to(id, encode(pb::server_message::Body::Welcome(welcome)));
-                let ev = pb::Event { client_id: id, client_name: info.name.clone(), tick: self.tick, what: Some(pb::event::What::Joined(info)), outcome: None };
+                let ev = pb::Event {
+                    client_id: id,
+                    client_name: info.name.clone(),
+                    tick: self.tick,
+                    what: Some(pb::event::What::Joined(info)),
+                    outcome: None,
+                };
                 self.broadcast(Some(id), encode(pb::server_message::Body::Event(ev)));
             }
             Inbound::Leave { id } => {
@@ -776,21 +1029,41 @@ impl Session {
                             // Journaled before the ack: what a client was told
                             // happened survives a crash.
                             if let Some(store) = self.store.as_mut()
-                                && let Err(e) = store.append(self.tick, client, &msg) {
-                                    tracing::error!(session = %self.name, error = %e, "journal write failed");
-                                }
+                                && let Err(e) = store.append(self.tick, client, &msg)
+                            {
+                                tracing::error!(session = %self.name, error = %e, "journal write failed");
+                            }
                         }
-                        let ack = pb::Ack { seq: msg.seq, tick, outcome: outcome.clone() };
+                        let ack = pb::Ack {
+                            seq: msg.seq,
+                            tick,
+                            outcome: outcome.clone(),
+                        };
                         self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
                         if shared {
-                            let name = self.clients.get(&client).map_or_else(|| "server".to_owned(), |c| c.name.clone());
-                            let ev = pb::Event { client_id: client, client_name: name, tick, what: Some(pb::event::What::Command(*msg)), outcome };
-                            self.broadcast(Some(client), encode(pb::server_message::Body::Event(ev)));
+                            let name = self
+                                .clients
+                                .get(&client)
+                                .map_or_else(|| "server".to_owned(), |c| c.name.clone());
+                            let ev = pb::Event {
+                                client_id: client,
+                                client_name: name,
+                                tick,
+                                what: Some(pb::event::What::Command(*msg)),
+                                outcome,
+                            };
+                            self.broadcast(
+                                Some(client),
+                                encode(pb::server_message::Body::Event(ev)),
+                            );
                         }
                     }
                     Err(e) => {
                         self.ctx.metrics.commands_rejected.inc();
-                        self.send_to(client, encode(pb::server_message::Body::Error(e.to_proto(msg.seq))));
+                        self.send_to(
+                            client,
+                            encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
+                        );
                     }
                 }
             }
@@ -824,42 +1097,91 @@ impl Session {
     }
 
     fn collider_states(&self) -> Vec<pb::ColliderState> {
-        self.collider_ids.iter().zip(&self.scene.colliders).map(|(&id, c)| pb::ColliderState { collider_id: id, collider: Some(api::collider_to_proto(c)) }).collect()
+        self.collider_ids
+            .iter()
+            .zip(&self.scene.colliders)
+            .map(|(&id, c)| pb::ColliderState {
+                collider_id: id,
+                collider: Some(api::collider_to_proto(c)),
+            })
+            .collect()
     }
 
     fn fabric(&mut self, id: u32, field: &str) -> ApiResult<&mut Fabric> {
-        self.fabrics.get_mut(&id).ok_or_else(|| ApiError::not_found(field, format!("no fabric {id} in session {}", self.name)))
+        self.fabrics.get_mut(&id).ok_or_else(|| {
+            ApiError::not_found(field, format!("no fabric {id} in session {}", self.name))
+        })
     }
 
     fn collider_index(&self, id: u32, field: &str) -> ApiResult<usize> {
-        self.collider_ids.iter().position(|&c| c == id).ok_or_else(|| ApiError::not_found(field, format!("no collider {id}")))
+        self.collider_ids
+            .iter()
+            .position(|&c| c == id)
+            .ok_or_else(|| ApiError::not_found(field, format!("no collider {id}")))
     }
 
     /// Tells every client that links of `fabric` changed at `tick`.
-    fn link_edits(&mut self, fabric: u32, tick: u64, torn: &[LinkId], mended: &[LinkId], reset: bool) {
-        let Some(f) = self.fabrics.get_mut(&fabric) else { return };
+    fn link_edits(
+        &mut self,
+        fabric: u32,
+        tick: u64,
+        torn: &[LinkId],
+        mended: &[LinkId],
+        reset: bool,
+    ) {
+        let Some(f) = self.fabrics.get_mut(&fabric) else {
+            return;
+        };
         f.topology += 1;
         let m = f.m();
-        let edits = pb::LinkEdits { fabric_id: fabric, tick, torn: Some(link_indices(torn, m)), mended: Some(link_indices(mended, m)), reset };
+        let edits = pb::LinkEdits {
+            fabric_id: fabric,
+            tick,
+            torn: Some(link_indices(torn, m)),
+            mended: Some(link_indices(mended, m)),
+            reset,
+        };
         self.broadcast(None, encode(pb::server_message::Body::LinkEdits(edits)));
     }
 
     /// Tears (`tear`) or mends links given by wire index; the links that
     /// changed go back in the outcome and to everyone as `LinkEdits`.
-    fn set_links(&mut self, fabric: u32, links: &LinkIndices, tear: bool) -> ApiResult<Option<pb::Outcome>> {
+    fn set_links(
+        &mut self,
+        fabric: u32,
+        links: &LinkIndices,
+        tear: bool,
+    ) -> ApiResult<Option<pb::Outcome>> {
         let field = if tear { "tear" } else { "mend" };
         let f = self.fabric(fabric, &format!("{field}.fabric_id"))?;
         let spec = f.solver.spec();
-        let ids = links_from_indices(links, spec.warp_count, spec.weft_count, &format!("{field}.links"))?;
-        let changed = if tear { f.solver.tear_links(&ids)? } else { f.solver.mend_links(&ids)? };
+        let ids = links_from_indices(
+            links,
+            spec.warp_count,
+            spec.weft_count,
+            &format!("{field}.links"),
+        )?;
+        let changed = if tear {
+            f.solver.tear_links(&ids)?
+        } else {
+            f.solver.mend_links(&ids)?
+        };
         let out = Some(link_indices(&changed, f.m()));
         let tick = self.tick + 1;
         if tear {
             self.link_edits(fabric, tick, &changed, &[], false);
-            Ok(Some(pb::Outcome { fabric_id: fabric, torn: out, ..Default::default() }))
+            Ok(Some(pb::Outcome {
+                fabric_id: fabric,
+                torn: out,
+                ..Default::default()
+            }))
         } else {
             self.link_edits(fabric, tick, &[], &changed, false);
-            Ok(Some(pb::Outcome { fabric_id: fabric, mended: out, ..Default::default() }))
+            Ok(Some(pb::Outcome {
+                fabric_id: fabric,
+                mended: out,
+                ..Default::default()
+            }))
         }
     }
 
@@ -867,7 +1189,11 @@ impl Session {
         if let Some(c) = self.clients.get(&client) {
             // Also checked by the connection; the session is the authority.
             if c.role != pb::Role::Editor && !cmd.viewer_may() {
-                return Err(ApiError::new(ErrorCode::PermissionDenied, "", "viewers may only subscribe and set their camera"));
+                return Err(ApiError::new(
+                    ErrorCode::PermissionDenied,
+                    "",
+                    "viewers may only subscribe and set their camera",
+                ));
             }
         }
         let outcome = |o: pb::Outcome| Ok(Some(o));
@@ -879,21 +1205,32 @@ impl Session {
                     return Err(ApiError::new(
                         ErrorCode::LimitExceeded,
                         "create_fabric.warp_count",
-                        format!("{particles} more particles would pass the session limit of {} ({} in use)", limits.max_particles_per_session, self.particles),
+                        format!(
+                            "{particles} more particles would pass the session limit of {} ({} in use)",
+                            limits.max_particles_per_session, self.particles
+                        ),
                     ));
                 }
                 let server_max = limits.max_particles_per_server;
                 let before = self.ctx.particles.fetch_add(particles, Ordering::SeqCst);
                 if before + particles > server_max {
                     self.ctx.particles.fetch_sub(particles, Ordering::SeqCst);
-                    return Err(ApiError::new(ErrorCode::LimitExceeded, "create_fabric.warp_count", format!("{particles} more particles would pass the server limit of {server_max} ({before} in use)")));
+                    return Err(ApiError::new(
+                        ErrorCode::LimitExceeded,
+                        "create_fabric.warp_count",
+                        format!(
+                            "{particles} more particles would pass the server limit of {server_max} ({before} in use)"
+                        ),
+                    ));
                 }
-                let made = CpuSolver::new(c.spec, c.model, self.params).map_err(ApiError::from).and_then(|mut solver| {
-                    if let Some(e) = c.pin_edge {
-                        solver.pin_edge(e)?;
-                    }
-                    Ok(solver)
-                });
+                let made = CpuSolver::new(c.spec, c.model, self.params)
+                    .map_err(ApiError::from)
+                    .and_then(|mut solver| {
+                        if let Some(e) = c.pin_edge {
+                            solver.pin_edge(e)?;
+                        }
+                        Ok(solver)
+                    });
                 let solver = match made {
                     Ok(s) => s,
                     Err(e) => {
@@ -905,21 +1242,45 @@ impl Session {
                 self.ctx.metrics.particles.inc_by(particles as i64);
                 let id = self.next_fabric;
                 self.next_fabric += 1;
-                let name = if c.name.is_empty() { format!("fabric {id}") } else { c.name };
-                let f = Fabric { id, name, preset: c.preset, solver, pin_edge: c.pin_edge, particles, key: None, next_key: 1, stats: pb::TickStats::default(), topology: 0 };
+                let name = if c.name.is_empty() {
+                    format!("fabric {id}")
+                } else {
+                    c.name
+                };
+                let f = Fabric {
+                    id,
+                    name,
+                    preset: c.preset,
+                    solver,
+                    pin_edge: c.pin_edge,
+                    particles,
+                    key: None,
+                    next_key: 1,
+                    stats: pb::TickStats::default(),
+                    topology: 0,
+                };
                 let info = f.info();
                 self.fabrics.insert(id, f);
-                outcome(pb::Outcome { fabric_id: id, fabric: Some(info), ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: id,
+                    fabric: Some(info),
+                    ..Default::default()
+                })
             }
             Command::RemoveFabric(id) => {
-                let f = self.fabrics.remove(&id).ok_or_else(|| ApiError::not_found("remove_fabric.fabric_id", format!("no fabric {id}")))?;
+                let f = self.fabrics.remove(&id).ok_or_else(|| {
+                    ApiError::not_found("remove_fabric.fabric_id", format!("no fabric {id}"))
+                })?;
                 self.particles -= f.particles;
                 self.ctx.particles.fetch_sub(f.particles, Ordering::SeqCst);
                 self.ctx.metrics.particles.dec_by(f.particles as i64);
                 for c in self.clients.values_mut() {
                     c.base.remove(&id);
                 }
-                outcome(pb::Outcome { fabric_id: id, ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: id,
+                    ..Default::default()
+                })
             }
             Command::SetWind(w) => {
                 self.scene.wind = w;
@@ -931,21 +1292,39 @@ impl Session {
                     Some(edge) => f.solver.pin_edge(edge)?,
                     None => {
                         f.check_point(p.s, p.t, "pin.s")?;
-                        vec![f.solver.pin(Pin { s: p.s as usize, t: p.t as usize, which: p.which, target: p.target })?]
+                        vec![f.solver.pin(Pin {
+                            s: p.s as usize,
+                            t: p.t as usize,
+                            which: p.which,
+                            target: p.target,
+                        })?]
                     }
                 };
-                outcome(pb::Outcome { fabric_id: p.fabric, pin_ids: ids, ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: p.fabric,
+                    pin_ids: ids,
+                    ..Default::default()
+                })
             }
-            Command::MovePin { fabric, pin, target } => {
+            Command::MovePin {
+                fabric,
+                pin,
+                target,
+            } => {
                 let f = self.fabric(fabric, "move_pin.fabric_id")?;
-                f.solver.move_pin(pin, target).map_err(|e| relabel(e.into(), "move_pin.pin_id"))?;
+                f.solver
+                    .move_pin(pin, target)
+                    .map_err(|e| relabel(e.into(), "move_pin.pin_id"))?;
                 Ok(None)
             }
             Command::Unpin { fabric, pins } => {
                 let f = self.fabric(fabric, "unpin.fabric_id")?;
                 let known: BTreeSet<u32> = f.solver.pins().into_iter().map(|(id, _)| id).collect();
                 if let Some(bad) = pins.iter().find(|id| !known.contains(id)) {
-                    return Err(ApiError::not_found("unpin.pin_ids", format!("no pin {bad} on fabric {fabric}")));
+                    return Err(ApiError::not_found(
+                        "unpin.pin_ids",
+                        format!("no pin {bad} on fabric {fabric}"),
+                    ));
                 }
                 for id in pins {
                     f.solver.unpin(id)?;
@@ -957,7 +1336,11 @@ impl Session {
                 let torn = f.solver.cut(&cut)?;
                 let links = link_indices(&torn, f.m());
                 self.link_edits(fabric, self.tick + 1, &torn, &[], false);
-                outcome(pb::Outcome { fabric_id: fabric, torn: Some(links), ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: fabric,
+                    torn: Some(links),
+                    ..Default::default()
+                })
             }
             Command::TearLinks { fabric, links } => self.set_links(fabric, &links, true),
             Command::Mend { fabric, links } => self.set_links(fabric, &links, false),
@@ -965,25 +1348,41 @@ impl Session {
                 let f = self.fabric(fabric, "edit_weave.fabric_id")?;
                 let old = f.solver.spec().draft.clone();
                 let draft = match edit {
-                    WeaveEdit::Replace { mut draft, keep_colours } => {
+                    WeaveEdit::Replace {
+                        mut draft,
+                        keep_colours,
+                    } => {
                         if keep_colours {
                             draft.warp_colours = old.warp_colours.clone();
                             draft.weft_colours = old.weft_colours.clone();
                         }
                         draft
                     }
-                    WeaveEdit::Region { s0, t0, width, height, warp_up } => edit_region(&old, f.solver.spec(), s0, t0, width, height, &warp_up)?,
+                    WeaveEdit::Region {
+                        s0,
+                        t0,
+                        width,
+                        height,
+                        warp_up,
+                    } => edit_region(&old, f.solver.spec(), s0, t0, width, height, &warp_up)?,
                 };
                 f.solver.set_draft(draft)?;
                 f.topology += 1;
-                outcome(pb::Outcome { fabric_id: fabric, fabric: Some(f.info()), ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: fabric,
+                    fabric: Some(f.info()),
+                    ..Default::default()
+                })
             }
             Command::AddCollider(c) => {
                 let id = self.next_collider;
                 self.next_collider += 1;
                 self.collider_ids.push(id);
                 self.scene.colliders.push(c);
-                outcome(pb::Outcome { collider_id: id, ..Default::default() })
+                outcome(pb::Outcome {
+                    collider_id: id,
+                    ..Default::default()
+                })
             }
             Command::MoveCollider(id, c) => {
                 let i = self.collider_index(id, "move_collider.collider_id")?;
@@ -1012,7 +1411,11 @@ impl Session {
                     info = Some(f.info());
                     self.link_edits(id, self.tick + 1, &[], &[], true);
                 }
-                outcome(pb::Outcome { fabric_id: which.unwrap_or(0), fabric: if which.is_some() { info } else { None }, ..Default::default() })
+                outcome(pb::Outcome {
+                    fabric_id: which.unwrap_or(0),
+                    fabric: if which.is_some() { info } else { None },
+                    ..Default::default()
+                })
             }
             Command::Pause => {
                 self.paused = true;
@@ -1025,13 +1428,20 @@ impl Session {
             }
             Command::Step(n) => {
                 if !self.paused {
-                    return Err(ApiError::new(ErrorCode::FailedPrecondition, "step", "step needs a paused session (send Pause first)"));
+                    return Err(ApiError::new(
+                        ErrorCode::FailedPrecondition,
+                        "step",
+                        "step needs a paused session (send Pause first)",
+                    ));
                 }
                 self.steps_pending = self.steps_pending.saturating_add(n);
                 Ok(None)
             }
             Command::SetTickRate(rate) => {
-                let params = SimParams { rate_hz: rate, ..self.params };
+                let params = SimParams {
+                    rate_hz: rate,
+                    ..self.params
+                };
                 params.validate()?;
                 for f in self.fabrics.values_mut() {
                     f.solver.set_params(params)?;
@@ -1039,21 +1449,43 @@ impl Session {
                 self.params = params;
                 Ok(None)
             }
-            Command::Camera { eye, target, fov_y_rad } => {
+            Command::Camera {
+                eye,
+                target,
+                fov_y_rad,
+            } => {
                 if let Some(c) = self.clients.get_mut(&client) {
                     c.camera = Some((eye, target, fov_y_rad));
                 }
                 Ok(None)
             }
-            Command::Subscribe { fabrics, rate_hz, geometry } => {
+            Command::Subscribe {
+                fabrics,
+                rate_hz,
+                geometry,
+            } => {
                 if let Some(bad) = fabrics.iter().find(|id| !self.fabrics.contains_key(id)) {
-                    return Err(ApiError::not_found("subscribe.fabric_ids", format!("no fabric {bad}")));
+                    return Err(ApiError::not_found(
+                        "subscribe.fabric_ids",
+                        format!("no fabric {bad}"),
+                    ));
                 }
-                let every = if rate_hz <= 0.0 { 1 } else { ((self.params.rate_hz / rate_hz).round() as u32).max(1) };
+                let every = if rate_hz <= 0.0 {
+                    1
+                } else {
+                    ((self.params.rate_hz / rate_hz).round() as u32).max(1)
+                };
                 if let Some(c) = self.clients.get_mut(&client) {
                     let only = (!fabrics.is_empty()).then(|| fabrics.into_iter().collect());
                     self.next_epoch += 1;
-                    c.sub = Some(Subscription { only, except: BTreeSet::new(), every, countdown: 0, epoch: self.next_epoch, geometry });
+                    c.sub = Some(Subscription {
+                        only,
+                        except: BTreeSet::new(),
+                        every,
+                        countdown: 0,
+                        epoch: self.next_epoch,
+                        geometry,
+                    });
                 }
                 Ok(None)
             }
@@ -1067,21 +1499,35 @@ impl Session {
                 // Re-attaching to the stream's own port or file: the old one
                 // lets go of it first. Otherwise the new one starts first, so
                 // a refusal leaves the old one running.
-                if self.rerun.as_ref().is_some_and(|old| old.target() == &target) {
+                if self
+                    .rerun
+                    .as_ref()
+                    .is_some_and(|old| old.target() == &target)
+                {
                     self.set_rerun(None);
                 }
-                let stream = twill_rerun::Stream::start(target.clone(), &self.name, attach.options).map_err(|e| ApiError::new(ErrorCode::FailedPrecondition, field, e.to_string()))?;
+                let stream = twill_rerun::Stream::start(target.clone(), &self.name, attach.options)
+                    .map_err(|e| {
+                        ApiError::new(ErrorCode::FailedPrecondition, field, e.to_string())
+                    })?;
                 let rerun = match &target {
                     twill_rerun::Target::Save { path } => path.display().to_string(),
                     t => t.viewer_url().unwrap_or_default(),
                 };
                 tracing::info!(session = %self.name, rerun = %target, "rerun stream attached");
                 self.set_rerun(Some(stream));
-                outcome(pb::Outcome { rerun, ..Default::default() })
+                outcome(pb::Outcome {
+                    rerun,
+                    ..Default::default()
+                })
             }
             Command::DetachRerun => {
                 if self.rerun.is_none() {
-                    return Err(ApiError::new(ErrorCode::FailedPrecondition, "detach_rerun", "this session has no Rerun stream"));
+                    return Err(ApiError::new(
+                        ErrorCode::FailedPrecondition,
+                        "detach_rerun",
+                        "this session has no Rerun stream",
+                    ));
                 }
                 self.set_rerun(None);
                 Ok(None)
@@ -1155,8 +1601,26 @@ impl Session {
         let interval = self.ctx.config.keyframe_interval_ticks as u64;
         let metrics = &self.ctx.metrics;
         for f in self.fabrics.values_mut() {
-            let wanted: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_none())).collect();
-            let wants_geometry: Vec<ClientId> = due.iter().copied().filter(|id| self.clients[id].sub.as_ref().is_some_and(|s| s.wants(f.id) && s.geometry.is_some())).collect();
+            let wanted: Vec<ClientId> = due
+                .iter()
+                .copied()
+                .filter(|id| {
+                    self.clients[id]
+                        .sub
+                        .as_ref()
+                        .is_some_and(|s| s.wants(f.id) && s.geometry.is_none())
+                })
+                .collect();
+            let wants_geometry: Vec<ClientId> = due
+                .iter()
+                .copied()
+                .filter(|id| {
+                    self.clients[id]
+                        .sub
+                        .as_ref()
+                        .is_some_and(|s| s.wants(f.id) && s.geometry.is_some())
+                })
+                .collect();
             if !wants_geometry.is_empty() {
                 let particles = f.solver.particles();
                 if particles.is_finite() {
@@ -1166,7 +1630,13 @@ impl Session {
                         .filter_map(|id| {
                             let c = &self.clients[id];
                             let sub = c.sub.as_ref()?;
-                            Some(GeometryClient { id: *id, epoch: sub.epoch, eye: c.camera.map(|(e, _, _)| e), sub: sub.geometry?, frames: c.frames.clone() })
+                            Some(GeometryClient {
+                                id: *id,
+                                epoch: sub.epoch,
+                                eye: c.camera.map(|(e, _, _)| e),
+                                sub: sub.geometry?,
+                                frames: c.frames.clone(),
+                            })
                         })
                         .collect();
                     let job = GeometryJob {
@@ -1197,35 +1667,56 @@ impl Session {
             let time_s = self.tick as f64 / self.params.rate_hz as f64;
             let (fid, pins, stats) = (f.id, f.pins(), f.stats);
             let tick = self.tick;
-            let frame = |kind: pb::FrameKind, key_id: u64, grid: &Grid, predictor: u32, data: Vec<u8>| {
-                let g = |a: [f32; 3]| Some(pb::Vec3 { x: a[0], y: a[1], z: a[2] });
-                encode(pb::server_message::Body::Frame(pb::Frame {
-                    fabric_id: fid,
-                    tick,
-                    time_s,
-                    kind: kind as i32,
-                    key_id,
-                    grid_min: g(grid.min),
-                    grid_max: g(grid.max),
-                    point_count,
-                    particles_per_point: species,
-                    predictor,
-                    data,
-                    pins: pins.clone(),
-                    colliders: colliders.clone(),
-                    stats: Some(stats),
-                    wind: Some(wind),
-                    row_length: row,
-                }))
-            };
+            let frame =
+                |kind: pb::FrameKind, key_id: u64, grid: &Grid, predictor: u32, data: Vec<u8>| {
+                    let g = |a: [f32; 3]| {
+                        Some(pb::Vec3 {
+                            x: a[0],
+                            y: a[1],
+                            z: a[2],
+                        })
+                    };
+                    encode(pb::server_message::Body::Frame(pb::Frame {
+                        fabric_id: fid,
+                        tick,
+                        time_s,
+                        kind: kind as i32,
+                        key_id,
+                        grid_min: g(grid.min),
+                        grid_max: g(grid.max),
+                        point_count,
+                        particles_per_point: species,
+                        predictor,
+                        data,
+                        pins: pins.clone(),
+                        colliders: colliders.clone(),
+                        stats: Some(stats),
+                        wind: Some(wind),
+                        row_length: row,
+                    }))
+                };
             // A delta against the current keyframe, unless a new keyframe is due.
-            let stale = f.key.as_ref().is_none_or(|k| self.tick.saturating_sub(k.made_tick) >= interval);
-            let delta_q = if stale { None } else { f.key.as_ref().and_then(|k| k.grid.quantize(&points)) };
+            let stale = f
+                .key
+                .as_ref()
+                .is_none_or(|k| self.tick.saturating_sub(k.made_tick) >= interval);
+            let delta_q = if stale {
+                None
+            } else {
+                f.key.as_ref().and_then(|k| k.grid.quantize(&points))
+            };
             let delta = match delta_q {
                 Some(q) => {
                     let k = f.key.as_ref().expect("delta needs a key");
-                    let data = codec::encode_delta(&q, &k.q, point_count as usize, row as usize, level);
-                    Some(frame(pb::FrameKind::Delta, k.id, &k.grid, codec::PREDICTOR, data))
+                    let data =
+                        codec::encode_delta(&q, &k.q, point_count as usize, row as usize, level);
+                    Some(frame(
+                        pb::FrameKind::Delta,
+                        k.id,
+                        &k.grid,
+                        codec::PREDICTOR,
+                        data,
+                    ))
                 }
                 None => {
                     let grid = Grid::around(&points, 0.05);
@@ -1233,9 +1724,17 @@ impl Session {
                         Some(q) => {
                             let id = f.next_key;
                             f.next_key += 1;
-                            let data = codec::encode_key(&q, point_count as usize, row as usize, level);
-                            let bytes = frame(pb::FrameKind::Key, id, &grid, codec::PREDICTOR, data);
-                            f.key = Some(Key { id, made_tick: self.tick, grid, q, bytes });
+                            let data =
+                                codec::encode_key(&q, point_count as usize, row as usize, level);
+                            let bytes =
+                                frame(pb::FrameKind::Key, id, &grid, codec::PREDICTOR, data);
+                            f.key = Some(Key {
+                                id,
+                                made_tick: self.tick,
+                                grid,
+                                q,
+                                bytes,
+                            });
                             None
                         }
                         // Not finite: the solver rolls back next tick; send nothing now.
@@ -1243,26 +1742,39 @@ impl Session {
                     }
                 }
             };
-            metrics.frame_encode.observe(encode_start.elapsed().as_secs_f64());
+            metrics
+                .frame_encode
+                .observe(encode_start.elapsed().as_secs_f64());
             let key = f.key.as_ref().expect("a key exists here");
             for id in wanted {
                 let c = self.clients.get_mut(&id).expect("due clients exist");
                 let mut queued = Vec::with_capacity(2);
                 if c.base.get(&f.id) != Some(&key.id) {
-                    queued.push(QueuedFrame { fabric: f.id, key: Some(key.id), topology: None, bytes: key.bytes.clone() });
+                    queued.push(QueuedFrame {
+                        fabric: f.id,
+                        key: Some(key.id),
+                        topology: None,
+                        bytes: key.bytes.clone(),
+                    });
                     c.base.insert(f.id, key.id);
                 }
                 if let Some(d) = &delta {
-                    queued.push(QueuedFrame { fabric: f.id, key: None, topology: None, bytes: d.clone() });
+                    queued.push(QueuedFrame {
+                        fabric: f.id,
+                        key: None,
+                        topology: None,
+                        bytes: d.clone(),
+                    });
                 }
                 for q in queued {
                     if let Some(lost) = c.frames.push(q) {
                         metrics.frames_dropped.inc();
                         // A lost keyframe: its deltas are useless, send a key next time.
                         if let Some(k) = lost.key
-                            && c.base.get(&lost.fabric) == Some(&k) {
-                                c.base.remove(&lost.fabric);
-                            }
+                            && c.base.get(&lost.fabric) == Some(&k)
+                        {
+                            c.base.remove(&lost.fabric);
+                        }
                     }
                 }
             }
@@ -1303,28 +1815,59 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
     // (client, fabric) → (subscription epoch, topology sent).
     let mut sent: HashMap<(ClientId, u32), (u64, u64)> = HashMap::new();
     while let Ok(job) = rx.recv() {
-        let fabric = twill_sim::tessellate::Fabric { particles: &job.particles, connectivity: &job.connectivity, draft: &job.draft, spacing_m: job.spacing_m, yarn_diameter_m: job.yarn_diameter_m };
+        let fabric = twill_sim::tessellate::Fabric {
+            particles: &job.particles,
+            connectivity: &job.connectivity,
+            draft: &job.draft,
+            spacing_m: job.spacing_m,
+            yarn_diameter_m: job.yarn_diameter_m,
+        };
         let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
-        for GeometryClient { id, epoch, eye, sub, frames } in &job.clients {
+        for GeometryClient {
+            id,
+            epoch,
+            eye,
+            sub,
+            frames,
+        } in &job.clients
+        {
             let (patches, options) = crate::geometry::plan(&fabric, *eye, sub);
             let topology = crate::geometry::topology_id(&patches, sub.ribbons, job.topology);
             // Ribbons face the eye, so their positions depend on it.
-            let key = (topology, sub.ribbons.then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)));
+            let key = (
+                topology,
+                sub.ribbons
+                    .then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)),
+            );
             let t0 = Instant::now();
-            let encoded = cache.entry(key).or_insert_with(|| crate::geometry::encode(job.fabric, job.tick, &fabric, &patches, &options, topology, level));
+            let encoded = cache.entry(key).or_insert_with(|| {
+                crate::geometry::encode(
+                    job.fabric, job.tick, &fabric, &patches, &options, topology, level,
+                )
+            });
             metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
             let first = sent.get(&(*id, job.fabric)) != Some(&(*epoch, topology));
-            let bytes = if first { encoded.with_topology() } else { encoded.without_topology.clone() };
+            let bytes = if first {
+                encoded.with_topology()
+            } else {
+                encoded.without_topology.clone()
+            };
             if first {
                 sent.insert((*id, job.fabric), (*epoch, topology));
             }
-            if let Some(lost) = frames.push(QueuedFrame { fabric: job.fabric, key: None, topology: first.then_some(topology), bytes }) {
+            if let Some(lost) = frames.push(QueuedFrame {
+                fabric: job.fabric,
+                key: None,
+                topology: first.then_some(topology),
+                bytes,
+            }) {
                 metrics.frames_dropped.inc();
                 // A lost topology: send it again with the next frame.
                 if let Some(t) = lost.topology
-                    && sent.get(&(*id, lost.fabric)) == Some(&(*epoch, t)) {
-                        sent.remove(&(*id, lost.fabric));
-                    }
+                    && sent.get(&(*id, lost.fabric)) == Some(&(*epoch, t))
+                {
+                    sent.remove(&(*id, lost.fabric));
+                }
             }
         }
         // Forget clients that no longer subscribe to this fabric.
@@ -1347,7 +1890,10 @@ impl Offline {
         let (tx, rx) = channel();
         let mut session = Session::new(name, rx, ServerCtx::new(config));
         session.params.rate_hz = session.ctx.config.tick_rate_hz;
-        Offline { session, _inbox: tx }
+        Offline {
+            session,
+            _inbox: tx,
+        }
     }
 
     /// Validates and applies one command, as the server would for an editor.
@@ -1416,13 +1962,29 @@ fn nth_target(target: twill_rerun::Target, session: &str, nth: u32) -> twill_rer
         }
         Target::Save { path } => {
             let text = path.to_string_lossy();
-            let safe: String = session.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+            let safe: String = session
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
             if text.contains("{session}") {
-                Target::Save { path: text.replace("{session}", &safe).into() }
+                Target::Save {
+                    path: text.replace("{session}", &safe).into(),
+                }
             } else if nth == 0 {
                 Target::Save { path }
             } else {
-                Target::Save { path: path.with_file_name(format!("{}-{safe}.rrd", path.file_stem().unwrap_or_default().to_string_lossy())) }
+                Target::Save {
+                    path: path.with_file_name(format!(
+                        "{}-{safe}.rrd",
+                        path.file_stem().unwrap_or_default().to_string_lossy()
+                    )),
+                }
             }
         }
         t => t,
@@ -1437,14 +1999,25 @@ fn relabel(mut e: ApiError, field: &str) -> ApiError {
 }
 
 /// The draft after a region edit (see `DraftRegion` in the proto).
-fn edit_region(old: &Draft, spec: &twill_sim::FabricSpec, s0: u32, t0: u32, width: u32, height: u32, warp_up: &[u8]) -> ApiResult<Draft> {
+fn edit_region(
+    old: &Draft,
+    spec: &twill_sim::FabricSpec,
+    s0: u32,
+    t0: u32,
+    width: u32,
+    height: u32,
+    warp_up: &[u8],
+) -> ApiResult<Draft> {
     let (s0, t0, w, h) = (s0 as usize, t0 as usize, width as usize, height as usize);
     let mut draft = if s0 + w <= old.ends() && t0 + h <= old.picks() {
         old.clone()
     } else {
         let (m, n) = (spec.warp_count, spec.weft_count);
         if s0 + w > m || t0 + h > n {
-            return Err(ApiError::range("edit_weave.region", format!("region {w}×{h} at ({s0},{t0}) is outside the {m}×{n} fabric")));
+            return Err(ApiError::range(
+                "edit_weave.region",
+                format!("region {w}×{h} at ({s0},{t0}) is outside the {m}×{n} fabric"),
+            ));
         }
         let mut bits = Vec::with_capacity(m * n);
         for t in 0..n {
@@ -1472,12 +2045,39 @@ mod tests {
     #[test]
     fn each_session_gets_its_own_share_of_a_server_wide_rerun_target() {
         use twill_rerun::Target;
-        let serve = Target::Serve { addr: "127.0.0.1:9876".into(), memory_limit: "1GiB".into() };
+        let serve = Target::Serve {
+            addr: "127.0.0.1:9876".into(),
+            memory_limit: "1GiB".into(),
+        };
         assert_eq!(nth_target(serve.clone(), "demo", 0), serve);
-        assert_eq!(nth_target(serve, "b", 2), Target::Serve { addr: "127.0.0.1:9878".into(), memory_limit: "1GiB".into() });
-        let save = Target::Save { path: "rec/twill.rrd".into() };
+        assert_eq!(
+            nth_target(serve, "b", 2),
+            Target::Serve {
+                addr: "127.0.0.1:9878".into(),
+                memory_limit: "1GiB".into()
+            }
+        );
+        let save = Target::Save {
+            path: "rec/twill.rrd".into(),
+        };
         assert_eq!(nth_target(save.clone(), "demo", 0), save);
-        assert_eq!(nth_target(save, "fit 2", 1), Target::Save { path: "rec/twill-fit_2.rrd".into() });
-        assert_eq!(nth_target(Target::Save { path: "{session}.rrd".into() }, "a/b", 0), Target::Save { path: "a_b.rrd".into() });
+        assert_eq!(
+            nth_target(save, "fit 2", 1),
+            Target::Save {
+                path: "rec/twill-fit_2.rrd".into()
+            }
+        );
+        assert_eq!(
+            nth_target(
+                Target::Save {
+                    path: "{session}.rrd".into()
+                },
+                "a/b",
+                0
+            ),
+            Target::Save {
+                path: "a_b.rrd".into()
+            }
+        );
     }
 }

@@ -76,7 +76,10 @@ impl Store {
     pub fn open(root: &Path, session: &str) -> io::Result<Store> {
         let dir = root.join(session);
         std::fs::create_dir_all(&dir)?;
-        let journal = OpenOptions::new().create(true).append(true).open(Self::journal_path(&dir))?;
+        let journal = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(Self::journal_path(&dir))?;
         Ok(Store { dir, journal })
     }
 
@@ -93,9 +96,21 @@ impl Store {
             return Ok(None);
         }
         let bytes = std::fs::read(&path)?;
-        let snap: SessionSnapshot = postcard::from_bytes(&bytes).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", path.display())))?;
+        let snap: SessionSnapshot = postcard::from_bytes(&bytes).map_err(|e| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("{}: {e}", path.display()),
+            )
+        })?;
         if snap.version != SNAPSHOT_VERSION {
-            return Err(io::Error::new(io::ErrorKind::InvalidData, format!("{}: version {} (this build reads {SNAPSHOT_VERSION})", path.display(), snap.version)));
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!(
+                    "{}: version {} (this build reads {SNAPSHOT_VERSION})",
+                    path.display(),
+                    snap.version
+                ),
+            ));
         }
         let mut raw = Vec::new();
         File::open(Self::journal_path(&self.dir))?.read_to_end(&mut raw)?;
@@ -103,13 +118,17 @@ impl Store {
         let mut at = 0usize;
         while at + 4 <= raw.len() {
             let len = u32::from_le_bytes(raw[at..at + 4].try_into().expect("4 bytes")) as usize;
-            let Some(body) = raw.get(at + 4..at + 4 + len) else { break };
+            let Some(body) = raw.get(at + 4..at + 4 + len) else {
+                break;
+            };
             if len < 12 {
                 break;
             }
             let tick = u64::from_le_bytes(body[..8].try_into().expect("8 bytes"));
             let client = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes"));
-            let Ok(msg) = pb::ClientMessage::decode(&body[12..]) else { break };
+            let Ok(msg) = pb::ClientMessage::decode(&body[12..]) else {
+                break;
+            };
             records.push(Record { tick, client, msg });
             at += 4 + len;
         }
@@ -167,15 +186,35 @@ mod tests {
             next_fabric: 1,
         };
         store.snapshot(&snap).unwrap();
-        let msg = pb::ClientMessage { seq: 3, command: Some(pb::client_message::Command::Pause(pb::Pause {})) };
+        let msg = pb::ClientMessage {
+            seq: 3,
+            command: Some(pb::client_message::Command::Pause(pb::Pause {})),
+        };
         store.append(9, 2, &msg).unwrap();
         store.append(11, 2, &msg).unwrap();
         // A record cut short by a crash.
         store.journal.write_all(&[40, 0, 0, 0, 1, 2]).unwrap();
         let (back, records) = store.load().unwrap().unwrap();
         assert_eq!(back.tick, 7);
-        assert_eq!(records, vec![Record { tick: 9, client: 2, msg: msg.clone() }, Record { tick: 11, client: 2, msg }]);
+        assert_eq!(
+            records,
+            vec![
+                Record {
+                    tick: 9,
+                    client: 2,
+                    msg: msg.clone()
+                },
+                Record {
+                    tick: 11,
+                    client: 2,
+                    msg
+                }
+            ]
+        );
         store.snapshot(&back).unwrap();
-        assert!(store.load().unwrap().unwrap().1.is_empty(), "a snapshot empties the journal");
+        assert!(
+            store.load().unwrap().unwrap().1.is_empty(),
+            "a snapshot empties the journal"
+        );
     }
 }

@@ -3,18 +3,47 @@
 use std::process::Command;
 
 fn twill(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(args).output().expect("run twill");
-    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(args)
+        .output()
+        .expect("run twill");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
 fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
-    let (ok, stdout, stderr) = twill(&["bench", "--sizes", "8,12", "--models", "pair,single", "--threads", "1,2", "--seconds", "0.05", "--json"]);
+    let (ok, stdout, stderr) = twill(&[
+        "bench",
+        "--sizes",
+        "8,12",
+        "--models",
+        "pair,single",
+        "--threads",
+        "1,2",
+        "--seconds",
+        "0.05",
+        "--json",
+    ]);
     assert!(ok, "{stderr}");
-    let rows: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("a JSON object per line")).collect();
+    let rows: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
+        .collect();
     assert_eq!(rows.len(), 2 * 2 * 2, "sizes × threads × models:\n{stdout}");
     for row in &rows {
-        for field in ["model", "backend", "size", "threads", "substeps_per_s", "particle_updates_per_s", "pair_single_ratio"] {
+        for field in [
+            "model",
+            "backend",
+            "size",
+            "threads",
+            "substeps_per_s",
+            "particle_updates_per_s",
+            "pair_single_ratio",
+        ] {
             assert!(row.get(field).is_some(), "{field} missing in {row}");
         }
         let species = if row["model"] == "pair" { 2.0 } else { 1.0 };
@@ -22,7 +51,10 @@ fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
         let substeps = row["substeps_per_s"].as_f64().unwrap();
         assert!(substeps > 0.0);
         let updates = row["particle_updates_per_s"].as_f64().unwrap();
-        assert!((updates - substeps * species * size * size).abs() <= 1e-6 * updates, "updates = substeps × particles: {row}");
+        assert!(
+            (updates - substeps * species * size * size).abs() <= 1e-6 * updates,
+            "updates = substeps × particles: {row}"
+        );
     }
 }
 
@@ -46,15 +78,35 @@ fn demo_runs_for_a_simulated_second() {
 #[test]
 fn render_draws_the_swatch_at_three_scales() {
     let dir = std::env::temp_dir().join(format!("twill-render-{}", std::process::id()));
-    let (ok, stdout, stderr) = twill(&["render", "--out-dir", dir.to_str().unwrap(), "--width", "160", "--height", "120"]);
+    let (ok, stdout, stderr) = twill(&[
+        "render",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--width",
+        "160",
+        "--height",
+        "120",
+    ]);
     assert!(ok, "{stderr}");
     for name in ["panel", "yarn", "fiber"] {
         let bytes = std::fs::read(dir.join(format!("{name}.png"))).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name}.png is a PNG");
         // "wrote DIR/NAME.png (P% covered)": the fabric fills part of the frame.
-        let line = stdout.lines().find(|l| l.contains(&format!("{name}.png"))).unwrap();
-        let covered: f32 = line.rsplit('(').next().unwrap().trim_end_matches("% covered)").parse().unwrap();
-        assert!(covered > 10.0, "{name}: only {covered}% of the picture is fabric");
+        let line = stdout
+            .lines()
+            .find(|l| l.contains(&format!("{name}.png")))
+            .unwrap();
+        let covered: f32 = line
+            .rsplit('(')
+            .next()
+            .unwrap()
+            .trim_end_matches("% covered)")
+            .parse()
+            .unwrap();
+        assert!(
+            covered > 10.0,
+            "{name}: only {covered}% of the picture is fabric"
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -65,16 +117,32 @@ fn render_draws_the_swatch_at_three_scales() {
 fn serve_prints_its_address_and_stops_on_sigterm() {
     use std::io::{BufRead, BufReader, Read, Write};
     let mut child = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "8", "--editor-token", "e1", "--viewer-token", "v1"])
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--demo-size",
+            "8",
+            "--editor-token",
+            "e1",
+            "--viewer-token",
+            "v1",
+        ])
         .env("TWILL_LOG", "warn")
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("start twill serve");
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let first = lines.next().unwrap().unwrap();
-    let addr = first.strip_prefix("twill listening on http://").unwrap_or_else(|| panic!("first line {first:?}")).to_owned();
+    let addr = first
+        .strip_prefix("twill listening on http://")
+        .unwrap_or_else(|| panic!("first line {first:?}"))
+        .to_owned();
     let second = lines.next().unwrap().unwrap();
-    assert!(second.contains("viewer token v1") && second.contains("editor token e1"), "{second}");
+    assert!(
+        second.contains("viewer token v1") && second.contains("editor token e1"),
+        "{second}"
+    );
     let get = |path: &str| {
         let mut s = std::net::TcpStream::connect(&addr).unwrap();
         write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").unwrap();
@@ -86,12 +154,28 @@ fn serve_prints_its_address_and_stops_on_sigterm() {
     // The demo session ticks at 60 Hz.
     std::thread::sleep(std::time::Duration::from_millis(500));
     let metrics = get("/metrics");
-    for name in ["twill_sessions 1", "twill_particles 128", "twill_tick_duration_seconds_bucket", "twill_frames_dropped_total", "twill_bytes_out_total", "twill_commands_accepted_total 3"] {
+    for name in [
+        "twill_sessions 1",
+        "twill_particles 128",
+        "twill_tick_duration_seconds_bucket",
+        "twill_frames_dropped_total",
+        "twill_bytes_out_total",
+        "twill_commands_accepted_total 3",
+    ] {
         assert!(metrics.contains(name), "{name} missing from\n{metrics}");
     }
-    let ticks: f64 = metrics.lines().find_map(|l| l.strip_prefix("twill_ticks_total ")).unwrap().trim().parse().unwrap();
+    let ticks: f64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("twill_ticks_total "))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
     assert!(ticks >= 15.0, "{ticks} ticks in 0.5 s");
-    let kill = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(kill.success());
     let status = child.wait().unwrap();
     assert!(status.success(), "exit status {status}");
@@ -103,7 +187,13 @@ fn serve_refuses_a_bad_config_naming_the_field() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("bad.toml");
     std::fs::write(&path, "tick_rate_hz = 1000.0\n").unwrap();
-    let (ok, _, err) = twill(&["serve", "--addr", "127.0.0.1:0", "--config", path.to_str().unwrap()]);
+    let (ok, _, err) = twill(&[
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--config",
+        path.to_str().unwrap(),
+    ]);
     assert!(!ok);
     assert!(err.contains("tick_rate_hz"), "{err}");
 }

@@ -11,36 +11,77 @@ fn checks_dir() -> PathBuf {
 
 /// Run `twill export` and return (triangles, strips, vertices) it reports.
 fn export(scale: &str, out: &std::path::Path) -> (usize, usize, usize) {
-    let output = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "--scale", scale, "--size", "16", "--out"]).arg(out).output().unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["export", "--scale", scale, "--size", "16", "--out"])
+        .arg(out)
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     // "wrote PATH: T triangles, S line strips, V vertices"
-    let numbers: Vec<usize> = stdout.rsplit(':').next().unwrap().split(|c: char| !c.is_ascii_digit()).filter(|s| !s.is_empty()).map(|s| s.parse().unwrap()).collect();
+    let numbers: Vec<usize> = stdout
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect();
     (numbers[0], numbers[1], numbers[2])
 }
 
 fn json_lines(cmd: &mut Command, what: &str) -> Vec<serde_json::Value> {
-    let output = cmd.output().unwrap_or_else(|e| panic!("{what} did not start ({e}); run scripts/test, which installs it"));
+    let output = cmd.output().unwrap_or_else(|e| {
+        panic!("{what} did not start ({e}); run scripts/test, which installs it")
+    });
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{what} failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
-    stdout.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect()
+    assert!(
+        output.status.success(),
+        "{what} failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    stdout
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 #[test]
 fn glb_exports_pass_the_khronos_validator_at_every_scale() {
     let dir = std::env::temp_dir().join(format!("twill-export-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    assert!(checks_dir().join("node_modules/gltf-validator").exists(), "the glTF validator is not installed: run scripts/test");
+    assert!(
+        checks_dir().join("node_modules/gltf-validator").exists(),
+        "the glTF validator is not installed: run scripts/test"
+    );
     for scale in ["panel", "yarn", "fiber"] {
         let path = dir.join(format!("{scale}.glb"));
         let (triangles, _strips, vertices) = export(scale, &path);
-        let report = json_lines(Command::new("node").arg(checks_dir().join("validate.mjs")).arg(&path), "node (gltf-validator)");
+        let report = json_lines(
+            Command::new("node")
+                .arg(checks_dir().join("validate.mjs"))
+                .arg(&path),
+            "node (gltf-validator)",
+        );
         assert_eq!(report.len(), 1);
         let r = &report[0];
         assert_eq!(r["numErrors"], 0, "{scale}: {r}");
         assert_eq!(r["numWarnings"], 0, "{scale}: {r}");
-        assert_eq!(r["totalVertexCount"].as_u64().unwrap() as usize, vertices, "{scale}: {r}");
-        assert_eq!(r["totalTriangleCount"].as_u64().unwrap() as usize, triangles, "{scale}: {r}");
+        assert_eq!(
+            r["totalVertexCount"].as_u64().unwrap() as usize,
+            vertices,
+            "{scale}: {r}"
+        );
+        assert_eq!(
+            r["totalTriangleCount"].as_u64().unwrap() as usize,
+            triangles,
+            "{scale}: {r}"
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -52,19 +93,45 @@ fn obj_exports_load_in_trimesh() {
     for scale in ["panel", "yarn"] {
         let path = dir.join(format!("{scale}.obj"));
         let (triangles, _, vertices) = export(scale, &path);
-        let report = json_lines(Command::new("python3").arg(checks_dir().join("check_obj.py")).arg(&path), "python3 (trimesh)");
-        assert_eq!(report[0]["faces"].as_u64().unwrap() as usize, triangles, "{scale}: {}", report[0]);
-        assert_eq!(report[0]["vertices"].as_u64().unwrap() as usize, vertices, "{scale}: {}", report[0]);
+        let report = json_lines(
+            Command::new("python3")
+                .arg(checks_dir().join("check_obj.py"))
+                .arg(&path),
+            "python3 (trimesh)",
+        );
+        assert_eq!(
+            report[0]["faces"].as_u64().unwrap() as usize,
+            triangles,
+            "{scale}: {}",
+            report[0]
+        );
+        assert_eq!(
+            report[0]["vertices"].as_u64().unwrap() as usize,
+            vertices,
+            "{scale}: {}",
+            report[0]
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn export_refuses_unknown_formats_and_scenarios() {
-    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "--out", "/tmp/fabric.stl"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["export", "--out", "/tmp/fabric.stl"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("use .glb or .obj"));
-    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", "no-such-scenario.toml", "--out", "/tmp/fabric.glb"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args([
+            "export",
+            "no-such-scenario.toml",
+            "--out",
+            "/tmp/fabric.glb",
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scenario.toml"));
 }
@@ -73,11 +140,22 @@ fn export_refuses_unknown_formats_and_scenarios() {
 fn a_scenario_exports_every_fabric_at_its_end() {
     let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/tie.toml");
     let path = std::env::temp_dir().join(format!("twill-tie-{}.glb", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_twill")).args(["export", scenario, "--scale", "panel", "--out"]).arg(&path).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["export", scenario, "--scale", "panel", "--out"])
+        .arg(&path)
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // Both blades, whole: 2·17·79 + 2·9·69 triangles, 18·80 + 10·70 vertices.
-    assert!(stdout.contains("3928 triangles") && stdout.contains("2140 vertices"), "{stdout}");
+    assert!(
+        stdout.contains("3928 triangles") && stdout.contains("2140 vertices"),
+        "{stdout}"
+    );
     assert_eq!(&std::fs::read(&path).unwrap()[..4], b"glTF");
     std::fs::remove_file(&path).ok();
 }

@@ -15,7 +15,17 @@ struct Server {
 }
 
 fn serve(state: &Path) -> Result<Server> {
-    serve_with(state, &["--demo-size", "16", "--editor-token", "ed", "--viewer-token", "vi"])
+    serve_with(
+        state,
+        &[
+            "--demo-size",
+            "16",
+            "--editor-token",
+            "ed",
+            "--viewer-token",
+            "vi",
+        ],
+    )
 }
 
 fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
@@ -29,7 +39,10 @@ fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
         .spawn()?;
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let first = lines.next().context("no output")??;
-    let addr = first.strip_prefix("twill listening on http://").context("first line")?.to_owned();
+    let addr = first
+        .strip_prefix("twill listening on http://")
+        .context("first line")?
+        .to_owned();
     std::thread::spawn(move || for _ in lines {});
     Ok(Server { child, addr })
 }
@@ -46,14 +59,40 @@ async fn acknowledged_edits_survive_kill_9() -> Result<()> {
     let mut s = serve(&dir)?;
     let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "a")).await?;
     let demo = c.welcome.fabrics[0].fabric_id;
-    let wind = pb::Wind { velocity: cmd::v3(-0.5, 0.0, 0.8), ..Default::default() };
+    let wind = pb::Wind {
+        velocity: cmd::v3(-0.5, 0.0, 0.8),
+        ..Default::default()
+    };
     c.ok(Cmd::SetWind(pb::SetWind { wind: Some(wind) })).await?;
-    let pin = c.ok(cmd::pin(demo, 3, 15, cmd::v3(0.02, 1.45, 0.03))).await?;
-    let sphere = pb::Collider { shape: Some(pb::collider::Shape::Sphere(pb::Sphere { center: cmd::v3(0.0, 1.2, 0.1), radius: 0.05 })), thickness_m: 0.0, friction: 0.3 };
-    c.ok(Cmd::AddCollider(pb::AddCollider { collider: Some(sphere) })).await?;
+    let pin = c
+        .ok(cmd::pin(demo, 3, 15, cmd::v3(0.02, 1.45, 0.03)))
+        .await?;
+    let sphere = pb::Collider {
+        shape: Some(pb::collider::Shape::Sphere(pb::Sphere {
+            center: cmd::v3(0.0, 1.2, 0.1),
+            radius: 0.05,
+        })),
+        thickness_m: 0.0,
+        friction: 0.3,
+    };
+    c.ok(Cmd::AddCollider(pb::AddCollider {
+        collider: Some(sphere),
+    }))
+    .await?;
     let y = 1.4875;
-    let stroke = pb::Cut { points: vec![pb::Vec3 { x: -0.1, y, z: 0.0 }, pb::Vec3 { x: 0.1, y, z: 0.0 }], direction: cmd::v3(0.0, 0.0, 1.0) };
-    let cut = c.ok(Cmd::Tear(pb::Tear { fabric_id: demo, how: Some(pb::tear::How::Cut(stroke)) })).await?;
+    let stroke = pb::Cut {
+        points: vec![
+            pb::Vec3 { x: -0.1, y, z: 0.0 },
+            pb::Vec3 { x: 0.1, y, z: 0.0 },
+        ],
+        direction: cmd::v3(0.0, 0.0, 1.0),
+    };
+    let cut = c
+        .ok(Cmd::Tear(pb::Tear {
+            fabric_id: demo,
+            how: Some(pb::tear::How::Cut(stroke)),
+        }))
+        .await?;
     let mut torn = cut.outcome.unwrap().torn.unwrap().warp;
     torn.sort();
     assert!(!torn.is_empty());
@@ -64,18 +103,34 @@ async fn acknowledged_edits_survive_kill_9() -> Result<()> {
     let mut s2 = serve(&dir)?;
     let c2 = Client::connect(&session_url(&s2.addr, "demo", "ed", "b")).await?;
     let w = &c2.welcome;
-    assert!(w.tick >= cut.tick - 1, "restored at tick {} (the cut was acked for {})", w.tick, cut.tick);
+    assert!(
+        w.tick >= cut.tick - 1,
+        "restored at tick {} (the cut was acked for {})",
+        w.tick,
+        cut.tick
+    );
     assert_eq!(w.wind, Some(wind));
     // The demo's floor, then ours.
     assert_eq!(w.colliders.len(), 2);
     assert_eq!(w.colliders[1].collider, Some(sphere));
-    let f = w.fabrics.iter().find(|f| f.fabric_id == demo).context("the demo fabric")?;
-    let p = f.pins.iter().find(|p| p.pin_id == pin.outcome.as_ref().unwrap().pin_ids[0]).context("the pin")?;
+    let f = w
+        .fabrics
+        .iter()
+        .find(|f| f.fabric_id == demo)
+        .context("the demo fabric")?;
+    let p = f
+        .pins
+        .iter()
+        .find(|p| p.pin_id == pin.outcome.as_ref().unwrap().pin_ids[0])
+        .context("the pin")?;
     assert_eq!((p.s, p.t, p.target), (3, 15, cmd::v3(0.02, 1.45, 0.03)));
     let mut got = f.torn.clone().unwrap().warp;
     got.sort();
     // Strain may have torn more since; every link the cut tore is still torn.
-    assert!(torn.iter().all(|l| got.contains(l)), "cut {torn:?}, restored {got:?}");
+    assert!(
+        torn.iter().all(|l| got.contains(l)),
+        "cut {torn:?}, restored {got:?}"
+    );
     s2.child.kill()?;
     s2.child.wait()?;
     let _ = std::fs::remove_dir_all(&dir);
@@ -90,7 +145,12 @@ async fn sigterm_saves_the_session_and_closes_clients_with_a_reason() -> Result<
     c.ok(cmd::subscribe_all(10.0)).await?;
     let t0 = c.next_frame(c.welcome.fabrics[0].fabric_id).await?;
     std::thread::sleep(std::time::Duration::from_millis(300));
-    assert!(Command::new("kill").args(["-TERM", &s.child.id().to_string()]).status()?.success());
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &s.child.id().to_string()])
+            .status()?
+            .success()
+    );
     let mut closing = None;
     let err = loop {
         match c.next().await {
@@ -106,12 +166,20 @@ async fn sigterm_saves_the_session_and_closes_clients_with_a_reason() -> Result<
     assert!(err.contains("Away"), "closed with 1001: {err}");
     assert!(s.child.wait()?.success(), "exit 0");
     assert!(dir.join("demo/snapshot.bin").is_file());
-    assert_eq!(std::fs::metadata(dir.join("demo/journal.bin"))?.len(), 0, "the final snapshot holds everything");
+    assert_eq!(
+        std::fs::metadata(dir.join("demo/journal.bin"))?.len(),
+        0,
+        "the final snapshot holds everything"
+    );
 
     // The restart continues from where it stopped.
     let mut s2 = serve(&dir)?;
     let c2 = Client::connect(&session_url(&s2.addr, "demo", "vi", "again")).await?;
-    assert!(c2.welcome.tick > t0, "restored at tick {} after frame {t0}", c2.welcome.tick);
+    assert!(
+        c2.welcome.tick > t0,
+        "restored at tick {} after frame {t0}",
+        c2.welcome.tick
+    );
     assert_eq!(c2.welcome.fabrics.len(), 1);
     s2.child.kill()?;
     s2.child.wait()?;
@@ -126,11 +194,22 @@ fn http(addr: &str, request: &str) -> Result<(u16, String)> {
     let mut out = String::new();
     s.read_to_string(&mut out)?;
     let status = out.split_whitespace().nth(1).context("status")?.parse()?;
-    Ok((status, out.split_once("\r\n\r\n").map(|(_, b)| b.to_owned()).unwrap_or_default()))
+    Ok((
+        status,
+        out.split_once("\r\n\r\n")
+            .map(|(_, b)| b.to_owned())
+            .unwrap_or_default(),
+    ))
 }
 
 fn post_session(addr: &str, admin: &str, body: &str) -> Result<(u16, String)> {
-    http(addr, &format!("POST /v1/sessions HTTP/1.0\r\nHost: {addr}\r\nAuthorization: Bearer {admin}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}", body.len()))
+    http(
+        addr,
+        &format!(
+            "POST /v1/sessions HTTP/1.0\r\nHost: {addr}\r\nAuthorization: Bearer {admin}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        ),
+    )
 }
 
 /// An instance that leaves (SIGTERM) hands its sessions to another: the
@@ -140,27 +219,61 @@ fn post_session(addr: &str, admin: &str, body: &str) -> Result<(u16, String)> {
 async fn a_created_session_moves_to_another_instance() -> Result<()> {
     let dir = state_dir("move");
     let mut a = serve_with(&dir, &["--no-demo", "--admin-token", "adm"])?;
-    assert_eq!(post_session(&a.addr, "wrong", r#"{"name":"atelier"}"#)?.0, 401);
+    assert_eq!(
+        post_session(&a.addr, "wrong", r#"{"name":"atelier"}"#)?.0,
+        401
+    );
     assert_eq!(post_session(&a.addr, "adm", r#"{"name":"../etc"}"#)?.0, 400);
-    let (status, body) = post_session(&a.addr, "adm", r#"{"name":"atelier","editor_token":"ed-a"}"#)?;
+    let (status, body) = post_session(
+        &a.addr,
+        "adm",
+        r#"{"name":"atelier","editor_token":"ed-a"}"#,
+    )?;
     assert_eq!(status, 201, "{body}");
     assert!(body.contains("\"editor_token\":\"ed-a\""), "{body}");
-    assert_eq!(post_session(&a.addr, "adm", r#"{"name":"atelier"}"#)?.0, 409);
+    assert_eq!(
+        post_session(&a.addr, "adm", r#"{"name":"atelier"}"#)?.0,
+        409
+    );
 
     let mut c = Client::connect(&session_url(&a.addr, "atelier", "ed-a", "designer")).await?;
     assert!(c.welcome.fabrics.is_empty());
-    let made = c.ok(Cmd::CreateFabric(pb::CreateFabric { warp_count: 12, weft_count: 10, preset: "denim-twill".into(), pin_edge: pb::Edge::Top as i32, ..Default::default() })).await?;
+    let made = c
+        .ok(Cmd::CreateFabric(pb::CreateFabric {
+            warp_count: 12,
+            weft_count: 10,
+            preset: "denim-twill".into(),
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        }))
+        .await?;
     let id = made.outcome.unwrap().fabric_id;
     c.ok(cmd::pin(id, 5, 9, None)).await?;
-    assert!(Command::new("kill").args(["-TERM", &a.child.id().to_string()]).status()?.success());
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &a.child.id().to_string()])
+            .status()?
+            .success()
+    );
     assert!(a.child.wait()?.success());
 
     let mut b = serve_with(&dir, &["--no-demo"])?;
-    let (_, list) = http(&b.addr, &format!("GET /v1/sessions HTTP/1.0\r\nHost: {}\r\n\r\n", b.addr))?;
+    let (_, list) = http(
+        &b.addr,
+        &format!("GET /v1/sessions HTTP/1.0\r\nHost: {}\r\n\r\n", b.addr),
+    )?;
     assert_eq!(list.trim(), "[]", "nothing runs until a client asks");
     let c2 = Client::connect(&session_url(&b.addr, "atelier", "ed-a", "designer")).await?;
-    let f = c2.welcome.fabrics.iter().find(|f| f.fabric_id == id).context("the fabric moved")?;
-    assert_eq!((f.warp_count, f.weft_count, f.preset.as_str()), (12, 10, "denim-twill"));
+    let f = c2
+        .welcome
+        .fabrics
+        .iter()
+        .find(|f| f.fabric_id == id)
+        .context("the fabric moved")?;
+    assert_eq!(
+        (f.warp_count, f.weft_count, f.preset.as_str()),
+        (12, 10, "denim-twill")
+    );
     assert_eq!(f.pins.len(), 13, "the top edge and the extra pin");
     b.child.kill()?;
     b.child.wait()?;

@@ -30,14 +30,20 @@ fn curtain() -> Command {
         weft_count: M,
         preset: "cotton-plain".into(),
         spacing_m: 0.01,
-        placement: Some(pb::Placement { kind: pb::PlacementKind::Hanging as i32, origin: cmd::v3(0.0, 1.5, 0.0), rotation: None }),
+        placement: Some(pb::Placement {
+            kind: pb::PlacementKind::Hanging as i32,
+            origin: cmd::v3(0.0, 1.5, 0.0),
+            rotation: None,
+        }),
         pin_edge: pb::Edge::Top as i32,
         ..Default::default()
     })
 }
 
 fn calm() -> Command {
-    Command::SetWind(pb::SetWind { wind: Some(pb::Wind::default()) })
+    Command::SetWind(pb::SetWind {
+        wind: Some(pb::Wind::default()),
+    })
 }
 
 fn code(e: &pb::Error) -> ErrorCode {
@@ -50,9 +56,10 @@ async fn frame_ticks(c: &mut Client, fabric: u32, span: Duration) -> Result<Vec<
     let mut ticks = Vec::new();
     while let Ok(m) = tokio::time::timeout_at(end, c.next()).await {
         if let Some(Body::Frame(f)) = m?.body
-            && f.fabric_id == fabric {
-                ticks.push(f.tick);
-            }
+            && f.fabric_id == fabric
+        {
+            ticks.push(f.tick);
+        }
     }
     Ok(ticks)
 }
@@ -76,9 +83,18 @@ async fn welcome_carries_the_demo_session_and_frames_decode() -> Result<()> {
         assert_eq!(w.tick_rate_hz, 60.0);
         assert_eq!(w.fabrics.len(), 1, "the demo fabric");
         let f = &w.fabrics[0];
-        assert_eq!((f.warp_count, f.weft_count, f.particles_per_point), (16, 16, 2));
+        assert_eq!(
+            (f.warp_count, f.weft_count, f.particles_per_point),
+            (16, 16, 2)
+        );
         assert_eq!(f.pins.len(), 16, "the top edge is pinned");
-        assert!(w.wind.as_ref().and_then(|w| w.velocity).is_some_and(|v| v.z > 1.0), "the demo breeze");
+        assert!(
+            w.wind
+                .as_ref()
+                .and_then(|w| w.velocity)
+                .is_some_and(|v| v.z > 1.0),
+            "the demo breeze"
+        );
         assert!(w.clients.iter().any(|c| c.name == "alice"));
         let id = f.fabric_id;
         c.ok(cmd::subscribe_all(0.0)).await?;
@@ -90,7 +106,10 @@ async fn welcome_carries_the_demo_session_and_frames_decode() -> Result<()> {
         // Top edge pinned at y = 1.5; the rest hangs below it.
         let top = v.point(8, 0).unwrap();
         assert!((top[1] - 1.5).abs() < 1e-3, "top {top:?}");
-        assert!(dist(top, v.point(8, 15).unwrap()) > 0.05, "the rest hangs below the top edge");
+        assert!(
+            dist(top, v.point(8, 15).unwrap()) > 0.05,
+            "the rest hangs below the top edge"
+        );
         server.shutdown().await
     })
     .await
@@ -106,32 +125,86 @@ async fn pins_hold_move_and_release() -> Result<()> {
         let id = ack.outcome.as_ref().unwrap().fabric_id;
         assert!(ack.tick > 0);
         assert_eq!(c.fabrics[&id].info.pins.len(), M as usize);
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 60.0, ..Default::default() })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![id],
+            rate_hz: 60.0,
+            ..Default::default()
+        }))
+        .await?;
 
         let target = [-0.05, 1.35, 0.05];
-        let ack = c.ok(cmd::pin(id, 0, M - 1, cmd::v3(target[0], target[1], target[2]))).await?;
+        let ack = c
+            .ok(cmd::pin(
+                id,
+                0,
+                M - 1,
+                cmd::v3(target[0], target[1], target[2]),
+            ))
+            .await?;
         let pin = ack.outcome.unwrap().pin_ids[0];
         c.frame_at(id, ack.tick + 30).await?;
         let p = c.fabrics[&id].point(0, M - 1).unwrap();
-        assert!(dist(p, target) < 2e-3, "the pinned corner is at {p:?}, not {target:?}");
+        assert!(
+            dist(p, target) < 2e-3,
+            "the pinned corner is at {p:?}, not {target:?}"
+        );
         let frame = c.fabrics[&id].last_frame.clone().unwrap();
-        assert!(frame.pins.iter().any(|ps| ps.pin_id == pin && ps.s == 0 && ps.t == M - 1));
+        assert!(
+            frame
+                .pins
+                .iter()
+                .any(|ps| ps.pin_id == pin && ps.s == 0 && ps.t == M - 1)
+        );
 
         // A drag: the corner follows the pin.
         let moved = [0.02, 1.3, 0.08];
-        let ack = c.ok(Command::MovePin(pb::MovePin { fabric_id: id, pin_id: pin, target: cmd::v3(moved[0], moved[1], moved[2]) })).await?;
+        let ack = c
+            .ok(Command::MovePin(pb::MovePin {
+                fabric_id: id,
+                pin_id: pin,
+                target: cmd::v3(moved[0], moved[1], moved[2]),
+            }))
+            .await?;
         c.frame_at(id, ack.tick + 30).await?;
         let p = c.fabrics[&id].point(0, M - 1).unwrap();
-        assert!(dist(p, moved) < 2e-3, "the dragged corner is at {p:?}, not {moved:?}");
+        assert!(
+            dist(p, moved) < 2e-3,
+            "the dragged corner is at {p:?}, not {moved:?}"
+        );
 
         // Released, it falls back below the pin.
-        let ack = c.ok(Command::Unpin(pb::Unpin { fabric_id: id, pin_ids: vec![pin] })).await?;
+        let ack = c
+            .ok(Command::Unpin(pb::Unpin {
+                fabric_id: id,
+                pin_ids: vec![pin],
+            }))
+            .await?;
         c.frame_at(id, ack.tick + 60).await?;
         let v = &c.fabrics[&id];
-        assert!(v.last_frame.as_ref().unwrap().pins.iter().all(|ps| ps.pin_id != pin));
-        assert!(v.point(0, M - 1).unwrap()[1] < 1.29, "the released corner fell");
-        let e = refused(&mut c, Command::Unpin(pb::Unpin { fabric_id: id, pin_ids: vec![pin] })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::NotFound, "unpin.pin_ids"));
+        assert!(
+            v.last_frame
+                .as_ref()
+                .unwrap()
+                .pins
+                .iter()
+                .all(|ps| ps.pin_id != pin)
+        );
+        assert!(
+            v.point(0, M - 1).unwrap()[1] < 1.29,
+            "the released corner fell"
+        );
+        let e = refused(
+            &mut c,
+            Command::Unpin(pb::Unpin {
+                fabric_id: id,
+                pin_ids: vec![pin],
+            }),
+        )
+        .await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::NotFound, "unpin.pin_ids")
+        );
         server.shutdown().await
     })
     .await
@@ -144,11 +217,18 @@ async fn a_cut_tears_links_separates_the_fabric_and_reset_restores_it() -> Resul
         let mut c = editor(&server, "alice").await?;
         c.ok(calm()).await?;
         let id = c.ok(curtain()).await?.outcome.unwrap().fabric_id;
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![id],
+            rate_hz: 0.0,
+            ..Default::default()
+        }))
+        .await?;
         c.next_frame(id).await?;
         // A horizontal stroke between rows t = 11 and t = 12, across the width.
         let y = 1.5 - 0.115;
-        let ack = c.ok(cmd::cut(id, &[[-0.05, y, 0.0], [0.3, y, 0.0]])).await?;
+        let ack = c
+            .ok(cmd::cut(id, &[[-0.05, y, 0.0], [0.3, y, 0.0]]))
+            .await?;
         let torn = ack.outcome.unwrap().torn.unwrap();
         let want: Vec<u32> = (0..M).map(|s| 11 * M + s).collect();
         let mut got = torn.warp.clone();
@@ -164,21 +244,47 @@ async fn a_cut_tears_links_separates_the_fabric_and_reset_restores_it() -> Resul
         assert!(gap > 0.05, "the two sides of the cut are {gap} m apart");
 
         // Links by index, and mending.
-        let ack = c.ok(Command::Tear(pb::Tear { fabric_id: id, how: Some(pb::tear::How::Links(pb::Links { weft: vec![0, 1], warp: vec![] })) })).await?;
+        let ack = c
+            .ok(Command::Tear(pb::Tear {
+                fabric_id: id,
+                how: Some(pb::tear::How::Links(pb::Links {
+                    weft: vec![0, 1],
+                    warp: vec![],
+                })),
+            }))
+            .await?;
         assert_eq!(ack.outcome.unwrap().torn.unwrap().weft, vec![0, 1]);
-        let ack = c.ok(Command::Mend(pb::Mend { fabric_id: id, links: Some(pb::Links { weft: vec![1], warp: vec![] }) })).await?;
+        let ack = c
+            .ok(Command::Mend(pb::Mend {
+                fabric_id: id,
+                links: Some(pb::Links {
+                    weft: vec![1],
+                    warp: vec![],
+                }),
+            }))
+            .await?;
         assert_eq!(ack.outcome.unwrap().mended.unwrap().weft, vec![1]);
 
         // Reset: untorn, the creation pins only, back at rest.
         let ack = c.ok(Command::Reset(pb::Reset { fabric_id: id })).await?;
         let info = ack.outcome.unwrap().fabric.unwrap();
         assert_eq!(info.pins.len(), M as usize);
-        assert!(info.torn.as_ref().is_none_or(|t| t.weft.is_empty() && t.warp.is_empty()));
+        assert!(
+            info.torn
+                .as_ref()
+                .is_none_or(|t| t.weft.is_empty() && t.warp.is_empty())
+        );
         c.frame_at(id, ack.tick + 2).await?;
         let v = &c.fabrics[&id];
-        assert!(v.torn_warp.is_empty() && v.torn_weft.is_empty(), "LinkEdits{{reset}} cleared the torn set");
+        assert!(
+            v.torn_warp.is_empty() && v.torn_weft.is_empty(),
+            "LinkEdits{{reset}} cleared the torn set"
+        );
         let p = v.point(12, 12).unwrap();
-        assert!(dist(p, [0.12, 1.5 - 0.12, 0.0]) < 0.01, "back near rest: {p:?}");
+        assert!(
+            dist(p, [0.12, 1.5 - 0.12, 0.0]) < 0.01,
+            "back near rest: {p:?}"
+        );
         server.shutdown().await
     })
     .await
@@ -190,67 +296,177 @@ async fn scene_weave_and_clock_commands_take_effect() -> Result<()> {
         let server = start(config()).await?;
         let mut c = editor(&server, "alice").await?;
         let id = c.ok(curtain()).await?.outcome.unwrap().fabric_id;
-        c.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
+        c.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![id],
+            rate_hz: 0.0,
+            ..Default::default()
+        }))
+        .await?;
 
         // Wind.
-        let wind = pb::Wind { velocity: cmd::v3(2.0, 0.0, -1.0), gust_amplitude: 0.2, gust_frequency_hz: 1.0, turbulence: 0.1, turbulence_scale_m: 0.3 };
-        let ack = c.ok(Command::SetWind(pb::SetWind { wind: Some(wind) })).await?;
+        let wind = pb::Wind {
+            velocity: cmd::v3(2.0, 0.0, -1.0),
+            gust_amplitude: 0.2,
+            gust_frequency_hz: 1.0,
+            turbulence: 0.1,
+            turbulence_scale_m: 0.3,
+        };
+        let ack = c
+            .ok(Command::SetWind(pb::SetWind { wind: Some(wind) }))
+            .await?;
         c.frame_at(id, ack.tick).await?;
-        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().wind.as_ref(), Some(&wind));
+        assert_eq!(
+            c.fabrics[&id].last_frame.as_ref().unwrap().wind.as_ref(),
+            Some(&wind)
+        );
 
         // Colliders: add, move, remove, each visible in frames.
-        let sphere = |x: f32| pb::Collider { shape: Some(pb::collider::Shape::Sphere(pb::Sphere { center: cmd::v3(x, 1.2, 0.1), radius: 0.05 })), thickness_m: 0.001, friction: 0.4 };
-        let ack = c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere(0.1)) })).await?;
+        let sphere = |x: f32| pb::Collider {
+            shape: Some(pb::collider::Shape::Sphere(pb::Sphere {
+                center: cmd::v3(x, 1.2, 0.1),
+                radius: 0.05,
+            })),
+            thickness_m: 0.001,
+            friction: 0.4,
+        };
+        let ack = c
+            .ok(Command::AddCollider(pb::AddCollider {
+                collider: Some(sphere(0.1)),
+            }))
+            .await?;
         let cid = ack.outcome.unwrap().collider_id;
         c.frame_at(id, ack.tick).await?;
         // The demo session's floor is collider 1; ours comes after it.
-        let mine = |c: &twill_client::Client| c.fabrics[&id].last_frame.as_ref().unwrap().colliders.iter().filter(|s| s.collider_id == cid).map(|s| s.collider).collect::<Vec<_>>();
+        let mine = |c: &twill_client::Client| {
+            c.fabrics[&id]
+                .last_frame
+                .as_ref()
+                .unwrap()
+                .colliders
+                .iter()
+                .filter(|s| s.collider_id == cid)
+                .map(|s| s.collider)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(mine(&c), vec![Some(sphere(0.1))]);
-        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders[0].collider, Some(twill_server::demo::floor()));
-        let ack = c.ok(Command::MoveCollider(pb::MoveCollider { collider_id: cid, collider: Some(sphere(0.2)) })).await?;
+        assert_eq!(
+            c.fabrics[&id].last_frame.as_ref().unwrap().colliders[0].collider,
+            Some(twill_server::demo::floor())
+        );
+        let ack = c
+            .ok(Command::MoveCollider(pb::MoveCollider {
+                collider_id: cid,
+                collider: Some(sphere(0.2)),
+            }))
+            .await?;
         c.frame_at(id, ack.tick).await?;
         assert_eq!(mine(&c), vec![Some(sphere(0.2))]);
-        let ack = c.ok(Command::RemoveCollider(pb::RemoveCollider { collider_id: cid })).await?;
+        let ack = c
+            .ok(Command::RemoveCollider(pb::RemoveCollider {
+                collider_id: cid,
+            }))
+            .await?;
         c.frame_at(id, ack.tick).await?;
         assert!(mine(&c).is_empty());
-        assert_eq!(c.fabrics[&id].last_frame.as_ref().unwrap().colliders.len(), 1, "the floor stays");
-        let e = refused(&mut c, Command::RemoveCollider(pb::RemoveCollider { collider_id: cid })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::NotFound, "remove_collider.collider_id"));
+        assert_eq!(
+            c.fabrics[&id].last_frame.as_ref().unwrap().colliders.len(),
+            1,
+            "the floor stays"
+        );
+        let e = refused(
+            &mut c,
+            Command::RemoveCollider(pb::RemoveCollider { collider_id: cid }),
+        )
+        .await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::NotFound, "remove_collider.collider_id")
+        );
 
         // Weave: a whole new draft, then one crossing of its repeat, then a
         // region larger than the repeat (the draft unrolls to the fabric).
-        let twill = pb::Weave { kind: pb::WeaveKind::Twill as i32, over: 2, under: 1, ..Default::default() };
-        let ack = c.ok(Command::EditWeave(pb::EditWeave { fabric_id: id, edit: Some(pb::edit_weave::Edit::Weave(twill)) })).await?;
+        let twill = pb::Weave {
+            kind: pb::WeaveKind::Twill as i32,
+            over: 2,
+            under: 1,
+            ..Default::default()
+        };
+        let ack = c
+            .ok(Command::EditWeave(pb::EditWeave {
+                fabric_id: id,
+                edit: Some(pb::edit_weave::Edit::Weave(twill)),
+            }))
+            .await?;
         let d = ack.outcome.unwrap().fabric.unwrap().draft.unwrap();
         assert_eq!((d.ends, d.picks), (3, 3));
         let flipped = 1 - d.warp_up[0];
-        let region = |s0, t0, w, h, bits: Vec<u8>| Command::EditWeave(pb::EditWeave { fabric_id: id, edit: Some(pb::edit_weave::Edit::Region(pb::DraftRegion { s0, t0, width: w, height: h, warp_up: bits })) });
-        let d2 = c.ok(region(0, 0, 1, 1, vec![flipped])).await?.outcome.unwrap().fabric.unwrap().draft.unwrap();
+        let region = |s0, t0, w, h, bits: Vec<u8>| {
+            Command::EditWeave(pb::EditWeave {
+                fabric_id: id,
+                edit: Some(pb::edit_weave::Edit::Region(pb::DraftRegion {
+                    s0,
+                    t0,
+                    width: w,
+                    height: h,
+                    warp_up: bits,
+                })),
+            })
+        };
+        let d2 = c
+            .ok(region(0, 0, 1, 1, vec![flipped]))
+            .await?
+            .outcome
+            .unwrap()
+            .fabric
+            .unwrap()
+            .draft
+            .unwrap();
         assert_eq!((d2.ends, d2.warp_up[0]), (3, flipped));
         assert_eq!(d2.warp_up[1..], d.warp_up[1..]);
-        let d3 = c.ok(region(10, 10, 4, 1, vec![1, 1, 1, 1])).await?.outcome.unwrap().fabric.unwrap().draft.unwrap();
+        let d3 = c
+            .ok(region(10, 10, 4, 1, vec![1, 1, 1, 1]))
+            .await?
+            .outcome
+            .unwrap()
+            .fabric
+            .unwrap()
+            .draft
+            .unwrap();
         assert_eq!((d3.ends, d3.picks), (M, M));
-        assert_eq!(&d3.warp_up[(10 * M + 10) as usize..(10 * M + 14) as usize], &[1, 1, 1, 1]);
+        assert_eq!(
+            &d3.warp_up[(10 * M + 10) as usize..(10 * M + 14) as usize],
+            &[1, 1, 1, 1]
+        );
         let e = refused(&mut c, region(20, 20, 8, 1, vec![0; 8])).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::OutOfRange, "edit_weave.region"));
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::OutOfRange, "edit_weave.region")
+        );
 
         // Pause: frames keep coming, all of one tick; Step advances exactly.
         c.ok(Command::Pause(pb::Pause {})).await?;
         let ticks = frame_ticks(&mut c, id, Duration::from_millis(400)).await?;
         let still = *ticks.last().unwrap();
-        assert!(ticks.len() >= 10 && ticks[ticks.len() - 8..].iter().all(|&t| t == still), "paused ticks {ticks:?}");
+        assert!(
+            ticks.len() >= 10 && ticks[ticks.len() - 8..].iter().all(|&t| t == still),
+            "paused ticks {ticks:?}"
+        );
         c.ok(Command::Step(pb::Step { ticks: 5 })).await?;
         let stepped = c.frame_at(id, still + 5).await?;
         assert_eq!(stepped, still + 5);
         let ticks = frame_ticks(&mut c, id, Duration::from_millis(300)).await?;
-        assert!(ticks.iter().all(|&t| t == still + 5), "five ticks and no more: {ticks:?}");
+        assert!(
+            ticks.iter().all(|&t| t == still + 5),
+            "five ticks and no more: {ticks:?}"
+        );
         c.ok(Command::Resume(pb::Resume {})).await?;
         let e = refused(&mut c, Command::Step(pb::Step { ticks: 1 })).await?;
         assert_eq!(code(&e), ErrorCode::FailedPrecondition);
         c.frame_at(id, still + 10).await?;
 
         // Tick rate: a joiner sees the new rate; frames come at it.
-        c.ok(Command::SetTickRate(pb::SetTickRate { rate_hz: 30.0 })).await?;
+        c.ok(Command::SetTickRate(pb::SetTickRate { rate_hz: 30.0 }))
+            .await?;
         let late = editor(&server, "late").await?;
         assert_eq!(late.welcome.tick_rate_hz, 30.0);
         let t0 = c.next_frame(id).await?;
@@ -258,20 +474,31 @@ async fn scene_weave_and_clock_commands_take_effect() -> Result<()> {
         c.frame_at(id, t0 + 30).await?;
         let secs = start.elapsed().as_secs_f64();
         assert!(secs > 0.8, "30 ticks at 30 Hz took {secs} s");
-        c.ok(Command::SetTickRate(pb::SetTickRate { rate_hz: 60.0 })).await?;
+        c.ok(Command::SetTickRate(pb::SetTickRate { rate_hz: 60.0 }))
+            .await?;
 
         // Camera, unsubscribe (frames stop), remove.
-        c.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.5, 2.0), target: cmd::v3(0.0, 1.2, 0.0), fov_y_rad: 0.8 })).await?;
-        c.ok(Command::Unsubscribe(pb::Unsubscribe { fabric_ids: vec![] })).await?;
+        c.ok(Command::Camera(pb::Camera {
+            eye: cmd::v3(0.0, 1.5, 2.0),
+            target: cmd::v3(0.0, 1.2, 0.0),
+            fov_y_rad: 0.8,
+        }))
+        .await?;
+        c.ok(Command::Unsubscribe(pb::Unsubscribe { fabric_ids: vec![] }))
+            .await?;
         while c.next_within(Duration::from_millis(200)).await?.is_some() {}
         let mut frames = 0;
         while let Some(m) = c.next_within(Duration::from_millis(400)).await? {
             frames += matches!(m.body, Some(Body::Frame(_))) as u32;
         }
         assert_eq!(frames, 0, "no frames after unsubscribing");
-        c.ok(Command::RemoveFabric(pb::RemoveFabric { fabric_id: id })).await?;
+        c.ok(Command::RemoveFabric(pb::RemoveFabric { fabric_id: id }))
+            .await?;
         let e = refused(&mut c, cmd::pin(id, 0, 0, None)).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::NotFound, "pin.fabric_id"));
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::NotFound, "pin.fabric_id")
+        );
         server.shutdown().await
     })
     .await
@@ -287,37 +514,61 @@ async fn other_clients_hear_each_command_and_late_joiners_get_the_state() -> Res
         // Alice hears Bob join.
         loop {
             if let Some(Body::Event(e)) = alice.next().await?.body
-                && let Some(pb::event::What::Joined(who)) = e.what {
-                    assert_eq!((who.name.as_str(), who.role), ("bob", pb::Role::Viewer as i32));
-                    break;
-                }
+                && let Some(pb::event::What::Joined(who)) = e.what
+            {
+                assert_eq!(
+                    (who.name.as_str(), who.role),
+                    ("bob", pb::Role::Viewer as i32)
+                );
+                break;
+            }
         }
         // Alice pins and cuts; Bob hears both, naming Alice.
         let pin_ack = alice.ok(cmd::pin(demo, 3, 15, None)).await?;
         // Across the top rows, where the pinned edge keeps the curtain still:
         // between rows t = 2 (y = 1.49) and t = 3 (y = 1.485), swept along z.
         let y = 1.4875;
-        let stroke = pb::Cut { points: vec![pb::Vec3 { x: -0.1, y, z: 0.0 }, pb::Vec3 { x: 0.1, y, z: 0.0 }], direction: cmd::v3(0.0, 0.0, 1.0) };
-        let cut_ack = alice.ok(Command::Tear(pb::Tear { fabric_id: demo, how: Some(pb::tear::How::Cut(stroke)) })).await?;
+        let stroke = pb::Cut {
+            points: vec![
+                pb::Vec3 { x: -0.1, y, z: 0.0 },
+                pb::Vec3 { x: 0.1, y, z: 0.0 },
+            ],
+            direction: cmd::v3(0.0, 0.0, 1.0),
+        };
+        let cut_ack = alice
+            .ok(Command::Tear(pb::Tear {
+                fabric_id: demo,
+                how: Some(pb::tear::How::Cut(stroke)),
+            }))
+            .await?;
         let torn = cut_ack.outcome.clone().unwrap().torn.unwrap();
         let mut heard = Vec::new();
         while heard.len() < 2 {
             if let Some(Body::Event(e)) = bob.next().await?.body
-                && let Some(pb::event::What::Command(c)) = e.what {
-                    assert_eq!((e.client_id, e.client_name.as_str()), (alice.id(), "alice"));
-                    heard.push((c.command.clone(), e.tick, e.outcome.clone()));
-                }
+                && let Some(pb::event::What::Command(c)) = e.what
+            {
+                assert_eq!((e.client_id, e.client_name.as_str()), (alice.id(), "alice"));
+                heard.push((c.command.clone(), e.tick, e.outcome.clone()));
+            }
         }
         assert!(matches!(heard[0].0, Some(Command::Pin(_))));
         assert_eq!(heard[0].1, pin_ack.tick);
-        assert_eq!(heard[0].2.as_ref().unwrap().pin_ids, pin_ack.outcome.unwrap().pin_ids);
+        assert_eq!(
+            heard[0].2.as_ref().unwrap().pin_ids,
+            pin_ack.outcome.unwrap().pin_ids
+        );
         assert!(matches!(heard[1].0, Some(Command::Tear(_))));
         assert_eq!(heard[1].2.as_ref().unwrap().torn.as_ref(), Some(&torn));
 
         // Carol joins late: her Welcome already holds the tear and the pin,
         // and her first frame is a keyframe she can decode.
         let mut carol = viewer(&server, "carol").await?;
-        let f = carol.welcome.fabrics.iter().find(|f| f.fabric_id == demo).unwrap();
+        let f = carol
+            .welcome
+            .fabrics
+            .iter()
+            .find(|f| f.fabric_id == demo)
+            .unwrap();
         let mut want = torn.warp.clone();
         want.sort();
         let mut got = f.torn.clone().unwrap().warp;
@@ -339,10 +590,11 @@ async fn other_clients_hear_each_command_and_late_joiners_get_the_state() -> Res
         alice.close().await?;
         loop {
             if let Some(Body::Event(e)) = bob.next().await?.body
-                && let Some(pb::event::What::Left(who)) = e.what {
-                    assert_eq!(who.client_id, alice_id);
-                    break;
-                }
+                && let Some(pb::event::What::Left(who)) = e.what
+            {
+                assert_eq!(who.client_id, alice_id);
+                break;
+            }
         }
         server.shutdown().await
     })
@@ -363,7 +615,8 @@ async fn the_handshake_checks_token_session_and_origin_and_viewers_cannot_edit()
         let connect = |url: String, origin: Option<&'static str>| async move {
             let mut req = url.into_client_request().unwrap();
             if let Some(o) = origin {
-                req.headers_mut().insert("origin", HeaderValue::from_static(o));
+                req.headers_mut()
+                    .insert("origin", HeaderValue::from_static(o));
             }
             tokio_tungstenite::connect_async(req).await.map(|_| ())
         };
@@ -372,19 +625,39 @@ async fn the_handshake_checks_token_session_and_origin_and_viewers_cannot_edit()
         assert_eq!(status(connect(no_token, None).await), 401);
         let no_session = format!("ws://{}/v1/sessions/nope/ws?token={EDITOR}", server.addr);
         assert_eq!(status(connect(no_session, None).await), 404);
-        assert_eq!(status(connect(url(&server, EDITOR, "x"), Some("http://evil.example")).await), 403);
+        assert_eq!(
+            status(connect(url(&server, EDITOR, "x"), Some("http://evil.example")).await),
+            403
+        );
         let own: &'static str = Box::leak(format!("http://{}", server.addr).into_boxed_str());
-        assert_eq!(status(connect(url(&server, EDITOR, "x"), Some(own)).await), 101, "same origin is allowed");
+        assert_eq!(
+            status(connect(url(&server, EDITOR, "x"), Some(own)).await),
+            101,
+            "same origin is allowed"
+        );
         let metrics = server.metrics();
-        assert!(metrics.contains("twill_connections_refused_total 4"), "{metrics}");
+        assert!(
+            metrics.contains("twill_connections_refused_total 4"),
+            "{metrics}"
+        );
 
         // A viewer may subscribe and set its camera, and nothing else.
         let mut v = viewer(&server, "v").await?;
         assert_eq!(v.welcome.role, pb::Role::Viewer as i32);
         v.ok(cmd::subscribe_all(10.0)).await?;
-        v.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.0, 2.0), target: cmd::v3(0.0, 1.0, 0.0), fov_y_rad: 1.0 })).await?;
+        v.ok(Command::Camera(pb::Camera {
+            eye: cmd::v3(0.0, 1.0, 2.0),
+            target: cmd::v3(0.0, 1.0, 0.0),
+            fov_y_rad: 1.0,
+        }))
+        .await?;
         let demo = v.welcome.fabrics[0].fabric_id;
-        for c in [cmd::pin(demo, 0, 0, None), calm(), Command::Reset(pb::Reset { fabric_id: 0 }), curtain()] {
+        for c in [
+            cmd::pin(demo, 0, 0, None),
+            calm(),
+            Command::Reset(pb::Reset { fabric_id: 0 }),
+            curtain(),
+        ] {
             let e = refused(&mut v, c).await?;
             assert_eq!(code(&e), ErrorCode::PermissionDenied, "{e:?}");
             assert!(e.message.contains("viewer"));
@@ -424,7 +697,10 @@ async fn bad_input_is_answered_and_harms_no_one() -> Result<()> {
                 .collect();
             c.send_raw(bytes).await?;
         }
-        let whole = prost::Message::encode_to_vec(&pb::ClientMessage { seq: 77, command: Some(curtain()) });
+        let whole = prost::Message::encode_to_vec(&pb::ClientMessage {
+            seq: 77,
+            command: Some(curtain()),
+        });
         c.send_raw(whole[..whole.len() - 3].to_vec()).await?;
         c.send_text("{\"pin\": 1}").await?;
         for _ in 0..6 {
@@ -436,8 +712,18 @@ async fn bad_input_is_answered_and_harms_no_one() -> Result<()> {
             }
         }
         assert!(answers.iter().all(|e| !e.message.is_empty()));
-        assert_eq!(code(&answers[4]), ErrorCode::Malformed, "truncated: {:?}", answers[4]);
-        assert_eq!(code(&answers[5]), ErrorCode::Malformed, "text frame: {:?}", answers[5]);
+        assert_eq!(
+            code(&answers[4]),
+            ErrorCode::Malformed,
+            "truncated: {:?}",
+            answers[4]
+        );
+        assert_eq!(
+            code(&answers[5]),
+            ErrorCode::Malformed,
+            "text frame: {:?}",
+            answers[5]
+        );
 
         // Oversized: refused by size, connection kept.
         c.send_raw(vec![0u8; 6000]).await?;
@@ -450,28 +736,96 @@ async fn bad_input_is_answered_and_harms_no_one() -> Result<()> {
         assert!(e.message.contains("6000"), "{}", e.message);
 
         // Unknown enum, NaN, infinity, indices out of range.
-        let e = refused(&mut c, Command::Pin(pb::Pin { fabric_id: demo, which: 42, ..Default::default() })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::InvalidArgument, "pin.which"));
+        let e = refused(
+            &mut c,
+            Command::Pin(pb::Pin {
+                fabric_id: demo,
+                which: 42,
+                ..Default::default()
+            }),
+        )
+        .await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::InvalidArgument, "pin.which")
+        );
         let e = refused(&mut c, cmd::pin(demo, 0, 0, cmd::v3(f32::NAN, 0.0, 0.0))).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::InvalidArgument, "pin.target"));
-        let e = refused(&mut c, Command::SetWind(pb::SetWind { wind: Some(pb::Wind { velocity: cmd::v3(0.0, f32::INFINITY, 0.0), ..Default::default() }) })).await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::InvalidArgument, "pin.target")
+        );
+        let e = refused(
+            &mut c,
+            Command::SetWind(pb::SetWind {
+                wind: Some(pb::Wind {
+                    velocity: cmd::v3(0.0, f32::INFINITY, 0.0),
+                    ..Default::default()
+                }),
+            }),
+        )
+        .await?;
         assert_eq!(e.field, "set_wind.wind.velocity");
         let e = refused(&mut c, cmd::pin(demo, 16, 3, None)).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::OutOfRange, "pin.s"));
-        let e = refused(&mut c, Command::Tear(pb::Tear { fabric_id: demo, how: Some(pb::tear::How::Links(pb::Links { weft: vec![15 * 16], warp: vec![] })) })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::OutOfRange, "tear.links.weft"));
-        let e = refused(&mut c, Command::MovePin(pb::MovePin { fabric_id: demo, pin_id: 9999, target: cmd::v3(0.0, 0.0, 0.0) })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::NotFound, "move_pin.pin_id"));
-        let e = refused(&mut c, Command::CreateFabric(pb::CreateFabric { warp_count: 4096, weft_count: 4096, ..Default::default() })).await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::OutOfRange, "pin.s")
+        );
+        let e = refused(
+            &mut c,
+            Command::Tear(pb::Tear {
+                fabric_id: demo,
+                how: Some(pb::tear::How::Links(pb::Links {
+                    weft: vec![15 * 16],
+                    warp: vec![],
+                })),
+            }),
+        )
+        .await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::OutOfRange, "tear.links.weft")
+        );
+        let e = refused(
+            &mut c,
+            Command::MovePin(pb::MovePin {
+                fabric_id: demo,
+                pin_id: 9999,
+                target: cmd::v3(0.0, 0.0, 0.0),
+            }),
+        )
+        .await?;
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::NotFound, "move_pin.pin_id")
+        );
+        let e = refused(
+            &mut c,
+            Command::CreateFabric(pb::CreateFabric {
+                warp_count: 4096,
+                weft_count: 4096,
+                ..Default::default()
+            }),
+        )
+        .await?;
         assert_eq!(code(&e), ErrorCode::LimitExceeded, "{e:?}");
         let e = refused(&mut c, Command::Step(pb::Step { ticks: 0 })).await?;
-        assert_eq!((code(&e), e.field.as_str()), (ErrorCode::OutOfRange, "step.ticks"));
+        assert_eq!(
+            (code(&e), e.field.as_str()),
+            (ErrorCode::OutOfRange, "step.ticks")
+        );
 
         // A flood over the rate limit: some dropped with RATE_LIMITED, each answered.
         tokio::time::sleep(Duration::from_millis(1100)).await;
         let mut seqs = Vec::new();
         for _ in 0..60 {
-            seqs.push(c.send(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.0, 1.0), target: cmd::v3(0.0, 1.0, 0.0), fov_y_rad: 1.0 })).await?);
+            seqs.push(
+                c.send(Command::Camera(pb::Camera {
+                    eye: cmd::v3(0.0, 1.0, 1.0),
+                    target: cmd::v3(0.0, 1.0, 0.0),
+                    fov_y_rad: 1.0,
+                }))
+                .await?,
+            );
         }
         let (mut acked, mut limited) = (0, 0);
         for s in seqs {
@@ -481,7 +835,10 @@ async fn bad_input_is_answered_and_harms_no_one() -> Result<()> {
                 Err(e) => bail!("unexpected {e:?}"),
             }
         }
-        assert!(acked >= 20 && limited >= 20 && acked + limited == 60, "acked {acked}, rate limited {limited}");
+        assert!(
+            acked >= 20 && limited >= 20 && acked + limited == 60,
+            "acked {acked}, rate limited {limited}"
+        );
 
         // Past the transport's hard cap: closed with a reason.
         let mut big = editor(&server, "big").await?;
@@ -516,7 +873,12 @@ async fn shutdown_closes_clients_with_a_reason() -> Result<()> {
         };
         assert!(saw_closing, "a Closing message came first");
         // Close code 1001 is "going away".
-        assert!(text.contains("closed by server") && text.contains("Away") && text.contains("shutting down"), "{text}");
+        assert!(
+            text.contains("closed by server")
+                && text.contains("Away")
+                && text.contains("shutting down"),
+            "{text}"
+        );
         stop.await??;
         Ok(())
     })
@@ -529,11 +891,26 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         let server = start(config()).await?;
         let mut fast = editor(&server, "fast").await?;
         // A 96² fabric: ~50 kB frames, so an unread socket fills in a second or two.
-        let big = Command::CreateFabric(pb::CreateFabric { warp_count: 96, weft_count: 96, pin_edge: pb::Edge::Top as i32, ..Default::default() });
+        let big = Command::CreateFabric(pb::CreateFabric {
+            warp_count: 96,
+            weft_count: 96,
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        });
         let id = fast.ok(big).await?.outcome.unwrap().fabric_id;
         let mut slow = viewer(&server, "slow").await?;
-        slow.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
-        fast.ok(Command::Subscribe(pb::Subscribe { fabric_ids: vec![id], rate_hz: 0.0, ..Default::default() })).await?;
+        slow.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![id],
+            rate_hz: 0.0,
+            ..Default::default()
+        }))
+        .await?;
+        fast.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![id],
+            rate_hz: 0.0,
+            ..Default::default()
+        }))
+        .await?;
         // `slow` reads nothing for 5 s; `fast` keeps up.
         let t0 = fast.next_frame(id).await?;
         let start = std::time::Instant::now();
@@ -546,13 +923,33 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         // Measured against the session's own ticks, not the wall clock (the
         // machine may be busy): the reading client got (nearly) every tick.
         let ticks = t1 - t0;
-        assert!(frames as f64 >= 0.9 * ticks as f64, "the reading client got {frames} frames over {ticks} ticks");
-        assert!(ticks >= 50, "the session kept ticking: {ticks} ticks in 5 s");
+        assert!(
+            frames as f64 >= 0.9 * ticks as f64,
+            "the reading client got {frames} frames over {ticks} ticks"
+        );
+        assert!(
+            ticks >= 50,
+            "the session kept ticking: {ticks} ticks in 5 s"
+        );
         let metrics = server.metrics();
-        let dropped: f64 = metrics.lines().find_map(|l| l.strip_prefix("twill_frames_dropped_total ")).unwrap().trim().parse()?;
-        assert!(dropped > 0.0, "the slow client's frames were dropped:\n{metrics}");
+        let dropped: f64 = metrics
+            .lines()
+            .find_map(|l| l.strip_prefix("twill_frames_dropped_total "))
+            .unwrap()
+            .trim()
+            .parse()?;
+        assert!(
+            dropped > 0.0,
+            "the slow client's frames were dropped:\n{metrics}"
+        );
         // Reading again, the slow client gets its ack and a frame it can decode.
-        let ack = slow.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.0, 2.0), target: cmd::v3(0.0, 1.0, 0.0), fov_y_rad: 1.0 })).await?;
+        let ack = slow
+            .ok(Command::Camera(pb::Camera {
+                eye: cmd::v3(0.0, 1.0, 2.0),
+                target: cmd::v3(0.0, 1.0, 0.0),
+                fov_y_rad: 1.0,
+            }))
+            .await?;
         let t = slow.frame_at(id, ack.tick).await?;
         assert!(t >= ack.tick);
         assert_eq!(slow.fabrics[&id].positions.len(), 2 * 96 * 96);
@@ -571,7 +968,9 @@ async fn a_full_session_refuses_the_next_client() -> Result<()> {
         let _b = viewer(&server, "b").await?;
         let refused = tokio_tungstenite::connect_async(url(&server, VIEWER, "c")).await;
         match refused {
-            Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status().as_u16(), 503),
+            Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+                assert_eq!(resp.status().as_u16(), 503)
+            }
             other => bail!("expected 503, got {:?}", other.map(|_| ())),
         }
         drop(_a);

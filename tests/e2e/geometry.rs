@@ -17,12 +17,14 @@ const M: u32 = 32;
 async fn new_topology(c: &mut Client, fabric: u32, old: u64) -> Result<pb::Topology> {
     for _ in 0..600 {
         if let Some(Body::Geometry(g)) = c.next().await?.body
-            && g.fabric_id == fabric && g.topology_id != old {
-                match g.topology {
-                    Some(t) => return Ok(t),
-                    None => bail!("topology {} arrived without its buffers", g.topology_id),
-                }
+            && g.fabric_id == fabric
+            && g.topology_id != old
+        {
+            match g.topology {
+                Some(t) => return Ok(t),
+                None => bail!("topology {} arrived without its buffers", g.topology_id),
             }
+        }
     }
     bail!("no new topology in 600 messages")
 }
@@ -35,14 +37,23 @@ fn scales(t: &pb::Topology) -> Vec<i32> {
 fn expected_vertices(t: &pb::Topology) -> (usize, usize) {
     let (mut tri, mut lines) = (0, 0);
     for p in &t.patches {
-        let region = Region { s0: p.s0 as usize, s1: p.s1 as usize, t0: p.t0 as usize, t1: p.t1 as usize };
+        let region = Region {
+            s0: p.s0 as usize,
+            s1: p.s1 as usize,
+            t0: p.t0 as usize,
+            t1: p.t1 as usize,
+        };
         let scale = match pb::Scale::try_from(p.scale).unwrap() {
             pb::Scale::Panel => Scale::Panel,
             pb::Scale::Yarn => Scale::Yarn,
             _ => Scale::Fiber,
         };
         let v = patch_vertices(region, M as usize, M as usize, scale, &Options::default());
-        if scale == Scale::Fiber { lines += v } else { tri += v }
+        if scale == Scale::Fiber {
+            lines += v
+        } else {
+            tri += v
+        }
     }
     (tri, lines)
 }
@@ -52,29 +63,52 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
     tokio::time::timeout(Duration::from_secs(120), async {
         let server = start(config()).await?;
         let mut c = editor(&server, "g").await?;
-        c.ok(Command::SetWind(pb::SetWind { wind: Some(pb::Wind::default()) })).await?;
+        c.ok(Command::SetWind(pb::SetWind {
+            wind: Some(pb::Wind::default()),
+        }))
+        .await?;
         // A 32×32 curtain, 1 cm weave points, from (0, 1.5, 0) down to y ≈ 1.19.
         let create = pb::CreateFabric {
             warp_count: M,
             weft_count: M,
             spacing_m: 0.01,
-            placement: Some(pb::Placement { kind: pb::PlacementKind::Hanging as i32, origin: cmd::v3(0.0, 1.5, 0.0), rotation: None }),
+            placement: Some(pb::Placement {
+                kind: pb::PlacementKind::Hanging as i32,
+                origin: cmd::v3(0.0, 1.5, 0.0),
+                rotation: None,
+            }),
             pin_edge: pb::Edge::Top as i32,
             ..Default::default()
         };
-        let id = c.ok(Command::CreateFabric(create)).await?.outcome.unwrap().fabric_id;
-        let geometry = |budget: u32| Command::Subscribe(pb::Subscribe {
-            fabric_ids: vec![id],
-            rate_hz: 0.0,
-            kind: pb::StreamKind::Geometry as i32,
-            geometry: Some(pb::GeometryOptions { patch: 16, vertex_budget: budget, d_micro: 15.0, d_meso: 400.0, ribbons: false }),
-        });
+        let id = c
+            .ok(Command::CreateFabric(create))
+            .await?
+            .outcome
+            .unwrap()
+            .fabric_id;
+        let geometry = |budget: u32| {
+            Command::Subscribe(pb::Subscribe {
+                fabric_ids: vec![id],
+                rate_hz: 0.0,
+                kind: pb::StreamKind::Geometry as i32,
+                geometry: Some(pb::GeometryOptions {
+                    patch: 16,
+                    vertex_budget: budget,
+                    d_micro: 15.0,
+                    d_meso: 400.0,
+                    ribbons: false,
+                }),
+            })
+        };
         c.ok(geometry(0)).await?;
 
         // No camera: four patches of panel quads, with the formula's counts.
         let t = new_topology(&mut c, id, 0).await?;
         assert_eq!(scales(&t), vec![pb::Scale::Panel as i32; 4]);
-        assert_eq!((t.triangle_vertices as usize, t.line_vertices as usize), expected_vertices(&t));
+        assert_eq!(
+            (t.triangle_vertices as usize, t.line_vertices as usize),
+            expected_vertices(&t)
+        );
         assert_eq!(t.line_vertices, 0);
         let first = c.geometry[&id].topology_id;
         // Later frames: positions only, same topology, indices in range.
@@ -90,24 +124,58 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         assert!(v.frames >= 20);
         assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
         assert_eq!(v.normals.len(), t.triangle_vertices as usize);
-        assert!(v.normals.iter().all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 0.03));
+        assert!(
+            v.normals
+                .iter()
+                .all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 0.03)
+        );
         // The panel vertices lie on the curtain.
-        assert!(v.positions.iter().all(|p| p[1] > 1.1 && p[1] < 1.51 && p[0] > -0.05 && p[0] < 0.37), "positions on the fabric");
+        assert!(
+            v.positions
+                .iter()
+                .all(|p| p[1] > 1.1 && p[1] < 1.51 && p[0] > -0.05 && p[0] < 0.37),
+            "positions on the fabric"
+        );
 
         // A camera 1.5 m away (d = 150): yarn tubes everywhere.
-        c.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.15, 1.35, -1.5), target: cmd::v3(0.15, 1.35, 0.0), fov_y_rad: 0.8 })).await?;
+        c.ok(Command::Camera(pb::Camera {
+            eye: cmd::v3(0.15, 1.35, -1.5),
+            target: cmd::v3(0.15, 1.35, 0.0),
+            fov_y_rad: 0.8,
+        }))
+        .await?;
         let t = new_topology(&mut c, id, first).await?;
         assert_eq!(scales(&t), vec![pb::Scale::Yarn as i32; 4]);
-        assert_eq!((t.triangle_vertices as usize, t.line_vertices as usize), expected_vertices(&t));
+        assert_eq!(
+            (t.triangle_vertices as usize, t.line_vertices as usize),
+            expected_vertices(&t)
+        );
         let yarn = c.geometry[&id].topology_id;
 
         // 5 cm from the top-left corner (d = 5 there, d_micro = 15): that
         // patch shows fibers as line strips, the farther ones yarns.
-        c.ok(Command::Camera(pb::Camera { eye: cmd::v3(0.0, 1.5, -0.05), target: cmd::v3(0.0, 1.5, 0.0), fov_y_rad: 0.8 })).await?;
+        c.ok(Command::Camera(pb::Camera {
+            eye: cmd::v3(0.0, 1.5, -0.05),
+            target: cmd::v3(0.0, 1.5, 0.0),
+            fov_y_rad: 0.8,
+        }))
+        .await?;
         let t = new_topology(&mut c, id, yarn).await?;
-        assert_eq!(t.patches[0].scale, pb::Scale::Fiber as i32, "{:?}", scales(&t));
-        assert!(t.patches.iter().any(|p| p.scale != pb::Scale::Fiber as i32), "{:?}", scales(&t));
-        assert_eq!((t.triangle_vertices as usize, t.line_vertices as usize), expected_vertices(&t));
+        assert_eq!(
+            t.patches[0].scale,
+            pb::Scale::Fiber as i32,
+            "{:?}",
+            scales(&t)
+        );
+        assert!(
+            t.patches.iter().any(|p| p.scale != pb::Scale::Fiber as i32),
+            "{:?}",
+            scales(&t)
+        );
+        assert_eq!(
+            (t.triangle_vertices as usize, t.line_vertices as usize),
+            expected_vertices(&t)
+        );
         assert_eq!(*t.strip_offsets.last().unwrap(), t.line_vertices);
         let near = c.geometry[&id].topology_id;
 
@@ -116,7 +184,10 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         c.ok(cmd::cut(id, &[[-0.1, y, 0.0], [0.5, y, 0.0]])).await?;
         let t = new_topology(&mut c, id, near).await?;
         let (tri, lines) = expected_vertices(&t);
-        assert!((t.triangle_vertices as usize) < tri || (t.line_vertices as usize) < lines, "a torn fabric has fewer vertices than the untorn formula");
+        assert!(
+            (t.triangle_vertices as usize) < tri || (t.line_vertices as usize) < lines,
+            "a torn fabric has fewer vertices than the untorn formula"
+        );
 
         // A vertex budget coarsens the farthest patches first.
         // (A new subscription sends its topology with its first frame.)
@@ -127,10 +198,17 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
                 if let Some(t) = g.topology {
                     break t;
                 }
-                assert_eq!(g.topology_id, torn, "frames between carry the known topology");
+                assert_eq!(
+                    g.topology_id, torn,
+                    "frames between carry the known topology"
+                );
             }
         };
-        assert!(t.triangle_vertices + t.line_vertices <= 4000, "{} vertices", t.triangle_vertices + t.line_vertices);
+        assert!(
+            t.triangle_vertices + t.line_vertices <= 4000,
+            "{} vertices",
+            t.triangle_vertices + t.line_vertices
+        );
         assert_eq!(c.undecodable_frames, 0);
         server.shutdown().await
     })

@@ -17,7 +17,10 @@ use twill_e2e::*;
 use twill_proto::v1 as pb;
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
 }
 
 /// The `rerun` binary inside the `rerun-sdk` wheel: started directly (not
@@ -27,12 +30,20 @@ fn rerun_cli() -> Result<PathBuf> {
         .args(["-c", "import rerun, pathlib; print(pathlib.Path(rerun.__file__).parent.parent / 'rerun_cli' / 'rerun')"])
         .output()
         .context("python3 (scripts/test installs rerun-sdk)")?;
-    ensure!(out.status.success(), "rerun-sdk is not installed: {}", String::from_utf8_lossy(&out.stderr));
+    ensure!(
+        out.status.success(),
+        "rerun-sdk is not installed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -59,7 +70,10 @@ impl Receiver {
             .stderr(Stdio::null())
             .spawn()
             .context("starting rerun")?;
-        Ok(Receiver { child, save: save.to_owned() })
+        Ok(Receiver {
+            child,
+            save: save.to_owned(),
+        })
     }
 
     /// Listens on `port` for SDKs that connect.
@@ -72,14 +86,25 @@ impl Receiver {
     /// Joins a gRPC server (`serve` mode) as a viewer does. It also hosts a
     /// gRPC server of its own: on a free port, not 9876.
     fn join(url: &str, save: &Path) -> Result<Receiver> {
-        Receiver::spawn(&["--bind", "127.0.0.1", "--port", &free_port().to_string(), url], save)
+        Receiver::spawn(
+            &[
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                &free_port().to_string(),
+                url,
+            ],
+            save,
+        )
     }
 
     /// SIGTERM, then the summary of what it saved. (Not SIGINT: a process
     /// started from a shell's background job inherits SIGINT ignored, and
     /// the CLI then keeps running.)
     fn stop(mut self) -> Result<Value> {
-        Process::new("kill").args(["-TERM", &self.child.id().to_string()]).status()?;
+        Process::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()?;
         let deadline = Instant::now() + Duration::from_secs(20);
         while self.child.try_wait()?.is_none() {
             ensure!(Instant::now() < deadline, "rerun did not exit on SIGTERM");
@@ -106,14 +131,24 @@ fn wait_listening(port: u16) -> Result<()> {
 }
 
 fn summary(rrd: &Path) -> Result<Value> {
-    let out = Process::new("python3").arg(root().join("tests/rerun/summarize_rrd.py")).arg(rrd).output()?;
-    ensure!(out.status.success(), "summarize_rrd.py {}: {}", rrd.display(), String::from_utf8_lossy(&out.stderr));
+    let out = Process::new("python3")
+        .arg(root().join("tests/rerun/summarize_rrd.py"))
+        .arg(rrd)
+        .output()?;
+    ensure!(
+        out.status.success(),
+        "summarize_rrd.py {}: {}",
+        rrd.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
     Ok(serde_json::from_slice(&out.stdout)?)
 }
 
 /// Rows of `component` logged for `entity` (0 if none).
 fn rows(s: &Value, entity: &str, component: &str) -> u64 {
-    s["entities"][entity]["columns"][component]["rows"].as_u64().unwrap_or(0)
+    s["entities"][entity]["columns"][component]["rows"]
+        .as_u64()
+        .unwrap_or(0)
 }
 
 fn first_tick(s: &Value, entity: &str) -> Option<u64> {
@@ -121,7 +156,10 @@ fn first_tick(s: &Value, entity: &str) -> Option<u64> {
 }
 
 fn metric(text: &str, name: &str) -> f64 {
-    text.lines().find_map(|l| l.strip_prefix(name).and_then(|r| r.strip_prefix(' '))).and_then(|v| v.trim().parse().ok()).unwrap_or(f64::NAN)
+    text.lines()
+        .find_map(|l| l.strip_prefix(name).and_then(|r| r.strip_prefix(' ')))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(f64::NAN)
 }
 
 /// These tests run one at a time: each counts ticks or frames against wall
@@ -149,7 +187,10 @@ async fn connect_mode_streams_to_a_viewer_and_reconnects_when_it_comes_back() ->
     // 16² demo curtain at 60 Hz for about 3 s.
     let got = rows(&s, WEFT, "Points3D:positions");
     ensure!(got >= 60, "the viewer got {got} frames in 3 s");
-    ensure!(rows(&s, MESH, "Mesh3D:triangle_indices") >= 1, "mesh topology arrived");
+    ensure!(
+        rows(&s, MESH, "Mesh3D:triangle_indices") >= 1,
+        "mesh topology arrived"
+    );
     let last_first = s["entities"][WEFT]["ticks"][1].as_u64().unwrap_or(0);
 
     // The viewer is gone for a second, then back on the same port.
@@ -159,10 +200,21 @@ async fn connect_mode_streams_to_a_viewer_and_reconnects_when_it_comes_back() ->
     let s = tokio::task::spawn_blocking(move || second.stop()).await??;
     let got = rows(&s, WEFT, "Points3D:positions");
     ensure!(got >= 30, "the returning viewer got {got} frames");
-    ensure!(first_tick(&s, WEFT).unwrap_or(0) > last_first, "new ticks, not a replay: {:?} after {last_first}", s["entities"][WEFT]["ticks"]);
+    ensure!(
+        first_tick(&s, WEFT).unwrap_or(0) > last_first,
+        "new ticks, not a replay: {:?} after {last_first}",
+        s["entities"][WEFT]["ticks"]
+    );
     // Logged again for it: the mesh topology and the view coordinates.
-    ensure!(rows(&s, MESH, "Mesh3D:triangle_indices") >= 1, "topology resent: {}", s["entities"][MESH]);
-    ensure!(s["entities"]["/world"]["static_rows"].as_u64().unwrap_or(0) >= 1, "coordinates resent");
+    ensure!(
+        rows(&s, MESH, "Mesh3D:triangle_indices") >= 1,
+        "topology resent: {}",
+        s["entities"][MESH]
+    );
+    ensure!(
+        s["entities"]["/world"]["static_rows"].as_u64().unwrap_or(0) >= 1,
+        "coordinates resent"
+    );
     let m = server.metrics();
     ensure!(metric(&m, "twill_rerun_streams") == 1.0, "{m}");
     ensure!(metric(&m, "twill_rerun_frames_total") >= 300.0, "{m}");
@@ -180,10 +232,17 @@ async fn serve_mode_gives_a_late_viewer_the_history() -> Result<()> {
     wait_listening(port)?;
     // Two seconds of ticks before anyone looks.
     sleep(2.0).await;
-    let late = Receiver::join(&format!("rerun+http://127.0.0.1:{port}/proxy"), &d.join("late.rrd"))?;
+    let late = Receiver::join(
+        &format!("rerun+http://127.0.0.1:{port}/proxy"),
+        &d.join("late.rrd"),
+    )?;
     sleep(3.0).await;
     let s = tokio::task::spawn_blocking(move || late.stop()).await??;
-    ensure!(first_tick(&s, WEFT) == Some(1), "the late viewer starts from tick 1: {}", s["entities"][WEFT]);
+    ensure!(
+        first_tick(&s, WEFT) == Some(1),
+        "the late viewer starts from tick 1: {}",
+        s["entities"][WEFT]
+    );
     let got = rows(&s, WEFT, "Points3D:positions");
     ensure!(got >= 180, "buffered and live frames: {got}");
     ensure!(rows(&s, MESH, "Mesh3D:triangle_indices") >= 1);
@@ -227,18 +286,36 @@ async fn a_stalled_viewer_does_not_touch_the_tick() -> Result<()> {
     sleep(1.0).await;
     let before = ticks_over(&server, 3.0).await;
     let ack = editor
-        .ok(Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::ConnectUrl(format!("rerun+http://127.0.0.1:{port}/proxy"))), ..Default::default() }))
+        .ok(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ConnectUrl(format!(
+                "rerun+http://127.0.0.1:{port}/proxy"
+            ))),
+            ..Default::default()
+        }))
         .await?;
-    ensure!(ack.outcome.as_ref().is_some_and(|o| o.rerun.contains(&port.to_string())), "{ack:?}");
+    ensure!(
+        ack.outcome
+            .as_ref()
+            .is_some_and(|o| o.rerun.contains(&port.to_string())),
+        "{ack:?}"
+    );
     sleep(1.0).await;
     let during = ticks_over(&server, 3.0).await;
     let m = server.metrics();
     let dropped = metric(&m, "twill_rerun_frames_dropped_total");
-    eprintln!("ticks in 3 s: {before} without a stream, {during} with a stalled viewer; {dropped} rerun frames dropped");
+    eprintln!(
+        "ticks in 3 s: {before} without a stream, {during} with a stalled viewer; {dropped} rerun frames dropped"
+    );
     // The stall backed up into the stream's queue (frames dropped) …
-    ensure!(dropped > 0.0, "the stalled viewer never backed up the stream:\n{m}");
+    ensure!(
+        dropped > 0.0,
+        "the stalled viewer never backed up the stream:\n{m}"
+    );
     // … and not into the tick: the same tick count, within noise.
-    ensure!((during - before).abs() <= 0.1 * before.max(1.0), "ticks in 3 s: {before} before, {during} with the stalled viewer");
+    ensure!(
+        (during - before).abs() <= 0.1 * before.max(1.0),
+        "ticks in 3 s: {before} before, {during} with the stalled viewer"
+    );
     editor.ok(Command::DetachRerun(pb::DetachRerun {})).await?;
     server.shutdown().await
 }
@@ -252,31 +329,86 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
     let server = start(config).await?;
     let mut editor = editor(&server, "engineer").await?;
     let mut viewer = viewer(&server, "guest").await?;
-    let save = |name: &str| Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::SaveFile(name.into())), color_by_strain: true, ..Default::default() });
+    let save = |name: &str| {
+        Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::SaveFile(name.into())),
+            color_by_strain: true,
+            ..Default::default()
+        })
+    };
 
     // Viewers may not; bad names and ports are named.
-    let e = viewer.request(save("x.rrd")).await?.err().context("a viewer attached a stream")?;
+    let e = viewer
+        .request(save("x.rrd"))
+        .await?
+        .err()
+        .context("a viewer attached a stream")?;
     ensure!(e.code == pb::ErrorCode::PermissionDenied as i32, "{e:?}");
     for bad in ["../x.rrd", "x.txt", "", ".rrd", "a/b.rrd"] {
-        let e = editor.request(save(bad)).await?.err().with_context(|| format!("{bad:?} accepted"))?;
-        ensure!(e.code == pb::ErrorCode::InvalidArgument as i32 && e.field == "attach_rerun.save_file", "{bad:?}: {e:?}");
+        let e = editor
+            .request(save(bad))
+            .await?
+            .err()
+            .with_context(|| format!("{bad:?} accepted"))?;
+        ensure!(
+            e.code == pb::ErrorCode::InvalidArgument as i32 && e.field == "attach_rerun.save_file",
+            "{bad:?}: {e:?}"
+        );
     }
-    let e = editor.request(Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::ServePort(80)), ..Default::default() })).await?.err().context("port 80")?;
-    ensure!(e.code == pb::ErrorCode::OutOfRange as i32 && e.field == "attach_rerun.serve_port", "{e:?}");
-    let e = editor.request(Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::ConnectUrl("http://nowhere".into())), ..Default::default() })).await?.err().context("bad url")?;
+    let e = editor
+        .request(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ServePort(80)),
+            ..Default::default()
+        }))
+        .await?
+        .err()
+        .context("port 80")?;
+    ensure!(
+        e.code == pb::ErrorCode::OutOfRange as i32 && e.field == "attach_rerun.serve_port",
+        "{e:?}"
+    );
+    let e = editor
+        .request(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ConnectUrl(
+                "http://nowhere".into(),
+            )),
+            ..Default::default()
+        }))
+        .await?
+        .err()
+        .context("bad url")?;
     ensure!(e.field == "attach_rerun.connect_url", "{e:?}");
-    let e = editor.request(Command::DetachRerun(pb::DetachRerun {})).await?.err().context("detach with no stream")?;
+    let e = editor
+        .request(Command::DetachRerun(pb::DetachRerun {}))
+        .await?
+        .err()
+        .context("detach with no stream")?;
     ensure!(e.code == pb::ErrorCode::FailedPrecondition as i32, "{e:?}");
 
     let ack = editor.ok(save("inspect.rrd")).await?;
     let path = d.join("recordings/inspect.rrd");
-    ensure!(ack.outcome.as_ref().map(|o| o.rerun.as_str()) == Some(path.to_str().unwrap()), "{ack:?}");
+    ensure!(
+        ack.outcome.as_ref().map(|o| o.rerun.as_str()) == Some(path.to_str().unwrap()),
+        "{ack:?}"
+    );
     // A replacement that cannot start (its port is taken) is refused, naming
     // the port, and leaves the recording running (the detach below finds it).
     let taken = TcpListener::bind("127.0.0.1:0")?;
     let port = taken.local_addr()?.port();
-    let e = editor.request(Command::AttachRerun(pb::AttachRerun { target: Some(pb::attach_rerun::Target::ServePort(port as u32)), ..Default::default() })).await?.err().context("a taken port")?;
-    ensure!(e.code == pb::ErrorCode::FailedPrecondition as i32 && e.field == "attach_rerun.serve_port" && e.message.contains(&port.to_string()), "{e:?}");
+    let e = editor
+        .request(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ServePort(port as u32)),
+            ..Default::default()
+        }))
+        .await?
+        .err()
+        .context("a taken port")?;
+    ensure!(
+        e.code == pb::ErrorCode::FailedPrecondition as i32
+            && e.field == "attach_rerun.serve_port"
+            && e.message.contains(&port.to_string()),
+        "{e:?}"
+    );
     // The others hear of it.
     let deadline = Instant::now() + Duration::from_secs(5);
     loop {
@@ -295,8 +427,15 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
     let got = rows(&s, WEFT, "Points3D:positions");
     ensure!(got >= 45, "{got} frames in 1.5 s");
     let last = s["entities"][WEFT]["ticks"][1].as_u64().unwrap_or(0);
-    ensure!(last <= detached.tick, "nothing logged after the detach: {last} > {}", detached.tick);
-    let out = Process::new(rerun_cli()?).args(["rrd", "verify"]).arg(&path).output()?;
+    ensure!(
+        last <= detached.tick,
+        "nothing logged after the detach: {last} > {}",
+        detached.tick
+    );
+    let out = Process::new(rerun_cli()?)
+        .args(["rrd", "verify"])
+        .arg(&path)
+        .output()?;
     if !out.status.success() {
         bail!("rerun rrd verify: {}", String::from_utf8_lossy(&out.stderr));
     }

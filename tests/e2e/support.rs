@@ -12,7 +12,10 @@ pub const EDITOR: &str = "editor-token";
 /// A test configuration: the demo session with known tokens and a small
 /// fabric, on a free port.
 pub fn config() -> Config {
-    let mut c = Config { addr: "127.0.0.1:0".parse().unwrap(), ..Config::default() };
+    let mut c = Config {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        ..Config::default()
+    };
     c.demo.size = 16;
     c.demo.viewer_token = Some(VIEWER.into());
     c.demo.editor_token = Some(EDITOR.into());

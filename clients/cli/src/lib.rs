@@ -37,7 +37,10 @@ pub struct FabricView {
 
 impl FabricView {
     fn new(info: pb::FabricInfo) -> FabricView {
-        let mut v = FabricView { info, ..Default::default() };
+        let mut v = FabricView {
+            info,
+            ..Default::default()
+        };
         if let Some(t) = v.info.torn.take() {
             v.torn_weft = t.weft.into_iter().collect();
             v.torn_warp = t.warp.into_iter().collect();
@@ -79,17 +82,24 @@ pub struct GeometryView {
 }
 
 fn inflate(data: &[u8], limit: usize) -> Result<Vec<u8>> {
-    miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, limit).map_err(|e| anyhow!("zlib: {:?}", e.status))
+    miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, limit)
+        .map_err(|e| anyhow!("zlib: {:?}", e.status))
 }
 
 impl GeometryView {
     fn apply(&mut self, g: &pb::GeometryFrame) -> Result<()> {
         if let Some(t) = &g.topology {
             let idx = inflate(&t.indices, 4 * t.index_count as usize + 16)?;
-            self.indices = idx.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            self.indices = idx
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
             let n = (t.triangle_vertices + t.line_vertices) as usize;
             let col = inflate(&t.colors, 4 * n + 16)?;
-            self.colors = col.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+            self.colors = col
+                .chunks_exact(4)
+                .map(|c| [c[0], c[1], c[2], c[3]])
+                .collect();
             self.topology = Some(t.clone());
             self.topology_id = g.topology_id;
             self.topologies += 1;
@@ -99,12 +109,27 @@ impl GeometryView {
         }
         let n = g.vertex_count as usize;
         let v3 = |v: &Option<pb::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
-        let grid = twill_proto::codec::Grid { min: v3(&g.grid_min), max: v3(&g.grid_max) };
+        let grid = twill_proto::codec::Grid {
+            min: v3(&g.grid_min),
+            max: v3(&g.grid_max),
+        };
         let q = twill_proto::codec::decode_q(&g.positions, n, n, 1, 1, None)?;
         self.positions = grid.dequantize(&q);
-        let tri = self.topology.as_ref().map_or(0, |t| t.triangle_vertices as usize);
+        let tri = self
+            .topology
+            .as_ref()
+            .map_or(0, |t| t.triangle_vertices as usize);
         let nb = inflate(&g.normals, 3 * tri + 16)?;
-        self.normals = nb.chunks_exact(3).map(|c| [c[0] as i8 as f32 / 127.0, c[1] as i8 as f32 / 127.0, c[2] as i8 as f32 / 127.0]).collect();
+        self.normals = nb
+            .chunks_exact(3)
+            .map(|c| {
+                [
+                    c[0] as i8 as f32 / 127.0,
+                    c[1] as i8 as f32 / 127.0,
+                    c[2] as i8 as f32 / 127.0,
+                ]
+            })
+            .collect();
         self.grid = Some(grid);
         self.tick = g.tick;
         self.frames += 1;
@@ -127,14 +152,27 @@ pub struct Client {
 
 /// The WebSocket URL of a session on a server at `http://addr`.
 pub fn session_url(addr: &str, session: &str, token: &str, name: &str) -> String {
-    format!("ws://{addr}{}?token={token}&name={name}", twill_proto::ws_path(session))
+    format!(
+        "ws://{addr}{}?token={token}&name={name}",
+        twill_proto::ws_path(session)
+    )
 }
 
 impl Client {
     /// Connects and reads the `Welcome`.
     pub async fn connect(url: &str) -> Result<Client> {
-        let (socket, _) = tokio_tungstenite::connect_async(url).await.with_context(|| format!("connecting to {url}"))?;
-        let mut c = Client { socket, seq: 0, buffered: VecDeque::new(), welcome: pb::Welcome::default(), fabrics: BTreeMap::new(), undecodable_frames: 0, geometry: BTreeMap::new() };
+        let (socket, _) = tokio_tungstenite::connect_async(url)
+            .await
+            .with_context(|| format!("connecting to {url}"))?;
+        let mut c = Client {
+            socket,
+            seq: 0,
+            buffered: VecDeque::new(),
+            welcome: pb::Welcome::default(),
+            fabrics: BTreeMap::new(),
+            undecodable_frames: 0,
+            geometry: BTreeMap::new(),
+        };
         match c.read().await?.body {
             Some(Body::Welcome(w)) => {
                 for f in &w.fabrics {
@@ -154,30 +192,45 @@ impl Client {
     /// Sends a command; returns its seq.
     pub async fn send(&mut self, command: Command) -> Result<u32> {
         self.seq += 1;
-        let msg = pb::ClientMessage { seq: self.seq, command: Some(command) };
+        let msg = pb::ClientMessage {
+            seq: self.seq,
+            command: Some(command),
+        };
         self.send_raw(msg.encode_to_vec()).await?;
         Ok(self.seq)
     }
 
     /// Sends arbitrary bytes as one binary message.
     pub async fn send_raw(&mut self, bytes: Vec<u8>) -> Result<()> {
-        self.socket.send(Message::Binary(bytes.into())).await.context("sending")
+        self.socket
+            .send(Message::Binary(bytes.into()))
+            .await
+            .context("sending")
     }
 
     pub async fn send_text(&mut self, text: &str) -> Result<()> {
-        self.socket.send(Message::Text(text.into())).await.context("sending")
+        self.socket
+            .send(Message::Text(text.into()))
+            .await
+            .context("sending")
     }
 
     /// Sends a command and waits for its answer: `Ok(ack)` or `Err(error)`.
     /// Messages that arrive meanwhile are kept for [`Client::next`].
-    pub async fn request(&mut self, command: Command) -> Result<std::result::Result<pb::Ack, pb::Error>> {
+    pub async fn request(
+        &mut self,
+        command: Command,
+    ) -> Result<std::result::Result<pb::Ack, pb::Error>> {
         let seq = self.send(command).await?;
         self.answer(seq).await
     }
 
     /// Waits for the ack or error of `seq`.
     pub async fn answer(&mut self, seq: u32) -> Result<std::result::Result<pb::Ack, pb::Error>> {
-        let answers = |m: &pb::ServerMessage| matches!(&m.body, Some(Body::Ack(a)) if a.seq == seq) || matches!(&m.body, Some(Body::Error(e)) if e.seq == seq);
+        let answers = |m: &pb::ServerMessage| {
+            matches!(&m.body, Some(Body::Ack(a)) if a.seq == seq)
+                || matches!(&m.body, Some(Body::Error(e)) if e.seq == seq)
+        };
         if let Some(i) = self.buffered.iter().position(answers) {
             match self.buffered.remove(i).and_then(|m| m.body) {
                 Some(Body::Ack(a)) => return Ok(Ok(a)),
@@ -199,7 +252,12 @@ impl Client {
     pub async fn ok(&mut self, command: Command) -> Result<pb::Ack> {
         match self.request(command).await? {
             Ok(a) => Ok(a),
-            Err(e) => Err(anyhow!("refused: {:?} {} {}", pb::ErrorCode::try_from(e.code), e.field, e.message)),
+            Err(e) => Err(anyhow!(
+                "refused: {:?} {} {}",
+                pb::ErrorCode::try_from(e.code),
+                e.field,
+                e.message
+            )),
         }
     }
 
@@ -223,9 +281,14 @@ impl Client {
     pub async fn next_frame(&mut self, fabric: u32) -> Result<u64> {
         loop {
             if let Some(Body::Frame(f)) = self.next().await?.body
-                && f.fabric_id == fabric && self.fabrics.get(&fabric).is_some_and(|v| v.last_frame.as_ref().is_some_and(|l| l.tick == f.tick)) {
-                    return Ok(f.tick);
-                }
+                && f.fabric_id == fabric
+                && self
+                    .fabrics
+                    .get(&fabric)
+                    .is_some_and(|v| v.last_frame.as_ref().is_some_and(|l| l.tick == f.tick))
+            {
+                return Ok(f.tick);
+            }
         }
     }
 
@@ -242,13 +305,19 @@ impl Client {
     /// Reads one message from the socket and folds it into the state.
     async fn read(&mut self) -> Result<pb::ServerMessage> {
         loop {
-            let msg = self.socket.next().await.ok_or_else(|| anyhow!("connection closed"))?.context("reading")?;
+            let msg = self
+                .socket
+                .next()
+                .await
+                .ok_or_else(|| anyhow!("connection closed"))?
+                .context("reading")?;
             let bytes = match msg {
                 Message::Binary(b) => b,
                 Message::Close(c) => bail!("closed by server: {c:?}"),
                 _ => continue,
             };
-            let msg = pb::ServerMessage::decode(bytes.as_ref()).context("decoding a ServerMessage")?;
+            let msg =
+                pb::ServerMessage::decode(bytes.as_ref()).context("decoding a ServerMessage")?;
             self.fold(&msg);
             return Ok(msg);
         }
@@ -260,7 +329,9 @@ impl Client {
             match self.socket.next().await {
                 None => bail!("connection dropped without a close frame"),
                 Some(Err(e)) => bail!("connection error: {e}"),
-                Some(Ok(Message::Close(Some(c)))) => return Ok((c.code.into(), c.reason.to_string())),
+                Some(Ok(Message::Close(Some(c)))) => {
+                    return Ok((c.code.into(), c.reason.to_string()));
+                }
                 Some(Ok(Message::Close(None))) => return Ok((1005, String::new())),
                 Some(Ok(_)) => {}
             }
@@ -285,9 +356,10 @@ impl Client {
             Some(Body::Ack(a)) => outcome_fabric(&mut self.fabrics, &a.outcome),
             Some(Body::Event(e)) => {
                 if let Some(pb::event::What::Command(c)) = &e.what
-                    && let Some(Command::RemoveFabric(r)) = &c.command {
-                        self.fabrics.remove(&r.fabric_id);
-                    }
+                    && let Some(Command::RemoveFabric(r)) = &c.command
+                {
+                    self.fabrics.remove(&r.fabric_id);
+                }
                 outcome_fabric(&mut self.fabrics, &e.outcome)
             }
             Some(Body::LinkEdits(l)) => {
@@ -311,15 +383,24 @@ impl Client {
                 }
             }
             Some(Body::Geometry(g))
-                if self.geometry.entry(g.fabric_id).or_default().apply(g).is_err() => {
-                    self.undecodable_frames += 1;
-                }
+                if self
+                    .geometry
+                    .entry(g.fabric_id)
+                    .or_default()
+                    .apply(g)
+                    .is_err() =>
+            {
+                self.undecodable_frames += 1;
+            }
             Some(Body::Frame(f)) => {
                 if let Some(v) = self.fabrics.get_mut(&f.fabric_id) {
                     match v.decoder.decode(f) {
                         Ok(p) => {
                             v.positions = p;
-                            v.last_frame = Some(pb::Frame { data: Vec::new(), ..f.clone() });
+                            v.last_frame = Some(pb::Frame {
+                                data: Vec::new(),
+                                ..f.clone()
+                            });
                         }
                         Err(_) => self.undecodable_frames += 1,
                     }
@@ -343,14 +424,37 @@ pub mod cmd {
     }
 
     pub fn subscribe_all(rate_hz: f32) -> Command {
-        Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz, ..Default::default() })
+        Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![],
+            rate_hz,
+            ..Default::default()
+        })
     }
 
     pub fn pin(fabric_id: u32, s: u32, t: u32, target: Option<pb::Vec3>) -> Command {
-        Command::Pin(pb::Pin { fabric_id, s, t, target, ..Default::default() })
+        Command::Pin(pb::Pin {
+            fabric_id,
+            s,
+            t,
+            target,
+            ..Default::default()
+        })
     }
 
     pub fn cut(fabric_id: u32, points: &[[f32; 3]]) -> Command {
-        Command::Tear(pb::Tear { fabric_id, how: Some(pb::tear::How::Cut(pb::Cut { points: points.iter().map(|p| pb::Vec3 { x: p[0], y: p[1], z: p[2] }).collect(), direction: None })) })
+        Command::Tear(pb::Tear {
+            fabric_id,
+            how: Some(pb::tear::How::Cut(pb::Cut {
+                points: points
+                    .iter()
+                    .map(|p| pb::Vec3 {
+                        x: p[0],
+                        y: p[1],
+                        z: p[2],
+                    })
+                    .collect(),
+                direction: None,
+            })),
+        })
     }
 }

@@ -23,7 +23,11 @@ use twill_client::{Body, Client, Command, cmd};
 use twill_proto::v1 as pb;
 
 #[derive(Parser)]
-#[command(name = "twill-client", version, about = "Command-line client of the twill server")]
+#[command(
+    name = "twill-client",
+    version,
+    about = "Command-line client of the twill server"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Sub,
@@ -70,7 +74,9 @@ struct LoadArgs {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     match cli.command {
         Sub::Watch { url, rate, seconds } => rt.block_on(watch(url, rate, seconds)),
         Sub::Load(args) => load(&rt, args),
@@ -80,13 +86,23 @@ fn main() -> Result<()> {
 async fn watch(url: String, rate: f32, seconds: Option<f64>) -> Result<()> {
     let mut c = Client::connect(&url).await?;
     let w = &c.welcome;
-    println!("joined session {:?} as client {} ({:?}), tick {} at {} Hz, {} fabric(s)", w.session, w.client_id, pb::Role::try_from(w.role).unwrap_or_default(), w.tick, w.tick_rate_hz, w.fabrics.len());
+    println!(
+        "joined session {:?} as client {} ({:?}), tick {} at {} Hz, {} fabric(s)",
+        w.session,
+        w.client_id,
+        pb::Role::try_from(w.role).unwrap_or_default(),
+        w.tick,
+        w.tick_rate_hz,
+        w.fabrics.len()
+    );
     c.ok(cmd::subscribe_all(rate)).await?;
     let start = Instant::now();
     let mut last = Instant::now();
     let (mut frames, mut bytes, mut events, mut tick) = (0u64, 0usize, 0u64, 0u64);
     loop {
-        let Some(m) = c.next_within(Duration::from_millis(200)).await? else { continue };
+        let Some(m) = c.next_within(Duration::from_millis(200)).await? else {
+            continue;
+        };
         match &m.body {
             Some(Body::Frame(f)) => {
                 frames += 1;
@@ -95,13 +111,25 @@ async fn watch(url: String, rate: f32, seconds: Option<f64>) -> Result<()> {
             }
             Some(Body::Event(e)) => {
                 events += 1;
-                println!("  event from {} ({}): {:?}", e.client_name, e.client_id, e.what.as_ref().map(|w| format!("{w:?}").chars().take(100).collect::<String>()));
+                println!(
+                    "  event from {} ({}): {:?}",
+                    e.client_name,
+                    e.client_id,
+                    e.what
+                        .as_ref()
+                        .map(|w| format!("{w:?}").chars().take(100).collect::<String>())
+                );
             }
             _ => {}
         }
         if last.elapsed() >= Duration::from_secs(1) {
             let s = last.elapsed().as_secs_f64();
-            println!("tick {tick}: {:.1} frames/s, {:.1} kB/s, {events} events, undecodable {}", frames as f64 / s, bytes as f64 / s / 1e3, c.undecodable_frames);
+            println!(
+                "tick {tick}: {:.1} frames/s, {:.1} kB/s, {events} events, undecodable {}",
+                frames as f64 / s,
+                bytes as f64 / s / 1e3,
+                c.undecodable_frames
+            );
             (frames, bytes, events) = (0, 0, 0);
             last = Instant::now();
         }
@@ -129,7 +157,17 @@ fn spawn_server(args: &LoadArgs) -> Result<ServerProc> {
         None => std::env::current_exe()?.with_file_name("twill"),
     };
     let mut child = Proc::new(&bin)
-        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", &args.size.to_string(), "--viewer-token", "load-viewer", "--editor-token", "load-editor"])
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--demo-size",
+            &args.size.to_string(),
+            "--viewer-token",
+            "load-viewer",
+            "--editor-token",
+            "load-editor",
+        ])
         .env("TWILL_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -137,7 +175,10 @@ fn spawn_server(args: &LoadArgs) -> Result<ServerProc> {
         .with_context(|| format!("starting {}", bin.display()))?;
     let mut lines = BufReader::new(child.stdout.take().expect("piped")).lines();
     let first = lines.next().context("server printed nothing")??;
-    let addr = first.strip_prefix("twill listening on http://").with_context(|| format!("unexpected first line {first:?}"))?.to_owned();
+    let addr = first
+        .strip_prefix("twill listening on http://")
+        .with_context(|| format!("unexpected first line {first:?}"))?
+        .to_owned();
     // Keep draining its stdout so it never blocks on a full pipe.
     std::thread::spawn(move || for _ in lines {});
     Ok(ServerProc { child, addr })
@@ -148,7 +189,10 @@ fn http_get(addr: &str, path: &str) -> Result<String> {
     write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
     let mut out = String::new();
     s.read_to_string(&mut out)?;
-    Ok(out.split_once("\r\n\r\n").map(|(_, b)| b.to_owned()).unwrap_or_default())
+    Ok(out
+        .split_once("\r\n\r\n")
+        .map(|(_, b)| b.to_owned())
+        .unwrap_or_default())
 }
 
 /// Cumulative bucket counts `(upper bound, count)` of a histogram and its total.
@@ -159,20 +203,35 @@ fn histogram(metrics: &str, name: &str) -> Vec<(f64, f64)> {
         .filter_map(|l| l.strip_prefix(&prefix))
         .filter_map(|rest| {
             let (le, count) = rest.split_once("\"} ")?;
-            let le = if le == "+Inf" { f64::INFINITY } else { le.parse().ok()? };
+            let le = if le == "+Inf" {
+                f64::INFINITY
+            } else {
+                le.parse().ok()?
+            };
             Some((le, count.trim().parse().ok()?))
         })
         .collect()
 }
 
 fn counter(metrics: &str, name: &str) -> f64 {
-    metrics.lines().find_map(|l| l.strip_prefix(name).and_then(|r| r.strip_prefix(' ')).and_then(|v| v.trim().parse().ok())).unwrap_or(0.0)
+    metrics
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix(name)
+                .and_then(|r| r.strip_prefix(' '))
+                .and_then(|v| v.trim().parse().ok())
+        })
+        .unwrap_or(0.0)
 }
 
 /// Quantile from the difference of two cumulative histograms, interpolated
 /// linearly inside the bucket.
 fn quantile(before: &[(f64, f64)], after: &[(f64, f64)], q: f64) -> f64 {
-    let diff: Vec<(f64, f64)> = after.iter().zip(before).map(|(&(le, a), &(_, b))| (le, a - b)).collect();
+    let diff: Vec<(f64, f64)> = after
+        .iter()
+        .zip(before)
+        .map(|(&(le, a), &(_, b))| (le, a - b))
+        .collect();
     let total = diff.last().map_or(0.0, |d| d.1);
     if total == 0.0 {
         return f64::NAN;
@@ -184,7 +243,11 @@ fn quantile(before: &[(f64, f64)], after: &[(f64, f64)], q: f64) -> f64 {
             if le.is_infinite() {
                 return prev.0;
             }
-            let frac = if c > prev.1 { (want - prev.1) / (c - prev.1) } else { 1.0 };
+            let frac = if c > prev.1 {
+                (want - prev.1) / (c - prev.1)
+            } else {
+                1.0
+            };
             return prev.0 + frac * (le - prev.0);
         }
         prev = (le, c);
@@ -205,7 +268,10 @@ fn cpu_seconds(pid: u32) -> f64 {
 
 fn status_kb(pid: u32, key: &str) -> f64 {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    s.lines().find_map(|l| l.strip_prefix(key)).and_then(|v| v.split_whitespace().next()?.parse().ok()).unwrap_or(0.0)
+    s.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0.0)
 }
 
 /// The head of a `ServerMessage` holding a `Frame`: the fields the load
@@ -238,12 +304,28 @@ struct ViewerStats {
     delta_particles: AtomicU64,
 }
 
-async fn viewer(url: String, rate: f32, stats: Arc<ViewerStats>, counting: Arc<AtomicBool>, stop: Arc<AtomicBool>) -> Result<()> {
+async fn viewer(
+    url: String,
+    rate: f32,
+    stats: Arc<ViewerStats>,
+    counting: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+) -> Result<()> {
     let (mut ws, _) = tokio_tungstenite::connect_async(&url).await?;
-    let sub = pb::ClientMessage { seq: 1, command: Some(Command::Subscribe(pb::Subscribe { fabric_ids: vec![], rate_hz: rate, ..Default::default() })) };
+    let sub = pb::ClientMessage {
+        seq: 1,
+        command: Some(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![],
+            rate_hz: rate,
+            ..Default::default()
+        })),
+    };
     ws.send(Message::Binary(sub.encode_to_vec().into())).await?;
     while !stop.load(Ordering::Relaxed) {
-        let Ok(Some(msg)) = tokio::time::timeout(Duration::from_millis(500), ws.next()).await else { continue };
+        let Ok(Some(msg)) = tokio::time::timeout(Duration::from_millis(500), ws.next()).await
+        else {
+            continue;
+        };
         let Message::Binary(b) = msg? else { continue };
         if !counting.load(Ordering::Relaxed) {
             continue;
@@ -258,8 +340,12 @@ async fn viewer(url: String, rate: f32, stats: Arc<ViewerStats>, counting: Arc<A
                 stats.key_bytes.fetch_add(b.len() as u64, Ordering::Relaxed);
                 stats.key_particles.fetch_add(particles, Ordering::Relaxed);
             } else {
-                stats.delta_bytes.fetch_add(b.len() as u64, Ordering::Relaxed);
-                stats.delta_particles.fetch_add(particles, Ordering::Relaxed);
+                stats
+                    .delta_bytes
+                    .fetch_add(b.len() as u64, Ordering::Relaxed);
+                stats
+                    .delta_particles
+                    .fetch_add(particles, Ordering::Relaxed);
             }
         }
     }
@@ -271,10 +357,23 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     let server = spawn_server(&args)?;
     let pid = server.child.id();
     let url = twill_client::session_url(&server.addr, "demo", "load-viewer", "load");
-    let stats: Vec<Arc<ViewerStats>> = (0..args.clients).map(|_| Arc::new(ViewerStats::default())).collect();
+    let stats: Vec<Arc<ViewerStats>> = (0..args.clients)
+        .map(|_| Arc::new(ViewerStats::default()))
+        .collect();
     let counting = Arc::new(AtomicBool::new(false));
     let stop = Arc::new(AtomicBool::new(false));
-    let tasks: Vec<_> = stats.iter().map(|s| rt.spawn(viewer(url.clone(), args.rate, s.clone(), counting.clone(), stop.clone()))).collect();
+    let tasks: Vec<_> = stats
+        .iter()
+        .map(|s| {
+            rt.spawn(viewer(
+                url.clone(),
+                args.rate,
+                s.clone(),
+                counting.clone(),
+                stop.clone(),
+            ))
+        })
+        .collect();
     std::thread::sleep(Duration::from_secs(3));
     let m0 = http_get(&server.addr, "/metrics")?;
     let cpu0 = cpu_seconds(pid);
@@ -294,19 +393,38 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
             Err(e) => bail!("a viewer panicked: {e}"),
         }
     }
-    let per_client: Vec<f64> = stats.iter().map(|s| s.frames.load(Ordering::Relaxed) as f64 / wall).collect();
+    let per_client: Vec<f64> = stats
+        .iter()
+        .map(|s| s.frames.load(Ordering::Relaxed) as f64 / wall)
+        .collect();
     let min_fps = per_client.iter().copied().fold(f64::INFINITY, f64::min);
     let mean_fps = per_client.iter().sum::<f64>() / per_client.len().max(1) as f64;
-    let sum = |f: fn(&ViewerStats) -> &AtomicU64| stats.iter().map(|s| f(s).load(Ordering::Relaxed)).sum::<u64>() as f64;
+    let sum = |f: fn(&ViewerStats) -> &AtomicU64| {
+        stats
+            .iter()
+            .map(|s| f(s).load(Ordering::Relaxed))
+            .sum::<u64>() as f64
+    };
     let key_bpp = sum(|s| &s.key_bytes) / sum(|s| &s.key_particles).max(1.0);
     let delta_bpp = sum(|s| &s.delta_bytes) / sum(|s| &s.delta_particles).max(1.0);
-    let all_bpp = (sum(|s| &s.key_bytes) + sum(|s| &s.delta_bytes)) / (sum(|s| &s.key_particles) + sum(|s| &s.delta_particles)).max(1.0);
+    let all_bpp = (sum(|s| &s.key_bytes) + sum(|s| &s.delta_bytes))
+        / (sum(|s| &s.key_particles) + sum(|s| &s.delta_particles)).max(1.0);
     let ms = |v: f64| v * 1e3;
-    let (d0, d1) = (histogram(&m0, "twill_tick_duration_seconds"), histogram(&m1, "twill_tick_duration_seconds"));
-    let (i0, i1) = (histogram(&m0, "twill_tick_interval_seconds"), histogram(&m1, "twill_tick_interval_seconds"));
-    let (e0, e1) = (histogram(&m0, "twill_frame_encode_seconds"), histogram(&m1, "twill_frame_encode_seconds"));
+    let (d0, d1) = (
+        histogram(&m0, "twill_tick_duration_seconds"),
+        histogram(&m1, "twill_tick_duration_seconds"),
+    );
+    let (i0, i1) = (
+        histogram(&m0, "twill_tick_interval_seconds"),
+        histogram(&m1, "twill_tick_interval_seconds"),
+    );
+    let (e0, e1) = (
+        histogram(&m0, "twill_frame_encode_seconds"),
+        histogram(&m1, "twill_frame_encode_seconds"),
+    );
     let ticks = counter(&m1, "twill_ticks_total") - counter(&m0, "twill_ticks_total");
-    let dropped = counter(&m1, "twill_frames_dropped_total") - counter(&m0, "twill_frames_dropped_total");
+    let dropped =
+        counter(&m1, "twill_frames_dropped_total") - counter(&m0, "twill_frames_dropped_total");
     let sent = counter(&m1, "twill_frames_sent_total") - counter(&m0, "twill_frames_sent_total");
     let report = serde_json::json!({
         "size": args.size,
@@ -332,15 +450,38 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     if args.json {
         println!("{report}");
     } else {
-        println!("load: {}² fabric ({} particles), {} viewers at {} Hz, {:.1} s measured", args.size, 2 * args.size * args.size, args.clients, args.rate, wall);
+        println!(
+            "load: {}² fabric ({} particles), {} viewers at {} Hz, {:.1} s measured",
+            args.size,
+            2 * args.size * args.size,
+            args.clients,
+            args.rate,
+            wall
+        );
         println!("  ticks/s               {:.1} (nominal 60)", ticks / wall);
-        println!("  tick duration  p50/p99 {:.2} / {:.2} ms", ms(quantile(&d0, &d1, 0.5)), ms(quantile(&d0, &d1, 0.99)));
-        println!("  frame encode   p50     {:.2} ms (once per fabric per tick, shared by all viewers)", ms(quantile(&e0, &e1, 0.5)));
-        println!("  tick interval  p50/p99 {:.2} / {:.2} ms (nominal 16.67; 0.5 ms histogram buckets)", ms(quantile(&i0, &i1, 0.5)), ms(quantile(&i0, &i1, 0.99)));
+        println!(
+            "  tick duration  p50/p99 {:.2} / {:.2} ms",
+            ms(quantile(&d0, &d1, 0.5)),
+            ms(quantile(&d0, &d1, 0.99))
+        );
+        println!(
+            "  frame encode   p50     {:.2} ms (once per fabric per tick, shared by all viewers)",
+            ms(quantile(&e0, &e1, 0.5))
+        );
+        println!(
+            "  tick interval  p50/p99 {:.2} / {:.2} ms (nominal 16.67; 0.5 ms histogram buckets)",
+            ms(quantile(&i0, &i1, 0.5)),
+            ms(quantile(&i0, &i1, 0.99))
+        );
         println!("  frames/client/s       mean {mean_fps:.1}, min {min_fps:.1}");
         println!("  frames sent / dropped {sent} / {dropped}");
-        println!("  server CPU            {:.0}% of one core, peak RSS {rss_mb:.0} MB", 100.0 * (cpu1 - cpu0) / wall);
-        println!("  bytes/particle/frame  keyframes {key_bpp:.2}, deltas {delta_bpp:.2}, all {all_bpp:.2} (whole WebSocket payload)");
+        println!(
+            "  server CPU            {:.0}% of one core, peak RSS {rss_mb:.0} MB",
+            100.0 * (cpu1 - cpu0) / wall
+        );
+        println!(
+            "  bytes/particle/frame  keyframes {key_bpp:.2}, deltas {delta_bpp:.2}, all {all_bpp:.2} (whole WebSocket payload)"
+        );
     }
     Ok(())
 }

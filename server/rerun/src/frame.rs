@@ -50,10 +50,21 @@ pub struct FabricFrame {
 impl FabricFrame {
     /// A copy of what `solver` holds now. `topology` is the caller's
     /// counter of link and draft changes; the statistics are the last tick's.
-    pub fn of(id: u32, name: &str, solver: &dyn Solver, topology: u64, kinetic_energy_j: f32, max_strain: [f32; 2]) -> FabricFrame {
+    pub fn of(
+        id: u32,
+        name: &str,
+        solver: &dyn Solver,
+        topology: u64,
+        kinetic_energy_j: f32,
+        max_strain: [f32; 2],
+    ) -> FabricFrame {
         let particles = solver.particles();
         let spec = solver.spec();
-        let pins = solver.pins().into_iter().map(|(_, p)| particles.point(p.s, p.t)).collect();
+        let pins = solver
+            .pins()
+            .into_iter()
+            .map(|(_, p)| particles.point(p.s, p.t))
+            .collect();
         FabricFrame {
             id,
             name: name.to_owned(),

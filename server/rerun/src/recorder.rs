@@ -38,7 +38,11 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { scale: Some(Scale::Panel), color_by: ColorBy::Yarn, every: 1 }
+        Options {
+            scale: Some(Scale::Panel),
+            color_by: ColorBy::Yarn,
+            every: 1,
+        }
     }
 }
 
@@ -70,7 +74,14 @@ pub const REFRESH_FRAMES: u64 = 600;
 
 impl Recorder {
     pub fn new(rec: RecordingStream, options: Options) -> Recorder {
-        Recorder { rec, options, fabrics: BTreeMap::new(), colliders: BTreeMap::new(), coordinates: false, frames: 0 }
+        Recorder {
+            rec,
+            options,
+            fabrics: BTreeMap::new(),
+            colliders: BTreeMap::new(),
+            coordinates: false,
+            frames: 0,
+        }
     }
 
     pub fn stream(&self) -> &RecordingStream {
@@ -104,19 +115,28 @@ impl Recorder {
 
         // Fabrics that went away.
         let present: BTreeSet<u32> = frame.fabrics.iter().map(|f| f.id).collect();
-        let gone: Vec<u32> = self.fabrics.keys().copied().filter(|id| !present.contains(id)).collect();
+        let gone: Vec<u32> = self
+            .fabrics
+            .keys()
+            .copied()
+            .filter(|id| !present.contains(id))
+            .collect();
         for id in gone {
             rec.log(format!("world/fabrics/{id}"), &rerun::Clear::recursive())?;
             rec.log(format!("stats/fabrics/{id}"), &rerun::Clear::recursive())?;
             self.fabrics.remove(&id);
         }
         for fabric in &frame.fabrics {
-            let logged = self.fabrics.entry(fabric.id).or_insert(Logged { topology: None });
+            let logged = self
+                .fabrics
+                .entry(fabric.id)
+                .or_insert(Logged { topology: None });
             log_fabric(rec, &self.options, fabric, logged)?;
         }
 
         // Colliders: logged when added or moved, cleared when removed.
-        let now: BTreeMap<u32, Collider> = frame.colliders.iter().map(|c| (c.id, c.collider)).collect();
+        let now: BTreeMap<u32, Collider> =
+            frame.colliders.iter().map(|c| (c.id, c.collider)).collect();
         for id in self.colliders.keys().filter(|id| !now.contains_key(id)) {
             rec.log(format!("world/colliders/{id}"), &rerun::Clear::recursive())?;
         }
@@ -131,16 +151,29 @@ impl Recorder {
         let centre = if frame.fabrics.is_empty() {
             Vec3::new(0.0, 1.0, 0.0)
         } else {
-            frame.fabrics.iter().map(|f| centroid(&f.particles.weft)).sum::<Vec3>() / frame.fabrics.len() as f32
+            frame
+                .fabrics
+                .iter()
+                .map(|f| centroid(&f.particles.weft))
+                .sum::<Vec3>()
+                / frame.fabrics.len() as f32
         };
         let wind = frame.wind.at(centre, frame.time_s as f32);
         rec.log(
             "world/wind",
-            &rerun::Arrows3D::from_vectors([(wind * 0.1).to_array()]).with_origins([centre.to_array()]).with_colors([rerun::Color::from_rgb(120, 170, 255)]),
+            &rerun::Arrows3D::from_vectors([(wind * 0.1).to_array()])
+                .with_origins([centre.to_array()])
+                .with_colors([rerun::Color::from_rgb(120, 170, 255)]),
         )?;
 
-        rec.log("stats/tick_ms", &rerun::Scalars::single(frame.tick_ms as f64))?;
-        rec.log("stats/substep_ms", &rerun::Scalars::single(frame.tick_ms as f64 / frame.substeps.max(1) as f64))?;
+        rec.log(
+            "stats/tick_ms",
+            &rerun::Scalars::single(frame.tick_ms as f64),
+        )?;
+        rec.log(
+            "stats/substep_ms",
+            &rerun::Scalars::single(frame.tick_ms as f64 / frame.substeps.max(1) as f64),
+        )?;
         Ok(())
     }
 }
@@ -159,11 +192,18 @@ fn rgb(c: [u8; 3]) -> rerun::Color {
 /// Blue (0) → green → yellow → red (full scale).
 fn strain_colour(strain: f32) -> rerun::Color {
     let x = (strain / STRAIN_FULL_SCALE).clamp(0.0, 1.0);
-    let stops = [[40.0, 80.0, 220.0], [40.0, 200.0, 90.0], [240.0, 220.0, 40.0], [230.0, 40.0, 30.0]];
+    let stops = [
+        [40.0, 80.0, 220.0],
+        [40.0, 200.0, 90.0],
+        [240.0, 220.0, 40.0],
+        [230.0, 40.0, 30.0],
+    ];
     let f = x * 3.0;
     let i = (f as usize).min(2);
     let u = f - i as f32;
-    let c: Vec<u8> = (0..3).map(|k| (stops[i][k] + (stops[i + 1][k] - stops[i][k]) * u) as u8).collect();
+    let c: Vec<u8> = (0..3)
+        .map(|k| (stops[i][k] + (stops[i + 1][k] - stops[i][k]) * u) as u8)
+        .collect();
     rerun::Color::from_rgb(c[0], c[1], c[2])
 }
 
@@ -172,7 +212,11 @@ fn strain_colour(strain: f32) -> rerun::Color {
 /// against the yarn spacing as rest length.
 fn strains(f: &FabricFrame, weft: bool) -> Vec<f32> {
     let (m, n) = (f.particles.m, f.particles.n);
-    let p = if weft { &f.particles.weft } else { &f.particles.warp };
+    let p = if weft {
+        &f.particles.weft
+    } else {
+        &f.particles.warp
+    };
     let rest = if weft { f.spacing_m.0 } else { f.spacing_m.1 };
     let mut out = vec![0.0f32; m * n];
     for t in 0..n {
@@ -197,7 +241,15 @@ fn particle_colours(options: &Options, f: &FabricFrame, weft: bool) -> Vec<rerun
     let (m, n) = (f.particles.m, f.particles.n);
     match options.color_by {
         ColorBy::Strain => strains(f, weft).into_iter().map(strain_colour).collect(),
-        ColorBy::Yarn => (0..m * n).map(|i| rgb(if weft { f.draft.weft_colour(i / m).0 } else { f.draft.warp_colour(i % m).0 })).collect(),
+        ColorBy::Yarn => (0..m * n)
+            .map(|i| {
+                rgb(if weft {
+                    f.draft.weft_colour(i / m).0
+                } else {
+                    f.draft.warp_colour(i % m).0
+                })
+            })
+            .collect(),
     }
 }
 
@@ -205,7 +257,12 @@ fn positions(points: &[Vec3]) -> impl Iterator<Item = [f32; 3]> + '_ {
     points.iter().map(|p| p.to_array())
 }
 
-fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged: &mut Logged) -> RecordingStreamResult<()> {
+fn log_fabric(
+    rec: &RecordingStream,
+    options: &Options,
+    f: &FabricFrame,
+    logged: &mut Logged,
+) -> RecordingStreamResult<()> {
     let base = format!("world/fabrics/{}", f.id);
     let radius = 0.5 * f.yarn_diameter_m;
     let pair = !f.particles.warp.is_empty();
@@ -215,9 +272,17 @@ fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged:
     let full = logged.topology != Some(f.topology);
     let points = |path: String, species: &[Vec3], weft: bool| {
         if full || options.color_by == ColorBy::Strain {
-            rec.log(path, &rerun::Points3D::new(positions(species)).with_radii([radius]).with_colors(particle_colours(options, f, weft)))
+            rec.log(
+                path,
+                &rerun::Points3D::new(positions(species))
+                    .with_radii([radius])
+                    .with_colors(particle_colours(options, f, weft)),
+            )
         } else {
-            rec.log(path, &rerun::Points3D::update_fields().with_positions(positions(species)))
+            rec.log(
+                path,
+                &rerun::Points3D::update_fields().with_positions(positions(species)),
+            )
         }
     };
     if pair {
@@ -227,24 +292,41 @@ fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged:
         points(format!("{base}/particles"), &f.particles.weft, true)?;
     }
 
-    let fabric = tessellate::Fabric { particles: &f.particles, connectivity: &f.connectivity, draft: &f.draft, spacing_m: f.spacing_m, yarn_diameter_m: f.yarn_diameter_m };
+    let fabric = tessellate::Fabric {
+        particles: &f.particles,
+        connectivity: &f.connectivity,
+        draft: &f.draft,
+        spacing_m: f.spacing_m,
+        yarn_diameter_m: f.yarn_diameter_m,
+    };
     match options.scale {
         None => {}
         Some(Scale::Panel) => {
-            let g = tessellate::tessellate_at(&fabric, Scale::Panel, &tessellate::Options::default());
+            let g =
+                tessellate::tessellate_at(&fabric, Scale::Panel, &tessellate::Options::default());
             let mesh = &g.triangles;
             if full {
-                let colours = mesh.colors.iter().map(|c| rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
+                let colours = mesh
+                    .colors
+                    .iter()
+                    .map(|c| rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
                 rec.log(
                     format!("{base}/mesh"),
                     &rerun::Mesh3D::new(mesh.positions.iter().copied())
                         .with_vertex_normals(mesh.normals.iter().copied())
                         .with_vertex_colors(colours)
                         .with_vertex_texcoords(mesh.uvs.iter().copied())
-                        .with_triangle_indices(mesh.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]])),
+                        .with_triangle_indices(
+                            mesh.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]),
+                        ),
                 )?;
             } else {
-                rec.log(format!("{base}/mesh"), &rerun::Mesh3D::update_fields().with_vertex_positions(mesh.positions.iter().copied()).with_vertex_normals(mesh.normals.iter().copied()))?;
+                rec.log(
+                    format!("{base}/mesh"),
+                    &rerun::Mesh3D::update_fields()
+                        .with_vertex_positions(mesh.positions.iter().copied())
+                        .with_vertex_normals(mesh.normals.iter().copied()),
+                )?;
             }
         }
         Some(Scale::Yarn) => {
@@ -255,15 +337,36 @@ fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged:
             let m = f.particles.m;
             for run in tessellate::runs(&fabric, tessellate::Region::whole(&f.particles)) {
                 let strip: Vec<[f32; 3]> = (run.first..=run.last)
-                    .map(|i| if run.weft { f.particles.weft[run.yarn * m + i] } else { f.particles.warp.get(i * m + run.yarn).copied().unwrap_or(f.particles.weft[i * m + run.yarn]) }.to_array())
+                    .map(|i| {
+                        if run.weft {
+                            f.particles.weft[run.yarn * m + i]
+                        } else {
+                            f.particles
+                                .warp
+                                .get(i * m + run.yarn)
+                                .copied()
+                                .unwrap_or(f.particles.weft[i * m + run.yarn])
+                        }
+                        .to_array()
+                    })
                     .collect();
                 strips.push(strip);
-                colours.push(rgb(if run.weft { f.draft.weft_colour(run.yarn).0 } else { f.draft.warp_colour(run.yarn).0 }));
+                colours.push(rgb(if run.weft {
+                    f.draft.weft_colour(run.yarn).0
+                } else {
+                    f.draft.warp_colour(run.yarn).0
+                }));
             }
-            rec.log(format!("{base}/yarns"), &rerun::LineStrips3D::new(strips).with_radii([radius]).with_colors(colours))?;
+            rec.log(
+                format!("{base}/yarns"),
+                &rerun::LineStrips3D::new(strips)
+                    .with_radii([radius])
+                    .with_colors(colours),
+            )?;
         }
         Some(Scale::Fiber) => {
-            let g = tessellate::tessellate_at(&fabric, Scale::Fiber, &tessellate::Options::default());
+            let g =
+                tessellate::tessellate_at(&fabric, Scale::Fiber, &tessellate::Options::default());
             let lines = &g.lines;
             let mut strips = Vec::with_capacity(lines.strip_count());
             let mut colours = Vec::with_capacity(lines.strip_count());
@@ -273,13 +376,23 @@ fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged:
                 let c = lines.colors.get(a).copied().unwrap_or([255; 4]);
                 colours.push(rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
             }
-            rec.log(format!("{base}/fibers"), &rerun::LineStrips3D::new(strips).with_radii([radius / 4.0]).with_colors(colours))?;
+            rec.log(
+                format!("{base}/fibers"),
+                &rerun::LineStrips3D::new(strips)
+                    .with_radii([radius / 4.0])
+                    .with_colors(colours),
+            )?;
         }
     }
 
     logged.topology = Some(f.topology);
 
-    rec.log(format!("{base}/pins"), &rerun::Points3D::new(positions(&f.pins)).with_radii([radius * 3.0]).with_colors([rerun::Color::from_rgb(255, 80, 200)]))?;
+    rec.log(
+        format!("{base}/pins"),
+        &rerun::Points3D::new(positions(&f.pins))
+            .with_radii([radius * 3.0])
+            .with_colors([rerun::Color::from_rgb(255, 80, 200)]),
+    )?;
 
     let torn: Vec<[[f32; 3]; 2]> = f
         .connectivity
@@ -293,17 +406,37 @@ fn log_fabric(rec: &RecordingStream, options: &Options, f: &FabricFrame, logged:
                 LinkDir::Warp => &f.particles.weft,
             };
             let m = f.particles.m;
-            [species[t0 * m + s0].to_array(), species[t1 * m + s1].to_array()]
+            [
+                species[t0 * m + s0].to_array(),
+                species[t1 * m + s1].to_array(),
+            ]
         })
         .collect();
     let torn_count = torn.len();
-    rec.log(format!("{base}/torn"), &rerun::LineStrips3D::new(torn).with_radii([radius]).with_colors([rerun::Color::from_rgb(255, 60, 40)]))?;
+    rec.log(
+        format!("{base}/torn"),
+        &rerun::LineStrips3D::new(torn)
+            .with_radii([radius])
+            .with_colors([rerun::Color::from_rgb(255, 60, 40)]),
+    )?;
 
     let stats = format!("stats/fabrics/{}", f.id);
-    rec.log(format!("{stats}/kinetic_energy"), &rerun::Scalars::single(f.kinetic_energy_j as f64))?;
-    rec.log(format!("{stats}/max_strain/weft"), &rerun::Scalars::single(f.max_strain[0] as f64))?;
-    rec.log(format!("{stats}/max_strain/warp"), &rerun::Scalars::single(f.max_strain[1] as f64))?;
-    rec.log(format!("{stats}/links_torn"), &rerun::Scalars::single(torn_count as f64))?;
+    rec.log(
+        format!("{stats}/kinetic_energy"),
+        &rerun::Scalars::single(f.kinetic_energy_j as f64),
+    )?;
+    rec.log(
+        format!("{stats}/max_strain/weft"),
+        &rerun::Scalars::single(f.max_strain[0] as f64),
+    )?;
+    rec.log(
+        format!("{stats}/max_strain/warp"),
+        &rerun::Scalars::single(f.max_strain[1] as f64),
+    )?;
+    rec.log(
+        format!("{stats}/links_torn"),
+        &rerun::Scalars::single(torn_count as f64),
+    )?;
     Ok(())
 }
 
@@ -311,14 +444,31 @@ fn log_collider(rec: &RecordingStream, id: u32, c: &Collider) -> RecordingStream
     let path = format!("world/colliders/{id}");
     let colour = [rerun::Color::from_unmultiplied_rgba(200, 200, 210, 160)];
     match c.shape {
-        Shape::Sphere { center, radius } => rec.log(path, &rerun::Ellipsoids3D::from_centers_and_radii([center.to_array()], [radius]).with_colors(colour).with_fill_mode(rerun::FillMode::Solid)),
-        Shape::Capsule { a, b, radius } => rec.log(path, &rerun::Capsules3D::from_endpoints_and_radii([a.to_array()], [b.to_array()], [radius]).with_colors(colour).with_fill_mode(rerun::FillMode::Solid)),
-        Shape::Box { center, half_extents, rotation } => rec.log(
+        Shape::Sphere { center, radius } => rec.log(
             path,
-            &rerun::Boxes3D::from_centers_and_half_sizes([center.to_array()], [half_extents.to_array()])
-                .with_quaternions([rerun::Quaternion::from_xyzw(rotation.to_array())])
+            &rerun::Ellipsoids3D::from_centers_and_radii([center.to_array()], [radius])
                 .with_colors(colour)
                 .with_fill_mode(rerun::FillMode::Solid),
+        ),
+        Shape::Capsule { a, b, radius } => rec.log(
+            path,
+            &rerun::Capsules3D::from_endpoints_and_radii([a.to_array()], [b.to_array()], [radius])
+                .with_colors(colour)
+                .with_fill_mode(rerun::FillMode::Solid),
+        ),
+        Shape::Box {
+            center,
+            half_extents,
+            rotation,
+        } => rec.log(
+            path,
+            &rerun::Boxes3D::from_centers_and_half_sizes(
+                [center.to_array()],
+                [half_extents.to_array()],
+            )
+            .with_quaternions([rerun::Quaternion::from_xyzw(rotation.to_array())])
+            .with_colors(colour)
+            .with_fill_mode(rerun::FillMode::Solid),
         ),
         Shape::Plane { point, normal } => {
             // Rerun has no plane: a 4 m square, 1 mm thick, turned so its
@@ -326,9 +476,12 @@ fn log_collider(rec: &RecordingStream, id: u32, c: &Collider) -> RecordingStream
             let rotation = Quat::from_rotation_arc(Vec3::Y, normal.normalize_or(Vec3::Y));
             rec.log(
                 path,
-                &rerun::Boxes3D::from_centers_and_half_sizes([(point - 0.0005 * normal.normalize_or(Vec3::Y)).to_array()], [[2.0, 0.0005, 2.0]])
-                    .with_quaternions([rerun::Quaternion::from_xyzw(rotation.to_array())])
-                    .with_colors([rerun::Color::from_unmultiplied_rgba(120, 120, 130, 120)]),
+                &rerun::Boxes3D::from_centers_and_half_sizes(
+                    [(point - 0.0005 * normal.normalize_or(Vec3::Y)).to_array()],
+                    [[2.0, 0.0005, 2.0]],
+                )
+                .with_quaternions([rerun::Quaternion::from_xyzw(rotation.to_array())])
+                .with_colors([rerun::Color::from_unmultiplied_rgba(120, 120, 130, 120)]),
             )
         }
     }

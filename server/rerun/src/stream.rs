@@ -8,8 +8,8 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use rerun::sink::{GrpcSink, GrpcSinkConnectionState, LogSink};
 use rerun::RecordingStreamBuilder;
+use rerun::sink::{GrpcSink, GrpcSinkConnectionState, LogSink};
 
 use crate::frame::Frame;
 use crate::recorder::{Options, Recorder};
@@ -59,10 +59,18 @@ impl FromStr for Target {
     fn from_str(s: &str) -> Result<Target, TargetError> {
         let (kind, rest) = s.split_once(':').map_or((s, None), |(k, r)| (k, Some(r)));
         match (kind, rest) {
-            ("connect", None) => Ok(Target::Connect { url: DEFAULT_CONNECT_URL.into() }),
+            ("connect", None) => Ok(Target::Connect {
+                url: DEFAULT_CONNECT_URL.into(),
+            }),
             ("connect", Some(url)) => Ok(Target::Connect { url: url.into() }),
-            ("serve", None) => Ok(Target::Serve { addr: DEFAULT_SERVE_ADDR.into(), memory_limit: DEFAULT_MEMORY_LIMIT.into() }),
-            ("serve", Some(addr)) => Ok(Target::Serve { addr: addr.into(), memory_limit: DEFAULT_MEMORY_LIMIT.into() }),
+            ("serve", None) => Ok(Target::Serve {
+                addr: DEFAULT_SERVE_ADDR.into(),
+                memory_limit: DEFAULT_MEMORY_LIMIT.into(),
+            }),
+            ("serve", Some(addr)) => Ok(Target::Serve {
+                addr: addr.into(),
+                memory_limit: DEFAULT_MEMORY_LIMIT.into(),
+            }),
             ("save", Some(path)) if !path.is_empty() => Ok(Target::Save { path: path.into() }),
             _ => Err(TargetError::Syntax(s.into())),
         }
@@ -94,17 +102,31 @@ impl Target {
         match self {
             Target::Connect { url } => match url.parse::<rerun::external::re_uri::RedapUri>() {
                 Ok(rerun::external::re_uri::RedapUri::Proxy(_)) => Ok(()),
-                Ok(_) => Err(TargetError::Url { url: url.clone(), why: "not a proxy endpoint (the path must be /proxy)".into() }),
-                Err(e) => Err(TargetError::Url { url: url.clone(), why: e.to_string() }),
+                Ok(_) => Err(TargetError::Url {
+                    url: url.clone(),
+                    why: "not a proxy endpoint (the path must be /proxy)".into(),
+                }),
+                Err(e) => Err(TargetError::Url {
+                    url: url.clone(),
+                    why: e.to_string(),
+                }),
             },
             Target::Serve { addr, memory_limit } => {
-                addr.parse::<std::net::SocketAddr>().map_err(|e| TargetError::Addr { addr: addr.clone(), why: e.to_string() })?;
-                rerun::MemoryLimit::parse(memory_limit).map_err(|_| TargetError::MemoryLimit(memory_limit.clone()))?;
+                addr.parse::<std::net::SocketAddr>()
+                    .map_err(|e| TargetError::Addr {
+                        addr: addr.clone(),
+                        why: e.to_string(),
+                    })?;
+                rerun::MemoryLimit::parse(memory_limit)
+                    .map_err(|_| TargetError::MemoryLimit(memory_limit.clone()))?;
                 Ok(())
             }
             Target::Save { path } => {
                 if path.extension().is_none_or(|e| e != "rrd") {
-                    return Err(TargetError::File { path: path.display().to_string(), why: "the file name must end in .rrd".into() });
+                    return Err(TargetError::File {
+                        path: path.display().to_string(),
+                        why: "the file name must end in .rrd".into(),
+                    });
                 }
                 Ok(())
             }
@@ -172,7 +194,10 @@ pub struct Stream {
 fn connect(url: &str) -> Result<Arc<GrpcSink>, TargetError> {
     match url.parse::<rerun::external::re_uri::RedapUri>() {
         Ok(rerun::external::re_uri::RedapUri::Proxy(uri)) => Ok(Arc::new(GrpcSink::new(uri))),
-        _ => Err(TargetError::Url { url: url.into(), why: "not a Rerun proxy URL".into() }),
+        _ => Err(TargetError::Url {
+            url: url.into(),
+            why: "not a Rerun proxy URL".into(),
+        }),
     }
 }
 
@@ -190,19 +215,45 @@ impl Stream {
                 (rec, Some((url.clone(), sink)))
             }
             Target::Serve { addr, memory_limit } => {
-                let socket: std::net::SocketAddr = addr.parse().map_err(|e: std::net::AddrParseError| TargetError::Addr { addr: addr.clone(), why: e.to_string() })?;
+                let socket: std::net::SocketAddr =
+                    addr.parse()
+                        .map_err(|e: std::net::AddrParseError| TargetError::Addr {
+                            addr: addr.clone(),
+                            why: e.to_string(),
+                        })?;
                 // The SDK binds on its own thread and only logs a failure:
                 // try the address here first so a taken port is an error.
-                std::net::TcpListener::bind(socket).map_err(|e| TargetError::Addr { addr: addr.clone(), why: e.to_string() })?;
-                let memory_limit = rerun::MemoryLimit::parse(memory_limit).map_err(|_| TargetError::MemoryLimit(memory_limit.clone()))?;
-                let options = rerun::ServerOptions { memory_limit, ..Default::default() };
-                (builder.serve_grpc_opts(socket.ip().to_string(), socket.port(), options).map_err(sdk)?, None)
+                std::net::TcpListener::bind(socket).map_err(|e| TargetError::Addr {
+                    addr: addr.clone(),
+                    why: e.to_string(),
+                })?;
+                let memory_limit = rerun::MemoryLimit::parse(memory_limit)
+                    .map_err(|_| TargetError::MemoryLimit(memory_limit.clone()))?;
+                let options = rerun::ServerOptions {
+                    memory_limit,
+                    ..Default::default()
+                };
+                (
+                    builder
+                        .serve_grpc_opts(socket.ip().to_string(), socket.port(), options)
+                        .map_err(sdk)?,
+                    None,
+                )
             }
             Target::Save { path } => {
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    std::fs::create_dir_all(dir).map_err(|e| TargetError::File { path: path.display().to_string(), why: e.to_string() })?;
+                    std::fs::create_dir_all(dir).map_err(|e| TargetError::File {
+                        path: path.display().to_string(),
+                        why: e.to_string(),
+                    })?;
                 }
-                (builder.save(path).map_err(|e| TargetError::File { path: path.display().to_string(), why: e.to_string() })?, None)
+                (
+                    builder.save(path).map_err(|e| TargetError::File {
+                        path: path.display().to_string(),
+                        why: e.to_string(),
+                    })?,
+                    None,
+                )
             }
         };
         let counters = Arc::new(Counters::default());
@@ -212,7 +263,13 @@ impl Stream {
             .name(format!("rerun-{recording}"))
             .spawn(move || worker(Recorder::new(rec, options), watch, rx, worker_counters))
             .map_err(|e| TargetError::Sdk(format!("no worker thread: {e}")))?;
-        Ok(Stream { target, options, tx: Some(tx), counters, thread: Mutex::new(Some(thread)) })
+        Ok(Stream {
+            target,
+            options,
+            tx: Some(tx),
+            counters,
+            thread: Mutex::new(Some(thread)),
+        })
     }
 
     pub fn target(&self) -> &Target {
@@ -286,7 +343,12 @@ impl Drop for Stream {
 /// moves on (frames arriving meanwhile are dropped at the queue).
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(2);
 
-fn worker(mut recorder: Recorder, mut watch: Option<(String, Arc<GrpcSink>)>, rx: Receiver<Msg>, counters: Arc<Counters>) {
+fn worker(
+    mut recorder: Recorder,
+    mut watch: Option<(String, Arc<GrpcSink>)>,
+    rx: Receiver<Msg>,
+    counters: Arc<Counters>,
+) {
     while let Ok(msg) = rx.recv() {
         match msg {
             Msg::Frame(frame) => {
@@ -319,7 +381,9 @@ fn worker(mut recorder: Recorder, mut watch: Option<(String, Arc<GrpcSink>)>, rx
                 if recorder.stream().flush_with_timeout(FLUSH_TIMEOUT).is_err() {
                     tracing::debug!("rerun sink slow to flush");
                 }
-                counters.log_us.fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
+                counters
+                    .log_us
+                    .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
             }
             Msg::Flush(done) => {
                 recorder.stream().flush_blocking().ok();
@@ -336,26 +400,93 @@ mod tests {
 
     #[test]
     fn targets_parse_and_name_their_mistakes() {
-        assert_eq!("connect".parse::<Target>().unwrap(), Target::Connect { url: DEFAULT_CONNECT_URL.into() });
-        assert_eq!("serve:0.0.0.0:9000".parse::<Target>().unwrap(), Target::Serve { addr: "0.0.0.0:9000".into(), memory_limit: DEFAULT_MEMORY_LIMIT.into() });
-        assert_eq!("save:out/a.rrd".parse::<Target>().unwrap(), Target::Save { path: "out/a.rrd".into() });
+        assert_eq!(
+            "connect".parse::<Target>().unwrap(),
+            Target::Connect {
+                url: DEFAULT_CONNECT_URL.into()
+            }
+        );
+        assert_eq!(
+            "serve:0.0.0.0:9000".parse::<Target>().unwrap(),
+            Target::Serve {
+                addr: "0.0.0.0:9000".into(),
+                memory_limit: DEFAULT_MEMORY_LIMIT.into()
+            }
+        );
+        assert_eq!(
+            "save:out/a.rrd".parse::<Target>().unwrap(),
+            Target::Save {
+                path: "out/a.rrd".into()
+            }
+        );
         for bad in ["save:", "save", "bogus", "record:x.rrd"] {
-            assert!(matches!(bad.parse::<Target>(), Err(TargetError::Syntax(_))), "{bad}");
+            assert!(
+                matches!(bad.parse::<Target>(), Err(TargetError::Syntax(_))),
+                "{bad}"
+            );
         }
-        assert!(Target::Save { path: "a.txt".into() }.validate().is_err());
-        let e = Target::Connect { url: "http://127.0.0.1:9876".into() }.validate().unwrap_err().to_string();
+        assert!(
+            Target::Save {
+                path: "a.txt".into()
+            }
+            .validate()
+            .is_err()
+        );
+        let e = Target::Connect {
+            url: "http://127.0.0.1:9876".into(),
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("http://127.0.0.1:9876"), "{e}");
-        assert!(Target::Connect { url: DEFAULT_CONNECT_URL.into() }.validate().is_ok());
-        assert!(Target::Serve { addr: "nowhere".into(), memory_limit: "1GiB".into() }.validate().is_err());
-        assert!(Target::Serve { addr: "127.0.0.1:1".into(), memory_limit: "lots".into() }.validate().is_err());
-        assert_eq!(Target::Serve { addr: "127.0.0.1:9000".into(), memory_limit: "1GiB".into() }.viewer_url().unwrap(), "rerun+http://127.0.0.1:9000/proxy");
+        assert!(
+            Target::Connect {
+                url: DEFAULT_CONNECT_URL.into()
+            }
+            .validate()
+            .is_ok()
+        );
+        assert!(
+            Target::Serve {
+                addr: "nowhere".into(),
+                memory_limit: "1GiB".into()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            Target::Serve {
+                addr: "127.0.0.1:1".into(),
+                memory_limit: "lots".into()
+            }
+            .validate()
+            .is_err()
+        );
+        assert_eq!(
+            Target::Serve {
+                addr: "127.0.0.1:9000".into(),
+                memory_limit: "1GiB".into()
+            }
+            .viewer_url()
+            .unwrap(),
+            "rerun+http://127.0.0.1:9000/proxy"
+        );
     }
 
     #[test]
     fn a_taken_port_is_an_error_not_a_log_line() {
         let held = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
         let addr = held.local_addr().unwrap().to_string();
-        let e = Stream::start(Target::Serve { addr: addr.clone(), memory_limit: "64MiB".into() }, "t", Options::default()).err().expect("port in use");
+        let e = Stream::start(
+            Target::Serve {
+                addr: addr.clone(),
+                memory_limit: "64MiB".into(),
+            },
+            "t",
+            Options::default(),
+        )
+        .err()
+        .expect("port in use");
         assert!(e.to_string().contains(&addr), "{e}");
     }
 }

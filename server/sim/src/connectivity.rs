@@ -24,11 +24,19 @@ pub struct LinkId {
 
 impl LinkId {
     pub fn weft(s: usize, t: usize) -> LinkId {
-        LinkId { dir: LinkDir::Weft, s: s as u32, t: t as u32 }
+        LinkId {
+            dir: LinkDir::Weft,
+            s: s as u32,
+            t: t as u32,
+        }
     }
 
     pub fn warp(s: usize, t: usize) -> LinkId {
-        LinkId { dir: LinkDir::Warp, s: s as u32, t: t as u32 }
+        LinkId {
+            dir: LinkDir::Warp,
+            s: s as u32,
+            t: t as u32,
+        }
     }
 
     /// The two weave points it joins.
@@ -60,7 +68,12 @@ pub struct Connectivity {
 impl Connectivity {
     /// Everything connected.
     pub fn new(m: usize, n: usize) -> Connectivity {
-        let mut c = Connectivity { m, n, weft: vec![0; m * n], warp: vec![0; m * n] };
+        let mut c = Connectivity {
+            m,
+            n,
+            weft: vec![0; m * n],
+            warp: vec![0; m * n],
+        };
         for t in 0..n {
             for s in 0..m {
                 c.weft[t * m + s] = u8::from(s + 1 < m);
@@ -103,7 +116,13 @@ impl Connectivity {
     }
 
     pub fn check(&self, link: LinkId) -> CommandResult<()> {
-        if self.contains(link) { Ok(()) } else { Err(CommandError::LinkOutOfRange { link: link.to_string() }) }
+        if self.contains(link) {
+            Ok(())
+        } else {
+            Err(CommandError::LinkOutOfRange {
+                link: link.to_string(),
+            })
+        }
     }
 
     /// Set a link; returns whether it changed.
@@ -240,8 +259,16 @@ impl Tethers {
         const K: usize = TETHERS_PER_POINT;
         let at = |s: usize, t: usize| glam::Vec2::new(s as f32 * ls, t as f32 * lt);
         let pins_rest: Vec<glam::Vec2> = pins.iter().map(|&(s, t)| at(s, t)).collect();
-        let mut tethers = Tethers { anchor: vec![[u32::MAX; K]; m * n], length: vec![[f32::INFINITY; K]; m * n] };
-        for (i, (anchor, length)) in tethers.anchor.iter_mut().zip(&mut tethers.length).enumerate() {
+        let mut tethers = Tethers {
+            anchor: vec![[u32::MAX; K]; m * n],
+            length: vec![[f32::INFINITY; K]; m * n],
+        };
+        for (i, (anchor, length)) in tethers
+            .anchor
+            .iter_mut()
+            .zip(&mut tethers.length)
+            .enumerate()
+        {
             let here = at(i % m, i / m);
             for (pin, p) in pins_rest.iter().enumerate() {
                 let d = here.distance(*p);
@@ -267,7 +294,10 @@ impl Tethers {
         const K: usize = TETHERS_PER_POINT;
         let (m, n) = conn.size();
         let (ls, lt) = spacing;
-        let mut tethers = Tethers { anchor: vec![[u32::MAX; K]; m * n], length: vec![[f32::INFINITY; K]; m * n] };
+        let mut tethers = Tethers {
+            anchor: vec![[u32::MAX; K]; m * n],
+            length: vec![[f32::INFINITY; K]; m * n],
+        };
         let mut settled = vec![0u8; m * n];
         // The K best tentative (distance, pin) per node, sorted.
         let mut tentative = vec![[(f32::INFINITY, u32::MAX); K]; m * n];
@@ -278,7 +308,8 @@ impl Tethers {
                 heap.push(Reverse((0u32, t * m + s, pin as u32)));
             }
         }
-        let cell = |cs: isize, ct: isize| cs >= 0 && ct >= 0 && conn.cell_intact(cs as usize, ct as usize);
+        let cell =
+            |cs: isize, ct: isize| cs >= 0 && ct >= 0 && conn.cell_intact(cs as usize, ct as usize);
         while let Some(Reverse((bits, i, pin))) = heap.pop() {
             let k = settled[i] as usize;
             if k == K || tethers.anchor[i][..k].contains(&pin) {
@@ -289,7 +320,24 @@ impl Tethers {
             tethers.length[i][k] = d;
             settled[i] += 1;
             let (s, t) = ((i % m) as isize, (i / m) as isize);
-            for (ds, dt) in [(1isize, 0isize), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1), (1, 2), (2, 1), (1, -2), (2, -1), (-1, 2), (-2, 1), (-1, -2), (-2, -1)] {
+            for (ds, dt) in [
+                (1isize, 0isize),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+                (1, 2),
+                (2, 1),
+                (1, -2),
+                (2, -1),
+                (-1, 2),
+                (-2, 1),
+                (-1, -2),
+                (-2, -1),
+            ] {
                 let (s2, t2) = (s + ds, t + dt);
                 if s2 < 0 || t2 < 0 || s2 >= m as isize || t2 >= n as isize {
                     continue;
@@ -351,7 +399,10 @@ mod tests {
             for k in 0..TETHERS_PER_POINT {
                 let (a, b) = (straight.length[i][k], geodesic.length[i][k]);
                 // The 16-neighbour metric overestimates by at most ~2.7%.
-                assert!(b >= a - 1e-4 && b <= a * 1.03 + 1e-4, "point {i} slot {k}: straight {a}, geodesic {b}");
+                assert!(
+                    b >= a - 1e-4 && b <= a * 1.03 + 1e-4,
+                    "point {i} slot {k}: straight {a}, geodesic {b}"
+                );
             }
         }
     }
@@ -367,7 +418,11 @@ mod tests {
         let tethers = Tethers::compute(&conn, (L, L), &pins);
         // Below the middle of the slit, the way round is longer than straight up.
         let below = 6 * 20 + 10;
-        assert!(tethers.length[below][0] > 6.0 + 3.0, "around the slit: {}", tethers.length[below][0]);
+        assert!(
+            tethers.length[below][0] > 6.0 + 3.0,
+            "around the slit: {}",
+            tethers.length[below][0]
+        );
         // Above it, nothing changes.
         let above = 3 * 20 + 10;
         assert!((tethers.length[above][0] - 3.0).abs() < 1e-5);

@@ -25,7 +25,10 @@ pub struct Cut {
 
 impl Cut {
     pub fn segment(a: Vec3, b: Vec3) -> Cut {
-        Cut { points: vec![a, b], direction: None }
+        Cut {
+            points: vec![a, b],
+            direction: None,
+        }
     }
 
     pub fn validate(&self) -> CommandResult<()> {
@@ -33,17 +36,27 @@ impl Cut {
             return Err(CommandError::CutTooShort);
         }
         if self.points.len() > MAX_CUT_POINTS {
-            return Err(CommandError::OutOfRange { field: "cut.points", message: format!("at most {MAX_CUT_POINTS}") });
+            return Err(CommandError::OutOfRange {
+                field: "cut.points",
+                message: format!("at most {MAX_CUT_POINTS}"),
+            });
         }
         if self.points.iter().any(|p| !p.is_finite()) {
-            return Err(CommandError::NotFinite { field: "cut.points" });
+            return Err(CommandError::NotFinite {
+                field: "cut.points",
+            });
         }
         if let Some(d) = self.direction {
             if !d.is_finite() {
-                return Err(CommandError::NotFinite { field: "cut.direction" });
+                return Err(CommandError::NotFinite {
+                    field: "cut.direction",
+                });
             }
             if d.length() < 1e-9 {
-                return Err(CommandError::OutOfRange { field: "cut.direction", message: "must not be zero".into() });
+                return Err(CommandError::OutOfRange {
+                    field: "cut.direction",
+                    message: "must not be zero".into(),
+                });
             }
         }
         Ok(())
@@ -109,14 +122,23 @@ mod tests {
 
     #[test]
     fn crossing_is_exact_and_half_open() {
-        let blade = Blade::new(&[Vec3::new(0.5, -1.0, 0.0), Vec3::new(0.5, 1.0, 0.0)], Vec3::Z);
+        let blade = Blade::new(
+            &[Vec3::new(0.5, -1.0, 0.0), Vec3::new(0.5, 1.0, 0.0)],
+            Vec3::Z,
+        );
         assert!(blade.severs(Vec3::ZERO, Vec3::X));
         assert!(!blade.severs(Vec3::ZERO, Vec3::new(0.4, 0.0, 0.0)));
-        assert!(!blade.severs(Vec3::new(0.0, 2.0, 0.0), Vec3::new(1.0, 2.0, 0.0)), "beyond the stroke's end");
+        assert!(
+            !blade.severs(Vec3::new(0.0, 2.0, 0.0), Vec3::new(1.0, 2.0, 0.0)),
+            "beyond the stroke's end"
+        );
         // Heights along the blade direction do not matter.
         assert!(blade.severs(Vec3::new(0.0, 0.0, 5.0), Vec3::new(1.0, 0.0, -5.0)));
         // A stroke through a particle severs exactly one of its two links.
-        let through = Blade::new(&[Vec3::new(1.0, -1.0, 0.0), Vec3::new(1.0, 1.0, 0.0)], Vec3::Z);
+        let through = Blade::new(
+            &[Vec3::new(1.0, -1.0, 0.0), Vec3::new(1.0, 1.0, 0.0)],
+            Vec3::Z,
+        );
         let left = through.severs(Vec3::ZERO, Vec3::X);
         let right = through.severs(Vec3::X, Vec3::new(2.0, 0.0, 0.0));
         assert!(left != right);
@@ -124,8 +146,22 @@ mod tests {
 
     #[test]
     fn bad_cuts_are_refused() {
-        assert_eq!(Cut { points: vec![Vec3::ZERO], direction: None }.validate(), Err(CommandError::CutTooShort));
+        assert_eq!(
+            Cut {
+                points: vec![Vec3::ZERO],
+                direction: None
+            }
+            .validate(),
+            Err(CommandError::CutTooShort)
+        );
         assert!(Cut::segment(Vec3::ZERO, Vec3::NAN).validate().is_err());
-        assert!(Cut { points: vec![Vec3::ZERO, Vec3::X], direction: Some(Vec3::ZERO) }.validate().is_err());
+        assert!(
+            Cut {
+                points: vec![Vec3::ZERO, Vec3::X],
+                direction: Some(Vec3::ZERO)
+            }
+            .validate()
+            .is_err()
+        );
     }
 }

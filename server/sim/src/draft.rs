@@ -50,7 +50,10 @@ impl Draft {
     /// non-zero value meaning "warp on top".
     pub fn custom(ends: usize, picks: usize, bits: &[u8]) -> SpecResult<Draft> {
         if ends == 0 || picks == 0 {
-            return Err(SpecError::field("draft", "a draft needs at least one end and one pick"));
+            return Err(SpecError::field(
+                "draft",
+                "a draft needs at least one end and one pick",
+            ));
         }
         if ends > MAX_DRAFT_REPEAT || picks > MAX_DRAFT_REPEAT {
             return Err(SpecError::field(
@@ -61,7 +64,11 @@ impl Draft {
         if bits.len() != ends * picks {
             return Err(SpecError::field(
                 "draft.bits",
-                format!("expected {} cells for {ends}×{picks}, got {}", ends * picks, bits.len()),
+                format!(
+                    "expected {} cells for {ends}×{picks}, got {}",
+                    ends * picks,
+                    bits.len()
+                ),
             ));
         }
         Ok(Draft {
@@ -80,7 +87,13 @@ impl Draft {
                 bits.push(u8::from(f(s, t)));
             }
         }
-        Draft { ends, picks, bits, warp_colours: vec![Rgb::INDIGO], weft_colours: vec![Rgb::WHITE] }
+        Draft {
+            ends,
+            picks,
+            bits,
+            warp_colours: vec![Rgb::INDIGO],
+            weft_colours: vec![Rgb::WHITE],
+        }
     }
 
     /// Plain (tabby) weave: over one, under one.
@@ -92,7 +105,10 @@ impl Draft {
     /// `under`, the pattern stepping one end per pick. 3/1 right twill is denim.
     pub fn twill(over: usize, under: usize, direction: TwillDirection) -> SpecResult<Draft> {
         if over == 0 || under == 0 {
-            return Err(SpecError::field("draft.twill", "over and under must both be at least 1"));
+            return Err(SpecError::field(
+                "draft.twill",
+                "over and under must both be at least 1",
+            ));
         }
         let repeat = over + under;
         if repeat > MAX_DRAFT_REPEAT {
@@ -114,7 +130,10 @@ impl Draft {
     /// would touch and form a twill line.
     pub fn satin(shafts: usize, step: usize) -> SpecResult<Draft> {
         if shafts < 5 {
-            return Err(SpecError::field("draft.satin.shafts", "a satin needs at least 5 shafts"));
+            return Err(SpecError::field(
+                "draft.satin.shafts",
+                "a satin needs at least 5 shafts",
+            ));
         }
         if shafts > MAX_DRAFT_REPEAT {
             return Err(SpecError::field("draft.satin.shafts", "repeat too long"));
@@ -122,16 +141,22 @@ impl Draft {
         if step <= 1 || step >= shafts - 1 || gcd(step, shafts) != 1 {
             return Err(SpecError::field(
                 "draft.satin.step",
-                format!("move {step} is not valid for {shafts} shafts (needs 1 < move < shafts−1, coprime)"),
+                format!(
+                    "move {step} is not valid for {shafts} shafts (needs 1 < move < shafts−1, coprime)"
+                ),
             ));
         }
         // Weft-faced: W = 1 only at the single binding point of each pick.
-        Ok(Draft::from_fn(shafts, shafts, |s, t| s == (t * step) % shafts))
+        Ok(Draft::from_fn(shafts, shafts, |s, t| {
+            s == (t * step) % shafts
+        }))
     }
 
     /// The default satin move for a shaft count: the smallest valid one.
     pub fn satin_default(shafts: usize) -> SpecResult<Draft> {
-        let step = (2..shafts.saturating_sub(1)).find(|&m| gcd(m, shafts) == 1).unwrap_or(0);
+        let step = (2..shafts.saturating_sub(1))
+            .find(|&m| gcd(m, shafts) == 1)
+            .unwrap_or(0);
         Draft::satin(shafts, step)
     }
 
@@ -139,9 +164,14 @@ impl Draft {
     /// (`k = 2` is the 2/2 basket of canvas and oxford).
     pub fn basket(k: usize) -> SpecResult<Draft> {
         if k == 0 || 2 * k > MAX_DRAFT_REPEAT {
-            return Err(SpecError::field("draft.basket", "group size must be 1..=2048"));
+            return Err(SpecError::field(
+                "draft.basket",
+                "group size must be 1..=2048",
+            ));
         }
-        Ok(Draft::from_fn(2 * k, 2 * k, |s, t| (s / k + t / k) % 2 == 1))
+        Ok(Draft::from_fn(2 * k, 2 * k, |s, t| {
+            (s / k + t / k) % 2 == 1
+        }))
     }
 
     /// The same weave seen from the back: every crossing flipped.
@@ -179,12 +209,18 @@ impl Draft {
 
     /// Colour of the warp end at fabric index `s`.
     pub fn warp_colour(&self, s: usize) -> Rgb {
-        self.warp_colours.get(s % self.warp_colours.len().max(1)).copied().unwrap_or(Rgb::INDIGO)
+        self.warp_colours
+            .get(s % self.warp_colours.len().max(1))
+            .copied()
+            .unwrap_or(Rgb::INDIGO)
     }
 
     /// Colour of the pick at fabric index `t`.
     pub fn weft_colour(&self, t: usize) -> Rgb {
-        self.weft_colours.get(t % self.weft_colours.len().max(1)).copied().unwrap_or(Rgb::WHITE)
+        self.weft_colours
+            .get(t % self.weft_colours.len().max(1))
+            .copied()
+            .unwrap_or(Rgb::WHITE)
     }
 
     /// The repeat as text, one line per pick, `#` where the warp is on top:
@@ -193,7 +229,11 @@ impl Draft {
         let mut out = String::new();
         for t in 0..self.picks {
             for s in 0..self.ends {
-                out.push(if self.bits[t * self.ends + s] != 0 { '#' } else { '.' });
+                out.push(if self.bits[t * self.ends + s] != 0 {
+                    '#'
+                } else {
+                    '.'
+                });
             }
             out.push('\n');
         }
@@ -202,18 +242,30 @@ impl Draft {
 
     /// Parse the `to_ascii` form back (`#`/`X`/`1` = warp up, `.`/`-`/`0` = weft up).
     pub fn from_ascii(text: &str) -> SpecResult<Draft> {
-        let rows: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        let rows: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
         let ends = rows.first().map_or(0, |r| r.chars().count());
         let mut bits = Vec::new();
         for (t, row) in rows.iter().enumerate() {
             if row.chars().count() != ends {
-                return Err(SpecError::field("draft", format!("row {t} has a different length")));
+                return Err(SpecError::field(
+                    "draft",
+                    format!("row {t} has a different length"),
+                ));
             }
             for c in row.chars() {
                 bits.push(match c {
                     '#' | 'X' | 'x' | '1' => 1,
                     '.' | '-' | '0' => 0,
-                    other => return Err(SpecError::field("draft", format!("unexpected character {other:?}"))),
+                    other => {
+                        return Err(SpecError::field(
+                            "draft",
+                            format!("unexpected character {other:?}"),
+                        ));
+                    }
                 });
             }
         }
@@ -230,7 +282,12 @@ mod tests {
     use super::*;
 
     fn check(draft: &Draft, expected: &str) {
-        let expected: String = expected.lines().map(str::trim).filter(|l| !l.is_empty()).map(|l| format!("{l}\n")).collect();
+        let expected: String = expected
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .map(|l| format!("{l}\n"))
+            .collect();
         assert_eq!(draft.to_ascii(), expected, "\n{}", draft.to_ascii());
     }
 
@@ -280,8 +337,20 @@ mod tests {
                 let ups: Vec<i64> = (0..shafts as i64).filter(|&s| d.get(s, t)).collect();
                 assert_eq!(ups.len(), 1, "one binding point per pick");
                 let s = ups[0];
-                for (ds, dt) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-                    assert!(!d.get(s + ds, t + dt), "{shafts}/{step}: binding points touch at ({s},{t})");
+                for (ds, dt) in [
+                    (1, 0),
+                    (-1, 0),
+                    (0, 1),
+                    (0, -1),
+                    (1, 1),
+                    (1, -1),
+                    (-1, 1),
+                    (-1, -1),
+                ] {
+                    assert!(
+                        !d.get(s + ds, t + dt),
+                        "{shafts}/{step}: binding points touch at ({s},{t})"
+                    );
                 }
             }
             // Every end is bound exactly once per repeat.
@@ -293,7 +362,10 @@ mod tests {
         assert!(Draft::satin(8, 2).is_err()); // not coprime
         assert!(Draft::satin(6, 5).is_err());
         assert!(Draft::satin(4, 2).is_err());
-        assert!(Draft::satin_default(6).is_err(), "no valid 6-shaft satin exists");
+        assert!(
+            Draft::satin_default(6).is_err(),
+            "no valid 6-shaft satin exists"
+        );
         assert!(Draft::satin_default(8).is_ok());
     }
 

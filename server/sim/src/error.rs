@@ -14,7 +14,10 @@ pub struct SpecError {
 
 impl SpecError {
     pub fn field(field: impl Into<String>, message: impl Into<String>) -> SpecError {
-        SpecError { field: field.into(), message: message.into() }
+        SpecError {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -28,14 +31,22 @@ pub enum WifError {
     #[error("WIF section [{section}] is missing")]
     MissingSection { section: String },
     #[error("WIF [{section}] {key}: {message}")]
-    Bad { section: String, key: String, message: String },
+    Bad {
+        section: String,
+        key: String,
+        message: String,
+    },
     #[error(transparent)]
     Draft(#[from] SpecError),
 }
 
 impl WifError {
     pub(crate) fn bad(section: &str, key: &str, message: impl Into<String>) -> WifError {
-        WifError::Bad { section: section.to_owned(), key: key.to_owned(), message: message.into() }
+        WifError::Bad {
+            section: section.to_owned(),
+            key: key.to_owned(),
+            message: message.into(),
+        }
     }
 }
 
@@ -51,7 +62,10 @@ pub enum CommandError {
     #[error("{field} is not finite")]
     NotFinite { field: &'static str },
     #[error("{field} is out of range: {message}")]
-    OutOfRange { field: &'static str, message: String },
+    OutOfRange {
+        field: &'static str,
+        message: String,
+    },
     #[error("no pin with id {0}")]
     UnknownPin(u32),
     #[error("a cut needs at least two points")]

@@ -11,7 +11,11 @@ use crate::draft::Draft;
 /// "10000". Neighbours wrap periodically through the draft.
 pub fn code(draft: &Draft, s: i64, t: i64) -> u8 {
     let bit = |s, t| u8::from(draft.get(s, t));
-    (bit(s, t) << 4) | (bit(s - 1, t) << 3) | (bit(s + 1, t) << 2) | (bit(s, t - 1) << 1) | bit(s, t + 1)
+    (bit(s, t) << 4)
+        | (bit(s - 1, t) << 3)
+        | (bit(s + 1, t) << 2)
+        | (bit(s, t - 1) << 1)
+        | bit(s, t + 1)
 }
 
 /// One of the six interlace classes, loosest (a float) first, tightest (plain
@@ -68,21 +72,49 @@ mod tests {
 
     fn check(code_text: &str, expected: u8) {
         let code = u8::from_str_radix(code_text, 2).unwrap();
-        assert_eq!(class_of_code(code), InterlaceClass(expected), "code {code_text}");
+        assert_eq!(
+            class_of_code(code),
+            InterlaceClass(expected),
+            "code {code_text}"
+        );
     }
 
     #[test]
     fn all_32_codes() {
         // Written out by hand from the rule, so the table is the spec.
         let table: [(&str, u8); 32] = [
-            ("00000", 0), ("00001", 1), ("00010", 1), ("00011", 3),
-            ("00100", 1), ("00101", 2), ("00110", 2), ("00111", 4),
-            ("01000", 1), ("01001", 2), ("01010", 2), ("01011", 4),
-            ("01100", 3), ("01101", 4), ("01110", 4), ("01111", 5),
-            ("10000", 5), ("10001", 4), ("10010", 4), ("10011", 3),
-            ("10100", 4), ("10101", 2), ("10110", 2), ("10111", 1),
-            ("11000", 4), ("11001", 2), ("11010", 2), ("11011", 1),
-            ("11100", 3), ("11101", 1), ("11110", 1), ("11111", 0),
+            ("00000", 0),
+            ("00001", 1),
+            ("00010", 1),
+            ("00011", 3),
+            ("00100", 1),
+            ("00101", 2),
+            ("00110", 2),
+            ("00111", 4),
+            ("01000", 1),
+            ("01001", 2),
+            ("01010", 2),
+            ("01011", 4),
+            ("01100", 3),
+            ("01101", 4),
+            ("01110", 4),
+            ("01111", 5),
+            ("10000", 5),
+            ("10001", 4),
+            ("10010", 4),
+            ("10011", 3),
+            ("10100", 4),
+            ("10101", 2),
+            ("10110", 2),
+            ("10111", 1),
+            ("11000", 4),
+            ("11001", 2),
+            ("11010", 2),
+            ("11011", 1),
+            ("11100", 3),
+            ("11101", 1),
+            ("11110", 1),
+            ("11111", 0),
         ];
         for (code, class) in table {
             check(code, class);
@@ -105,8 +137,14 @@ mod tests {
             }
         }
         let satin = Draft::satin(8, 3).unwrap();
-        let loose = (0..8).flat_map(|t| (0..8).map(move |s| (s, t))).filter(|&(s, t)| class_of_code(code(&satin, s, t)) == InterlaceClass::LOOSEST).count();
-        assert!(loose > 16, "an 8-shaft satin is mostly floats, found {loose} loose points");
+        let loose = (0..8)
+            .flat_map(|t| (0..8).map(move |s| (s, t)))
+            .filter(|&(s, t)| class_of_code(code(&satin, s, t)) == InterlaceClass::LOOSEST)
+            .count();
+        assert!(
+            loose > 16,
+            "an 8-shaft satin is mostly floats, found {loose} loose points"
+        );
     }
 
     #[test]

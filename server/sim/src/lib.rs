@@ -41,10 +41,16 @@ pub use cut::Cut;
 pub use draft::{Draft, Rgb, TwillDirection};
 pub use error::{CommandError, CommandResult, SpecError, SpecResult, WifError, WifResult};
 pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
-pub use material::{DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset};
+pub use material::{
+    DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset,
+};
 pub use params::SimParams;
 pub use scene::{Collider, Scene, Shape, Wind};
-pub use solver::{CpuSolver, Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
+#[cfg(feature = "gpu")]
+pub use solver::{AdapterPolicy, GpuContext, GpuError, GpuSolver};
+pub use solver::{
+    CpuSolver, Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport,
+};
 pub use spec::{FabricSpec, Placement, StiffnessLine};
 pub use state::FabricState;
 pub use wif::parse_wif;

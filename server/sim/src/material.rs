@@ -83,7 +83,12 @@ impl Material {
     pub fn validate(&self) -> SpecResult<()> {
         for (dir, m) in [("weft", &self.weft), ("warp", &self.warp)] {
             let fields = [
-                ("tensile_stiffness_n_per_m", m.tensile_stiffness_n_per_m, 1e-3, 1e9),
+                (
+                    "tensile_stiffness_n_per_m",
+                    m.tensile_stiffness_n_per_m,
+                    1e-3,
+                    1e9,
+                ),
                 ("shear_rigidity_n_per_m", m.shear_rigidity_n_per_m, 0.0, 1e9),
                 ("bend_rigidity_n_m", m.bend_rigidity_n_m, 0.0, 1.0),
                 ("stretch_damping_ratio", m.stretch_damping_ratio, 0.0, 2.0),
@@ -95,26 +100,65 @@ impl Material {
                 check_range(&format!("material.{dir}.{name}"), value, lo, hi)?;
             }
         }
-        check_range("material.interlace.stiffness_n_per_m", self.interlace.stiffness_n_per_m, 0.0, 1e9)?;
-        check_range("material.interlace.damping_ratio", self.interlace.damping_ratio, 0.0, 2.0)?;
-        check_range("material.interlace.slide_ratio", self.interlace.slide_ratio, 0.0, 1.0)?;
+        check_range(
+            "material.interlace.stiffness_n_per_m",
+            self.interlace.stiffness_n_per_m,
+            0.0,
+            1e9,
+        )?;
+        check_range(
+            "material.interlace.damping_ratio",
+            self.interlace.damping_ratio,
+            0.0,
+            2.0,
+        )?;
+        check_range(
+            "material.interlace.slide_ratio",
+            self.interlace.slide_ratio,
+            0.0,
+            1.0,
+        )?;
         for (i, &m) in self.interlace.multipliers.0.iter().enumerate() {
-            check_range(&format!("material.interlace.multipliers[{i}]"), m, 0.0, 10.0)?;
+            check_range(
+                &format!("material.interlace.multipliers[{i}]"),
+                m,
+                0.0,
+                10.0,
+            )?;
         }
-        check_range("material.mass_per_area_kg_m2", self.mass_per_area_kg_m2, 1e-3, 10.0)?;
+        check_range(
+            "material.mass_per_area_kg_m2",
+            self.mass_per_area_kg_m2,
+            1e-3,
+            10.0,
+        )?;
         check_range("material.friction", self.friction, 0.0, 10.0)?;
-        check_range("material.shear_compression_ratio", self.shear_compression_ratio, 0.0, 1.0)?;
+        check_range(
+            "material.shear_compression_ratio",
+            self.shear_compression_ratio,
+            0.0,
+            1.0,
+        )?;
         Ok(())
     }
 }
 
 /// `value` must be finite (or +∞ where `hi` is +∞) and within `lo..=hi`.
 pub(crate) fn check_range(field: &str, value: f32, lo: f32, hi: f32) -> SpecResult<()> {
-    if value.is_nan() || (value.is_infinite() && hi.is_finite()) || value.is_infinite() && value < 0.0 {
-        return Err(SpecError::field(field, format!("{value} is not a finite number")));
+    if value.is_nan()
+        || (value.is_infinite() && hi.is_finite())
+        || value.is_infinite() && value < 0.0
+    {
+        return Err(SpecError::field(
+            field,
+            format!("{value} is not a finite number"),
+        ));
     }
     if value < lo || value > hi {
-        return Err(SpecError::field(field, format!("{value} is outside {lo}..={hi}")));
+        return Err(SpecError::field(
+            field,
+            format!("{value} is outside {lo}..={hi}"),
+        ));
     }
     Ok(())
 }
@@ -273,10 +317,16 @@ mod tests {
         assert_eq!(err.field, "material.weft.tear_strain");
         let mut m = preset("cotton-plain").unwrap().material;
         m.mass_per_area_kg_m2 = -1.0;
-        assert_eq!(m.validate().unwrap_err().field, "material.mass_per_area_kg_m2");
+        assert_eq!(
+            m.validate().unwrap_err().field,
+            "material.mass_per_area_kg_m2"
+        );
         let mut m = preset("cotton-plain").unwrap().material;
         m.warp.tensile_stiffness_n_per_m = f32::INFINITY;
-        assert_eq!(m.validate().unwrap_err().field, "material.warp.tensile_stiffness_n_per_m");
+        assert_eq!(
+            m.validate().unwrap_err().field,
+            "material.warp.tensile_stiffness_n_per_m"
+        );
         // An infinite tear strain means "never tears": allowed.
         let mut m = preset("cotton-plain").unwrap().material;
         m.warp.tear_strain = f32::INFINITY;

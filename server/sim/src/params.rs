@@ -91,18 +91,37 @@ impl SimParams {
     pub fn validate(&self) -> SpecResult<()> {
         check_range("params.rate_hz", self.rate_hz, 1.0, 1000.0)?;
         if self.substeps == 0 || self.substeps > MAX_SUBSTEPS {
-            return Err(SpecError::field("params.substeps", format!("must be 1..={MAX_SUBSTEPS}")));
+            return Err(SpecError::field(
+                "params.substeps",
+                format!("must be 1..={MAX_SUBSTEPS}"),
+            ));
         }
         if !self.gravity.is_finite() || self.gravity.length() > 1000.0 {
-            return Err(SpecError::field("params.gravity", "must be finite and below 1000 m/s²"));
+            return Err(SpecError::field(
+                "params.gravity",
+                "must be finite and below 1000 m/s²",
+            ));
         }
         check_range("params.damping", self.damping, 0.0, 0.5)?;
         check_range("params.strain_limit", self.strain_limit, 0.0, 10.0)?;
         if self.strain_iterations > 64 {
-            return Err(SpecError::field("params.strain_iterations", "must be at most 64"));
+            return Err(SpecError::field(
+                "params.strain_iterations",
+                "must be at most 64",
+            ));
         }
-        check_range("params.strain_relaxation", self.strain_relaxation, 0.5, 1.95)?;
-        check_range("params.air_density_kg_m3", self.air_density_kg_m3, 0.0, 100.0)?;
+        check_range(
+            "params.strain_relaxation",
+            self.strain_relaxation,
+            0.5,
+            1.95,
+        )?;
+        check_range(
+            "params.air_density_kg_m3",
+            self.air_density_kg_m3,
+            0.0,
+            100.0,
+        )?;
         check_range("params.drag_coefficient", self.drag_coefficient, 0.0, 10.0)?;
         check_range("params.lift_coefficient", self.lift_coefficient, 0.0, 10.0)?;
         check_range("params.cap_stretch", self.cap_stretch, 0.0, 1.0)?;

@@ -26,15 +26,23 @@ pub struct Wind {
 
 impl Wind {
     pub fn steady(velocity: Vec3) -> Wind {
-        Wind { velocity, ..Wind::default() }
+        Wind {
+            velocity,
+            ..Wind::default()
+        }
     }
 
     pub fn validate(&self) -> CommandResult<()> {
         if !self.velocity.is_finite() {
-            return Err(CommandError::NotFinite { field: "wind.velocity" });
+            return Err(CommandError::NotFinite {
+                field: "wind.velocity",
+            });
         }
         if self.velocity.length() > 100.0 {
-            return Err(CommandError::OutOfRange { field: "wind.velocity", message: "faster than 100 m/s".into() });
+            return Err(CommandError::OutOfRange {
+                field: "wind.velocity",
+                message: "faster than 100 m/s".into(),
+            });
         }
         for (field, v, hi) in [
             ("wind.gust_amplitude", self.gust_amplitude, 10.0),
@@ -46,7 +54,10 @@ impl Wind {
                 return Err(CommandError::NotFinite { field });
             }
             if !(0.0..=hi).contains(&v) {
-                return Err(CommandError::OutOfRange { field, message: format!("{v} is outside 0..={hi}") });
+                return Err(CommandError::OutOfRange {
+                    field,
+                    message: format!("{v} is outside 0..={hi}"),
+                });
             }
         }
         Ok(())
@@ -80,12 +91,26 @@ impl Wind {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Shape {
     /// The half-space behind a plane through `point` with outward `normal`.
-    Plane { point: Vec3, normal: Vec3 },
-    Sphere { center: Vec3, radius: f32 },
+    Plane {
+        point: Vec3,
+        normal: Vec3,
+    },
+    Sphere {
+        center: Vec3,
+        radius: f32,
+    },
     /// A segment `a`–`b` swept by `radius`.
-    Capsule { a: Vec3, b: Vec3, radius: f32 },
+    Capsule {
+        a: Vec3,
+        b: Vec3,
+        radius: f32,
+    },
     /// An oriented box.
-    Box { center: Vec3, half_extents: Vec3, rotation: Quat },
+    Box {
+        center: Vec3,
+        half_extents: Vec3,
+        rotation: Quat,
+    },
 }
 
 /// A rigid obstacle the fabric cannot enter.
@@ -101,27 +126,55 @@ pub struct Collider {
 
 impl Collider {
     pub fn new(shape: Shape) -> Collider {
-        Collider { shape, thickness_m: 1e-3, friction: 0.5 }
+        Collider {
+            shape,
+            thickness_m: 1e-3,
+            friction: 0.5,
+        }
     }
 
     pub fn validate(&self) -> CommandResult<()> {
         let finite = |v: Vec3| v.is_finite() && v.abs().max_element() < 1e4;
         let ok = match self.shape {
-            Shape::Plane { point, normal } => finite(point) && finite(normal) && normal.length() > 1e-6,
-            Shape::Sphere { center, radius } => finite(center) && radius.is_finite() && radius > 0.0 && radius < 1e4,
-            Shape::Capsule { a, b, radius } => finite(a) && finite(b) && radius.is_finite() && radius > 0.0 && radius < 1e4,
-            Shape::Box { center, half_extents, rotation } => {
-                finite(center) && finite(half_extents) && half_extents.min_element() > 0.0 && rotation.is_finite() && (rotation.length() - 1.0).abs() < 1e-3
+            Shape::Plane { point, normal } => {
+                finite(point) && finite(normal) && normal.length() > 1e-6
+            }
+            Shape::Sphere { center, radius } => {
+                finite(center) && radius.is_finite() && radius > 0.0 && radius < 1e4
+            }
+            Shape::Capsule { a, b, radius } => {
+                finite(a) && finite(b) && radius.is_finite() && radius > 0.0 && radius < 1e4
+            }
+            Shape::Box {
+                center,
+                half_extents,
+                rotation,
+            } => {
+                finite(center)
+                    && finite(half_extents)
+                    && half_extents.min_element() > 0.0
+                    && rotation.is_finite()
+                    && (rotation.length() - 1.0).abs() < 1e-3
             }
         };
         if !ok {
-            return Err(CommandError::OutOfRange { field: "collider.shape", message: "needs finite positions, positive sizes and a unit normal or rotation".into() });
+            return Err(CommandError::OutOfRange {
+                field: "collider.shape",
+                message: "needs finite positions, positive sizes and a unit normal or rotation"
+                    .into(),
+            });
         }
         if !self.thickness_m.is_finite() || !(0.0..=1.0).contains(&self.thickness_m) {
-            return Err(CommandError::OutOfRange { field: "collider.thickness_m", message: "must be 0..=1 m".into() });
+            return Err(CommandError::OutOfRange {
+                field: "collider.thickness_m",
+                message: "must be 0..=1 m".into(),
+            });
         }
         if !self.friction.is_finite() || !(0.0..=10.0).contains(&self.friction) {
-            return Err(CommandError::OutOfRange { field: "collider.friction", message: "must be 0..=10".into() });
+            return Err(CommandError::OutOfRange {
+                field: "collider.friction",
+                message: "must be 0..=10".into(),
+            });
         }
         Ok(())
     }
@@ -147,7 +200,11 @@ impl Collider {
                 let len = d.length();
                 (len - radius, if len > 1e-12 { d / len } else { Vec3::Y })
             }
-            Shape::Box { center, half_extents, rotation } => {
+            Shape::Box {
+                center,
+                half_extents,
+                rotation,
+            } => {
                 let local = rotation.inverse() * (p - center);
                 let q = local.abs() - half_extents;
                 if q.max_element() > 0.0 {
@@ -182,7 +239,10 @@ impl Scene {
     pub fn validate(&self) -> CommandResult<()> {
         self.wind.validate()?;
         if self.colliders.len() > MAX_COLLIDERS {
-            return Err(CommandError::OutOfRange { field: "colliders", message: format!("at most {MAX_COLLIDERS}") });
+            return Err(CommandError::OutOfRange {
+                field: "colliders",
+                message: format!("at most {MAX_COLLIDERS}"),
+            });
         }
         self.colliders.iter().try_for_each(Collider::validate)
     }
@@ -194,30 +254,110 @@ mod tests {
 
     fn check(shape: Shape, p: Vec3, distance: f32, normal: Vec3) {
         let (d, n) = Collider::new(shape).distance(p);
-        assert!((d - distance).abs() < 1e-5, "{shape:?} at {p}: distance {d}, expected {distance}");
-        assert!((n - normal).length() < 1e-5, "{shape:?} at {p}: normal {n}, expected {normal}");
+        assert!(
+            (d - distance).abs() < 1e-5,
+            "{shape:?} at {p}: distance {d}, expected {distance}"
+        );
+        assert!(
+            (n - normal).length() < 1e-5,
+            "{shape:?} at {p}: normal {n}, expected {normal}"
+        );
     }
 
     #[test]
     fn signed_distances() {
-        check(Shape::Plane { point: Vec3::ZERO, normal: Vec3::Y * 2.0 }, Vec3::new(3.0, -0.5, 1.0), -0.5, Vec3::Y);
-        check(Shape::Sphere { center: Vec3::ZERO, radius: 1.0 }, Vec3::new(0.0, 0.0, 2.0), 1.0, Vec3::Z);
-        check(Shape::Capsule { a: Vec3::ZERO, b: Vec3::X * 2.0, radius: 0.5 }, Vec3::new(1.0, 0.25, 0.0), -0.25, Vec3::Y);
-        check(Shape::Capsule { a: Vec3::ZERO, b: Vec3::X * 2.0, radius: 0.5 }, Vec3::new(3.0, 0.0, 0.0), 0.5, Vec3::X);
-        let boxed = Shape::Box { center: Vec3::ZERO, half_extents: Vec3::new(1.0, 2.0, 3.0), rotation: Quat::IDENTITY };
+        check(
+            Shape::Plane {
+                point: Vec3::ZERO,
+                normal: Vec3::Y * 2.0,
+            },
+            Vec3::new(3.0, -0.5, 1.0),
+            -0.5,
+            Vec3::Y,
+        );
+        check(
+            Shape::Sphere {
+                center: Vec3::ZERO,
+                radius: 1.0,
+            },
+            Vec3::new(0.0, 0.0, 2.0),
+            1.0,
+            Vec3::Z,
+        );
+        check(
+            Shape::Capsule {
+                a: Vec3::ZERO,
+                b: Vec3::X * 2.0,
+                radius: 0.5,
+            },
+            Vec3::new(1.0, 0.25, 0.0),
+            -0.25,
+            Vec3::Y,
+        );
+        check(
+            Shape::Capsule {
+                a: Vec3::ZERO,
+                b: Vec3::X * 2.0,
+                radius: 0.5,
+            },
+            Vec3::new(3.0, 0.0, 0.0),
+            0.5,
+            Vec3::X,
+        );
+        let boxed = Shape::Box {
+            center: Vec3::ZERO,
+            half_extents: Vec3::new(1.0, 2.0, 3.0),
+            rotation: Quat::IDENTITY,
+        };
         check(boxed, Vec3::new(0.0, 2.5, 0.0), 0.5, Vec3::Y);
         check(boxed, Vec3::new(0.9, 0.0, 0.0), -0.1, Vec3::X);
-        let turned = Shape::Box { center: Vec3::ZERO, half_extents: Vec3::new(1.0, 2.0, 3.0), rotation: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2) };
+        let turned = Shape::Box {
+            center: Vec3::ZERO,
+            half_extents: Vec3::new(1.0, 2.0, 3.0),
+            rotation: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        };
         check(turned, Vec3::new(0.0, 1.5, 0.0), 0.5, Vec3::Y);
     }
 
     #[test]
     fn bad_colliders_and_wind_are_refused() {
-        assert!(Collider::new(Shape::Sphere { center: Vec3::NAN, radius: 1.0 }).validate().is_err());
-        assert!(Collider::new(Shape::Sphere { center: Vec3::ZERO, radius: -1.0 }).validate().is_err());
-        assert!(Collider::new(Shape::Plane { point: Vec3::ZERO, normal: Vec3::ZERO }).validate().is_err());
-        assert!(Wind::steady(Vec3::new(f32::INFINITY, 0.0, 0.0)).validate().is_err());
-        assert!(Wind { gust_amplitude: -1.0, ..Wind::default() }.validate().is_err());
+        assert!(
+            Collider::new(Shape::Sphere {
+                center: Vec3::NAN,
+                radius: 1.0
+            })
+            .validate()
+            .is_err()
+        );
+        assert!(
+            Collider::new(Shape::Sphere {
+                center: Vec3::ZERO,
+                radius: -1.0
+            })
+            .validate()
+            .is_err()
+        );
+        assert!(
+            Collider::new(Shape::Plane {
+                point: Vec3::ZERO,
+                normal: Vec3::ZERO
+            })
+            .validate()
+            .is_err()
+        );
+        assert!(
+            Wind::steady(Vec3::new(f32::INFINITY, 0.0, 0.0))
+                .validate()
+                .is_err()
+        );
+        assert!(
+            Wind {
+                gust_amplitude: -1.0,
+                ..Wind::default()
+            }
+            .validate()
+            .is_err()
+        );
         Wind::steady(Vec3::X * 5.0).validate().unwrap();
     }
 }

@@ -25,7 +25,10 @@ pub struct Placement {
 
 impl Default for Placement {
     fn default() -> Self {
-        Placement { translation: Vec3::ZERO, rotation: Quat::IDENTITY }
+        Placement {
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+        }
     }
 }
 
@@ -33,12 +36,18 @@ impl Placement {
     /// A hanging curtain: the fabric's local +y (warp direction) pointing
     /// down, face toward −z, top edge (t = 0) at `top_left`.
     pub fn hanging(top_left: Vec3) -> Placement {
-        Placement { translation: top_left, rotation: Quat::from_rotation_x(std::f32::consts::PI) }
+        Placement {
+            translation: top_left,
+            rotation: Quat::from_rotation_x(std::f32::consts::PI),
+        }
     }
 
     /// Lying flat, face up (+y), at `corner`: local y maps to world −z.
     pub fn flat(corner: Vec3) -> Placement {
-        Placement { translation: corner, rotation: Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2) }
+        Placement {
+            translation: corner,
+            rotation: Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2),
+        }
     }
 
     pub fn world_from_fabric(&self, p: Vec3) -> Vec3 {
@@ -81,8 +90,17 @@ impl FabricSpec {
 
     /// The same preset at a panel scale: each weave point stands for a group
     /// of crossings `spacing_m` apart (the draft repeats at that scale).
-    pub fn panel(preset: &Preset, warp_count: usize, weft_count: usize, spacing_m: f32) -> FabricSpec {
-        FabricSpec { warp_spacing_m: spacing_m, weft_spacing_m: spacing_m, ..FabricSpec::from_preset(preset, warp_count, weft_count) }
+    pub fn panel(
+        preset: &Preset,
+        warp_count: usize,
+        weft_count: usize,
+        spacing_m: f32,
+    ) -> FabricSpec {
+        FabricSpec {
+            warp_spacing_m: spacing_m,
+            weft_spacing_m: spacing_m,
+            ..FabricSpec::from_preset(preset, warp_count, weft_count)
+        }
     }
 
     pub fn with_placement(mut self, placement: Placement) -> FabricSpec {
@@ -100,23 +118,42 @@ impl FabricSpec {
     }
 
     pub fn validate(&self) -> SpecResult<()> {
-        for (field, count) in [("warp_count", self.warp_count), ("weft_count", self.weft_count)] {
+        for (field, count) in [
+            ("warp_count", self.warp_count),
+            ("weft_count", self.weft_count),
+        ] {
             if !(MIN_YARNS..=MAX_YARNS).contains(&count) {
-                return Err(SpecError::field(field, format!("{count} is outside {MIN_YARNS}..={MAX_YARNS}")));
+                return Err(SpecError::field(
+                    field,
+                    format!("{count} is outside {MIN_YARNS}..={MAX_YARNS}"),
+                ));
             }
         }
         check_range("warp_spacing_m", self.warp_spacing_m, 1e-5, 1.0)?;
         check_range("weft_spacing_m", self.weft_spacing_m, 1e-5, 1.0)?;
         check_range("yarn_diameter_m", self.yarn_diameter_m, 0.0, 0.01)?;
         if self.yarn_diameter_m > 2.0 * self.warp_spacing_m.min(self.weft_spacing_m) {
-            return Err(SpecError::field("yarn_diameter_m", "more than twice the yarn spacing: yarns would pass through each other"));
+            return Err(SpecError::field(
+                "yarn_diameter_m",
+                "more than twice the yarn spacing: yarns would pass through each other",
+            ));
         }
         self.material.validate()?;
-        if !self.placement.translation.is_finite() || self.placement.translation.abs().max_element() > 1e4 {
-            return Err(SpecError::field("placement.translation", "must be finite and within 10 km of the origin"));
+        if !self.placement.translation.is_finite()
+            || self.placement.translation.abs().max_element() > 1e4
+        {
+            return Err(SpecError::field(
+                "placement.translation",
+                "must be finite and within 10 km of the origin",
+            ));
         }
-        if !self.placement.rotation.is_finite() || (self.placement.rotation.length() - 1.0).abs() > 1e-3 {
-            return Err(SpecError::field("placement.rotation", "must be a unit quaternion"));
+        if !self.placement.rotation.is_finite()
+            || (self.placement.rotation.length() - 1.0).abs() > 1e-3
+        {
+            return Err(SpecError::field(
+                "placement.rotation",
+                "must be a unit quaternion",
+            ));
         }
         Ok(())
     }
@@ -142,7 +179,11 @@ pub struct StiffnessLine {
 impl StiffnessLine {
     /// `effective / real`: 1 means the property is kept true.
     pub fn kept(&self) -> f32 {
-        if self.real_n_per_m > 0.0 { self.effective_n_per_m / self.real_n_per_m } else { 1.0 }
+        if self.real_n_per_m > 0.0 {
+            self.effective_n_per_m / self.real_n_per_m
+        } else {
+            1.0
+        }
     }
 }
 
@@ -159,7 +200,10 @@ mod tests {
     fn zero_and_absurd_sizes_are_refused_by_field() {
         assert_eq!(cotton(0, 10).validate().unwrap_err().field, "warp_count");
         assert_eq!(cotton(10, 1).validate().unwrap_err().field, "weft_count");
-        assert_eq!(cotton(100_000, 10).validate().unwrap_err().field, "warp_count");
+        assert_eq!(
+            cotton(100_000, 10).validate().unwrap_err().field,
+            "warp_count"
+        );
         let mut s = cotton(10, 10);
         s.warp_spacing_m = 0.0;
         assert_eq!(s.validate().unwrap_err().field, "warp_spacing_m");
@@ -181,7 +225,14 @@ mod tests {
     fn stiffness_report_says_what_is_softened() {
         let report = cotton(64, 64).stiffness_report(&SimParams::default());
         let stretch = report.iter().find(|l| l.group == "weft stretch").unwrap();
-        assert!(stretch.kept() < 0.01, "real cotton stretch cannot be held at 480 Hz: {stretch:?}");
-        assert!(report.iter().all(|l| l.effective_n_per_m <= l.real_n_per_m * 1.0001));
+        assert!(
+            stretch.kept() < 0.01,
+            "real cotton stretch cannot be held at 480 Hz: {stretch:?}"
+        );
+        assert!(
+            report
+                .iter()
+                .all(|l| l.effective_n_per_m <= l.real_n_per_m * 1.0001)
+        );
     }
 }

@@ -48,7 +48,10 @@ impl<'a> Fabric<'a> {
     pub fn prepare(self) -> Prepared<'a> {
         use rayon::prelude::*;
         let (m, n) = (self.m(), self.n());
-        let mids: Vec<Vec3> = (0..m * n).into_par_iter().map(|i| self.particles.point(i % m, i / m)).collect();
+        let mids: Vec<Vec3> = (0..m * n)
+            .into_par_iter()
+            .map(|i| self.particles.point(i % m, i / m))
+            .collect();
         // Per cell: the face vectors of its triangles (a,b,c) and (a,c,d),
         // zero where the cell is torn.
         let faces: Vec<[Vec3; 2]> = (0..(m - 1) * (n - 1))
@@ -58,7 +61,12 @@ impl<'a> Fabric<'a> {
                 if !self.connectivity.cell_intact(s, t) {
                     return [Vec3::ZERO; 2];
                 }
-                let [a, b, c, d] = [mids[t * m + s], mids[t * m + s + 1], mids[(t + 1) * m + s + 1], mids[(t + 1) * m + s]];
+                let [a, b, c, d] = [
+                    mids[t * m + s],
+                    mids[t * m + s + 1],
+                    mids[(t + 1) * m + s + 1],
+                    mids[(t + 1) * m + s],
+                ];
                 [(b - a).cross(c - a), (c - a).cross(d - a)]
             })
             .collect();
@@ -87,7 +95,10 @@ impl<'a> Fabric<'a> {
                 sum.try_normalize().unwrap_or_else(|| self.normal(s, t))
             })
             .collect();
-        Prepared { fabric: self, normals }
+        Prepared {
+            fabric: self,
+            normals,
+        }
     }
 }
 
@@ -143,7 +154,16 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { yarn_style: YarnStyle::Tube, yarn_samples_per_link: 4, tube_sides: 6, tube_flatness: 0.6, fibers: 8, fiber_samples_per_link: 8, twist_per_m: 400.0, twist: Twist::Z }
+        Options {
+            yarn_style: YarnStyle::Tube,
+            yarn_samples_per_link: 4,
+            tube_sides: 6,
+            tube_flatness: 0.6,
+            fibers: 8,
+            fiber_samples_per_link: 8,
+            twist_per_m: 400.0,
+            twist: Twist::Z,
+        }
     }
 }
 
@@ -165,7 +185,11 @@ pub struct LineStrips {
 
 impl Default for LineStrips {
     fn default() -> Self {
-        LineStrips { positions: Vec::new(), colors: Vec::new(), strip_offsets: vec![0] }
+        LineStrips {
+            positions: Vec::new(),
+            colors: Vec::new(),
+            strip_offsets: vec![0],
+        }
     }
 }
 
@@ -199,7 +223,12 @@ pub struct Region {
 
 impl Region {
     pub fn whole(p: &Particles) -> Region {
-        Region { s0: 0, s1: p.m, t0: 0, t1: p.n }
+        Region {
+            s0: 0,
+            s1: p.m,
+            t0: 0,
+            t1: p.n,
+        }
     }
 }
 
@@ -223,7 +252,11 @@ impl Fabric<'_> {
 
     fn warp(&self, s: usize, t: usize) -> Vec3 {
         let p = self.particles;
-        if p.warp.is_empty() { p.weft[t * p.m + s] } else { p.warp[t * p.m + s] }
+        if p.warp.is_empty() {
+            p.weft[t * p.m + s]
+        } else {
+            p.warp[t * p.m + s]
+        }
     }
 
     /// The fabric normal at `(s,t)` from its intact neighbours' midpoints.
@@ -272,9 +305,14 @@ pub fn panel(prepared: &Prepared, region: Region, out: &mut TriangleMesh) {
         for s in region.s0..s1 {
             out.positions.push(fabric.particles.point(s, t).to_array());
             out.normals.push(prepared.normals[t * m + s].to_array());
-            out.uvs.push([s as f32 / (m - 1) as f32, t as f32 / (n - 1) as f32]);
+            out.uvs
+                .push([s as f32 / (m - 1) as f32, t as f32 / (n - 1) as f32]);
             let warp_on_top = fabric.draft.get(s as i64, t as i64);
-            out.colors.push(rgba(if warp_on_top { fabric.draft.warp_colour(s) } else { fabric.draft.weft_colour(t) }));
+            out.colors.push(rgba(if warp_on_top {
+                fabric.draft.warp_colour(s)
+            } else {
+                fabric.draft.weft_colour(t)
+            }));
         }
     }
     for t in region.t0..region.t1.min(n - 1) {
@@ -295,7 +333,11 @@ pub fn drawdown_texture(draft: &Draft, m: usize, n: usize) -> Vec<u8> {
     let mut texels = Vec::with_capacity(4 * m * n);
     for t in 0..n {
         for s in 0..m {
-            let c = if draft.get(s as i64, t as i64) { draft.warp_colour(s) } else { draft.weft_colour(t) };
+            let c = if draft.get(s as i64, t as i64) {
+                draft.warp_colour(s)
+            } else {
+                draft.weft_colour(t)
+            };
             texels.extend(rgba(c));
         }
     }
@@ -319,17 +361,32 @@ pub struct Run {
 pub fn runs(fabric: &Fabric, region: Region) -> Vec<Run> {
     let (m, n, c) = (fabric.m(), fabric.n(), fabric.connectivity);
     let mut out = Vec::new();
-    let mut collect = |weft: bool, yarn: usize, lo: usize, hi: usize, len: usize, connected: &dyn Fn(usize) -> bool| {
+    let mut collect = |weft: bool,
+                       yarn: usize,
+                       lo: usize,
+                       hi: usize,
+                       len: usize,
+                       connected: &dyn Fn(usize) -> bool| {
         let mut start = None;
         for i in lo..hi.min(len - 1) {
             if connected(i) {
                 start.get_or_insert(i);
             } else if let Some(first) = start.take() {
-                out.push(Run { weft, yarn, first, last: i });
+                out.push(Run {
+                    weft,
+                    yarn,
+                    first,
+                    last: i,
+                });
             }
         }
         if let Some(first) = start {
-            out.push(Run { weft, yarn, first, last: hi.min(len - 1) });
+            out.push(Run {
+                weft,
+                yarn,
+                first,
+                last: hi.min(len - 1),
+            });
         }
     };
     for t in region.t0..region.t1 {
@@ -343,12 +400,20 @@ pub fn runs(fabric: &Fabric, region: Region) -> Vec<Run> {
 
 /// Particle `i` along a run's yarn.
 fn yarn_point(fabric: &Fabric, run: &Run, i: usize) -> Vec3 {
-    if run.weft { fabric.weft(i, run.yarn) } else { fabric.warp(run.yarn, i) }
+    if run.weft {
+        fabric.weft(i, run.yarn)
+    } else {
+        fabric.warp(run.yarn, i)
+    }
 }
 
 /// Does the link from particle `i` to `i + 1` of the run's yarn hold?
 fn yarn_linked(fabric: &Fabric, run: &Run, i: usize) -> bool {
-    if run.weft { fabric.connectivity.weft(i, run.yarn) } else { fabric.connectivity.warp(run.yarn, i) }
+    if run.weft {
+        fabric.connectivity.weft(i, run.yarn)
+    } else {
+        fabric.connectivity.warp(run.yarn, i)
+    }
 }
 
 /// Samples along a run: uniform Catmull–Rom through its
@@ -360,9 +425,27 @@ fn sample_run(prepared: &Prepared, run: &Run, per_link: usize) -> Vec<(Vec3, Vec
     let m = fabric.m();
     let len = if run.weft { fabric.m() } else { fabric.n() };
     let at = |i: usize| yarn_point(fabric, run, i);
-    let before = |i: usize| if i > 0 && yarn_linked(fabric, run, i - 1) { at(i - 1) } else { 2.0 * at(i) - at(i + 1) };
-    let after = |i: usize| if i + 2 < len && yarn_linked(fabric, run, i + 1) { at(i + 2) } else { 2.0 * at(i + 1) - at(i) };
-    let normal_at = |i: usize| if run.weft { prepared.normals[run.yarn * m + i] } else { prepared.normals[i * m + run.yarn] };
+    let before = |i: usize| {
+        if i > 0 && yarn_linked(fabric, run, i - 1) {
+            at(i - 1)
+        } else {
+            2.0 * at(i) - at(i + 1)
+        }
+    };
+    let after = |i: usize| {
+        if i + 2 < len && yarn_linked(fabric, run, i + 1) {
+            at(i + 2)
+        } else {
+            2.0 * at(i + 1) - at(i)
+        }
+    };
+    let normal_at = |i: usize| {
+        if run.weft {
+            prepared.normals[run.yarn * m + i]
+        } else {
+            prepared.normals[i * m + run.yarn]
+        }
+    };
     let mut out = Vec::with_capacity((run.last - run.first) * per_link + 1);
     for i in run.first..run.last {
         let (p0, p1, p2, p3) = (before(i), at(i), at(i + 1), after(i));
@@ -370,9 +453,20 @@ fn sample_run(prepared: &Prepared, run: &Run, per_link: usize) -> Vec<(Vec3, Vec
         for k in 0..per_link {
             let u = k as f32 / per_link as f32;
             let (u2, u3) = (u * u, u * u * u);
-            let p = 0.5 * ((2.0 * p1) + (p2 - p0) * u + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * u2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * u3);
-            let d = 0.5 * ((p2 - p0) + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * (2.0 * u) + (3.0 * p1 - p0 - 3.0 * p2 + p3) * (3.0 * u2));
-            out.push((p, d.normalize_or(p2 - p1), n1.lerp(n2, u).normalize_or(Vec3::Z)));
+            let p = 0.5
+                * ((2.0 * p1)
+                    + (p2 - p0) * u
+                    + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * u2
+                    + (3.0 * p1 - p0 - 3.0 * p2 + p3) * u3);
+            let d = 0.5
+                * ((p2 - p0)
+                    + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * (2.0 * u)
+                    + (3.0 * p1 - p0 - 3.0 * p2 + p3) * (3.0 * u2));
+            out.push((
+                p,
+                d.normalize_or(p2 - p1),
+                n1.lerp(n2, u).normalize_or(Vec3::Z),
+            ));
         }
     }
     let last = run.last;
@@ -384,12 +478,18 @@ fn sample_run(prepared: &Prepared, run: &Run, per_link: usize) -> Vec<(Vec3, Vec
 /// An orthonormal frame across the yarn: `up` along the fabric normal made
 /// perpendicular to the tangent, `side` across.
 fn frame(tangent: Vec3, normal: Vec3) -> (Vec3, Vec3) {
-    let up = (normal - tangent * normal.dot(tangent)).try_normalize().unwrap_or_else(|| tangent.any_orthonormal_vector());
+    let up = (normal - tangent * normal.dot(tangent))
+        .try_normalize()
+        .unwrap_or_else(|| tangent.any_orthonormal_vector());
     (up, tangent.cross(up))
 }
 
 fn run_colour(fabric: &Fabric, run: &Run) -> [u8; 4] {
-    rgba(if run.weft { fabric.draft.weft_colour(run.yarn) } else { fabric.draft.warp_colour(run.yarn) })
+    rgba(if run.weft {
+        fabric.draft.weft_colour(run.yarn)
+    } else {
+        fabric.draft.warp_colour(run.yarn)
+    })
 }
 
 /// Yarn tubes over `region`: an elliptical tube (half the yarn diameter
@@ -419,7 +519,11 @@ pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut T
             let samples = sample_run(prepared, run, per_link);
             let mut piece = TriangleMesh::default();
             let colour = run_colour(fabric, run);
-            let along = if run.weft { (m - 1) as f32 } else { (n - 1) as f32 };
+            let along = if run.weft {
+                (m - 1) as f32
+            } else {
+                (n - 1) as f32
+            };
             let ring_len = match options.yarn_style {
                 YarnStyle::Tube => sides,
                 YarnStyle::Ribbon { .. } => 2,
@@ -440,10 +544,15 @@ pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut T
                         // Across the yarn and across the view ray, so the
                         // ribbon's face turns to the eye.
                         let to_eye = (eye - p).normalize_or(normal);
-                        let across = tangent.cross(to_eye).try_normalize().unwrap_or_else(|| frame(tangent, normal).1);
+                        let across = tangent
+                            .cross(to_eye)
+                            .try_normalize()
+                            .unwrap_or_else(|| frame(tangent, normal).1);
                         let face = across.cross(tangent).normalize_or(normal);
                         for (j, sign) in [-1.0f32, 1.0].into_iter().enumerate() {
-                            piece.positions.push((p + across * (sign * width)).to_array());
+                            piece
+                                .positions
+                                .push((p + across * (sign * width)).to_array());
                             piece.normals.push(face.to_array());
                             piece.colors.push(colour);
                             piece.uvs.push([j as f32, v]);
@@ -457,7 +566,12 @@ pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut T
             for k in 0..samples.len() as u32 - 1 {
                 for j in 0..quads {
                     let j1 = (j + 1) % ring_len;
-                    let (a, b, c, d) = (k * ring_len + j, k * ring_len + j1, (k + 1) * ring_len + j1, (k + 1) * ring_len + j);
+                    let (a, b, c, d) = (
+                        k * ring_len + j,
+                        k * ring_len + j1,
+                        (k + 1) * ring_len + j1,
+                        (k + 1) * ring_len + j,
+                    );
                     piece.indices.extend([a, d, c, a, c, b]);
                 }
             }
@@ -470,7 +584,8 @@ pub fn yarns(prepared: &Prepared, region: Region, options: &Options, out: &mut T
         out.normals.extend(piece.normals);
         out.colors.extend(piece.colors);
         out.uvs.extend(piece.uvs);
-        out.indices.extend(piece.indices.into_iter().map(|i| i + base));
+        out.indices
+            .extend(piece.indices.into_iter().map(|i| i + base));
     }
 }
 
@@ -492,7 +607,10 @@ pub fn fibers(prepared: &Prepared, region: Region, options: &Options, out: &mut 
             let samples = sample_run(prepared, run, options.fiber_samples_per_link.max(1));
             // Arc length from the yarn's first particle, so the twist is
             // continuous across patch borders.
-            let start = (0..run.first).filter(|&i| yarn_linked(fabric, run, i)).map(|i| yarn_point(fabric, run, i).distance(yarn_point(fabric, run, i + 1))).sum::<f32>();
+            let start = (0..run.first)
+                .filter(|&i| yarn_linked(fabric, run, i))
+                .map(|i| yarn_point(fabric, run, i).distance(yarn_point(fabric, run, i + 1)))
+                .sum::<f32>();
             let mut arc = Vec::with_capacity(samples.len());
             let mut length = start;
             for (k, s) in samples.iter().enumerate() {
@@ -501,15 +619,19 @@ pub fn fibers(prepared: &Prepared, region: Region, options: &Options, out: &mut 
                 }
                 arc.push(length);
             }
-            let frames: Vec<(Vec3, Vec3, Vec3)> = samples.iter().map(|&(p, tangent, normal)| {
-                let (up, side) = frame(tangent, normal);
-                (p, up, side)
-            }).collect();
+            let frames: Vec<(Vec3, Vec3, Vec3)> = samples
+                .iter()
+                .map(|&(p, tangent, normal)| {
+                    let (up, side) = frame(tangent, normal);
+                    (p, up, side)
+                })
+                .collect();
             let mut positions = Vec::with_capacity(count * samples.len());
             for f in 0..count {
                 let phase = std::f32::consts::TAU * f as f32 / count as f32;
                 for (&(p, up, side), &a) in frames.iter().zip(&arc) {
-                    let (sin, cos) = (phase + sign * std::f32::consts::TAU * options.twist_per_m * a).sin_cos();
+                    let (sin, cos) =
+                        (phase + sign * std::f32::consts::TAU * options.twist_per_m * a).sin_cos();
                     positions.push((p + (up * cos + side * sin) * radius).to_array());
                 }
             }
@@ -541,7 +663,12 @@ pub struct Lod {
 
 impl Default for Lod {
     fn default() -> Self {
-        Lod { patch: 16, d_micro: 40.0, d_meso: 400.0, vertex_budget: None }
+        Lod {
+            patch: 16,
+            d_micro: 40.0,
+            d_meso: 400.0,
+            vertex_budget: None,
+        }
     }
 }
 
@@ -556,7 +683,13 @@ pub struct Patch {
 
 /// Vertices a patch produces at a scale (exact for untorn patches, an upper
 /// bound otherwise), for the budget.
-pub fn patch_vertices(region: Region, m: usize, n: usize, scale: Scale, options: &Options) -> usize {
+pub fn patch_vertices(
+    region: Region,
+    m: usize,
+    n: usize,
+    scale: Scale,
+    options: &Options,
+) -> usize {
     let (w, h) = (region.s1 - region.s0, region.t1 - region.t0);
     // Links starting in the patch along each direction.
     let weft_links = (region.s1.min(m - 1) - region.s0) * h;
@@ -571,7 +704,9 @@ pub fn patch_vertices(region: Region, m: usize, n: usize, scale: Scale, options:
             };
             ((weft_links + warp_links) * options.yarn_samples_per_link + runs) * ring
         }
-        Scale::Fiber => ((weft_links + warp_links) * options.fiber_samples_per_link + runs) * options.fibers,
+        Scale::Fiber => {
+            ((weft_links + warp_links) * options.fiber_samples_per_link + runs) * options.fibers
+        }
     }
 }
 
@@ -584,7 +719,12 @@ pub fn choose(fabric: &Fabric, eye: Vec3, lod: &Lod, options: &Options) -> Vec<P
     let mut patches = Vec::new();
     for t0 in (0..n).step_by(size) {
         for s0 in (0..m).step_by(size) {
-            let region = Region { s0, s1: (s0 + size).min(m), t0, t1: (t0 + size).min(n) };
+            let region = Region {
+                s0,
+                s1: (s0 + size).min(m),
+                t0,
+                t1: (t0 + size).min(n),
+            };
             let mut nearest = f32::INFINITY;
             for t in region.t0..region.t1 {
                 for s in region.s0..region.s1 {
@@ -599,7 +739,11 @@ pub fn choose(fabric: &Fabric, eye: Vec3, lod: &Lod, options: &Options) -> Vec<P
             } else {
                 Scale::Panel
             };
-            patches.push(Patch { region, scale, distance });
+            patches.push(Patch {
+                region,
+                scale,
+                distance,
+            });
         }
     }
     if let Some(budget) = lod.vertex_budget {
@@ -607,7 +751,12 @@ pub fn choose(fabric: &Fabric, eye: Vec3, lod: &Lod, options: &Options) -> Vec<P
         let mut total: usize = patches.iter().map(cost).sum();
         // Coarsen the farthest refined patch, one step at a time.
         let mut order: Vec<usize> = (0..patches.len()).collect();
-        order.sort_by(|&a, &b| patches[b].distance.total_cmp(&patches[a].distance).then(a.cmp(&b)));
+        order.sort_by(|&a, &b| {
+            patches[b]
+                .distance
+                .total_cmp(&patches[a].distance)
+                .then(a.cmp(&b))
+        });
         'coarsen: while total > budget {
             for &i in &order {
                 let coarser = match patches[i].scale {
@@ -643,5 +792,13 @@ pub fn tessellate(fabric: &Fabric, patches: &[Patch], options: &Options) -> Geom
 /// The whole fabric at one scale (exports, pictures).
 pub fn tessellate_at(fabric: &Fabric, scale: Scale, options: &Options) -> Geometry {
     let region = Region::whole(fabric.particles);
-    tessellate(fabric, &[Patch { region, scale, distance: 0.0 }], options)
+    tessellate(
+        fabric,
+        &[Patch {
+            region,
+            scale,
+            distance: 0.0,
+        }],
+        options,
+    )
 }

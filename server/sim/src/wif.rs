@@ -28,13 +28,19 @@ pub const MAX_SHAFTS: usize = 256;
 pub fn parse_wif(text: &str) -> WifResult<Draft> {
     let ini = Ini::load_from_str(text).map_err(|e| WifError::Syntax(e.to_string()))?;
     let section = |name: &str| ini.section(Some(name));
-    let require = |name: &str| section(name).ok_or_else(|| WifError::MissingSection { section: name.to_owned() });
+    let require = |name: &str| {
+        section(name).ok_or_else(|| WifError::MissingSection {
+            section: name.to_owned(),
+        })
+    };
 
     require("WIF")?;
     if let Some(contents) = section("CONTENTS") {
         for (key, value) in contents.iter() {
             if parse_bool("CONTENTS", key, value)? && section(key).is_none() {
-                return Err(WifError::MissingSection { section: key.to_uppercase() });
+                return Err(WifError::MissingSection {
+                    section: key.to_uppercase(),
+                });
             }
         }
     }
@@ -62,7 +68,10 @@ pub fn parse_wif(text: &str) -> WifResult<Draft> {
         treadling
             .iter()
             .map(|pressed| {
-                let mut shafts: Vec<usize> = pressed.iter().flat_map(|&tr| tieup[tr - 1].iter().copied()).collect();
+                let mut shafts: Vec<usize> = pressed
+                    .iter()
+                    .flat_map(|&tr| tieup[tr - 1].iter().copied())
+                    .collect();
                 shafts.sort_unstable();
                 shafts.dedup();
                 shafts
@@ -92,19 +101,35 @@ fn parse_bool(section: &str, key: &str, value: &str) -> WifResult<bool> {
     match value.trim().to_ascii_lowercase().as_str() {
         "true" | "yes" | "on" | "1" => Ok(true),
         "false" | "no" | "off" | "0" => Ok(false),
-        other => Err(WifError::bad(section, key, format!("{other:?} is not a boolean (true/false, yes/no, on/off, 1/0)"))),
+        other => Err(WifError::bad(
+            section,
+            key,
+            format!("{other:?} is not a boolean (true/false, yes/no, on/off, 1/0)"),
+        )),
     }
 }
 
 fn parse_uint(section: &str, key: &str, value: &str) -> WifResult<usize> {
-    value.trim().parse::<usize>().map_err(|_| WifError::bad(section, key, format!("{:?} is not a whole number", value.trim())))
+    value.trim().parse::<usize>().map_err(|_| {
+        WifError::bad(
+            section,
+            key,
+            format!("{:?} is not a whole number", value.trim()),
+        )
+    })
 }
 
 fn get_count(props: &Properties, section: &str, key: &str, max: usize) -> WifResult<usize> {
-    let value = props.get(key).ok_or_else(|| WifError::bad(section, key, "is missing"))?;
+    let value = props
+        .get(key)
+        .ok_or_else(|| WifError::bad(section, key, "is missing"))?;
     let n = parse_uint(section, key, value)?;
     if n == 0 || n > max {
-        return Err(WifError::bad(section, key, format!("{n} is outside 1..={max}")));
+        return Err(WifError::bad(
+            section,
+            key,
+            format!("{n} is outside 1..={max}"),
+        ));
     }
     Ok(n)
 }
@@ -112,17 +137,30 @@ fn get_count(props: &Properties, section: &str, key: &str, max: usize) -> WifRes
 /// A section of `index=a,b,c` lines (1-based indices on both sides) as a list
 /// per index `1..=count`, each value checked against `1..=max_value`.
 /// Missing lines mean an empty list (an unthreaded end, a pick with no treadle).
-fn index_lists(props: &Properties, section: &str, count: usize, max_value: usize) -> WifResult<Vec<Vec<usize>>> {
+fn index_lists(
+    props: &Properties,
+    section: &str,
+    count: usize,
+    max_value: usize,
+) -> WifResult<Vec<Vec<usize>>> {
     let mut lists = vec![Vec::new(); count];
     for (key, value) in props.iter() {
         let index = parse_uint(section, key, key)?;
         if index == 0 || index > count {
-            return Err(WifError::bad(section, key, format!("index {index} is outside 1..={count}")));
+            return Err(WifError::bad(
+                section,
+                key,
+                format!("index {index} is outside 1..={count}"),
+            ));
         }
         for item in value.split(',').map(str::trim).filter(|v| !v.is_empty()) {
             let v = parse_uint(section, key, item)?;
             if v == 0 || v > max_value {
-                return Err(WifError::bad(section, key, format!("{v} is outside 1..={max_value}")));
+                return Err(WifError::bad(
+                    section,
+                    key,
+                    format!("{v} is outside 1..={max_value}"),
+                ));
             }
             lists[index - 1].push(v);
         }
@@ -131,12 +169,21 @@ fn index_lists(props: &Properties, section: &str, count: usize, max_value: usize
 }
 
 fn colour_table(ini: &Ini) -> WifResult<Vec<Option<Rgb>>> {
-    let Some(table) = ini.section(Some("COLOR TABLE")) else { return Ok(Vec::new()) };
-    let (lo, hi) = match ini.section(Some("COLOR PALETTE")).and_then(|p| p.get("Range")) {
+    let Some(table) = ini.section(Some("COLOR TABLE")) else {
+        return Ok(Vec::new());
+    };
+    let (lo, hi) = match ini
+        .section(Some("COLOR PALETTE"))
+        .and_then(|p| p.get("Range"))
+    {
         Some(range) => {
             let parts: Vec<&str> = range.split(',').map(str::trim).collect();
             if parts.len() != 2 {
-                return Err(WifError::bad("COLOR PALETTE", "Range", "expected two numbers, lo,hi"));
+                return Err(WifError::bad(
+                    "COLOR PALETTE",
+                    "Range",
+                    "expected two numbers, lo,hi",
+                ));
             }
             let lo = parse_uint("COLOR PALETTE", "Range", parts[0])?;
             let hi = parse_uint("COLOR PALETTE", "Range", parts[1])?;
@@ -151,7 +198,11 @@ fn colour_table(ini: &Ini) -> WifResult<Vec<Option<Rgb>>> {
     for (key, value) in table.iter() {
         let index = parse_uint("COLOR TABLE", key, key)?;
         if index == 0 || index > 65_536 {
-            return Err(WifError::bad("COLOR TABLE", key, "colour index outside 1..=65536"));
+            return Err(WifError::bad(
+                "COLOR TABLE",
+                key,
+                "colour index outside 1..=65536",
+            ));
         }
         let parts: Vec<&str> = value.split(',').map(str::trim).collect();
         if parts.len() != 3 {
@@ -161,7 +212,11 @@ fn colour_table(ini: &Ini) -> WifResult<Vec<Option<Rgb>>> {
         for (c, part) in rgb.iter_mut().zip(&parts) {
             let v = parse_uint("COLOR TABLE", key, part)?;
             if v < lo || v > hi {
-                return Err(WifError::bad("COLOR TABLE", key, format!("{v} is outside the palette range {lo}..={hi}")));
+                return Err(WifError::bad(
+                    "COLOR TABLE",
+                    key,
+                    format!("{v} is outside the palette range {lo}..={hi}"),
+                ));
             }
             *c = (((v - lo) as f32 / (hi - lo) as f32) * 255.0).round() as u8;
         }
@@ -179,11 +234,27 @@ fn lookup_colour(table: &[Option<Rgb>], section: &str, key: &str, value: &str) -
         .get(index.wrapping_sub(1))
         .copied()
         .flatten()
-        .ok_or_else(|| WifError::bad(section, key, format!("colour {index} is not in the COLOR TABLE")))
+        .ok_or_else(|| {
+            WifError::bad(
+                section,
+                key,
+                format!("colour {index} is not in the COLOR TABLE"),
+            )
+        })
 }
 
-fn thread_colours(ini: &Ini, threads_section: &str, colours_section: &str, count: usize, table: &[Option<Rgb>], fallback: Rgb) -> WifResult<Vec<Rgb>> {
-    let default = match ini.section(Some(threads_section)).and_then(|p| p.get("Color")) {
+fn thread_colours(
+    ini: &Ini,
+    threads_section: &str,
+    colours_section: &str,
+    count: usize,
+    table: &[Option<Rgb>],
+    fallback: Rgb,
+) -> WifResult<Vec<Rgb>> {
+    let default = match ini
+        .section(Some(threads_section))
+        .and_then(|p| p.get("Color"))
+    {
         Some(v) => lookup_colour(table, threads_section, "Color", v)?,
         None => fallback,
     };
@@ -192,7 +263,11 @@ fn thread_colours(ini: &Ini, threads_section: &str, colours_section: &str, count
         for (key, value) in props.iter() {
             let index = parse_uint(colours_section, key, key)?;
             if index == 0 || index > count {
-                return Err(WifError::bad(colours_section, key, format!("thread {index} is outside 1..={count}")));
+                return Err(WifError::bad(
+                    colours_section,
+                    key,
+                    format!("thread {index} is outside 1..={count}"),
+                ));
             }
             colours[index - 1] = lookup_colour(table, colours_section, key, value)?;
         }
@@ -216,7 +291,12 @@ mod tests {
         let expected = Draft::twill(2, 2, TwillDirection::Right).unwrap();
         for t in 0..8 {
             for s in 0..8 {
-                assert_eq!(d.get(s, t), expected.get(s, t), "at ({s},{t})\n{}", d.to_ascii());
+                assert_eq!(
+                    d.get(s, t),
+                    expected.get(s, t),
+                    "at ({s},{t})\n{}",
+                    d.to_ascii()
+                );
             }
         }
         // Colours: warp alternates navy/white by the WARP COLORS section,
@@ -229,7 +309,12 @@ mod tests {
     #[test]
     fn liftplan_gives_denim_twill() {
         let d = parse_wif(LIFTPLAN).unwrap();
-        assert_eq!(d.to_ascii(), Draft::twill(3, 1, TwillDirection::Right).unwrap().to_ascii());
+        assert_eq!(
+            d.to_ascii(),
+            Draft::twill(3, 1, TwillDirection::Right)
+                .unwrap()
+                .to_ascii()
+        );
     }
 
     #[test]
@@ -246,14 +331,35 @@ mod tests {
     #[test]
     fn malformed_files_name_section_and_key() {
         check_err("[WIF]\nVersion=1.1\n", "[WEAVING] is missing");
-        check_err(&TWILL.replace("Shafts=4", "Shafts=four"), "[WEAVING] Shafts");
-        check_err(&TWILL.replace("Threads=8\nColor=2", "Threads=0\nColor=2"), "[WARP] Threads");
-        check_err(&TWILL.replace("[THREADING]\n1=1", "[THREADING]\n1=9"), "[THREADING] 1: 9 is outside 1..=4");
-        check_err(&TWILL.replace("[THREADING]\n1=1", "[THREADING]\n99=1"), "[THREADING] 99");
-        check_err(&TWILL.replace("Rising Shed=true", "Rising Shed=maybe"), "[WEAVING] Rising Shed");
-        check_err(&TWILL.replace("[TREADLING]\n1=1", "[TREADLING]\n1=7"), "[TREADLING] 1");
+        check_err(
+            &TWILL.replace("Shafts=4", "Shafts=four"),
+            "[WEAVING] Shafts",
+        );
+        check_err(
+            &TWILL.replace("Threads=8\nColor=2", "Threads=0\nColor=2"),
+            "[WARP] Threads",
+        );
+        check_err(
+            &TWILL.replace("[THREADING]\n1=1", "[THREADING]\n1=9"),
+            "[THREADING] 1: 9 is outside 1..=4",
+        );
+        check_err(
+            &TWILL.replace("[THREADING]\n1=1", "[THREADING]\n99=1"),
+            "[THREADING] 99",
+        );
+        check_err(
+            &TWILL.replace("Rising Shed=true", "Rising Shed=maybe"),
+            "[WEAVING] Rising Shed",
+        );
+        check_err(
+            &TWILL.replace("[TREADLING]\n1=1", "[TREADLING]\n1=7"),
+            "[TREADLING] 1",
+        );
         check_err(&TWILL.replace("1=0,0,500", "1=0,0,5000"), "[COLOR TABLE] 1");
-        check_err(&TWILL.replace("[WARP COLORS]\n1=1", "[WARP COLORS]\n1=42"), "[WARP COLORS] 1: colour 42");
+        check_err(
+            &TWILL.replace("[WARP COLORS]\n1=1", "[WARP COLORS]\n1=42"),
+            "[WARP COLORS] 1: colour 42",
+        );
         check_err(&TWILL.replace("[TIEUP]", "[TIE UP]"), "TIEUP");
         check_err("not ini at all [", "not valid INI");
     }

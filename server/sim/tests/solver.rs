@@ -20,35 +20,65 @@ fn run(solver: &mut CpuSolver, scene: &Scene, ticks: usize) -> Vec<StepReport> {
 }
 
 fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
-    a.iter().zip(b).map(|(p, q)| p.distance(*q)).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f32::max)
 }
 
 #[test]
 fn every_preset_hangs_from_two_corners_comes_to_rest_and_stays_finite() {
     for name in PRESET_NAMES {
-        let mut s = solver(spec(name, 64, 64, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
+        let mut s = solver(
+            spec(name, 64, 64, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))),
+            Model::Pair,
+        );
         s.pin(Pin::at(0, 0)).unwrap();
         s.pin(Pin::at(63, 0)).unwrap();
         let reports = run(&mut s, &Scene::default(), 600); // 10 simulated seconds
-        assert!(reports.iter().all(|r| !r.restored), "{name}: a tick went non-finite");
+        assert!(
+            reports.iter().all(|r| !r.restored),
+            "{name}: a tick went non-finite"
+        );
         assert!(s.particles().is_finite());
-        assert!(s.connectivity().broken().is_empty(), "{name}: hanging tore {} links", s.connectivity().broken().len());
+        assert!(
+            s.connectivity().broken().is_empty(),
+            "{name}: hanging tore {} links",
+            s.connectivity().broken().len()
+        );
         // At rest: RMS speed below 2 mm/s.
         let mass = 64.0 * 64.0 * s.spec().point_mass_kg() as f64;
         let rms = (2.0 * reports.last().unwrap().kinetic_energy_j / mass).sqrt();
         assert!(rms < 2e-3, "{name}: still moving at {rms} m/s RMS");
         // It hangs: the bottom is below the pins, and the fabric is not stretched past its limit by much.
         let p = s.particles();
-        assert!(p.point(32, 63).y < 1.0 - 0.2, "{name}: bottom at {}", p.point(32, 63));
-        assert!(reports.last().unwrap().max_strain.iter().all(|&e| e < 0.12), "{name}: strain {:?}", reports.last().unwrap().max_strain);
+        assert!(
+            p.point(32, 63).y < 1.0 - 0.2,
+            "{name}: bottom at {}",
+            p.point(32, 63)
+        );
+        assert!(
+            reports.last().unwrap().max_strain.iter().all(|&e| e < 0.12),
+            "{name}: strain {:?}",
+            reports.last().unwrap().max_strain
+        );
     }
 }
 
 #[test]
 fn with_damping_and_no_external_force_energy_never_grows() {
     for model in [Model::Pair, Model::Single] {
-        let params = SimParams { gravity: Vec3::ZERO, air_density_kg_m3: 0.0, ..SimParams::default() };
-        let mut s = CpuSolver::new(spec("cotton-plain", 24, 24, Placement::default()), model, params).unwrap();
+        let params = SimParams {
+            gravity: Vec3::ZERO,
+            air_density_kg_m3: 0.0,
+            ..SimParams::default()
+        };
+        let mut s = CpuSolver::new(
+            spec("cotton-plain", 24, 24, Placement::default()),
+            model,
+            params,
+        )
+        .unwrap();
         // Start from a rippled state: out-of-plane waves that bend and shear,
         // small enough to stay under the strain limit (a projection moves
         // positions without their history, which is not an energy-conserving
@@ -73,7 +103,10 @@ fn with_damping_and_no_external_force_energy_never_grows() {
             s.tick(&Scene::default());
             let e = s.energy().total();
             // Relative tolerance for f32 rounding of a nearly settled state.
-            assert!(e <= last * (1.0 + 1e-6) + 1e-15, "{model:?} tick {tick}: energy grew from {last:e} to {e:e}");
+            assert!(
+                e <= last * (1.0 + 1e-6) + 1e-15,
+                "{model:?} tick {tick}: energy grew from {last:e} to {e:e}"
+            );
             last = e;
         }
     }
@@ -83,7 +116,9 @@ fn with_damping_and_no_external_force_energy_never_grows() {
 fn normal(p: &Particles, s: usize, t: usize) -> Vec3 {
     let (s0, s1) = (s.saturating_sub(1), (s + 1).min(p.m - 1));
     let (t0, t1) = (t.saturating_sub(1), (t + 1).min(p.n - 1));
-    (p.point(s1, t) - p.point(s0, t)).cross(p.point(s, t1) - p.point(s, t0)).normalize()
+    (p.point(s1, t) - p.point(s0, t))
+        .cross(p.point(s, t1) - p.point(s, t0))
+        .normalize()
 }
 
 /// Fraction of weave points where the weft lies on the side the draft says.
@@ -107,28 +142,66 @@ fn crimp_agreement(s: &CpuSolver) -> f32 {
 fn crimp_survives_draping_over_a_sphere() {
     for name in ["cotton-plain", "denim-twill"] {
         // 48² at 4 mm (19 cm) dropped flat onto a 6 cm sphere.
-        let mut s = solver(spec(name, 48, 48, Placement::flat(Vec3::new(-0.096, 0.08, 0.096))), Model::Pair);
+        let mut s = solver(
+            spec(
+                name,
+                48,
+                48,
+                Placement::flat(Vec3::new(-0.096, 0.08, 0.096)),
+            ),
+            Model::Pair,
+        );
         assert_eq!(crimp_agreement(&s), 1.0, "the layout follows the draft");
-        let scene = Scene { colliders: vec![Collider::new(Shape::Sphere { center: Vec3::ZERO, radius: 0.06 })], ..Scene::default() };
+        let scene = Scene {
+            colliders: vec![Collider::new(Shape::Sphere {
+                center: Vec3::ZERO,
+                radius: 0.06,
+            })],
+            ..Scene::default()
+        };
         run(&mut s, &scene, 180);
         let p = s.particles();
-        assert!(p.point(0, 0).y < 0.0, "{name}: the corners fell past the sphere's equator: {}", p.point(0, 0));
+        assert!(
+            p.point(0, 0).y < 0.0,
+            "{name}: the corners fell past the sphere's equator: {}",
+            p.point(0, 0)
+        );
         let centre = p.point(24, 24);
-        assert!((centre.length() - 0.06).abs() < 0.01, "{name}: the middle rests on the sphere: {centre}");
+        assert!(
+            (centre.length() - 0.06).abs() < 0.01,
+            "{name}: the middle rests on the sphere: {centre}"
+        );
         let agreement = crimp_agreement(&s);
-        assert!(agreement > 0.99, "{name}: weft on the draft's side at only {:.1}% of points", 100.0 * agreement);
+        assert!(
+            agreement > 0.99,
+            "{name}: weft on the draft's side at only {:.1}% of points",
+            100.0 * agreement
+        );
     }
 }
 
 #[test]
 fn a_weave_edit_moves_the_crimp_live() {
-    let mut s = solver(spec("cotton-plain", 24, 24, Placement::default()), Model::Pair);
+    let mut s = solver(
+        spec("cotton-plain", 24, 24, Placement::default()),
+        Model::Pair,
+    );
     s.set_draft(Draft::plain().inverted()).unwrap();
-    assert!(crimp_agreement(&s) < 0.01, "before any step every pair is on the old side");
-    let params = SimParams { gravity: Vec3::ZERO, ..SimParams::default() };
+    assert!(
+        crimp_agreement(&s) < 0.01,
+        "before any step every pair is on the old side"
+    );
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        ..SimParams::default()
+    };
     s.set_params(params).unwrap();
     run(&mut s, &Scene::default(), 120);
-    assert!(crimp_agreement(&s) > 0.99, "after 2 s the weft moved to the new side at {:.1}% of points", 100.0 * crimp_agreement(&s));
+    assert!(
+        crimp_agreement(&s) > 0.99,
+        "after 2 s the weft moved to the new side at {:.1}% of points",
+        100.0 * crimp_agreement(&s)
+    );
 }
 
 #[test]
@@ -141,36 +214,78 @@ fn pair_and_single_models_drape_alike_at_panel_scale() {
     for pins in [vec![(0, 0), (47, 0)], vec![(0, 0), (47, 0), (24, 0)]] {
         let mut points = Vec::new();
         for model in [Model::Pair, Model::Single] {
-            let mut s = solver(spec("cotton-plain", 48, 48, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), model);
+            let mut s = solver(
+                spec(
+                    "cotton-plain",
+                    48,
+                    48,
+                    Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+                ),
+                model,
+            );
             for &(ps, pt) in &pins {
                 s.pin(Pin::at(ps, pt)).unwrap();
             }
             run(&mut s, &Scene::default(), 240);
             let p = s.particles();
-            points.push((0..48 * 48).map(|i| p.point(i % 48, i / 48)).collect::<Vec<_>>());
+            points.push(
+                (0..48 * 48)
+                    .map(|i| p.point(i % 48, i / 48))
+                    .collect::<Vec<_>>(),
+            );
         }
-        let distances: Vec<f32> = points[0].iter().zip(&points[1]).map(|(a, b)| a.distance(*b)).collect();
+        let distances: Vec<f32> = points[0]
+            .iter()
+            .zip(&points[1])
+            .map(|(a, b)| a.distance(*b))
+            .collect();
         let mean = distances.iter().sum::<f32>() / distances.len() as f32;
         let max = distances.iter().copied().fold(0.0, f32::max);
-        assert!(mean < 0.02 * size_m, "pins {pins:?}: mean difference {:.2}% of the size", 100.0 * mean / size_m);
-        assert!(max < 0.10 * size_m, "pins {pins:?}: largest difference {:.2}% of the size", 100.0 * max / size_m);
+        assert!(
+            mean < 0.02 * size_m,
+            "pins {pins:?}: mean difference {:.2}% of the size",
+            100.0 * mean / size_m
+        );
+        assert!(
+            max < 0.10 * size_m,
+            "pins {pins:?}: largest difference {:.2}% of the size",
+            100.0 * max / size_m
+        );
     }
 }
 
 /// A flat strip in zero gravity held by two opposite edges, one edge dragged away.
 fn pull_apart(along_weft: bool) -> CpuSolver {
     let (m, n) = if along_weft { (40, 8) } else { (8, 40) };
-    let params = SimParams { gravity: Vec3::ZERO, ..SimParams::default() };
-    let mut s = CpuSolver::new(spec("cotton-plain", m, n, Placement::default()), Model::Pair, params).unwrap();
-    let (fixed, pulled, dir) = if along_weft { (Edge::Start, Edge::End, Vec3::X) } else { (Edge::First, Edge::Last, Vec3::Y) };
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        ..SimParams::default()
+    };
+    let mut s = CpuSolver::new(
+        spec("cotton-plain", m, n, Placement::default()),
+        Model::Pair,
+        params,
+    )
+    .unwrap();
+    let (fixed, pulled, dir) = if along_weft {
+        (Edge::Start, Edge::End, Vec3::X)
+    } else {
+        (Edge::First, Edge::Last, Vec3::Y)
+    };
     s.pin_edge(fixed).unwrap();
     let pulled = s.pin_edge(pulled).unwrap();
-    let start: Vec<(PinId, Vec3)> = s.pins().into_iter().filter(|(id, _)| pulled.contains(id)).map(|(id, p)| (id, p.target.unwrap())).collect();
+    let start: Vec<(PinId, Vec3)> = s
+        .pins()
+        .into_iter()
+        .filter(|(id, _)| pulled.contains(id))
+        .map(|(id, p)| (id, p.target.unwrap()))
+        .collect();
     // Drag at 0.25 m/s until the strip is twice its length.
     let length = 39.0 * SPACING_M;
     for tick in 1..=(2.0 * length / (0.25 / 60.0)) as usize {
         for &(id, p0) in &start {
-            s.move_pin(id, p0 + dir * (0.25 * tick as f32 / 60.0)).unwrap();
+            s.move_pin(id, p0 + dir * (0.25 * tick as f32 / 60.0))
+                .unwrap();
         }
         s.tick(&Scene::default());
     }
@@ -181,8 +296,18 @@ fn pull_apart(along_weft: bool) -> CpuSolver {
 fn pulling_a_strip_weft_wise_breaks_weft_links_only() {
     let s = pull_apart(true);
     let broken = s.connectivity().broken();
-    assert!(!broken.is_empty(), "pulled to twice its length, it must tear");
-    assert!(broken.iter().all(|l| l.dir == LinkDir::Weft), "warp links broke: {:?}", broken.iter().filter(|l| l.dir == LinkDir::Warp).collect::<Vec<_>>());
+    assert!(
+        !broken.is_empty(),
+        "pulled to twice its length, it must tear"
+    );
+    assert!(
+        broken.iter().all(|l| l.dir == LinkDir::Weft),
+        "warp links broke: {:?}",
+        broken
+            .iter()
+            .filter(|l| l.dir == LinkDir::Warp)
+            .collect::<Vec<_>>()
+    );
     let (_, pieces) = s.connectivity().components();
     assert!(pieces >= 2, "the strip came apart");
 }
@@ -192,7 +317,10 @@ fn pulling_a_strip_warp_wise_breaks_warp_links_only() {
     let s = pull_apart(false);
     let broken = s.connectivity().broken();
     assert!(!broken.is_empty());
-    assert!(broken.iter().all(|l| l.dir == LinkDir::Warp), "weft links broke");
+    assert!(
+        broken.iter().all(|l| l.dir == LinkDir::Warp),
+        "weft links broke"
+    );
     assert!(s.connectivity().components().1 >= 2);
 }
 
@@ -215,8 +343,17 @@ fn crosses(a: (f64, f64), b: (f64, f64), p: (f64, f64), q: (f64, f64)) -> Option
 }
 
 fn check_cut(points: &[(f64, f64)]) {
-    let mut s = solver(spec("cotton-plain", 20, 16, Placement::default()), Model::Pair);
-    let cut = Cut { points: points.iter().map(|&(x, y)| Vec3::new(x as f32, y as f32, 0.0)).collect(), direction: Some(Vec3::Z) };
+    let mut s = solver(
+        spec("cotton-plain", 20, 16, Placement::default()),
+        Model::Pair,
+    );
+    let cut = Cut {
+        points: points
+            .iter()
+            .map(|&(x, y)| Vec3::new(x as f32, y as f32, 0.0))
+            .collect(),
+        direction: Some(Vec3::Z),
+    };
     let severed = s.cut(&cut).unwrap();
     let l = SPACING_M as f64;
     for dir in [LinkDir::Weft, LinkDir::Warp] {
@@ -227,13 +364,23 @@ fn check_cut(points: &[(f64, f64)]) {
                     continue;
                 }
                 let ((s0, t0), (s1, t1)) = link.ends();
-                let (p, q) = ((s0 as f64 * l, t0 as f64 * l), (s1 as f64 * l, t1 as f64 * l));
-                let expected = points.windows(2).map(|w| crosses(w[0], w[1], p, q)).collect::<Vec<_>>();
+                let (p, q) = (
+                    (s0 as f64 * l, t0 as f64 * l),
+                    (s1 as f64 * l, t1 as f64 * l),
+                );
+                let expected = points
+                    .windows(2)
+                    .map(|w| crosses(w[0], w[1], p, q))
+                    .collect::<Vec<_>>();
                 if expected.contains(&None) {
                     continue;
                 }
                 let expected = expected.contains(&Some(true));
-                assert_eq!(severed.contains(&link), expected, "link {link} for cut {points:?}");
+                assert_eq!(
+                    severed.contains(&link),
+                    expected,
+                    "link {link} for cut {points:?}"
+                );
                 assert_eq!(s.connectivity().get(link), !expected);
             }
         }
@@ -245,9 +392,21 @@ fn a_cut_severs_exactly_the_links_it_crosses() {
     let l = SPACING_M as f64;
     // Straight across the warp direction between columns 9 and 10: weft links only.
     check_cut(&[(9.5 * l, -l), (9.5 * l, 16.0 * l)]);
-    let mut s = solver(spec("cotton-plain", 20, 16, Placement::default()), Model::Pair);
-    let severed = s.cut(&Cut::segment(Vec3::new(9.5 * SPACING_M, -0.01, 0.0), Vec3::new(9.5 * SPACING_M, 0.1, 0.0))).unwrap();
-    assert_eq!(severed, (0..16).map(|t| LinkId::weft(9, t)).collect::<Vec<_>>(), "the blade defaults to the fabric normal");
+    let mut s = solver(
+        spec("cotton-plain", 20, 16, Placement::default()),
+        Model::Pair,
+    );
+    let severed = s
+        .cut(&Cut::segment(
+            Vec3::new(9.5 * SPACING_M, -0.01, 0.0),
+            Vec3::new(9.5 * SPACING_M, 0.1, 0.0),
+        ))
+        .unwrap();
+    assert_eq!(
+        severed,
+        (0..16).map(|t| LinkId::weft(9, t)).collect::<Vec<_>>(),
+        "the blade defaults to the fabric normal"
+    );
     // A diagonal and a polyline that stops inside the fabric.
     check_cut(&[(0.3 * l, 2.7 * l), (12.6 * l, 14.1 * l)]);
     check_cut(&[(3.3 * l, -l), (5.2 * l, 7.7 * l), (15.1 * l, 6.4 * l)]);
@@ -269,14 +428,30 @@ mod cut_properties {
 
 #[test]
 fn a_torn_fabric_falls_apart_into_the_pieces_the_cut_implies() {
-    let mut s = solver(spec("cotton-plain", 32, 32, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
+    let mut s = solver(
+        spec(
+            "cotton-plain",
+            32,
+            32,
+            Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+        ),
+        Model::Pair,
+    );
     s.pin_edge(Edge::First).unwrap();
     run(&mut s, &Scene::default(), 30);
     // Horizontally through the middle, across the whole width (a stroke in
     // world space: the curtain hangs in the x–y plane).
     let y = s.particles().point(0, 16).y + 0.5 * SPACING_M;
-    let severed = s.cut(&Cut { points: vec![Vec3::new(-0.05, y, 0.0), Vec3::new(0.2, y, 0.0)], direction: Some(Vec3::Z) }).unwrap();
-    assert!(severed.iter().all(|l| l.dir == LinkDir::Warp), "a cut along the weft severs warp links only");
+    let severed = s
+        .cut(&Cut {
+            points: vec![Vec3::new(-0.05, y, 0.0), Vec3::new(0.2, y, 0.0)],
+            direction: Some(Vec3::Z),
+        })
+        .unwrap();
+    assert!(
+        severed.iter().all(|l| l.dir == LinkDir::Warp),
+        "a cut along the weft severs warp links only"
+    );
     assert_eq!(severed.len(), 32);
     let (labels, pieces) = s.connectivity().components();
     assert_eq!(pieces, 2);
@@ -287,9 +462,15 @@ fn a_torn_fabric_falls_apart_into_the_pieces_the_cut_implies() {
         for si in 0..32 {
             let y = p.point(si, t).y;
             if labels[t * 32 + si] == top {
-                assert!(y > 1.0 - 0.2, "the upper piece still hangs: ({si},{t}) at {y}");
+                assert!(
+                    y > 1.0 - 0.2,
+                    "the upper piece still hangs: ({si},{t}) at {y}"
+                );
             } else {
-                assert!(y < 1.0 - 32.0 * SPACING_M - 1.0, "the lower piece fell free: ({si},{t}) at {y}");
+                assert!(
+                    y < 1.0 - 32.0 * SPACING_M - 1.0,
+                    "the lower piece fell free: ({si},{t}) at {y}"
+                );
             }
         }
     }
@@ -299,11 +480,25 @@ fn a_torn_fabric_falls_apart_into_the_pieces_the_cut_implies() {
 fn bend_and_shear_links_across_a_tear_carry_no_force() {
     // Zero gravity and air: only springs act. Deform the right half and see
     // whether anything reaches the left half.
-    let params = SimParams { gravity: Vec3::ZERO, air_density_kg_m3: 0.0, ..SimParams::default() };
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        air_density_kg_m3: 0.0,
+        ..SimParams::default()
+    };
     let left_motion = |torn: bool| {
-        let mut s = CpuSolver::new(spec("cotton-plain", 16, 12, Placement::default()), Model::Pair, params).unwrap();
+        let mut s = CpuSolver::new(
+            spec("cotton-plain", 16, 12, Placement::default()),
+            Model::Pair,
+            params,
+        )
+        .unwrap();
         if torn {
-            let severed = s.cut(&Cut::segment(Vec3::new(7.5 * SPACING_M, -0.01, 0.0), Vec3::new(7.5 * SPACING_M, 0.1, 0.0))).unwrap();
+            let severed = s
+                .cut(&Cut::segment(
+                    Vec3::new(7.5 * SPACING_M, -0.01, 0.0),
+                    Vec3::new(7.5 * SPACING_M, 0.1, 0.0),
+                ))
+                .unwrap();
             assert_eq!(severed.len(), 12);
         }
         let mut state = s.save();
@@ -320,28 +515,61 @@ fn bend_and_shear_links_across_a_tear_carry_no_force() {
         s.load(&state).unwrap();
         run(&mut s, &Scene::default(), 30);
         let after = s.particles();
-        let left = |p: &Particles| (0..12).flat_map(|t| (0..8).map(move |si| t * 16 + si)).flat_map(|i| [p.weft[i], p.warp[i]]).collect::<Vec<_>>();
+        let left = |p: &Particles| {
+            (0..12)
+                .flat_map(|t| (0..8).map(move |si| t * 16 + si))
+                .flat_map(|i| [p.weft[i], p.warp[i]])
+                .collect::<Vec<_>>()
+        };
         max_distance(&left(&before), &left(&after))
     };
     let intact = left_motion(false);
-    assert!(intact > 1e-4, "control: through intact links the left half moves ({intact} m)");
+    assert!(
+        intact > 1e-4,
+        "control: through intact links the left half moves ({intact} m)"
+    );
     let torn = left_motion(true);
     assert!(torn < 1e-7, "across the tear the left half moved {torn} m");
 }
 
 fn scripted_run(model: Model, threads: usize) -> FabricState {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
-        let mut s = solver(spec("denim-twill", 32, 24, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), model);
+        let mut s = solver(
+            spec(
+                "denim-twill",
+                32,
+                24,
+                Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+            ),
+            model,
+        );
         let corner = s.pin(Pin::at(0, 0)).unwrap();
         s.pin(Pin::at(31, 0)).unwrap();
         let scene = Scene {
-            wind: Wind { velocity: Vec3::new(0.5, 0.0, 2.0), gust_amplitude: 0.5, gust_frequency_hz: 1.0, turbulence: 0.3, turbulence_scale_m: 0.1 },
-            colliders: vec![Collider::new(Shape::Capsule { a: Vec3::new(-0.1, 0.93, 0.03), b: Vec3::new(0.2, 0.93, 0.03), radius: 0.02 })],
+            wind: Wind {
+                velocity: Vec3::new(0.5, 0.0, 2.0),
+                gust_amplitude: 0.5,
+                gust_frequency_hz: 1.0,
+                turbulence: 0.3,
+                turbulence_scale_m: 0.1,
+            },
+            colliders: vec![Collider::new(Shape::Capsule {
+                a: Vec3::new(-0.1, 0.93, 0.03),
+                b: Vec3::new(0.2, 0.93, 0.03),
+                radius: 0.02,
+            })],
         };
         for tick in 0..90 {
             if tick == 30 {
-                s.cut(&Cut::segment(Vec3::new(0.02, 0.99, -0.1), Vec3::new(0.06, 0.94, 0.1))).unwrap();
+                s.cut(&Cut::segment(
+                    Vec3::new(0.02, 0.99, -0.1),
+                    Vec3::new(0.06, 0.94, 0.1),
+                ))
+                .unwrap();
             }
             if tick == 45 {
                 s.move_pin(corner, Vec3::new(-0.05, 1.05, 0.02)).unwrap();
@@ -364,9 +592,21 @@ fn the_same_commands_give_bit_identical_states_on_any_thread_count() {
         let c = scripted_run(model, 2);
         let d = scripted_run(model, 2);
         assert!(a.positions.iter().all(|x| x.is_finite()));
-        assert_eq!(bits(&a.positions), bits(&b.positions), "{model:?}: single-threaded runs differ");
-        assert_eq!(bits(&c.positions), bits(&d.positions), "{model:?}: multi-threaded runs differ");
-        assert_eq!(bits(&a.positions), bits(&c.positions), "{model:?}: 1 and 2 threads differ");
+        assert_eq!(
+            bits(&a.positions),
+            bits(&b.positions),
+            "{model:?}: single-threaded runs differ"
+        );
+        assert_eq!(
+            bits(&c.positions),
+            bits(&d.positions),
+            "{model:?}: multi-threaded runs differ"
+        );
+        assert_eq!(
+            bits(&a.positions),
+            bits(&c.positions),
+            "{model:?}: 1 and 2 threads differ"
+        );
         assert_eq!(bits(&a.previous), bits(&c.previous));
         assert_eq!(a.connectivity, c.connectivity);
     }
@@ -396,15 +636,47 @@ fn a_fabric_that_goes_non_finite_is_restored_and_reported() {
     // Unpinned: a pin's tethers would bound the positions and keep them finite.
     // Every stiffness cap at its maximum is far past the explicit step's
     // stability bound (documented on SimParams): the state blows up.
-    let mut s = solver(spec("cotton-plain", 24, 24, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
-    let gusty = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 2.0), turbulence: 0.5, turbulence_scale_m: 0.02, ..Wind::default() }, colliders: vec![] };
+    let mut s = solver(
+        spec(
+            "cotton-plain",
+            24,
+            24,
+            Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+        ),
+        Model::Pair,
+    );
+    let gusty = Scene {
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 2.0),
+            turbulence: 0.5,
+            turbulence_scale_m: 0.02,
+            ..Wind::default()
+        },
+        colliders: vec![],
+    };
     run(&mut s, &gusty, 10);
-    let wild = SimParams { cap_stretch: 1.0, cap_shear: 1.0, cap_bend: 1.0, cap_interlace: 1.0, strain_limit: 10.0, ..SimParams::default() };
+    let wild = SimParams {
+        cap_stretch: 1.0,
+        cap_shear: 1.0,
+        cap_bend: 1.0,
+        cap_interlace: 1.0,
+        strain_limit: 10.0,
+        ..SimParams::default()
+    };
     s.set_params(wild).unwrap();
     let reports = run(&mut s, &gusty, 300);
-    let first = reports.iter().position(|r| r.restored).expect("the unstable parameters blow up within 5 s");
-    assert!(s.particles().is_finite(), "after rollback the state is finite");
-    assert!(reports[first].torn.is_empty(), "tears of the failed tick are undone");
+    let first = reports
+        .iter()
+        .position(|r| r.restored)
+        .expect("the unstable parameters blow up within 5 s");
+    assert!(
+        s.particles().is_finite(),
+        "after rollback the state is finite"
+    );
+    assert!(
+        reports[first].torn.is_empty(),
+        "tears of the failed tick are undone"
+    );
     // Back to sane parameters, the fabric carries on.
     s.set_params(SimParams::default()).unwrap();
     let after = run(&mut s, &gusty, 60);
@@ -414,50 +686,144 @@ fn a_fabric_that_goes_non_finite_is_restored_and_reported() {
 
 #[test]
 fn bad_commands_are_refused_with_nothing_changed() {
-    let mut s = solver(spec("cotton-plain", 10, 8, Placement::default()), Model::Pair);
+    let mut s = solver(
+        spec("cotton-plain", 10, 8, Placement::default()),
+        Model::Pair,
+    );
     let before = s.save();
-    assert_eq!(s.pin(Pin::at(10, 0)), Err(CommandError::PointOutOfRange { s: 10, t: 0, m: 10, n: 8 }));
-    assert!(matches!(s.pin(Pin { target: Some(Vec3::NAN), ..Pin::at(0, 0) }), Err(CommandError::NotFinite { field: "pin.target" })));
-    assert!(matches!(s.pin(Pin { target: Some(Vec3::splat(1e9)), ..Pin::at(0, 0) }), Err(CommandError::OutOfRange { .. })));
-    assert_eq!(s.move_pin(77, Vec3::ZERO), Err(CommandError::UnknownPin(77)));
+    assert_eq!(
+        s.pin(Pin::at(10, 0)),
+        Err(CommandError::PointOutOfRange {
+            s: 10,
+            t: 0,
+            m: 10,
+            n: 8
+        })
+    );
+    assert!(matches!(
+        s.pin(Pin {
+            target: Some(Vec3::NAN),
+            ..Pin::at(0, 0)
+        }),
+        Err(CommandError::NotFinite {
+            field: "pin.target"
+        })
+    ));
+    assert!(matches!(
+        s.pin(Pin {
+            target: Some(Vec3::splat(1e9)),
+            ..Pin::at(0, 0)
+        }),
+        Err(CommandError::OutOfRange { .. })
+    ));
+    assert_eq!(
+        s.move_pin(77, Vec3::ZERO),
+        Err(CommandError::UnknownPin(77))
+    );
     assert_eq!(s.unpin(3), Err(CommandError::UnknownPin(3)));
-    assert_eq!(s.cut(&Cut { points: vec![Vec3::ZERO], direction: None }), Err(CommandError::CutTooShort));
-    assert!(s.cut(&Cut::segment(Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 0.0))).is_err());
-    assert!(matches!(s.tear_links(&[LinkId::weft(0, 0), LinkId::weft(9, 0)]), Err(CommandError::LinkOutOfRange { .. })));
-    assert!(s.tear_links(&[LinkId::warp(0, 7)]).is_err(), "the last row has no warp links");
+    assert_eq!(
+        s.cut(&Cut {
+            points: vec![Vec3::ZERO],
+            direction: None
+        }),
+        Err(CommandError::CutTooShort)
+    );
+    assert!(
+        s.cut(&Cut::segment(
+            Vec3::ZERO,
+            Vec3::new(f32::INFINITY, 0.0, 0.0)
+        ))
+        .is_err()
+    );
+    assert!(matches!(
+        s.tear_links(&[LinkId::weft(0, 0), LinkId::weft(9, 0)]),
+        Err(CommandError::LinkOutOfRange { .. })
+    ));
+    assert!(
+        s.tear_links(&[LinkId::warp(0, 7)]).is_err(),
+        "the last row has no warp links"
+    );
     let mut other = s.save();
     other.positions.pop();
-    assert!(matches!(s.load(&other), Err(CommandError::StateMismatch(_))));
+    assert!(matches!(
+        s.load(&other),
+        Err(CommandError::StateMismatch(_))
+    ));
     assert_eq!(s.save(), before, "refused commands change nothing");
     // A valid pin still works afterwards.
     let id = s.pin(Pin::at(9, 7)).unwrap();
     s.move_pin(id, Vec3::new(0.1, 0.1, 0.0)).unwrap();
     s.tick(&Scene::default());
     let p = s.particles().point(9, 7);
-    assert!((p - Vec3::new(0.1, 0.1, 0.0)).length() < 1e-5, "the pin holds its point at the target: {p}");
+    assert!(
+        (p - Vec3::new(0.1, 0.1, 0.0)).length() < 1e-5,
+        "the pin holds its point at the target: {p}"
+    );
 }
 
 #[test]
 fn bad_specs_and_params_are_errors_not_panics() {
     let good = spec("cotton-plain", 8, 8, Placement::default());
     for (field, bad) in [
-        ("warp_count", FabricSpec { warp_count: 0, ..good.clone() }),
-        ("weft_count", FabricSpec { weft_count: 1 << 20, ..good.clone() }),
-        ("yarn_diameter_m", FabricSpec { yarn_diameter_m: f32::NAN, ..good.clone() }),
+        (
+            "warp_count",
+            FabricSpec {
+                warp_count: 0,
+                ..good.clone()
+            },
+        ),
+        (
+            "weft_count",
+            FabricSpec {
+                weft_count: 1 << 20,
+                ..good.clone()
+            },
+        ),
+        (
+            "yarn_diameter_m",
+            FabricSpec {
+                yarn_diameter_m: f32::NAN,
+                ..good.clone()
+            },
+        ),
     ] {
         let err = CpuSolver::new(bad, Model::Pair, SimParams::default()).unwrap_err();
         assert_eq!(err.field, field);
     }
-    let err = CpuSolver::new(good.clone(), Model::Single, SimParams { substeps: 0, ..SimParams::default() }).unwrap_err();
+    let err = CpuSolver::new(
+        good.clone(),
+        Model::Single,
+        SimParams {
+            substeps: 0,
+            ..SimParams::default()
+        },
+    )
+    .unwrap_err();
     assert_eq!(err.field, "params.substeps");
-    let err = CpuSolver::new(good, Model::Pair, SimParams { rate_hz: f32::NAN, ..SimParams::default() }).unwrap_err();
+    let err = CpuSolver::new(
+        good,
+        Model::Pair,
+        SimParams {
+            rate_hz: f32::NAN,
+            ..SimParams::default()
+        },
+    )
+    .unwrap_err();
     assert_eq!(err.field, "params.rate_hz");
     assert!(parse_wif("[WIF]\n[WEAVING]\nShafts=2\n").is_err());
 }
 
 #[test]
 fn a_pinned_edge_holds_and_unpinning_lets_go() {
-    let mut s = solver(spec("silk-satin", 16, 16, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
+    let mut s = solver(
+        spec(
+            "silk-satin",
+            16,
+            16,
+            Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+        ),
+        Model::Pair,
+    );
     let ids = s.pin_edge(Edge::First).unwrap();
     assert_eq!(ids.len(), 16);
     run(&mut s, &Scene::default(), 60);
@@ -477,12 +843,36 @@ fn a_curtain_in_a_gusting_breeze_flutters_but_does_not_tear() {
     // Regression: a gust's first tick pushed warp links past their tear
     // strain for one tick (the strain limiter lags) and shredded the demo
     // curtain; a link now has to stay overloaded for TEAR_TICKS ticks.
-    let mut s = solver(spec("cotton-plain", 48, 48, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))), Model::Pair);
+    let mut s = solver(
+        spec(
+            "cotton-plain",
+            48,
+            48,
+            Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+        ),
+        Model::Pair,
+    );
     s.pin_edge(Edge::First).unwrap();
-    let breeze = Scene { wind: Wind { velocity: Vec3::new(0.0, 0.0, 1.5), gust_amplitude: 0.5, gust_frequency_hz: 0.4, turbulence: 0.3, turbulence_scale_m: 0.2 }, colliders: vec![] };
+    let breeze = Scene {
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 1.5),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.4,
+            turbulence: 0.3,
+            turbulence_scale_m: 0.2,
+        },
+        colliders: vec![],
+    };
     let reports = run(&mut s, &breeze, 300);
     assert!(reports.iter().all(|r| !r.restored));
-    assert!(s.connectivity().broken().is_empty(), "{} links tore", s.connectivity().broken().len());
+    assert!(
+        s.connectivity().broken().is_empty(),
+        "{} links tore",
+        s.connectivity().broken().len()
+    );
     let bottom = s.particles().point(24, 47);
-    assert!(bottom.z > 0.02, "the wind blows the curtain downwind: {bottom}");
+    assert!(
+        bottom.z > 0.02,
+        "the wind blows the curtain downwind: {bottom}"
+    );
 }

@@ -23,9 +23,20 @@ pub struct SpringCoeff {
 }
 
 impl SpringCoeff {
-    fn new(real_k: f32, cap: f32, damping_ratio: f32, reduced_mass: f32, compression_ratio: f32) -> SpringCoeff {
+    fn new(
+        real_k: f32,
+        cap: f32,
+        damping_ratio: f32,
+        reduced_mass: f32,
+        compression_ratio: f32,
+    ) -> SpringCoeff {
         let k = real_k.min(cap).max(0.0);
-        SpringCoeff { k, c: 2.0 * damping_ratio * (k * reduced_mass).sqrt(), real_k, compression_ratio }
+        SpringCoeff {
+            k,
+            c: 2.0 * damping_ratio * (k * reduced_mass).sqrt(),
+            real_k,
+            compression_ratio,
+        }
     }
 }
 
@@ -68,13 +79,55 @@ impl Coefficients {
         let warp_shear_k = mat.warp.shear_rigidity_n_per_m * diag2 / (4.0 * ls * lt);
         let shear_cr = mat.shear_compression_ratio;
         Coefficients {
-            weft_stretch: SpringCoeff::new(weft_stretch_k, cap(params.cap_stretch), mat.weft.stretch_damping_ratio, mu, 1.0),
-            warp_stretch: SpringCoeff::new(warp_stretch_k, cap(params.cap_stretch), mat.warp.stretch_damping_ratio, mu, 1.0),
-            weft_bend: SpringCoeff::new(weft_bend_k, cap(params.cap_bend), mat.weft.bend_damping_ratio, mu, 1.0),
-            warp_bend: SpringCoeff::new(warp_bend_k, cap(params.cap_bend), mat.warp.bend_damping_ratio, mu, 1.0),
-            weft_shear: SpringCoeff::new(weft_shear_k, cap(params.cap_shear), mat.weft.shear_damping_ratio, mu, shear_cr),
-            warp_shear: SpringCoeff::new(warp_shear_k, cap(params.cap_shear), mat.warp.shear_damping_ratio, mu, shear_cr),
-            interlace: SpringCoeff::new(mat.interlace.stiffness_n_per_m, cap(params.cap_interlace), mat.interlace.damping_ratio, mu, 1.0),
+            weft_stretch: SpringCoeff::new(
+                weft_stretch_k,
+                cap(params.cap_stretch),
+                mat.weft.stretch_damping_ratio,
+                mu,
+                1.0,
+            ),
+            warp_stretch: SpringCoeff::new(
+                warp_stretch_k,
+                cap(params.cap_stretch),
+                mat.warp.stretch_damping_ratio,
+                mu,
+                1.0,
+            ),
+            weft_bend: SpringCoeff::new(
+                weft_bend_k,
+                cap(params.cap_bend),
+                mat.weft.bend_damping_ratio,
+                mu,
+                1.0,
+            ),
+            warp_bend: SpringCoeff::new(
+                warp_bend_k,
+                cap(params.cap_bend),
+                mat.warp.bend_damping_ratio,
+                mu,
+                1.0,
+            ),
+            weft_shear: SpringCoeff::new(
+                weft_shear_k,
+                cap(params.cap_shear),
+                mat.weft.shear_damping_ratio,
+                mu,
+                shear_cr,
+            ),
+            warp_shear: SpringCoeff::new(
+                warp_shear_k,
+                cap(params.cap_shear),
+                mat.warp.shear_damping_ratio,
+                mu,
+                shear_cr,
+            ),
+            interlace: SpringCoeff::new(
+                mat.interlace.stiffness_n_per_m,
+                cap(params.cap_interlace),
+                mat.interlace.damping_ratio,
+                mu,
+                1.0,
+            ),
             particle_mass_kg: m,
         }
     }
@@ -82,7 +135,12 @@ impl Coefficients {
     /// The single model's shear springs stand for both lattices' diagonals.
     pub fn single_shear(&self) -> SpringCoeff {
         let (a, b) = (self.weft_shear, self.warp_shear);
-        SpringCoeff { k: a.k + b.k, c: a.c + b.c, real_k: a.real_k + b.real_k, compression_ratio: a.compression_ratio }
+        SpringCoeff {
+            k: a.k + b.k,
+            c: a.c + b.c,
+            real_k: a.real_k + b.real_k,
+            compression_ratio: a.compression_ratio,
+        }
     }
 
     pub fn report(&self) -> Vec<StiffnessLine> {
@@ -96,7 +154,11 @@ impl Coefficients {
             ("interlace", self.interlace),
         ]
         .into_iter()
-        .map(|(group, c)| StiffnessLine { group, real_n_per_m: c.real_k, effective_n_per_m: c.k })
+        .map(|(group, c)| StiffnessLine {
+            group,
+            real_n_per_m: c.real_k,
+            effective_n_per_m: c.k,
+        })
         .collect()
     }
 }

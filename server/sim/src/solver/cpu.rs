@@ -32,15 +32,15 @@ const MAX_COORDINATE_M: f32 = 1e4;
 
 #[derive(Clone, Debug)]
 pub struct CpuSolver {
-    model: Model,
-    spec: FabricSpec,
-    params: SimParams,
-    lattice: Lattice,
-    conn: Connectivity,
-    pins: BTreeMap<PinId, PinState>,
+    pub(super) model: Model,
+    pub(super) spec: FabricSpec,
+    pub(super) params: SimParams,
+    pub(super) lattice: Lattice,
+    pub(super) conn: Connectivity,
+    pub(super) pins: BTreeMap<PinId, PinState>,
     next_pin_id: PinId,
-    tick: u64,
-    time_s: f64,
+    pub(super) tick: u64,
+    pub(super) time_s: f64,
     /// Positions at the start of the current tick, for rollback.
     last_good: Vec<f32>,
     /// Positions at the start of a tick every [`CHECKPOINT_TICKS`] that ended finite.
@@ -52,36 +52,79 @@ pub struct CpuSolver {
     overloaded: BTreeMap<LinkId, u32>,
     tethers: Tethers,
     /// Pin ids in the order of the tethers' anchor indices.
-    tether_pins: Vec<PinId>,
+    pub(super) tether_pins: Vec<PinId>,
     /// Pins or connectivity changed since the tethers were computed.
     tethers_stale: bool,
-    /// The tethers as the substep's pass reads them, rebuilt each tick.
-    tether_plan: TetherPlan,
+    /// The tethers as the substep's pass reads them, rebuilt when the
+    /// tethers, the pins or the strain limit change.
+    pub(super) tether_plan: TetherPlan,
+    tether_plan_stale: bool,
+    /// Counts rebuilds of the plan, so a backend knows when to upload it.
+    pub(super) tether_plan_generation: u64,
 }
 
 /// The spring groups of a model, in the order the passes visit them.
 fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
     use GroupKind::*;
     // The name only documents the table.
-    let g = |_name: &str, from, to, ds, dt, kind, coeff| Group { from, to, ds, dt, kind, coeff };
+    let g = |_name: &str, from, to, ds, dt, kind, coeff| Group {
+        from,
+        to,
+        ds,
+        dt,
+        kind,
+        coeff,
+    };
     match model {
         Model::Pair => vec![
-            g("weft stretch", 0, 0, 1, 0, Stretch(LinkDir::Weft), k.weft_stretch),
+            g(
+                "weft stretch",
+                0,
+                0,
+                1,
+                0,
+                Stretch(LinkDir::Weft),
+                k.weft_stretch,
+            ),
             g("weft bend", 0, 0, 2, 0, Bend(LinkDir::Weft), k.weft_bend),
             g("weft shear", 0, 0, 1, 1, Shear, k.weft_shear),
             g("weft shear", 0, 0, -1, 1, Shear, k.weft_shear),
-            g("warp stretch", 1, 1, 0, 1, Stretch(LinkDir::Warp), k.warp_stretch),
+            g(
+                "warp stretch",
+                1,
+                1,
+                0,
+                1,
+                Stretch(LinkDir::Warp),
+                k.warp_stretch,
+            ),
             g("warp bend", 1, 1, 0, 2, Bend(LinkDir::Warp), k.warp_bend),
             g("warp shear", 1, 1, 1, 1, Shear, k.warp_shear),
             g("warp shear", 1, 1, -1, 1, Shear, k.warp_shear),
             g("interlace", 0, 1, 0, 0, Interlace, k.interlace),
         ],
         Model::Single => vec![
-            g("weft stretch", 0, 0, 1, 0, Stretch(LinkDir::Weft), k.weft_stretch),
+            g(
+                "weft stretch",
+                0,
+                0,
+                1,
+                0,
+                Stretch(LinkDir::Weft),
+                k.weft_stretch,
+            ),
             g("weft bend", 0, 0, 2, 0, Bend(LinkDir::Weft), k.weft_bend),
             g("shear", 0, 0, 1, 1, Shear, k.single_shear()),
             g("shear", 0, 0, -1, 1, Shear, k.single_shear()),
-            g("warp stretch", 0, 0, 0, 1, Stretch(LinkDir::Warp), k.warp_stretch),
+            g(
+                "warp stretch",
+                0,
+                0,
+                0,
+                1,
+                Stretch(LinkDir::Warp),
+                k.warp_stretch,
+            ),
             g("warp bend", 0, 0, 0, 2, Bend(LinkDir::Warp), k.warp_bend),
         ],
     }
@@ -98,7 +141,11 @@ fn layout_point(spec: &FabricSpec, model: Model, s: usize, t: usize, sp: usize) 
         let weft_z = if warp_up { -half } else { half };
         z = if sp == 0 { weft_z } else { -weft_z };
     }
-    Vec3::new(s as f32 * spec.warp_spacing_m, t as f32 * spec.weft_spacing_m, z)
+    Vec3::new(
+        s as f32 * spec.warp_spacing_m,
+        t as f32 * spec.weft_spacing_m,
+        z,
+    )
 }
 
 impl CpuSolver {
@@ -106,7 +153,11 @@ impl CpuSolver {
         spec.validate()?;
         params.validate()?;
         let coeff = Coefficients::new(&spec, &params);
-        let dims = Dims { m: spec.warp_count, n: spec.weft_count, species: model.species() };
+        let dims = Dims {
+            m: spec.warp_count,
+            n: spec.weft_count,
+            species: model.species(),
+        };
         let mut lattice = Lattice::new(dims, groups(model, &coeff), coeff.particle_mass_kg);
         lattice.slide = spec.material.interlace.slide_ratio;
         let mut solver = CpuSolver {
@@ -127,6 +178,8 @@ impl CpuSolver {
             tether_pins: Vec::new(),
             tethers_stale: true,
             tether_plan: TetherPlan::default(),
+            tether_plan_stale: true,
+            tether_plan_generation: 0,
         };
         solver.lay_out();
         solver.rebuild_links();
@@ -138,12 +191,15 @@ impl CpuSolver {
     }
 
     /// Particles at their rest layout, at rest.
-    fn lay_out(&mut self) {
+    pub(super) fn lay_out(&mut self) {
         let dims = self.dims();
         for t in 0..dims.n {
             for s in 0..dims.m {
                 for sp in 0..dims.species {
-                    let p = self.spec.placement.world_from_fabric(layout_point(&self.spec, self.model, s, t, sp));
+                    let p = self
+                        .spec
+                        .placement
+                        .world_from_fabric(layout_point(&self.spec, self.model, s, t, sp));
                     Lattice::set_position(&mut self.lattice.pos, dims, s, t, sp, p);
                 }
             }
@@ -161,10 +217,20 @@ impl CpuSolver {
                 for s in s0..s1 {
                     let rest = if group.kind == GroupKind::Interlace {
                         let warp_up = self.spec.draft.get(s as i64, t as i64);
-                        if warp_up { self.spec.yarn_diameter_m } else { -self.spec.yarn_diameter_m }
+                        if warp_up {
+                            self.spec.yarn_diameter_m
+                        } else {
+                            -self.spec.yarn_diameter_m
+                        }
                     } else {
                         let a = layout_point(&self.spec, self.model, s, t, group.from);
-                        let b = layout_point(&self.spec, self.model, (s as isize + group.ds) as usize, t + group.dt, group.to);
+                        let b = layout_point(
+                            &self.spec,
+                            self.model,
+                            (s as isize + group.ds) as usize,
+                            t + group.dt,
+                            group.to,
+                        );
                         (b - a).length()
                     };
                     self.lattice.set_rest(g, s, t, rest);
@@ -214,17 +280,27 @@ impl CpuSolver {
     fn point_in_range(&self, s: usize, t: usize) -> CommandResult<()> {
         let dims = self.dims();
         if s >= dims.m || t >= dims.n {
-            return Err(CommandError::PointOutOfRange { s: s as i64, t: t as i64, m: dims.m, n: dims.n });
+            return Err(CommandError::PointOutOfRange {
+                s: s as i64,
+                t: t as i64,
+                m: dims.m,
+                n: dims.n,
+            });
         }
         Ok(())
     }
 
     fn check_target(target: Vec3) -> CommandResult<()> {
         if !target.is_finite() {
-            return Err(CommandError::NotFinite { field: "pin.target" });
+            return Err(CommandError::NotFinite {
+                field: "pin.target",
+            });
         }
         if target.abs().max_element() > MAX_COORDINATE_M {
-            return Err(CommandError::OutOfRange { field: "pin.target", message: format!("farther than {MAX_COORDINATE_M} m from the origin") });
+            return Err(CommandError::OutOfRange {
+                field: "pin.target",
+                message: format!("farther than {MAX_COORDINATE_M} m from the origin"),
+            });
         }
         Ok(())
     }
@@ -262,15 +338,38 @@ impl CpuSolver {
         }
         self.tether_pins = self.pins.keys().copied().collect();
         let points: Vec<(usize, usize)> = self.pins.values().map(|p| (p.pin.s, p.pin.t)).collect();
-        self.tethers = Tethers::compute(&self.conn, (self.spec.warp_spacing_m, self.spec.weft_spacing_m), &points);
+        self.tethers = Tethers::compute(
+            &self.conn,
+            (self.spec.warp_spacing_m, self.spec.weft_spacing_m),
+            &points,
+        );
         self.tethers_stale = false;
+        self.tether_plan_stale = true;
     }
 
     /// The per-tick half of the tether pass (see `Lattice::tether_plan`).
     fn plan_tethers(&mut self) {
+        if !self.tether_plan_stale {
+            return;
+        }
+        self.tether_plan_stale = false;
+        self.tether_plan_generation += 1;
         // Slack only for species a pin does not hold (their offset is up to h).
-        let slack = if self.pins.values().all(|p| p.offsets.len() == self.dims().species) { 0.0 } else { self.spec.yarn_diameter_m };
-        self.tether_plan = self.lattice.tether_plan(&self.tethers, self.tether_pins.len(), 1.0 + self.params.strain_limit, slack);
+        let slack = if self
+            .pins
+            .values()
+            .all(|p| p.offsets.len() == self.dims().species)
+        {
+            0.0
+        } else {
+            self.spec.yarn_diameter_m
+        };
+        self.tether_plan = self.lattice.tether_plan(
+            &self.tethers,
+            self.tether_pins.len(),
+            1.0 + self.params.strain_limit,
+            slack,
+        );
     }
 
     fn apply_tethers(&mut self, fraction: f32) {
@@ -299,7 +398,14 @@ impl CpuSolver {
             let start = Vec3::from(pin.start);
             let target = start.lerp(Vec3::from(pin.target), fraction);
             for &(sp, offset) in &pin.offsets {
-                Lattice::set_position(&mut self.lattice.next, dims, pin.pin.s, pin.pin.t, sp, target + Vec3::from(offset));
+                Lattice::set_position(
+                    &mut self.lattice.next,
+                    dims,
+                    pin.pin.s,
+                    pin.pin.t,
+                    sp,
+                    target + Vec3::from(offset),
+                );
             }
         }
     }
@@ -321,11 +427,13 @@ impl CpuSolver {
         for t in 0..dims.n - 1 {
             for s in 0..dims.m - 1 {
                 if self.conn.cell_intact(s, t) {
-                    sum += (p.point(s + 1, t + 1) - p.point(s, t)).cross(p.point(s, t + 1) - p.point(s + 1, t));
+                    sum += (p.point(s + 1, t + 1) - p.point(s, t))
+                        .cross(p.point(s, t + 1) - p.point(s + 1, t));
                 }
             }
         }
-        sum.try_normalize().unwrap_or(self.spec.placement.rotation * Vec3::Z)
+        sum.try_normalize()
+            .unwrap_or(self.spec.placement.rotation * Vec3::Z)
     }
 
     fn ctx(&self, scene_wind: Wind) -> StepCtx {
@@ -342,6 +450,140 @@ impl CpuSolver {
             slide: self.spec.material.interlace.slide_ratio,
         }
     }
+
+    /// The parts of a tick both backends share, before the substeps: the
+    /// scene's usable parts and the tick's constants; tethers and their plan
+    /// brought up to date.
+    pub(super) fn tick_inputs(&mut self, scene: &Scene) -> TickInputs {
+        // The server validates commands; a scene that is still bad here is
+        // not worth failing a tick over: its bad parts are left out.
+        let wind = if scene.wind.validate().is_ok() {
+            scene.wind
+        } else {
+            Wind::default()
+        };
+        let colliders: Vec<_> = scene
+            .colliders
+            .iter()
+            .copied()
+            .filter(|c| c.validate().is_ok())
+            .collect();
+        let tear = [
+            self.spec.material.weft.tear_strain,
+            self.spec.material.warp.tear_strain,
+        ];
+        let tearing = tear.iter().any(|s| s.is_finite());
+        // Tethers follow pins and tears once a tick: recomputing geodesics
+        // is the one super-linear step, and a piece torn mid-tick is let go
+        // at the next tick.
+        self.refresh_tethers();
+        self.plan_tethers();
+        TickInputs {
+            wind,
+            colliders,
+            substeps: self.params.substeps,
+            tau: self.params.substep_secs(),
+            tear: if tearing { tear } else { [f32::INFINITY; 2] },
+            // A pair's midpoint sits a yarn diameter off the surface (its lower
+            // particle half a diameter); a single particle, half a diameter.
+            clearance: if self.model == Model::Pair {
+                self.spec.yarn_diameter_m
+            } else {
+                0.5 * self.spec.yarn_diameter_m
+            },
+            friction: self.spec.material.friction,
+        }
+    }
+
+    /// Links found past their tear strain at the end of a tick, in row
+    /// order (row, then weft before warp, then `s`): each tears once it has
+    /// stayed past for [`TEAR_TICKS`] ticks in a row (a real pull holds,
+    /// while the strain limiter's lag under a gust lasts a tick).
+    pub(super) fn register_overloads(&mut self, broken: Vec<LinkId>, report: &mut StepReport) {
+        let mut overloaded = BTreeMap::new();
+        for link in broken {
+            let ticks = self.overloaded.get(&link).copied().unwrap_or(0) + 1;
+            if ticks >= TEAR_TICKS {
+                if self.conn.set(link, false) {
+                    self.refresh_gains_around(link);
+                    report.torn.push(link);
+                }
+            } else {
+                overloaded.insert(link, ticks);
+            }
+        }
+        self.overloaded = overloaded;
+    }
+
+    /// The bookkeeping after the substeps: pins arrive, the clocks advance,
+    /// and a tick that went non-finite is undone (its tears mended); the
+    /// caller moves the particles as the answer says.
+    pub(super) fn finish_tick(
+        &mut self,
+        report: &mut StepReport,
+        finite: bool,
+        has_checkpoint: bool,
+    ) -> TickEnd {
+        for pin in self.pins.values_mut() {
+            pin.start = pin.target;
+        }
+        self.tick += 1;
+        self.time_s += self.params.tick_secs() as f64;
+        report.tick = self.tick;
+        report.time_s = self.time_s;
+        let finite = finite
+            && report.kinetic_energy_j.is_finite()
+            && report.max_strain.iter().all(|s| s.is_finite());
+        if finite {
+            self.failures = 0;
+            return TickEnd::Fine {
+                checkpoint: self.tick.is_multiple_of(CHECKPOINT_TICKS),
+            };
+        }
+        // Roll back, at rest, and undo this tick's tears. A state that was
+        // finite but already wild fails again, so repeated failures step
+        // back further: the start of this tick, then the last checkpoint,
+        // then the rest layout (pins and tears kept).
+        self.failures += 1;
+        for link in std::mem::take(&mut report.torn) {
+            self.conn.set(link, true);
+            self.refresh_gains_around(link);
+        }
+        report.restored = true;
+        report.kinetic_energy_j = 0.0;
+        report.max_strain = [0.0; 2];
+        TickEnd::Restore(match self.failures {
+            1 => Rollback::TickStart,
+            2 if has_checkpoint => Rollback::Checkpoint,
+            _ => Rollback::Layout,
+        })
+    }
+}
+
+/// What a tick reads that holds for all its substeps.
+pub(super) struct TickInputs {
+    pub wind: Wind,
+    pub colliders: Vec<crate::scene::Collider>,
+    pub substeps: u32,
+    pub tau: f32,
+    /// Tear strains, infinite where that direction does not tear.
+    pub tear: [f32; 2],
+    pub clearance: f32,
+    pub friction: f32,
+}
+
+/// How a tick ended.
+pub(super) enum TickEnd {
+    /// Finite; with `checkpoint`, the tick's starting state becomes the checkpoint.
+    Fine { checkpoint: bool },
+    /// Non-finite: put the particles back here, at rest.
+    Restore(Rollback),
+}
+
+pub(super) enum Rollback {
+    TickStart,
+    Checkpoint,
+    Layout,
 }
 
 impl Solver for CpuSolver {
@@ -364,121 +606,84 @@ impl Solver for CpuSolver {
     fn set_params(&mut self, params: SimParams) -> CommandResult<()> {
         params.validate()?;
         self.params = params;
+        self.tether_plan_stale = true;
         let coeff = Coefficients::new(&self.spec, &params);
-        for (g, fresh) in self.lattice.groups.iter_mut().zip(groups(self.model, &coeff)) {
+        for (g, fresh) in self
+            .lattice
+            .groups
+            .iter_mut()
+            .zip(groups(self.model, &coeff))
+        {
             g.coeff = fresh.coeff;
         }
         Ok(())
     }
 
     fn tick(&mut self, scene: &Scene) -> StepReport {
-        // The server validates commands; a scene that is still bad here is
-        // not worth failing a tick over: its bad parts are left out.
-        let wind = if scene.wind.validate().is_ok() { scene.wind } else { Wind::default() };
-        let colliders: Vec<_> = scene.colliders.iter().copied().filter(|c| c.validate().is_ok()).collect();
-        let substeps = self.params.substeps;
-        let tau = self.params.substep_secs();
-        let tear = [self.spec.material.weft.tear_strain, self.spec.material.warp.tear_strain];
-        let tearing = tear.iter().any(|s| s.is_finite());
-        // A pair's midpoint sits a yarn diameter off the surface (its lower
-        // particle half a diameter); a single particle, half a diameter.
-        let clearance = if self.model == Model::Pair { self.spec.yarn_diameter_m } else { 0.5 * self.spec.yarn_diameter_m };
-        let friction = self.spec.material.friction;
-
+        let inputs = self.tick_inputs(scene);
+        let substeps = inputs.substeps;
         self.last_good.clone_from(&self.lattice.pos);
-        // Tethers follow pins and tears once a tick: recomputing geodesics
-        // is the one super-linear step, and a piece torn mid-tick is let go
-        // at the next tick.
-        self.refresh_tethers();
-        self.plan_tethers();
-        let mut report = StepReport { substeps, ..StepReport::default() };
+        let mut report = StepReport {
+            substeps,
+            ..StepReport::default()
+        };
         let mut finite = true;
+        let mut broken = Vec::new();
         for k in 0..substeps {
-            let mut ctx = self.ctx(wind);
-            ctx.time_s = (self.time_s + (k as f64) * tau as f64) as f32;
+            let mut ctx = self.ctx(inputs.wind);
+            ctx.time_s = (self.time_s + (k as f64) * inputs.tau as f64) as f32;
             self.lattice.step_forces(&ctx);
 
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
             if self.params.strain_limit.is_finite() {
-                self.lattice.limit_strain(ctx.strain_limit, self.params.strain_relaxation, self.params.strain_iterations);
+                self.lattice.limit_strain(
+                    ctx.strain_limit,
+                    self.params.strain_relaxation,
+                    self.params.strain_iterations,
+                );
                 // Tethers last: the local projections may push a point past
                 // its tether, and a tether is the one bound that holds under a
                 // sudden load (a gust on a hanging curtain).
                 self.apply_tethers(fraction);
             }
-            self.lattice.collide(&colliders, clearance, friction);
+            self.lattice
+                .collide(&inputs.colliders, inputs.clearance, inputs.friction);
             // Strain is checked for tearing once a tick, on the state the tick
             // ends in: a link breaks when the strain limiter could not hold it
             // within its tear strain by the end of the tick.
-            let last = k + 1 == substeps;
-            if last {
-                let rows = self.lattice.measure(tau, if tearing { tear } else { [f32::INFINITY; 2] }, true);
-                let mut kinetic = 0.0;
-                let mut max_strain = [0.0f32; 2];
-                let mut overloaded = BTreeMap::new();
+            if k + 1 == substeps {
+                let rows = self.lattice.measure(inputs.tau, inputs.tear, true);
                 for row in rows {
-                    for (dir, s, t) in row.broken {
-                        // A link tears when it stays past its tear strain for
-                        // TEAR_TICKS ticks in a row: a real pull holds, while
-                        // the strain limiter's lag under a gust lasts a tick.
-                        let link = LinkId { dir, s: s as u32, t: t as u32 };
-                        let ticks = self.overloaded.get(&link).copied().unwrap_or(0) + 1;
-                        if ticks >= TEAR_TICKS {
-                            if self.conn.set(link, false) {
-                                self.refresh_gains_around(link);
-                                report.torn.push(link);
-                            }
-                        } else {
-                            overloaded.insert(link, ticks);
-                        }
-                    }
-                    kinetic += row.kinetic;
-                    max_strain[0] = max_strain[0].max(row.max_strain[0]);
-                    max_strain[1] = max_strain[1].max(row.max_strain[1]);
+                    broken.extend(row.broken.into_iter().map(|(dir, s, t)| LinkId {
+                        dir,
+                        s: s as u32,
+                        t: t as u32,
+                    }));
+                    report.kinetic_energy_j += row.kinetic;
+                    report.max_strain[0] = report.max_strain[0].max(row.max_strain[0]);
+                    report.max_strain[1] = report.max_strain[1].max(row.max_strain[1]);
                     finite &= row.finite;
-                }
-                self.overloaded = overloaded;
-                if last {
-                    report.kinetic_energy_j = kinetic;
-                    report.max_strain = max_strain;
                 }
             }
             self.lattice.advance();
         }
-        for pin in self.pins.values_mut() {
-            pin.start = pin.target;
+        self.register_overloads(broken, &mut report);
+        match self.finish_tick(&mut report, finite, !self.checkpoint.is_empty()) {
+            TickEnd::Fine { checkpoint } => {
+                if checkpoint {
+                    self.checkpoint.clone_from(&self.last_good);
+                }
+            }
+            TickEnd::Restore(to) => {
+                match to {
+                    Rollback::TickStart => self.lattice.pos.clone_from(&self.last_good),
+                    Rollback::Checkpoint => self.lattice.pos.clone_from(&self.checkpoint),
+                    Rollback::Layout => self.lay_out(),
+                }
+                self.lattice.prev.clone_from(&self.lattice.pos);
+            }
         }
-        self.tick += 1;
-        self.time_s += self.params.tick_secs() as f64;
-        finite &= report.kinetic_energy_j.is_finite() && report.max_strain.iter().all(|s| s.is_finite());
-        if finite {
-            self.failures = 0;
-            if self.tick.is_multiple_of(CHECKPOINT_TICKS) {
-                self.checkpoint.clone_from(&self.last_good);
-            }
-        } else {
-            // Roll back, at rest, and undo this tick's tears. A state that was
-            // finite but already wild fails again, so repeated failures step
-            // back further: the start of this tick, then the last checkpoint,
-            // then the rest layout (pins and tears kept).
-            self.failures += 1;
-            match self.failures {
-                1 => self.lattice.pos.clone_from(&self.last_good),
-                2 if !self.checkpoint.is_empty() => self.lattice.pos.clone_from(&self.checkpoint),
-                _ => self.lay_out(),
-            }
-            self.lattice.prev.clone_from(&self.lattice.pos);
-            for link in std::mem::take(&mut report.torn) {
-                self.conn.set(link, true);
-                self.refresh_gains_around(link);
-            }
-            report.restored = true;
-            report.kinetic_energy_j = 0.0;
-            report.max_strain = [0.0; 2];
-        }
-        report.tick = self.tick;
-        report.time_s = self.time_s;
         report
     }
 
@@ -492,12 +697,27 @@ impl Solver for CpuSolver {
             Self::check_target(target)?;
         }
         let species = self.pinned_species(pin.which);
-        let here = species.iter().map(|&sp| self.particle(pin.s, pin.t, sp)).sum::<Vec3>() / species.len() as f32;
-        let offsets = species.iter().map(|&sp| (sp, (self.particle(pin.s, pin.t, sp) - here).to_array())).collect();
+        let here = species
+            .iter()
+            .map(|&sp| self.particle(pin.s, pin.t, sp))
+            .sum::<Vec3>()
+            / species.len() as f32;
+        let offsets = species
+            .iter()
+            .map(|&sp| (sp, (self.particle(pin.s, pin.t, sp) - here).to_array()))
+            .collect();
         let id = self.next_pin_id;
         self.next_pin_id += 1;
         let target = pin.target.unwrap_or(here);
-        self.pins.insert(id, PinState { pin, target: target.to_array(), start: here.to_array(), offsets });
+        self.pins.insert(
+            id,
+            PinState {
+                pin,
+                target: target.to_array(),
+                start: here.to_array(),
+                offsets,
+            },
+        );
         self.rebuild_inv_mass();
         Ok(id)
     }
@@ -510,7 +730,10 @@ impl Solver for CpuSolver {
             Edge::Start => (0..dims.n).map(|t| (0, t)).collect(),
             Edge::End => (0..dims.n).map(|t| (dims.m - 1, t)).collect(),
         };
-        points.into_iter().map(|(s, t)| self.pin(Pin::at(s, t))).collect()
+        points
+            .into_iter()
+            .map(|(s, t)| self.pin(Pin::at(s, t)))
+            .collect()
     }
 
     fn move_pin(&mut self, id: PinId, target: Vec3) -> CommandResult<()> {
@@ -527,18 +750,36 @@ impl Solver for CpuSolver {
     }
 
     fn pins(&self) -> Vec<(PinId, Pin)> {
-        self.pins.iter().map(|(&id, p)| (id, Pin { target: Some(Vec3::from(p.target)), ..p.pin })).collect()
+        self.pins
+            .iter()
+            .map(|(&id, p)| {
+                (
+                    id,
+                    Pin {
+                        target: Some(Vec3::from(p.target)),
+                        ..p.pin
+                    },
+                )
+            })
+            .collect()
     }
 
     fn cut(&mut self, cut: &Cut) -> CommandResult<Vec<LinkId>> {
         cut.validate()?;
-        let blade = Blade::new(&cut.points, cut.direction.unwrap_or_else(|| self.mean_normal()));
+        let blade = Blade::new(
+            &cut.points,
+            cut.direction.unwrap_or_else(|| self.mean_normal()),
+        );
         let dims = self.dims();
         let mut severed = Vec::new();
         for dir in [LinkDir::Weft, LinkDir::Warp] {
             for t in 0..dims.n {
                 for s in 0..dims.m {
-                    let link = LinkId { dir, s: s as u32, t: t as u32 };
+                    let link = LinkId {
+                        dir,
+                        s: s as u32,
+                        t: t as u32,
+                    };
                     if self.conn.get(link) {
                         let (p, q) = self.stretch_positions(link);
                         if blade.severs(p, q) {
@@ -597,17 +838,45 @@ impl Solver for CpuSolver {
             }
             v
         };
-        Particles { m: dims.m, n: dims.n, weft: collect(0), warp: if dims.species == 2 { collect(1) } else { Vec::new() } }
+        Particles {
+            m: dims.m,
+            n: dims.n,
+            weft: collect(0),
+            warp: if dims.species == 2 {
+                collect(1)
+            } else {
+                Vec::new()
+            },
+        }
     }
 
     fn energy(&self) -> Energy {
         let tau = self.params.substep_secs() as f64;
         let mass = self.lattice.particle_mass as f64;
         let g = self.params.gravity;
-        let kinetic: f64 = self.lattice.pos.iter().zip(&self.lattice.prev).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() * 0.5 * mass / (tau * tau);
+        let kinetic: f64 = self
+            .lattice
+            .pos
+            .iter()
+            .zip(&self.lattice.prev)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum::<f64>()
+            * 0.5
+            * mass
+            / (tau * tau);
         let p = self.particles();
-        let gravitational = -p.weft.iter().chain(&p.warp).map(|x| x.dot(g) as f64).sum::<f64>() * mass;
-        Energy { kinetic, elastic: self.lattice.elastic_energy(), gravitational }
+        let gravitational = -p
+            .weft
+            .iter()
+            .chain(&p.warp)
+            .map(|x| x.dot(g) as f64)
+            .sum::<f64>()
+            * mass;
+        Energy {
+            kinetic,
+            elastic: self.lattice.elastic_energy(),
+            gravitational,
+        }
     }
 
     fn save(&self) -> FabricState {
@@ -629,20 +898,29 @@ impl Solver for CpuSolver {
 
     fn load(&mut self, state: &FabricState) -> CommandResult<()> {
         if state.version != STATE_VERSION {
-            return Err(CommandError::StateMismatch(format!("version {} (this build reads {STATE_VERSION})", state.version)));
+            return Err(CommandError::StateMismatch(format!(
+                "version {} (this build reads {STATE_VERSION})",
+                state.version
+            )));
         }
         let mut fresh = CpuSolver::new(state.spec.clone(), state.model, state.params)?;
         let dims = fresh.dims();
         if state.positions.len() != dims.len() || state.previous.len() != dims.len() {
-            return Err(CommandError::StateMismatch("position buffers do not match the spec's size".into()));
+            return Err(CommandError::StateMismatch(
+                "position buffers do not match the spec's size".into(),
+            ));
         }
         if state.connectivity.size() != (dims.m, dims.n) {
-            return Err(CommandError::StateMismatch("connectivity does not match the spec's size".into()));
+            return Err(CommandError::StateMismatch(
+                "connectivity does not match the spec's size".into(),
+            ));
         }
         for (id, pin) in &state.pins {
             fresh.point_in_range(pin.pin.s, pin.pin.t)?;
             if pin.offsets.iter().any(|&(sp, _)| sp >= dims.species) || *id >= state.next_pin_id {
-                return Err(CommandError::StateMismatch(format!("pin {id} does not fit")));
+                return Err(CommandError::StateMismatch(format!(
+                    "pin {id} does not fit"
+                )));
             }
         }
         fresh.lattice.pos.clone_from(&state.positions);

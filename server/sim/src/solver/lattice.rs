@@ -107,7 +107,11 @@ impl Group {
     /// Origins `s` of links that exist (target inside the fabric).
     #[inline]
     pub fn s_range(&self, m: usize) -> (usize, usize) {
-        if self.ds >= 0 { (0, m - self.ds as usize) } else { ((-self.ds) as usize, m) }
+        if self.ds >= 0 {
+            (0, m - self.ds as usize)
+        } else {
+            ((-self.ds) as usize, m)
+        }
     }
 
     /// Does origin row `t` have links?
@@ -237,7 +241,11 @@ impl Lattice {
 
     pub fn position(&self, buf: &[f32], s: usize, t: usize, sp: usize) -> Vec3 {
         let d = self.dims;
-        Vec3::new(buf[d.at(t, sp, 0) + s], buf[d.at(t, sp, 1) + s], buf[d.at(t, sp, 2) + s])
+        Vec3::new(
+            buf[d.at(t, sp, 0) + s],
+            buf[d.at(t, sp, 1) + s],
+            buf[d.at(t, sp, 2) + s],
+        )
     }
 
     pub fn set_position(buf: &mut [f32], dims: Dims, s: usize, t: usize, sp: usize, p: Vec3) {
@@ -251,27 +259,30 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let (pos, prev) = (&self.pos, &self.prev);
-        self.mids.par_chunks_mut(6 * m).enumerate().for_each(|(t, row)| {
-            for c in 0..3 {
-                let (p_out, rest) = row[c * m..].split_at_mut(m);
-                let d_out = &mut rest[2 * m..3 * m];
-                let p0 = &pos[dims.at(t, 0, c)..][..m];
-                let q0 = &prev[dims.at(t, 0, c)..][..m];
-                if dims.species == 2 {
-                    let p1 = &pos[dims.at(t, 1, c)..][..m];
-                    let q1 = &prev[dims.at(t, 1, c)..][..m];
-                    for i in 0..m {
-                        p_out[i] = 0.5 * (p0[i] + p1[i]);
-                        d_out[i] = 0.5 * ((p0[i] - q0[i]) + (p1[i] - q1[i]));
-                    }
-                } else {
-                    for i in 0..m {
-                        p_out[i] = p0[i];
-                        d_out[i] = p0[i] - q0[i];
+        self.mids
+            .par_chunks_mut(6 * m)
+            .enumerate()
+            .for_each(|(t, row)| {
+                for c in 0..3 {
+                    let (p_out, rest) = row[c * m..].split_at_mut(m);
+                    let d_out = &mut rest[2 * m..3 * m];
+                    let p0 = &pos[dims.at(t, 0, c)..][..m];
+                    let q0 = &prev[dims.at(t, 0, c)..][..m];
+                    if dims.species == 2 {
+                        let p1 = &pos[dims.at(t, 1, c)..][..m];
+                        let q1 = &prev[dims.at(t, 1, c)..][..m];
+                        for i in 0..m {
+                            p_out[i] = 0.5 * (p0[i] + p1[i]);
+                            d_out[i] = 0.5 * ((p0[i] - q0[i]) + (p1[i] - q1[i]));
+                        }
+                    } else {
+                        for i in 0..m {
+                            p_out[i] = p0[i];
+                            d_out[i] = p0[i] - q0[i];
+                        }
                     }
                 }
-            }
-        });
+            });
         // The wind field varies over eddies (tens of centimetres), not over
         // yarns: sample it on a coarse grid and interpolate per cell, instead
         // of evaluating its sines at every cell.
@@ -311,31 +322,53 @@ impl Lattice {
             wind_grid: &self.wind_grid,
             ctx,
             stat_row: self.groups.len() * 2 * m,
-            weft_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft)),
-            warp_stretch: self.groups.iter().position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp)),
+            weft_stretch: self
+                .groups
+                .iter()
+                .position(|g| g.kind == GroupKind::Stretch(LinkDir::Weft)),
+            warp_stretch: self
+                .groups
+                .iter()
+                .position(|g| g.kind == GroupKind::Stretch(LinkDir::Warp)),
             shear: self.groups.iter().position(|g| g.kind == GroupKind::Shear),
             ones: &self.ones,
         };
         let out_row = self.out_row_len();
         let (inv_mass, particle_mass) = (&self.inv_mass, self.particle_mass);
-        self.next.par_chunks_mut(BAND * dims.row_len()).enumerate().for_each_init(
-            || (vec![0.0f32; (BAND + HALO) * out_row], vec![0.0f32; 3 * m], vec![0.0f32; SCRATCH_PER_POINT * m]),
-            |(links, acc, scratch), (b, next_band)| {
-                let t0 = b * BAND;
-                let t1 = (t0 + BAND).min(dims.n);
-                let base = t0.saturating_sub(HALO);
-                for r in base..t1 {
-                    // A halo row only needs the links that reach into the band.
-                    let min_dt = t0.saturating_sub(r);
-                    inputs.link_row(r, &mut links[(r - base) * out_row..(r - base + 1) * out_row], scratch, min_dt);
-                }
-                for t in t0..t1 {
-                    let row = &mut next_band[(t - t0) * dims.row_len()..(t - t0 + 1) * dims.row_len()];
-                    let link_rows = |r: usize| &links[(r - base) * out_row..(r - base + 1) * out_row];
-                    integrate_row(&inputs, t, row, &link_rows, acc, inv_mass, particle_mass);
-                }
-            },
-        );
+        self.next
+            .par_chunks_mut(BAND * dims.row_len())
+            .enumerate()
+            .for_each_init(
+                || {
+                    (
+                        vec![0.0f32; (BAND + HALO) * out_row],
+                        vec![0.0f32; 3 * m],
+                        vec![0.0f32; SCRATCH_PER_POINT * m],
+                    )
+                },
+                |(links, acc, scratch), (b, next_band)| {
+                    let t0 = b * BAND;
+                    let t1 = (t0 + BAND).min(dims.n);
+                    let base = t0.saturating_sub(HALO);
+                    for r in base..t1 {
+                        // A halo row only needs the links that reach into the band.
+                        let min_dt = t0.saturating_sub(r);
+                        inputs.link_row(
+                            r,
+                            &mut links[(r - base) * out_row..(r - base + 1) * out_row],
+                            scratch,
+                            min_dt,
+                        );
+                    }
+                    for t in t0..t1 {
+                        let row = &mut next_band
+                            [(t - t0) * dims.row_len()..(t - t0 + 1) * dims.row_len()];
+                        let link_rows =
+                            |r: usize| &links[(r - base) * out_row..(r - base + 1) * out_row];
+                        integrate_row(&inputs, t, row, &link_rows, acc, inv_mass, particle_mass);
+                    }
+                },
+            );
     }
 
     /// `iterations` of strain limiting on `next`, in place: Provot's
@@ -350,14 +383,26 @@ impl Lattice {
     /// exactly the load a hanging fabric puts on its yarns.
     pub fn limit_strain(&mut self, strain_limit: f32, omega: f32, iterations: u32) {
         let bound = 1.0 + strain_limit;
-        let groups: Vec<(usize, Group)> = self.groups.iter().copied().enumerate().filter(|(_, g)| matches!(g.kind, GroupKind::Stretch(_))).collect();
+        let groups: Vec<(usize, Group)> = self
+            .groups
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, g)| matches!(g.kind, GroupKind::Stretch(_)))
+            .collect();
         let weft_sweeps = |lattice: &mut Lattice, first: u32, count: u32| {
-            for (g, group) in groups.iter().filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Weft)) {
+            for (g, group) in groups
+                .iter()
+                .filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Weft))
+            {
                 lattice.project_weft(*g, group.from, first, count, bound, omega);
             }
         };
         let warp_sweep = |lattice: &mut Lattice| {
-            for (g, group) in groups.iter().filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Warp)) {
+            for (g, group) in groups
+                .iter()
+                .filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Warp))
+            {
                 for parity in 0..2 {
                     lattice.project_warp(*g, group.from, parity, bound, omega);
                 }
@@ -386,51 +431,63 @@ impl Lattice {
     /// rows are transposed into lanes and swept together, one SIMD lane each.
     /// Runs `count` sweeps, iteration numbers `first..first + count` (odd
     /// ones backward), in one transposition.
-    fn project_weft(&mut self, g: usize, sp: usize, first: u32, count: u32, bound: f32, omega: f32) {
+    fn project_weft(
+        &mut self,
+        g: usize,
+        sp: usize,
+        first: u32,
+        count: u32,
+        bound: f32,
+        omega: f32,
+    ) {
         let dims = self.dims;
         let m = dims.m;
         let row_len = dims.row_len();
         let stat_row = self.static_row_len();
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        self.next.par_chunks_mut(SWEEP_ROWS * row_len).enumerate().for_each_init(
-            || Lanes::new(m),
-            |lanes, (chunk, rows)| {
-                let t0 = chunk * SWEEP_ROWS;
-                let lanes_used = rows.len() / row_len;
-                // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
-                lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
-                for k in 0..lanes_used {
-                    let t = t0 + k;
-                    let row = &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                    let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
-                    for s in 0..m {
-                        lanes.x[s][k] = row[s];
-                        lanes.y[s][k] = row[m + s];
-                        lanes.z[s][k] = row[2 * m + s];
-                        lanes.rest[s][k] = st[s];
-                        lanes.gain[s][k] = st[m + s];
-                        lanes.w[s][k] = w[s];
+        self.next
+            .par_chunks_mut(SWEEP_ROWS * row_len)
+            .enumerate()
+            .for_each_init(
+                || Lanes::new(m),
+                |lanes, (chunk, rows)| {
+                    let t0 = chunk * SWEEP_ROWS;
+                    let lanes_used = rows.len() / row_len;
+                    // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
+                    lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
+                    for k in 0..lanes_used {
+                        let t = t0 + k;
+                        let row = &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
+                        let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                        let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                        for s in 0..m {
+                            lanes.x[s][k] = row[s];
+                            lanes.y[s][k] = row[m + s];
+                            lanes.z[s][k] = row[2 * m + s];
+                            lanes.rest[s][k] = st[s];
+                            lanes.gain[s][k] = st[m + s];
+                            lanes.w[s][k] = w[s];
+                        }
                     }
-                }
-                for iteration in first..first + count {
-                    let backward = iteration % 2 == 1;
-                    for step in 0..m - 1 {
-                        let s = if backward { m - 2 - step } else { step };
-                        lanes.project(s, bound, omega);
+                    for iteration in first..first + count {
+                        let backward = iteration % 2 == 1;
+                        for step in 0..m - 1 {
+                            let s = if backward { m - 2 - step } else { step };
+                            lanes.project(s, bound, omega);
+                        }
                     }
-                }
-                // Transpose out.
-                for k in 0..lanes_used {
-                    let row = &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                    for s in 0..m {
-                        row[s] = lanes.x[s][k];
-                        row[m + s] = lanes.y[s][k];
-                        row[2 * m + s] = lanes.z[s][k];
+                    // Transpose out.
+                    for k in 0..lanes_used {
+                        let row =
+                            &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
+                        for s in 0..m {
+                            row[s] = lanes.x[s][k];
+                            row[m + s] = lanes.y[s][k];
+                            row[2 * m + s] = lanes.z[s][k];
+                        }
                     }
-                }
-            },
-        );
+                },
+            );
     }
 
     fn project_warp(&mut self, g: usize, sp: usize, parity: usize, bound: f32, omega: f32) {
@@ -444,37 +501,56 @@ impl Lattice {
         if start >= self.next.len() {
             return;
         }
-        self.next[start..].par_chunks_mut(2 * row_len).enumerate().for_each(|(i, pair)| {
-            if pair.len() < 2 * row_len {
-                return; // last row alone: no link below it
-            }
-            let t = parity + 2 * i;
-            let (upper, lower) = pair.split_at_mut(row_len);
-            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-            let (rest, gain) = st.split_at(m);
-            let wu = &inv_mass[dims.scalar(0, t, sp)..][..m];
-            let wl = &inv_mass[dims.scalar(0, t + 1, sp)..][..m];
-            let base = sp * 3 * m;
-            let (ux, rest_u) = upper[base..base + 3 * m].split_at_mut(m);
-            let (uy, uz) = rest_u.split_at_mut(m);
-            let (lx, rest_l) = lower[base..base + 3 * m].split_at_mut(m);
-            let (ly, lz) = rest_l.split_at_mut(m);
-            // Equal lengths, stated, so the loop vectorises without bounds checks.
-            let (ux, uy, uz, lx, ly, lz) = (&mut ux[..m], &mut uy[..m], &mut uz[..m], &mut lx[..m], &mut ly[..m], &mut lz[..m]);
-            let (rest, gain, wu, wl) = (&rest[..m], &gain[..m], &wu[..m], &wl[..m]);
-            warp_links_dispatch([ux, uy, uz], [lx, ly, lz], rest, gain, wu, wl, bound, omega);
-        });
+        self.next[start..]
+            .par_chunks_mut(2 * row_len)
+            .enumerate()
+            .for_each(|(i, pair)| {
+                if pair.len() < 2 * row_len {
+                    return; // last row alone: no link below it
+                }
+                let t = parity + 2 * i;
+                let (upper, lower) = pair.split_at_mut(row_len);
+                let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                let (rest, gain) = st.split_at(m);
+                let wu = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                let wl = &inv_mass[dims.scalar(0, t + 1, sp)..][..m];
+                let base = sp * 3 * m;
+                let (ux, rest_u) = upper[base..base + 3 * m].split_at_mut(m);
+                let (uy, uz) = rest_u.split_at_mut(m);
+                let (lx, rest_l) = lower[base..base + 3 * m].split_at_mut(m);
+                let (ly, lz) = rest_l.split_at_mut(m);
+                // Equal lengths, stated, so the loop vectorises without bounds checks.
+                let (ux, uy, uz, lx, ly, lz) = (
+                    &mut ux[..m],
+                    &mut uy[..m],
+                    &mut uz[..m],
+                    &mut lx[..m],
+                    &mut ly[..m],
+                    &mut lz[..m],
+                );
+                let (rest, gain, wu, wl) = (&rest[..m], &gain[..m], &wu[..m], &wl[..m]);
+                warp_links_dispatch([ux, uy, uz], [lx, ly, lz], rest, gain, wu, wl, bound, omega);
+            });
     }
 
     /// What the tether pass needs that holds for a whole tick: per slot and
     /// point the anchor (pins without a tether point at a sentinel past the
     /// last pin), and per species, slot and point the bound (`stretch·length
     /// + slack`, infinite where there is no tether or the particle is pinned).
-    pub fn tether_plan(&self, tethers: &crate::connectivity::Tethers, pins: usize, stretch: f32, slack: f32) -> TetherPlan {
+    pub fn tether_plan(
+        &self,
+        tethers: &crate::connectivity::Tethers,
+        pins: usize,
+        stretch: f32,
+        slack: f32,
+    ) -> TetherPlan {
         const K: usize = crate::connectivity::TETHERS_PER_POINT;
         let dims = self.dims;
         let points = dims.m * dims.n;
-        let mut plan = TetherPlan { index: vec![pins as u32; K * points], bound: vec![f32::INFINITY; dims.species * K * points] };
+        let mut plan = TetherPlan {
+            index: vec![pins as u32; K * points],
+            bound: vec![f32::INFINITY; dims.species * K * points],
+        };
         if tethers.anchor.len() != points {
             return plan;
         }
@@ -484,7 +560,8 @@ impl Lattice {
                     plan.index[slot * points + i] = ids[slot];
                     for sp in 0..dims.species {
                         if self.inv_mass[dims.scalar(i % dims.m, i / dims.m, sp)] != 0.0 {
-                            plan.bound[(sp * K + slot) * points + i] = stretch * lengths[slot] + slack;
+                            plan.bound[(sp * K + slot) * points + i] =
+                                stretch * lengths[slot] + slack;
                         }
                     }
                 }
@@ -507,36 +584,46 @@ impl Lattice {
         let points = dims.m * dims.n;
         // Per row: gather each slot's anchor into runs of `m`, then project in
         // one branch-free loop per slot and species (vectorised).
-        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each_init(
-            || vec![0.0f32; 3 * m],
-            |gathered, (t, row)| {
-                for slot in 0..K {
-                    let ids = &plan.index[slot * points + t * m..][..m];
-                    for sp in 0..dims.species {
-                        let bound = &plan.bound[(sp * K + slot) * points + t * m..][..m];
-                        let (cx, rest) = gathered.split_at_mut(m);
-                        let (cy, cz) = rest.split_at_mut(m);
-                        for s in 0..m {
-                            let c = anchors[ids[s] as usize][sp];
-                            (cx[s], cy[s], cz[s]) = (c.x, c.y, c.z);
-                        }
-                        let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
-                        let (y, z) = rest_row.split_at_mut(m);
-                        let (x, y, z, cx, cy, cz) = (&mut x[..m], &mut y[..m], &mut z[..m], &cx[..m], &cy[..m], &cz[..m]);
-                        for s in 0..m {
-                            let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
-                            let len2 = dx * dx + dy * dy + dz * dz;
-                            let over = len2 > bound[s] * bound[s];
-                            let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
-                            // Select, not scale by 1: cx + (x − cx) need not round back to x.
-                            x[s] = if over { cx[s] + dx * k } else { x[s] };
-                            y[s] = if over { cy[s] + dy * k } else { y[s] };
-                            z[s] = if over { cz[s] + dz * k } else { z[s] };
+        self.next
+            .par_chunks_mut(dims.row_len())
+            .enumerate()
+            .for_each_init(
+                || vec![0.0f32; 3 * m],
+                |gathered, (t, row)| {
+                    for slot in 0..K {
+                        let ids = &plan.index[slot * points + t * m..][..m];
+                        for sp in 0..dims.species {
+                            let bound = &plan.bound[(sp * K + slot) * points + t * m..][..m];
+                            let (cx, rest) = gathered.split_at_mut(m);
+                            let (cy, cz) = rest.split_at_mut(m);
+                            for s in 0..m {
+                                let c = anchors[ids[s] as usize][sp];
+                                (cx[s], cy[s], cz[s]) = (c.x, c.y, c.z);
+                            }
+                            let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
+                            let (y, z) = rest_row.split_at_mut(m);
+                            let (x, y, z, cx, cy, cz) = (
+                                &mut x[..m],
+                                &mut y[..m],
+                                &mut z[..m],
+                                &cx[..m],
+                                &cy[..m],
+                                &cz[..m],
+                            );
+                            for s in 0..m {
+                                let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
+                                let len2 = dx * dx + dy * dy + dz * dz;
+                                let over = len2 > bound[s] * bound[s];
+                                let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
+                                // Select, not scale by 1: cx + (x − cx) need not round back to x.
+                                x[s] = if over { cx[s] + dx * k } else { x[s] };
+                                y[s] = if over { cy[s] + dy * k } else { y[s] };
+                                z[s] = if over { cz[s] + dz * k } else { z[s] };
+                            }
                         }
                     }
-                }
-            },
-        );
+                },
+            );
     }
 
     /// Push weave points of `next` out of colliders, with friction against
@@ -551,44 +638,51 @@ impl Lattice {
         let m = dims.m;
         let species = dims.species;
         let pos = &self.pos;
-        self.next.par_chunks_mut(dims.row_len()).enumerate().for_each(|(t, row)| {
-            for s in 0..m {
-                let idx = |sp: usize, c: usize| (sp * 3 + c) * m + s;
-                let mut mid = Vec3::ZERO;
-                let mut before = Vec3::ZERO;
-                for sp in 0..species {
-                    mid += Vec3::new(row[idx(sp, 0)], row[idx(sp, 1)], row[idx(sp, 2)]);
-                    before += Vec3::new(pos[dims.at(t, sp, 0) + s], pos[dims.at(t, sp, 1) + s], pos[dims.at(t, sp, 2) + s]);
-                }
-                mid /= species as f32;
-                before /= species as f32;
-                let start = mid;
-                for col in colliders {
-                    let (d, normal) = col.distance(mid);
-                    let clearance = col.thickness_m + gap;
-                    if d < clearance {
-                        let depth = clearance - d;
-                        mid += normal * depth;
-                        // Coulomb friction on the tangential part of this substep's motion.
-                        let mu = (friction * col.friction).sqrt();
-                        let motion = mid - before;
-                        let tangential = motion - normal * motion.dot(normal);
-                        let tl = tangential.length();
-                        if tl > 0.0 {
-                            mid -= tangential * (mu * depth / tl).min(1.0);
+        self.next
+            .par_chunks_mut(dims.row_len())
+            .enumerate()
+            .for_each(|(t, row)| {
+                for s in 0..m {
+                    let idx = |sp: usize, c: usize| (sp * 3 + c) * m + s;
+                    let mut mid = Vec3::ZERO;
+                    let mut before = Vec3::ZERO;
+                    for sp in 0..species {
+                        mid += Vec3::new(row[idx(sp, 0)], row[idx(sp, 1)], row[idx(sp, 2)]);
+                        before += Vec3::new(
+                            pos[dims.at(t, sp, 0) + s],
+                            pos[dims.at(t, sp, 1) + s],
+                            pos[dims.at(t, sp, 2) + s],
+                        );
+                    }
+                    mid /= species as f32;
+                    before /= species as f32;
+                    let start = mid;
+                    for col in colliders {
+                        let (d, normal) = col.distance(mid);
+                        let clearance = col.thickness_m + gap;
+                        if d < clearance {
+                            let depth = clearance - d;
+                            mid += normal * depth;
+                            // Coulomb friction on the tangential part of this substep's motion.
+                            let mu = (friction * col.friction).sqrt();
+                            let motion = mid - before;
+                            let tangential = motion - normal * motion.dot(normal);
+                            let tl = tangential.length();
+                            if tl > 0.0 {
+                                mid -= tangential * (mu * depth / tl).min(1.0);
+                            }
+                        }
+                    }
+                    let shift = mid - start;
+                    if shift != Vec3::ZERO {
+                        for sp in 0..species {
+                            row[idx(sp, 0)] += shift.x;
+                            row[idx(sp, 1)] += shift.y;
+                            row[idx(sp, 2)] += shift.z;
                         }
                     }
                 }
-                let shift = mid - start;
-                if shift != Vec3::ZERO {
-                    for sp in 0..species {
-                        row[idx(sp, 0)] += shift.x;
-                        row[idx(sp, 1)] += shift.y;
-                        row[idx(sp, 2)] += shift.z;
-                    }
-                }
-            }
-        });
+            });
     }
 
     /// Strain of every stretch link in `next`; links over their tear strain are
@@ -602,9 +696,14 @@ impl Lattice {
         (0..dims.n)
             .into_par_iter()
             .map(|t| {
-                let mut report = RowReport { finite: true, ..RowReport::default() };
+                let mut report = RowReport {
+                    finite: true,
+                    ..RowReport::default()
+                };
                 for (g, group) in groups.iter().enumerate() {
-                    let GroupKind::Stretch(dir) = group.kind else { continue };
+                    let GroupKind::Stretch(dir) = group.kind else {
+                        continue;
+                    };
                     if !group.has_row(t, dims.n) {
                         continue;
                     }
@@ -618,8 +717,16 @@ impl Lattice {
                             continue;
                         }
                         let ts = (s as isize + group.ds) as usize;
-                        let a = Vec3::new(next[dims.at(t, group.from, 0) + s], next[dims.at(t, group.from, 1) + s], next[dims.at(t, group.from, 2) + s]);
-                        let b = Vec3::new(next[dims.at(tt, group.to, 0) + ts], next[dims.at(tt, group.to, 1) + ts], next[dims.at(tt, group.to, 2) + ts]);
+                        let a = Vec3::new(
+                            next[dims.at(t, group.from, 0) + s],
+                            next[dims.at(t, group.from, 1) + s],
+                            next[dims.at(t, group.from, 2) + s],
+                        );
+                        let b = Vec3::new(
+                            next[dims.at(tt, group.to, 0) + ts],
+                            next[dims.at(tt, group.to, 1) + ts],
+                            next[dims.at(tt, group.to, 2) + ts],
+                        );
                         let strain = (b - a).length() / rest[s] - 1.0;
                         if strain > report.max_strain[d] {
                             report.max_strain[d] = strain;
@@ -662,7 +769,13 @@ impl Lattice {
     fn interlace_normal_field(&self, buf: &[f32]) -> Vec<Vec3> {
         let dims = self.dims;
         let m = dims.m;
-        let Some(g) = self.groups.iter().position(|g| g.kind == GroupKind::Interlace) else { return Vec::new() };
+        let Some(g) = self
+            .groups
+            .iter()
+            .position(|g| g.kind == GroupKind::Interlace)
+        else {
+            return Vec::new();
+        };
         // Pair midpoints of `buf`, as x, y, z runs per row.
         let mut mids = vec![0.0f32; dims.n * 3 * m];
         for t in 0..dims.n {
@@ -673,18 +786,21 @@ impl Lattice {
                 }
             }
         }
-        let gains = |kind: GroupKind, t: usize| match self.groups.iter().position(|g| g.kind == kind) {
-            Some(i) => &self.link_static[self.static_at(i, 0, t) + m..][..m],
-            None => &self.ones[..],
-        };
+        let gains =
+            |kind: GroupKind, t: usize| match self.groups.iter().position(|g| g.kind == kind) {
+                Some(i) => &self.link_static[self.static_at(i, 0, t) + m..][..m],
+                None => &self.ones[..],
+            };
         let row = |t: usize| &mids[t * 3 * m..(t + 1) * 3 * m];
         let mut scratch = vec![0.0f32; SCRATCH_PER_POINT * m];
         let mut out = Vec::with_capacity(dims.n * m);
         for t in 0..dims.n {
             let near = InterlaceRows {
-                above: (t > 0).then(|| (row(t - 1), gains(GroupKind::Stretch(LinkDir::Warp), t - 1))),
+                above: (t > 0)
+                    .then(|| (row(t - 1), gains(GroupKind::Stretch(LinkDir::Warp), t - 1))),
                 here: row(t),
-                below: (t + 1 < dims.n).then(|| (row(t + 1), gains(GroupKind::Stretch(LinkDir::Warp), t))),
+                below: (t + 1 < dims.n)
+                    .then(|| (row(t + 1), gains(GroupKind::Stretch(LinkDir::Warp), t))),
                 cw: gains(GroupKind::Stretch(LinkDir::Weft), t),
             };
             let rest = &self.link_static[self.static_at(g, 0, t)..][..m];
@@ -733,8 +849,13 @@ impl Lattice {
                     };
                     let (e_now, t_now) = extension(&self.pos, &normals_now);
                     let (e_then, t_then) = extension(&self.prev, &normals_then);
-                    let kk = if e_now < 0.0 { k * group.coeff.compression_ratio as f64 } else { k };
-                    total += 0.5 * kk * (e_now as f64 * e_then as f64) + 0.5 * k * self.slide as f64 * t_now.dot(t_then) as f64;
+                    let kk = if e_now < 0.0 {
+                        k * group.coeff.compression_ratio as f64
+                    } else {
+                        k
+                    };
+                    total += 0.5 * kk * (e_now as f64 * e_then as f64)
+                        + 0.5 * k * self.slide as f64 * t_now.dot(t_then) as f64;
                 }
             }
         }
@@ -785,11 +906,27 @@ fn limit_scale(len: f32, max: f32, wsum: f32, gain: f32, omega: f32) -> f32 {
 /// within `bound·rest`, split by inverse mass. All slices have one length.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn warp_links(u: [&mut [f32]; 3], l: [&mut [f32]; 3], rest: &[f32], gain: &[f32], wu: &[f32], wl: &[f32], bound: f32, omega: f32) {
+fn warp_links(
+    u: [&mut [f32]; 3],
+    l: [&mut [f32]; 3],
+    rest: &[f32],
+    gain: &[f32],
+    wu: &[f32],
+    wl: &[f32],
+    bound: f32,
+    omega: f32,
+) {
     let m = rest.len();
     let [ux, uy, uz] = u;
     let [lx, ly, lz] = l;
-    let (ux, uy, uz, lx, ly, lz) = (&mut ux[..m], &mut uy[..m], &mut uz[..m], &mut lx[..m], &mut ly[..m], &mut lz[..m]);
+    let (ux, uy, uz, lx, ly, lz) = (
+        &mut ux[..m],
+        &mut uy[..m],
+        &mut uz[..m],
+        &mut lx[..m],
+        &mut ly[..m],
+        &mut lz[..m],
+    );
     let (gain, wu, wl) = (&gain[..m], &wu[..m], &wl[..m]);
     for s in 0..m {
         let (dx, dy, dz) = (lx[s] - ux[s], ly[s] - uy[s], lz[s] - uz[s]);
@@ -832,7 +969,17 @@ avx2_dispatch! {
 /// ratio while shorter than rest. All slices have the same length.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], rest: &[f32], gain: &[f32], out: [&mut [f32]; 3], coeff: SpringCoeff, inv_tau: f32) {
+fn spring_row(
+    o: [&[f32]; 3],
+    op: [&[f32]; 3],
+    q: [&[f32]; 3],
+    qp: [&[f32]; 3],
+    rest: &[f32],
+    gain: &[f32],
+    out: [&mut [f32]; 3],
+    coeff: SpringCoeff,
+    inv_tau: f32,
+) {
     let n = rest.len();
     let [ox, oy, oz] = o.map(|a| &a[..n]);
     let [opx, opy, opz] = op.map(|a| &a[..n]);
@@ -841,7 +988,11 @@ fn spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], 
     let gain = &gain[..n];
     let [fx, fy, fz] = out;
     let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
-    let (k, c, kc) = (coeff.k, coeff.c * inv_tau, coeff.k * coeff.compression_ratio);
+    let (k, c, kc) = (
+        coeff.k,
+        coeff.c * inv_tau,
+        coeff.k * coeff.compression_ratio,
+    );
     for i in 0..n {
         let (dx, dy, dz) = (qx[i] - ox[i], qy[i] - oy[i], qz[i] - oz[i]);
         let len = (dx * dx + dy * dy + dz * dz).sqrt();
@@ -850,7 +1001,9 @@ fn spring_row(o: [&[f32]; 3], op: [&[f32]; 3], q: [&[f32]; 3], qp: [&[f32]; 3], 
         let e = len - rest[i];
         let kk = if e < 0.0 { kc } else { k };
         // Relative velocity along the link, times τ (divided out via `c`).
-        let dv = ((qx[i] - qpx[i]) - (ox[i] - opx[i])) * ux + ((qy[i] - qpy[i]) - (oy[i] - opy[i])) * uy + ((qz[i] - qpz[i]) - (oz[i] - opz[i])) * uz;
+        let dv = ((qx[i] - qpx[i]) - (ox[i] - opx[i])) * ux
+            + ((qy[i] - qpy[i]) - (oy[i] - opy[i])) * uy
+            + ((qz[i] - qpz[i]) - (oz[i] - opz[i])) * uz;
         let f = gain[i] * (kk * e + c * dv);
         fx[i] = f * ux;
         fy[i] = f * uy;
@@ -883,7 +1036,20 @@ pub(crate) const SCRATCH_PER_POINT: usize = 6;
 /// Written as plain loops over `s` on component slices so they vectorise.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], gain: &[f32], near: &InterlaceRows, out: &mut [f32], scratch: &mut [f32], coeff: SpringCoeff, slide: f32, inv_tau: f32) {
+fn interlace_row(
+    dims: Dims,
+    pos: &[f32],
+    prev: &[f32],
+    t: usize,
+    rest: &[f32],
+    gain: &[f32],
+    near: &InterlaceRows,
+    out: &mut [f32],
+    scratch: &mut [f32],
+    coeff: SpringCoeff,
+    slide: f32,
+    inv_tau: f32,
+) {
     let m = dims.m;
     let (k, c) = (coeff.k, coeff.c * inv_tau);
     interlace_normals(dims, pos, t, rest, near, scratch);
@@ -891,10 +1057,26 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
     let (nys, nzs) = rest_scratch.split_at_mut(m);
     let (nxs, nys, nzs) = (&nxs[..m], &nys[..m], &nzs[..m]);
     let at = |sp: usize, cc: usize| dims.at(t, sp, cc);
-    let (wx, wy, wz) = (&pos[at(0, 0)..][..m], &pos[at(0, 1)..][..m], &pos[at(0, 2)..][..m]);
-    let (rx, ry, rz) = (&pos[at(1, 0)..][..m], &pos[at(1, 1)..][..m], &pos[at(1, 2)..][..m]);
-    let (qwx, qwy, qwz) = (&prev[at(0, 0)..][..m], &prev[at(0, 1)..][..m], &prev[at(0, 2)..][..m]);
-    let (qrx, qry, qrz) = (&prev[at(1, 0)..][..m], &prev[at(1, 1)..][..m], &prev[at(1, 2)..][..m]);
+    let (wx, wy, wz) = (
+        &pos[at(0, 0)..][..m],
+        &pos[at(0, 1)..][..m],
+        &pos[at(0, 2)..][..m],
+    );
+    let (rx, ry, rz) = (
+        &pos[at(1, 0)..][..m],
+        &pos[at(1, 1)..][..m],
+        &pos[at(1, 2)..][..m],
+    );
+    let (qwx, qwy, qwz) = (
+        &prev[at(0, 0)..][..m],
+        &prev[at(0, 1)..][..m],
+        &prev[at(0, 2)..][..m],
+    );
+    let (qrx, qry, qrz) = (
+        &prev[at(1, 0)..][..m],
+        &prev[at(1, 1)..][..m],
+        &prev[at(1, 2)..][..m],
+    );
     let (fx, rest_out) = out[..3 * m].split_at_mut(m);
     let (fy, fz) = rest_out.split_at_mut(m);
     let (rest, gain) = (&rest[..m], &gain[..m]);
@@ -902,7 +1084,11 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
         let (dx, dy, dz) = (rx[i] - wx[i], ry[i] - wy[i], rz[i] - wz[i]);
         let (nx, ny, nz) = (nxs[i], nys[i], nzs[i]);
         // Relative velocity × τ.
-        let (vx, vy, vz) = ((rx[i] - qrx[i]) - (wx[i] - qwx[i]), (ry[i] - qry[i]) - (wy[i] - qwy[i]), (rz[i] - qrz[i]) - (wz[i] - qwz[i]));
+        let (vx, vy, vz) = (
+            (rx[i] - qrx[i]) - (wx[i] - qwx[i]),
+            (ry[i] - qry[i]) - (wy[i] - qwy[i]),
+            (rz[i] - qrz[i]) - (wz[i] - qwz[i]),
+        );
         let dn = dx * nx + dy * ny + dz * nz;
         let vn = vx * nx + vy * ny + vz * nz;
         // slide·x + (1 − slide)·(x·n̂)n̂: stiff across, soft along.
@@ -920,7 +1106,14 @@ fn interlace_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, rest: &[f32], 
 /// the pair's own axis, oriented by the draft's sign in `rest`, where a tear
 /// leaves no tangent. The force and the energy both read it from here.
 #[inline(always)]
-fn interlace_normals(dims: Dims, pos: &[f32], t: usize, rest: &[f32], near: &InterlaceRows, scratch: &mut [f32]) {
+fn interlace_normals(
+    dims: Dims,
+    pos: &[f32],
+    t: usize,
+    rest: &[f32],
+    near: &InterlaceRows,
+    scratch: &mut [f32],
+) {
     let m = dims.m;
     // Tangents along s (through intact weft links) and along t (warp links).
     let (tsx, rest_scratch) = scratch[..6 * m].split_at_mut(m);
@@ -937,7 +1130,14 @@ fn interlace_normals(dims: Dims, pos: &[f32], t: usize, rest: &[f32], near: &Int
         // interior vectorises.
         ts[0] = (h[1] - h[0]) * cw[0];
         ts[m - 1] = (h[m - 1] - h[m - 2]) * cw[m - 2];
-        let (ts_in, h_prev, h_here, h_next, cw_fwd, cw_back) = (&mut ts[1..m - 1], &h[..m - 2], &h[1..m - 1], &h[2..], &cw[1..m - 1], &cw[..m - 2]);
+        let (ts_in, h_prev, h_here, h_next, cw_fwd, cw_back) = (
+            &mut ts[1..m - 1],
+            &h[..m - 2],
+            &h[1..m - 1],
+            &h[2..],
+            &cw[1..m - 1],
+            &cw[..m - 2],
+        );
         for i in 0..m - 2 {
             ts_in[i] = (h_next[i] - h_here[i]) * cw_fwd[i] + (h_here[i] - h_prev[i]) * cw_back[i];
         }
@@ -959,20 +1159,47 @@ fn interlace_normals(dims: Dims, pos: &[f32], t: usize, rest: &[f32], near: &Int
         }
     }
     let at = |sp: usize, cc: usize| dims.at(t, sp, cc);
-    let (wx, wy, wz) = (&pos[at(0, 0)..][..m], &pos[at(0, 1)..][..m], &pos[at(0, 2)..][..m]);
-    let (rx, ry, rz) = (&pos[at(1, 0)..][..m], &pos[at(1, 1)..][..m], &pos[at(1, 2)..][..m]);
+    let (wx, wy, wz) = (
+        &pos[at(0, 0)..][..m],
+        &pos[at(0, 1)..][..m],
+        &pos[at(0, 2)..][..m],
+    );
+    let (rx, ry, rz) = (
+        &pos[at(1, 0)..][..m],
+        &pos[at(1, 1)..][..m],
+        &pos[at(1, 2)..][..m],
+    );
     let rest = &rest[..m];
-    let (tsx, tsy, tsz, ttx, tty, ttz) = (&mut tsx[..m], &mut tsy[..m], &mut tsz[..m], &ttx[..m], &tty[..m], &ttz[..m]);
+    let (tsx, tsy, tsz, ttx, tty, ttz) = (
+        &mut tsx[..m],
+        &mut tsy[..m],
+        &mut tsz[..m],
+        &ttx[..m],
+        &tty[..m],
+        &ttz[..m],
+    );
     for i in 0..m {
         let (dx, dy, dz) = (rx[i] - wx[i], ry[i] - wy[i], rz[i] - wz[i]);
         // n = ts × tt, normalised; where no tangent survives, the pair's axis
         // oriented by the draft. Written over ts (n at i needs only ts, tt at i).
-        let (nx, ny, nz) = (tsy[i] * ttz[i] - tsz[i] * tty[i], tsz[i] * ttx[i] - tsx[i] * ttz[i], tsx[i] * tty[i] - tsy[i] * ttx[i]);
+        let (nx, ny, nz) = (
+            tsy[i] * ttz[i] - tsz[i] * tty[i],
+            tsz[i] * ttx[i] - tsx[i] * ttz[i],
+            tsx[i] * tty[i] - tsy[i] * ttx[i],
+        );
         let n2 = nx * nx + ny * ny + nz * nz;
         let d2 = dx * dx + dy * dy + dz * dz;
         let use_n = n2 > 1e-30;
-        let inv = if use_n { 1.0 / n2.sqrt() } else { rest[i].signum() / d2.sqrt().max(1e-30) };
-        (tsx[i], tsy[i], tsz[i]) = if use_n { (nx * inv, ny * inv, nz * inv) } else { (dx * inv, dy * inv, dz * inv) };
+        let inv = if use_n {
+            1.0 / n2.sqrt()
+        } else {
+            rest[i].signum() / d2.sqrt().max(1e-30)
+        };
+        (tsx[i], tsy[i], tsz[i]) = if use_n {
+            (nx * inv, ny * inv, nz * inv)
+        } else {
+            (dx * inv, dy * inv, dz * inv)
+        };
     }
 }
 
@@ -991,7 +1218,18 @@ fn wind_grid_len(points: usize) -> usize {
 /// the cells does the rest, so it vectorises.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32) {
+fn aero_row(
+    dims: Dims,
+    upper: &[f32],
+    lower: &[f32],
+    t: usize,
+    cell_gain: &[f32],
+    wind_grid: &[Vec3],
+    out: &mut [f32],
+    scratch: &mut [f32],
+    ctx: &StepCtx,
+    inv_tau: f32,
+) {
     let m = dims.m;
     let cells = m - 1;
     let (ax, rest_scratch) = scratch[..3 * m].split_at_mut(m);
@@ -1038,7 +1276,11 @@ fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32
         // Area vector ½ (p11 − p00) × (p01 − p10).
         let (d1x, d1y, d1z) = (lx1[s] - ux0[s], ly1[s] - uy0[s], lz1[s] - uz0[s]);
         let (d2x, d2y, d2z) = (lx0[s] - ux1[s], ly0[s] - uy1[s], lz0[s] - uz1[s]);
-        let (avx, avy, avz) = (0.5 * (d1y * d2z - d1z * d2y), 0.5 * (d1z * d2x - d1x * d2z), 0.5 * (d1x * d2y - d1y * d2x));
+        let (avx, avy, avz) = (
+            0.5 * (d1y * d2z - d1z * d2y),
+            0.5 * (d1z * d2x - d1x * d2z),
+            0.5 * (d1x * d2y - d1y * d2x),
+        );
         let area = (avx * avx + avy * avy + avz * avz).sqrt();
         let inv_area = if area > 0.0 { 1.0 / area } else { 0.0 };
         let (nx, ny, nz) = (avx * inv_area, avy * inv_area, avz * inv_area);
@@ -1048,7 +1290,11 @@ fn aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32
         let vz = az[s] - (uvz0[s] + uvz1[s] + lvz0[s] + lvz1[s]) * quarter;
         let un = vx * nx + vy * ny + vz * nz;
         let speed2 = vx * vx + vy * vy + vz * vz;
-        let inv_speed = if speed2 > 1e-12 { 1.0 / speed2.sqrt() } else { 0.0 };
+        let inv_speed = if speed2 > 1e-12 {
+            1.0 / speed2.sqrt()
+        } else {
+            0.0
+        };
         let cos = un * inv_speed;
         // Drag along n̂; lift along n̂ − (n̂·û)û, which has length sinθ.
         let fd = drag * area * un * un.abs();
@@ -1119,14 +1365,30 @@ impl LinkInputs<'_> {
             let out_g = &mut out[g * 3 * m..(g + 1) * 3 * m];
             if group.kind == GroupKind::Interlace {
                 // Missing groups (never, in the pair model) count as intact.
-                let gain_or_ones = |g: Option<usize>, row: usize| self.gain_row(g, row).unwrap_or(self.ones);
+                let gain_or_ones =
+                    |g: Option<usize>, row: usize| self.gain_row(g, row).unwrap_or(self.ones);
                 let near = InterlaceRows {
-                    above: (t > 0).then(|| (self.mid_row(t - 1), gain_or_ones(self.warp_stretch, t - 1))),
+                    above: (t > 0)
+                        .then(|| (self.mid_row(t - 1), gain_or_ones(self.warp_stretch, t - 1))),
                     here: self.mid_row(t),
-                    below: (t + 1 < dims.n).then(|| (self.mid_row(t + 1), gain_or_ones(self.warp_stretch, t))),
+                    below: (t + 1 < dims.n)
+                        .then(|| (self.mid_row(t + 1), gain_or_ones(self.warp_stretch, t))),
                     cw: gain_or_ones(self.weft_stretch, t),
                 };
-                interlace_row_dispatch(dims, self.pos, self.prev, t, rest, gain, &near, out_g, scratch, group.coeff, self.ctx.slide, inv_tau);
+                interlace_row_dispatch(
+                    dims,
+                    self.pos,
+                    self.prev,
+                    t,
+                    rest,
+                    gain,
+                    &near,
+                    out_g,
+                    scratch,
+                    group.coeff,
+                    self.ctx.slide,
+                    inv_tau,
+                );
             } else {
                 let (s0, s1) = group.s_range(m);
                 let len = s1 - s0;
@@ -1151,14 +1413,33 @@ impl LinkInputs<'_> {
         }
         if t + 1 < dims.n && min_dt <= 1 && self.ctx.air_density > 0.0 {
             let cells = &mut out[self.groups.len() * 3 * m..];
-            aero_row_dispatch(dims, self.mid_row(t), self.mid_row(t + 1), t, self.gain_row(self.shear, t).unwrap_or(self.ones), self.wind_grid, cells, scratch, self.ctx, inv_tau);
+            aero_row_dispatch(
+                dims,
+                self.mid_row(t),
+                self.mid_row(t + 1),
+                t,
+                self.gain_row(self.shear, t).unwrap_or(self.ones),
+                self.wind_grid,
+                cells,
+                scratch,
+                self.ctx,
+                inv_tau,
+            );
         }
     }
 }
 
 /// Gather the forces on every particle of row `t` and take the Verlet step
 /// into `next_row`. `link_rows(r)` is the link output of origin row `r`.
-fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows: &dyn Fn(usize) -> &'b [f32], acc: &mut [f32], inv_mass: &[f32], particle_mass: f32) {
+fn integrate_row<'b>(
+    inp: &LinkInputs,
+    t: usize,
+    next_row: &mut [f32],
+    link_rows: &dyn Fn(usize) -> &'b [f32],
+    acc: &mut [f32],
+    inv_mass: &[f32],
+    particle_mass: f32,
+) {
     let dims = inp.dims;
     let m = dims.m;
     let ctx = inp.ctx;
@@ -1185,7 +1466,10 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
             if group.to == sp && t >= group.dt {
                 // Links ending here start at (s − ds, t − dt).
                 let f = &link_rows(t - group.dt)[g * 3 * m..];
-                let (d0, d1) = ((s0 as isize + group.ds) as usize, (s1 as isize + group.ds) as usize);
+                let (d0, d1) = (
+                    (s0 as isize + group.ds) as usize,
+                    (s1 as isize + group.ds) as usize,
+                );
                 sub(&mut ax[d0..d1], &f[s0..s1]);
                 sub(&mut ay[d0..d1], &f[m + s0..m + s1]);
                 sub(&mut az[d0..d1], &f[2 * m + s0..2 * m + s1]);
@@ -1194,7 +1478,10 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
         // Each cell's force is shared by its four corners' particles; cells
         // of row ct touch rows ct and ct + 1.
         if airy {
-            for ct in [t.checked_sub(1), (t + 1 < dims.n).then_some(t)].into_iter().flatten() {
+            for ct in [t.checked_sub(1), (t + 1 < dims.n).then_some(t)]
+                .into_iter()
+                .flatten()
+            {
                 let f = &link_rows(ct)[g_count * 3 * m..];
                 for ds in [0usize, 1] {
                     // Cell (cs, ct) touches particles cs and cs + 1.
@@ -1222,9 +1509,9 @@ fn integrate_row<'b>(inp: &LinkInputs, t: usize, next_row: &mut [f32], link_rows
 #[derive(Clone, Debug, Default)]
 pub(crate) struct TetherPlan {
     /// `[slot][point]`: anchor index, or the sentinel.
-    index: Vec<u32>,
+    pub index: Vec<u32>,
     /// `[species][slot][point]`: largest distance from the anchor, m.
-    bound: Vec<f32>,
+    pub bound: Vec<f32>,
 }
 
 /// Rows a weft strain-limiting sweep advances in lockstep.
@@ -1244,7 +1531,14 @@ struct Lanes {
 impl Lanes {
     fn new(m: usize) -> Lanes {
         let v = || vec![[0.0; SWEEP_ROWS]; m];
-        Lanes { x: v(), y: v(), z: v(), rest: v(), gain: v(), w: v() }
+        Lanes {
+            x: v(),
+            y: v(),
+            z: v(),
+            rest: v(),
+            gain: v(),
+            w: v(),
+        }
     }
 
     /// Project link `s`–`s+1` of every lane back within `bound·rest`.

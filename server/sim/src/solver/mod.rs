@@ -3,12 +3,15 @@
 
 pub(crate) mod coefficients;
 mod cpu;
+pub mod gpu;
 pub(crate) mod lattice;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use cpu::CpuSolver;
+#[cfg(feature = "gpu")]
+pub use gpu::{AdapterPolicy, GpuContext, GpuError, GpuSolver};
 
 use crate::connectivity::{Connectivity, LinkId};
 use crate::cut::Cut;
@@ -68,7 +71,12 @@ pub struct Pin {
 
 impl Pin {
     pub fn at(s: usize, t: usize) -> Pin {
-        Pin { s, t, which: PinWhich::Pair, target: None }
+        Pin {
+            s,
+            t,
+            which: PinWhich::Pair,
+            target: None,
+        }
     }
 }
 
@@ -139,7 +147,11 @@ impl Particles {
     /// The pair midpoint (or single particle) of weave point `(s,t)`.
     pub fn point(&self, s: usize, t: usize) -> Vec3 {
         let i = t * self.m + s;
-        if self.warp.is_empty() { self.weft[i] } else { 0.5 * (self.weft[i] + self.warp[i]) }
+        if self.warp.is_empty() {
+            self.weft[i]
+        } else {
+            0.5 * (self.weft[i] + self.warp[i])
+        }
     }
 
     pub fn is_finite(&self) -> bool {
