@@ -2,6 +2,10 @@
 # repository root:
 #   docker build -f docker/Dockerfile -t twill .
 #   docker run --rm -p 127.0.0.1:7878:7878 -v twill-state:/var/lib/twill twill
+# The GPU variant (the Vulkan loader; the NVIDIA container runtime mounts
+# the driver and its Vulkan ICD):
+#   docker build -f docker/Dockerfile --target gpu -t twill:gpu .
+#   docker run --rm --gpus all -p 127.0.0.1:7878:7878 twill:gpu
 # The same build and run steps run in CI outside a container
 # (docker/ci-steps.sh), since no Docker engine runs there.
 
@@ -21,7 +25,9 @@ COPY . .
 RUN cargo build --release --locked -p twill-server --bin twill
 
 # 3. The runtime: a small Debian, a non-root user, the binary and the viewer.
-FROM debian:bookworm-slim
+# `auto` backend: it would take a GPU, but this image has no Vulkan loader,
+# so it runs the CPU solver.
+FROM debian:bookworm-slim AS cpu
 # Unpinned on purpose: the runtime should take Debian's security updates.
 # hadolint ignore=DL3008
 RUN apt-get update \
@@ -40,3 +46,22 @@ EXPOSE 7878
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 CMD ["curl", "-fsS", "http://127.0.0.1:7878/healthz"]
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["twill", "serve"]
+
+# 4. The GPU variant: the same plus the Vulkan loader. The NVIDIA container
+# runtime mounts the driver's libraries and Vulkan ICD when the
+# `graphics` capability is asked for (Vulkan compute goes through it).
+# `gpu` backend: the server refuses to start without an adapter rather
+# than fall back to the CPU unnoticed.
+FROM cpu AS gpu
+USER 0
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libvulkan1 \
+    && rm -rf /var/lib/apt/lists/*
+ENV TWILL_BACKEND=gpu \
+    NVIDIA_VISIBLE_DEVICES=all \
+    NVIDIA_DRIVER_CAPABILITIES=compute,utility,graphics
+USER 10001
+
+# The default target is the CPU image.
+FROM cpu

@@ -58,8 +58,12 @@ if [ "$(id -u)" = 0 ]; then
     run_as=(setpriv --reuid=10001 --regid=10001 --clear-groups)
 fi
 out="$root/stdout"
+# Mesa (the Vulkan loader looks for adapters even on the CPU image) wants a
+# private runtime dir.
+mkdir -m 0700 "$root/xdg"
+[ -z "${run_as[*]}" ] || chown 10001:10001 "$root/xdg"
 # The image listens on 0.0.0.0:7878; here a free loopback port.
-env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" \
+env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" XDG_RUNTIME_DIR="$root/xdg" \
     TWILL_ADDR=127.0.0.1:0 TWILL_WEB_ROOT="$root/usr/share/twill/web" TWILL_STATE_DIR="$root/var/lib/twill" TWILL_LOG=warn \
     TWILL_RERUN="connect:rerun+http://127.0.0.1:$grpc_port/proxy" \
     "${run_as[@]}" "$root/usr/local/bin/twill" serve >"$out" &
@@ -93,4 +97,31 @@ pid=
 # The Rerun service's STOPSIGNAL.
 stop_term "$rerun_pid"
 rerun_pid=
-echo "ci-steps: image steps ran: built, served as uid ${run_as:+10001}$( [ -z "${run_as[*]}" ] && id -u ), healthy, streamed $frames frames to the Rerun proxy, drained"
+
+# The gpu target: the same binary with TWILL_BACKEND=gpu. Mesa's software
+# Vulkan driver stands in for the NVIDIA runtime's: the server starts on it,
+# says so, and its demo fabric steps on the GPU backend.
+gpu_out="$root/gpu-stdout"
+env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" XDG_RUNTIME_DIR="$root/xdg" \
+    TWILL_ADDR=127.0.0.1:0 TWILL_WEB_ROOT="$root/usr/share/twill/web" TWILL_LOG=info TWILL_BACKEND=gpu TWILL_DEMO_SIZE=32 \
+    "${run_as[@]}" "$root/usr/local/bin/twill" serve >"$gpu_out" 2>&1 &
+pid=$!
+for _ in $(seq 100); do
+    grep -q "^twill listening on" "$gpu_out" 2>/dev/null && break
+    sleep 0.1
+done
+base="$(sed -n 's/^twill listening on //p' "$gpu_out")"
+[ -n "$base" ] || { echo "ci-steps: the gpu variant did not start" >&2; cat "$gpu_out" >&2; exit 1; }
+grep -q "solver backend: gpu on" "$gpu_out" || { echo "ci-steps: the gpu variant did not log its adapter" >&2; exit 1; }
+for _ in $(seq 100); do
+    metrics="$(curl -fsS "$base/metrics")"
+    ticks="$(sed -n 's/^twill_ticks_total \([0-9]*\).*/\1/p' <<<"$metrics")"
+    [ "${ticks:-0}" -gt 10 ] && break
+    sleep 0.2
+done
+grep -q 'twill_backend_info{backend="gpu"' <<<"$metrics" || { echo "ci-steps: /metrics lacks the gpu backend" >&2; exit 1; }
+[ "${ticks:-0}" -gt 0 ] || { echo "ci-steps: the gpu variant's session does not tick" >&2; grep ticks <<<"$metrics" >&2; cat "$gpu_out" >&2; exit 1; }
+kill -TERM "$pid"
+wait "$pid"
+pid=
+echo "ci-steps: image steps ran: built, served as uid ${run_as:+10001}$( [ -z "${run_as[*]}" ] && id -u ), healthy, streamed $frames frames to the Rerun proxy, drained; gpu target ran $ticks ticks on $(grep -o 'gpu on [^(]*' "$gpu_out" | head -1 | sed 's/^gpu on //')"

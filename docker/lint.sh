@@ -4,8 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")"
 hadolint Dockerfile
 hadolint rerun.Dockerfile
-check-jsonschema --builtin-schema vendor.compose-spec compose.yaml
-for f in k8s/*.yaml; do
+check-jsonschema --builtin-schema vendor.compose-spec compose.yaml compose.gpu.yaml
+for f in k8s/*.yaml k8s/gpu/*.yaml; do
     kubernetes-validate --strict --quiet "$f"
 done
-echo "docker/lint.sh: Dockerfile, rerun.Dockerfile, compose.yaml and k8s/*.yaml pass"
+echo "docker/lint.sh: Dockerfile (cpu and gpu targets), rerun.Dockerfile, compose.yaml, compose.gpu.yaml, k8s/*.yaml and k8s/gpu/*.yaml pass"

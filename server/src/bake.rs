@@ -67,7 +67,7 @@ pub fn run_scenario(
         tick_rate_hz: scenario.tick_rate_hz,
         ..Config::default()
     };
-    let mut offline = Offline::new(&scenario.name, config);
+    let mut offline = Offline::new(&scenario.name, config)?;
     if let Some(stream) = rerun {
         offline.attach_rerun(stream);
     }

@@ -25,7 +25,9 @@ pub struct BenchArgs {
     /// Thread counts to run; default: 1 and all cores.
     #[arg(long, value_delimiter = ',')]
     pub threads: Option<Vec<usize>>,
-    /// Backend: cpu (the GPU backend arrives with its issue).
+    /// Backend: cpu, or gpu (any Vulkan adapter, software included; each GPU
+    /// row comes with an all-core CPU row of the same fabric, run alongside,
+    /// and their ratio).
     #[arg(long, default_value = "cpu")]
     pub backend: String,
     /// Seconds of stepping per measurement (after a warm-up).
@@ -58,20 +60,47 @@ struct Row {
     /// count, measured in the same run; present once both models ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pair_single_ratio: Option<f64>,
+    /// GPU time per substep from timestamp queries (GPU rows, where the
+    /// adapter has them), ms.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gpu_ms_per_substep: Option<f64>,
+    /// GPU substeps/s over the all-core CPU row's, same fabric, same run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gpu_cpu_ratio: Option<f64>,
 }
 
 /// The benchmark fabric: a cotton curtain at 4 mm per weave point, hung by
 /// its top edge, in a 2 m/s gusty wind. Tearing is off so every run steps
 /// the same whole fabric (a tear changes the work per tick).
 pub fn bench_solver(model: Model, size: usize) -> Result<CpuSolver> {
+    let mut solver = CpuSolver::new(bench_spec(size)?, model, SimParams::default())?;
+    solver.pin_edge(Edge::First)?;
+    Ok(solver)
+}
+
+fn bench_spec(size: usize) -> Result<FabricSpec> {
     let cotton = preset("cotton-plain").context("cotton preset")?;
     let mut spec = FabricSpec::panel(&cotton, size, size, 4e-3)
         .with_placement(Placement::hanging(Vec3::new(0.0, 2.0, 0.0)));
     spec.material.weft.tear_strain = f32::INFINITY;
     spec.material.warp.tear_strain = f32::INFINITY;
-    let mut solver = CpuSolver::new(spec, model, SimParams::default())?;
-    solver.pin_edge(Edge::First)?;
-    Ok(solver)
+    Ok(spec)
+}
+
+/// Warm up, then tick for `seconds` (at least 3 ticks): ticks and seconds.
+fn time_ticks(solver: &mut dyn Solver, seconds: f64) -> (u64, f64) {
+    let scene = bench_scene();
+    for _ in 0..5 {
+        solver.tick(&scene);
+    }
+    let budget = Duration::from_secs_f64(seconds);
+    let start = Instant::now();
+    let mut ticks = 0u64;
+    while ticks < 3 || start.elapsed() < budget {
+        solver.tick(&scene);
+        ticks += 1;
+    }
+    (ticks, start.elapsed().as_secs_f64())
 }
 
 pub fn bench_scene() -> Scene {
@@ -92,21 +121,10 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
         .num_threads(threads)
         .build()?;
     let mut solver = bench_solver(model, size)?;
-    let scene = bench_scene();
     let particles = model.species() * size * size;
     let substeps = solver.params().substeps as f64;
     pool.install(|| {
-        for _ in 0..5 {
-            solver.tick(&scene);
-        }
-        let budget = Duration::from_secs_f64(seconds);
-        let start = Instant::now();
-        let mut ticks = 0u64;
-        while ticks < 3 || start.elapsed() < budget {
-            solver.tick(&scene);
-            ticks += 1;
-        }
-        let elapsed = start.elapsed().as_secs_f64();
+        let (ticks, elapsed) = time_ticks(&mut solver, seconds);
         if std::env::var_os("TWILL_BENCH_DEBUG").is_some() {
             eprintln!(
                 "{} {size}: {} torn links, {ticks} ticks",
@@ -124,8 +142,108 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
             particle_updates_per_s: substeps_per_s * particles as f64,
             tick_ms: 1e3 * elapsed / ticks as f64,
             pair_single_ratio: None,
+            gpu_ms_per_substep: None,
+            gpu_cpu_ratio: None,
         })
     })
+}
+
+#[cfg(feature = "gpu")]
+fn measure_gpu(
+    gpu: &std::sync::Arc<twill_sim::GpuContext>,
+    model: Model,
+    size: usize,
+    seconds: f64,
+) -> Result<Row> {
+    let mut solver =
+        twill_sim::GpuSolver::new(gpu.clone(), bench_spec(size)?, model, SimParams::default())?;
+    solver.pin_edge(Edge::First)?;
+    let substeps = solver.params().substeps as f64;
+    // The GPU time of each timed tick, read through the concrete type.
+    let mut gpu_ms = Vec::new();
+    let scene = bench_scene();
+    for _ in 0..5 {
+        solver.tick(&scene);
+    }
+    let budget = Duration::from_secs_f64(seconds);
+    let start = Instant::now();
+    let mut ticks = 0u64;
+    while ticks < 3 || start.elapsed() < budget {
+        solver.tick(&scene);
+        gpu_ms.extend(solver.last_gpu_ms());
+        ticks += 1;
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let substeps_per_s = ticks as f64 * substeps / elapsed;
+    Ok(Row {
+        model: model.name(),
+        backend: "gpu",
+        size,
+        threads: rayon::current_num_threads(),
+        substeps_per_s,
+        particle_updates_per_s: substeps_per_s * (model.species() * size * size) as f64,
+        tick_ms: 1e3 * elapsed / ticks as f64,
+        pair_single_ratio: None,
+        gpu_ms_per_substep: (!gpu_ms.is_empty())
+            .then(|| gpu_ms.iter().sum::<f64>() / gpu_ms.len() as f64 / substeps),
+        gpu_cpu_ratio: None,
+    })
+}
+
+/// `--backend gpu`: each size and model on the GPU, with an all-core CPU
+/// row of the same fabric alongside.
+#[cfg(feature = "gpu")]
+fn run_gpu(args: &BenchArgs, models: &[Model]) -> Result<()> {
+    let gpu = twill_sim::GpuContext::new(twill_sim::AdapterPolicy::AllowSoftware)?;
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if !args.json {
+        println!(
+            "twill bench: gpu backend on {}{}, against the cpu backend on {all} cores; cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing, 60 Hz × 8 substeps",
+            gpu.adapter_name(),
+            if gpu.has_timestamps() {
+                ", GPU time from timestamp queries"
+            } else {
+                ""
+            }
+        );
+        println!(
+            "{:>6} {:>6} {:>7} {:>14} {:>16} {:>9} {:>13} {:>9}",
+            "model",
+            "size",
+            "backend",
+            "substeps/s",
+            "particle upd/s",
+            "tick ms",
+            "gpu ms/substep",
+            "gpu/cpu"
+        );
+    }
+    for &size in &args.sizes {
+        for &model in models {
+            let mut row = measure_gpu(&gpu, model, size, args.seconds)?;
+            let cpu = measure(model, size, all, args.seconds)?;
+            row.gpu_cpu_ratio = Some(row.substeps_per_s / cpu.substeps_per_s);
+            for r in [&row, &cpu] {
+                if args.json {
+                    println!("{}", serde_json::to_string(r)?);
+                } else {
+                    println!(
+                        "{:>6} {:>5}² {:>7} {:>14.0} {:>15.1}M {:>9.2} {:>13} {:>9}",
+                        r.model,
+                        r.size,
+                        r.backend,
+                        r.substeps_per_s,
+                        r.particle_updates_per_s / 1e6,
+                        r.tick_ms,
+                        r.gpu_ms_per_substep
+                            .map_or("-".into(), |ms| format!("{ms:.3}")),
+                        r.gpu_cpu_ratio.map_or("-".into(), |x| format!("{x:.3}")),
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// One tessellation measurement.
@@ -328,12 +446,6 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.rerun {
         return run_rerun(&args);
     }
-    if args.backend != "cpu" {
-        bail!(
-            "backend {:?} is not available in this build (only cpu)",
-            args.backend
-        );
-    }
     let models: Vec<Model> = args
         .models
         .iter()
@@ -343,6 +455,19 @@ pub fn run(args: BenchArgs) -> Result<()> {
             other => bail!("unknown model {other:?} (pair, single)"),
         })
         .collect::<Result<_>>()?;
+    match args.backend.as_str() {
+        "cpu" => {}
+        #[cfg(feature = "gpu")]
+        "gpu" => return run_gpu(&args, &models),
+        other => bail!(
+            "backend {other:?}: expected cpu or gpu{}",
+            if cfg!(feature = "gpu") {
+                ""
+            } else {
+                " (this build has no GPU backend)"
+            }
+        ),
+    }
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut threads = args
         .threads

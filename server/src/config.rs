@@ -152,6 +152,10 @@ pub struct Config {
     pub limits: Limits,
     pub demo: DemoConfig,
     pub rerun: RerunConfig,
+    /// Solver backend: `auto` (a hardware GPU when Vulkan has one, else the
+    /// CPU), `cpu`, or `gpu` (any Vulkan adapter, software included; an
+    /// error without one). Default `auto`.
+    pub backend: crate::backend::BackendKind,
 }
 
 /// The host name (`/etc/hostname`, `$HOSTNAME`), or "twill".
@@ -186,6 +190,7 @@ impl Default for Config {
             limits: Limits::default(),
             demo: DemoConfig::default(),
             rerun: RerunConfig::default(),
+            backend: crate::backend::BackendKind::Auto,
         }
     }
 }
@@ -196,6 +201,9 @@ pub struct ServeArgs {
     /// Listen address [default 127.0.0.1:7878].
     #[arg(long, env = "TWILL_ADDR")]
     pub addr: Option<SocketAddr>,
+    /// Solver backend: auto, cpu or gpu [default auto].
+    #[arg(long, env = "TWILL_BACKEND")]
+    pub backend: Option<crate::backend::BackendKind>,
     /// TOML configuration file (fields as in `Config`; flags and environment win).
     #[arg(long, env = "TWILL_CONFIG")]
     pub config: Option<PathBuf>,
@@ -266,6 +274,9 @@ impl ServeArgs {
         };
         if let Some(a) = self.addr {
             config.addr = a;
+        }
+        if let Some(b) = self.backend {
+            config.backend = b;
         }
         if let Some(r) = self.tick_rate {
             config.tick_rate_hz = r;

@@ -7,6 +7,7 @@
 //! commands (bench, export, render).
 
 pub mod api;
+pub mod backend;
 pub mod config;
 pub mod demo;
 pub mod geometry;

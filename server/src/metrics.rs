@@ -44,6 +44,18 @@ impl Default for Metrics {
 }
 
 impl Metrics {
+    /// `twill_backend_info{backend="gpu",adapter="…"} 1`: what the solver runs on.
+    pub fn register_backend(&mut self, backend: &str, adapter: &str) {
+        self.registry.register(
+            "backend",
+            "The solver backend and its adapter",
+            prometheus_client::metrics::info::Info::new(vec![
+                ("backend".to_owned(), backend.to_owned()),
+                ("adapter".to_owned(), adapter.to_owned()),
+            ]),
+        );
+    }
+
     /// Metrics of the instance named `instance` (exported as
     /// `twill_instance_info{instance="…"} 1`).
     pub fn new(instance: &str) -> Self {

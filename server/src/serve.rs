@@ -175,7 +175,19 @@ pub async fn start(config: Config) -> Result<Running> {
         .await
         .with_context(|| format!("binding {}", config.addr))?;
     let addr = listener.local_addr()?;
-    let ctx = ServerCtx::new(config);
+    let ctx = ServerCtx::new(config)?;
+    match &ctx.backend.fallback {
+        Some(why) => tracing::info!(
+            backend = ctx.backend.name(),
+            "solver backend: {} (auto: {why})",
+            ctx.backend.describe()
+        ),
+        None => tracing::info!(
+            backend = ctx.backend.name(),
+            "solver backend: {}",
+            ctx.backend.describe()
+        ),
+    }
     let app = Arc::new(App {
         ctx: ctx.clone(),
         sessions: RwLock::new(HashMap::new()),

@@ -23,11 +23,10 @@ use prost::Message;
 use tokio::sync::{Notify, mpsc};
 use twill_proto::codec::{self, Grid};
 use twill_proto::v1 as pb;
-use twill_sim::{
-    CpuSolver, Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver,
-};
+use twill_sim::{Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver};
 
 use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
+use crate::backend::Backend;
 use crate::config::Config;
 use crate::metrics::Metrics;
 use crate::store::{FabricSnapshot, Record, SNAPSHOT_VERSION, SessionSnapshot, Store};
@@ -46,16 +45,31 @@ pub struct ServerCtx {
     /// Sessions streamed by `rerun.stream` so far (each `serve` stream takes
     /// the next port, each `save` the next file).
     pub rerun_streams: AtomicU32,
+    /// The solver backend every fabric of the process runs on.
+    pub backend: Backend,
 }
 
 impl ServerCtx {
-    pub fn new(config: Config) -> Arc<ServerCtx> {
+    /// With the backend `config.backend` asks for (an error: `gpu` without
+    /// an adapter).
+    pub fn new(config: Config) -> anyhow::Result<Arc<ServerCtx>> {
+        let backend = Backend::select(config.backend)?;
+        Ok(ServerCtx::with_backend(config, backend))
+    }
+
+    pub fn with_backend(config: Config, backend: Backend) -> Arc<ServerCtx> {
+        let mut metrics = Metrics::new(&config.instance_id);
+        metrics.register_backend(
+            backend.name(),
+            &backend.adapter().unwrap_or_else(|| "cpu".into()),
+        );
         Arc::new(ServerCtx {
-            metrics: Metrics::new(&config.instance_id),
+            metrics,
             config,
             particles: AtomicU64::new(0),
             shutting_down: AtomicBool::new(false),
             rerun_streams: AtomicU32::new(0),
+            backend,
         })
     }
 }
@@ -324,7 +338,7 @@ struct Fabric {
     id: u32,
     name: String,
     preset: String,
-    solver: CpuSolver,
+    solver: Box<dyn Solver>,
     pin_edge: Option<Edge>,
     particles: u64,
     key: Option<Key>,
@@ -678,7 +692,7 @@ impl Session {
                 twill_rerun::FabricFrame::of(
                     f.id,
                     &f.name,
-                    &f.solver,
+                    &*f.solver,
                     f.topology,
                     f.stats.kinetic_energy_j,
                     [f.stats.max_strain_weft, f.stats.max_strain_warp],
@@ -864,7 +878,10 @@ impl Session {
                 f.state.time_s
             });
         for f in snap.fabrics {
-            let mut solver = CpuSolver::new(f.state.spec.clone(), f.state.model, f.state.params)
+            let mut solver = self
+                .ctx
+                .backend
+                .solver(f.state.spec.clone(), f.state.model, f.state.params)
                 .map_err(|e| format!("fabric {}: {e}", f.id))?;
             solver
                 .load(&f.state)
@@ -1223,7 +1240,10 @@ impl Session {
                         ),
                     ));
                 }
-                let made = CpuSolver::new(c.spec, c.model, self.params)
+                let made = self
+                    .ctx
+                    .backend
+                    .solver(c.spec, c.model, self.params)
                     .map_err(ApiError::from)
                     .and_then(|mut solver| {
                         if let Some(e) = c.pin_edge {
@@ -1886,14 +1906,14 @@ pub struct Offline {
 }
 
 impl Offline {
-    pub fn new(name: &str, config: crate::config::Config) -> Offline {
+    pub fn new(name: &str, config: crate::config::Config) -> anyhow::Result<Offline> {
         let (tx, rx) = channel();
-        let mut session = Session::new(name, rx, ServerCtx::new(config));
+        let mut session = Session::new(name, rx, ServerCtx::new(config)?);
         session.params.rate_hz = session.ctx.config.tick_rate_hz;
-        Offline {
+        Ok(Offline {
             session,
             _inbox: tx,
-        }
+        })
     }
 
     /// Validates and applies one command, as the server would for an editor.
@@ -1935,8 +1955,8 @@ impl Offline {
     }
 
     /// The fabrics' solvers, by id.
-    pub fn solvers(&self) -> impl Iterator<Item = (u32, &CpuSolver)> {
-        self.session.fabrics.values().map(|f| (f.id, &f.solver))
+    pub fn solvers(&self) -> impl Iterator<Item = (u32, &dyn Solver)> {
+        self.session.fabrics.values().map(|f| (f.id, &*f.solver))
     }
 
     /// The tick's frame as a Rerun stream gets it.

@@ -212,8 +212,31 @@ async fn pins_hold_move_and_release() -> Result<()> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cut_tears_links_separates_the_fabric_and_reset_restores_it() -> Result<()> {
-    within(90, async {
-        let server = start(config()).await?;
+    cut_and_reset(config()).await
+}
+
+/// The same session on the GPU backend (Mesa's software Vulkan driver here
+/// and in CI): fabrics created, streamed, cut, torn, mended and reset on the
+/// GPU. Skips, saying why, only where Vulkan has no adapter at all and
+/// `TWILL_REQUIRE_GPU` is unset.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cut_tears_links_and_reset_restores_it_on_the_gpu_backend() -> Result<()> {
+    let mut c = config();
+    c.backend = twill_server::backend::BackendKind::Gpu;
+    if let Err(e) = twill_server::backend::Backend::select(c.backend) {
+        if std::env::var_os("TWILL_REQUIRE_GPU").is_none() && e.to_string().contains("reports none")
+        {
+            eprintln!("skipped: {e}");
+            return Ok(());
+        }
+        return Err(e);
+    }
+    cut_and_reset(c).await
+}
+
+async fn cut_and_reset(config: twill_server::config::Config) -> Result<()> {
+    within(120, async {
+        let server = start(config).await?;
         let mut c = editor(&server, "alice").await?;
         c.ok(calm()).await?;
         let id = c.ok(curtain()).await?.outcome.unwrap().fabric_id;
