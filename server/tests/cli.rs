@@ -72,13 +72,25 @@ fn bench_refuses_what_it_cannot_run() {
 /// alongside it, per model, with their ratio.
 #[test]
 fn bench_runs_the_gpu_backend_against_the_cpu_alongside() {
-    let (ok, stdout, stderr) = twill(&["bench", "--backend", "gpu", "--sizes", "16", "--seconds", "0.05", "--json"]);
+    let (ok, stdout, stderr) = twill(&[
+        "bench",
+        "--backend",
+        "gpu",
+        "--sizes",
+        "16",
+        "--seconds",
+        "0.05",
+        "--json",
+    ]);
     if !ok && stderr.contains("reports none") && std::env::var_os("TWILL_REQUIRE_GPU").is_none() {
         eprintln!("skipped: {stderr}");
         return;
     }
     assert!(ok, "{stderr}");
-    let rows: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let rows: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(rows.len(), 4, "pair and single, gpu and cpu: {stdout}");
     for pair in rows.chunks(2) {
         let (gpu, cpu) = (&pair[0], &pair[1]);
@@ -86,11 +98,18 @@ fn bench_runs_the_gpu_backend_against_the_cpu_alongside() {
         assert_eq!(cpu["backend"], "cpu");
         assert_eq!(gpu["model"], cpu["model"]);
         let ratio = gpu["gpu_cpu_ratio"].as_f64().unwrap();
-        let expected = gpu["substeps_per_s"].as_f64().unwrap() / cpu["substeps_per_s"].as_f64().unwrap();
+        let expected =
+            gpu["substeps_per_s"].as_f64().unwrap() / cpu["substeps_per_s"].as_f64().unwrap();
         assert!((ratio - expected).abs() <= 1e-9 * expected, "{gpu}");
     }
     // llvmpipe has timestamp queries: GPU time per substep is reported.
-    assert!(rows[0]["gpu_ms_per_substep"].as_f64().is_some_and(|ms| ms > 0.0), "{}", rows[0]);
+    assert!(
+        rows[0]["gpu_ms_per_substep"]
+            .as_f64()
+            .is_some_and(|ms| ms > 0.0),
+        "{}",
+        rows[0]
+    );
 }
 
 #[test]

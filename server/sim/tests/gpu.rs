@@ -442,3 +442,37 @@ fn state_moves_between_the_backends_and_streams_the_current_tick() {
         assert!(e.to_string().contains("adapter binds at most"), "{e}");
     }
 }
+
+/// A fabric stretched to three times its size overloads more links in one
+/// tick than the report carries inline (4096): the rest are read back too,
+/// and the tears still agree link for link.
+#[test]
+fn more_overloaded_links_than_the_inline_report_tear_alike() {
+    let Some(ctx) = gpu() else { return };
+    let (m, n) = (96, 64);
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        strain_limit: 10.0,
+        ..SimParams::default()
+    };
+    let flat = || FabricSpec::panel(&preset("cotton-plain").unwrap(), m, n, SPACING_M);
+    let mut cpu = CpuSolver::new(flat(), Model::Pair, params).unwrap();
+    let mut gpu = GpuSolver::new(Arc::clone(&ctx), flat(), Model::Pair, params).unwrap();
+    let mut state = cpu.save();
+    for x in state.positions.iter_mut().chain(state.previous.iter_mut()) {
+        *x *= 3.0;
+    }
+    cpu.load(&state).unwrap();
+    gpu.load(&state).unwrap();
+    let mut torn = 0;
+    for tick in 0..4 {
+        let (rc, rg) = (cpu.tick(&Scene::default()), gpu.tick(&Scene::default()));
+        assert_eq!(rc.torn, rg.torn, "tick {tick}");
+        torn += rc.torn.len();
+    }
+    assert!(
+        torn > 4096,
+        "{torn} links torn: more than the inline report holds"
+    );
+    assert_eq!(cpu.connectivity(), gpu.connectivity());
+}

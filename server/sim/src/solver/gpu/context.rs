@@ -180,20 +180,19 @@ impl Pipelines {
             })
         };
         Pipelines {
-            mids: make("forces", "mids"),
-            wind_grid: make("forces", "wind_grid"),
-            integrate: make("forces", "integrate"),
-            apply_pins: make("constraints", "apply_pins"),
-            weft_shared: ["weft_all", "weft_forward", "weft_backward"]
-                .map(|e| make("constraints", e)),
+            mids: make("mids", "mids"),
+            wind_grid: make("wind", "wind_grid"),
+            integrate: make("integrate", "integrate"),
+            apply_pins: make("pins", "apply_pins"),
+            weft_shared: ["weft_all", "weft_forward", "weft_backward"].map(|e| make("strain", e)),
             weft_global: [
                 "weft_all_global",
                 "weft_forward_global",
                 "weft_backward_global",
             ]
-            .map(|e| make("constraints", e)),
-            warp: ["warp_even", "warp_odd"].map(|e| make("constraints", e)),
-            tethers: make("constraints", "tethers"),
+            .map(|e| make("strain", e)),
+            warp: ["warp_even", "warp_odd"].map(|e| make("strain", e)),
+            tethers: make("tethers", "tethers"),
             collide: make("collide", "collide"),
             measure: make("measure", "measure"),
         }

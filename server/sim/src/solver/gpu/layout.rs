@@ -121,11 +121,19 @@ pub const SHARED_ROW: usize = 1024;
 
 /// The shader sources: `common.wgsl` in front of each pass file.
 pub const COMMON: &str = include_str!("../../../../../shaders/common.wgsl");
-pub const PASSES: [(&str, &str); 4] = [
-    ("forces", include_str!("../../../../../shaders/forces.wgsl")),
+/// One file per pass, in the order a substep runs them.
+pub const PASSES: [(&str, &str); 8] = [
+    ("mids", include_str!("../../../../../shaders/mids.wgsl")),
+    ("wind", include_str!("../../../../../shaders/wind.wgsl")),
     (
-        "constraints",
-        include_str!("../../../../../shaders/constraints.wgsl"),
+        "integrate",
+        include_str!("../../../../../shaders/integrate.wgsl"),
+    ),
+    ("pins", include_str!("../../../../../shaders/pins.wgsl")),
+    ("strain", include_str!("../../../../../shaders/strain.wgsl")),
+    (
+        "tethers",
+        include_str!("../../../../../shaders/tethers.wgsl"),
     ),
     (
         "collide",

@@ -1,20 +1,8 @@
-// The constraint passes after the Verlet step, in the CPU's order: pins,
-// strain limiting (weft sweeps, warp red-black), tethers. All work in place
-// on `next`.
-
-// Pins: each pinned particle goes to its pin's target for this substep, at
-// its offset (CPU: `CpuSolver::apply_pins`). The host leaves one entry per
-// particle (the last pin wins, as on the CPU).
-@compute @workgroup_size(64, 1, 1)
-fn apply_pins(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.x >= sub.pin_count {
-        return;
-    }
-    let e = pins[id.x];
-    let a = anchors[e.anchor];
-    let offset = select(a.offset_weft.xyz, a.offset_warp.xyz, e.sp == 1u);
-    store_next(e.s, e.t, e.sp, lerp3(a.start.xyz, a.target_pos.xyz, sub.fraction) + offset);
-}
+// Strain limiting (CPU: `Lattice::limit_strain`), in place on `next`: weft
+// sweeps (Gauss–Seidel along each row) and warp links red-black. Entry
+// points by variant: all weft iterations at once (pair model) or one
+// forward / backward (single model, interleaved with warp), each in
+// workgroup memory or, for rows longer than SHARED_ROW, in global memory.
 
 // Provot's projection of one link of length `len` against `max`, per unit
 // of inverse mass (CPU: `limit_scale`).
@@ -177,39 +165,4 @@ fn warp_even(@builtin(global_invocation_id) id: vec3<u32>) {
 @compute @workgroup_size(64, 1, 1)
 fn warp_odd(@builtin(global_invocation_id) id: vec3<u32>) {
     warp_links(id.x, 2u * id.y + 1u);
-}
-
-// Tethers: each free particle back within its bound of each of its anchors
-// (CPU: `Lattice::tether`). A negative bound means no tether.
-@compute @workgroup_size(64, 1, 1)
-fn tethers(@builtin(global_invocation_id) id: vec3<u32>) {
-    let s = id.x;
-    let t = id.y;
-    let sp = id.z;
-    let m = sub.m;
-    if s >= m || t >= sub.n || sp >= sub.species {
-        return;
-    }
-    let points = m * sub.n;
-    let i = t * m + s;
-    var x = load(2u, s, t, sp);
-    for (var slot = 0u; slot < TETHERS; slot++) {
-        let anchor = bitcast<u32>(fabric[sub.tether_index_at + slot * points + i]);
-        let b = fabric[sub.tether_bound_at + (sp * TETHERS + slot) * points + i];
-        if anchor >= sub.anchor_count || b < 0.0 {
-            continue;
-        }
-        let a = anchors[anchor];
-        let offset = select(a.offset_weft.xyz, a.offset_warp.xyz, sp == 1u);
-        let c = lerp3(a.start.xyz, a.target_pos.xyz, sub.fraction) + offset;
-        let dx = x.x - c.x;
-        let dy = x.y - c.y;
-        let dz = x.z - c.z;
-        let len2 = dx * dx + dy * dy + dz * dz;
-        let k = b / max(sqrt(len2), 1.17549435e-38);
-        if len2 > b * b {
-            x = vec3<f32>(c.x + dx * k, c.y + dy * k, c.z + dz * k);
-        }
-    }
-    store_next(s, t, sp, x);
 }
