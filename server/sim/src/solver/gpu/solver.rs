@@ -1,6 +1,6 @@
 use std::collections::HashMap;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use glam::Vec3;
 
@@ -84,6 +84,10 @@ pub struct GpuSolver {
     staged: Option<(u64, usize)>,
     /// Someone read positions since the last tick: copy them out with the next.
     streaming: AtomicBool,
+    /// The positions last read this tick: the server asks for them more
+    /// than once a tick (frames, the Rerun stream). Cleared whenever the
+    /// positions change.
+    read_cache: Mutex<Option<Particles>>,
     next_staging: usize,
     /// GPU time of the last tick's compute pass, ms (timestamp queries).
     gpu_ms: Option<f64>,
@@ -167,11 +171,16 @@ impl GpuSolver {
             has_checkpoint: false,
             staged: None,
             streaming: AtomicBool::new(false),
+            read_cache: Mutex::new(None),
             next_staging: 0,
             gpu_ms: None,
         };
         solver.upload_pending();
         Ok(solver)
+    }
+
+    fn forget_reads(&mut self) {
+        *self.read_cache.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
     }
 
     /// The adapter this fabric runs on.
@@ -796,6 +805,7 @@ impl Solver for GpuSolver {
     }
 
     fn tick(&mut self, scene: &Scene) -> StepReport {
+        self.forget_reads();
         let inputs = self.host.tick_inputs(scene);
         let (anchors, entries) = self.pin_tables();
         self.rebuild_buffers_for(anchors.len(), entries.len());
@@ -1034,6 +1044,7 @@ impl Solver for GpuSolver {
     }
 
     fn reset(&mut self) {
+        self.forget_reads();
         self.host.reset();
         self.staged = None;
         self.host_fresh = true;
@@ -1046,21 +1057,27 @@ impl Solver for GpuSolver {
         // A reader now is likely a reader every tick (a stream): copy the
         // positions out with the next tick.
         self.streaming.store(true, Ordering::Relaxed);
-        if let Some((tick, staging)) = self.staged
+        let mut cache = self.read_cache.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = &*cache {
+            return p.clone();
+        }
+        let p = if let Some((tick, staging)) = self.staged
             && tick == self.host.tick
         {
-            return self.staged_particles(staging);
-        }
-        if self.host_fresh {
-            return self.host.particles();
-        }
-        let dims = self.host.lattice.dims;
-        particles_of(
-            &self.read(self.role(1), dims.len()),
-            dims.m,
-            dims.n,
-            dims.species,
-        )
+            self.staged_particles(staging)
+        } else if self.host_fresh {
+            self.host.particles()
+        } else {
+            let dims = self.host.lattice.dims;
+            particles_of(
+                &self.read(self.role(1), dims.len()),
+                dims.m,
+                dims.n,
+                dims.species,
+            )
+        };
+        *cache = Some(p.clone());
+        p
     }
 
     fn energy(&self) -> Energy {
@@ -1086,6 +1103,7 @@ impl Solver for GpuSolver {
 
     fn load(&mut self, state: &FabricState) -> CommandResult<()> {
         self.host.load(state)?;
+        self.forget_reads();
         self.staged = None;
         self.host_fresh = true;
         self.upload_positions = true;
