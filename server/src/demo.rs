@@ -8,9 +8,9 @@ use anyhow::Result;
 use clap::Args;
 use glam::Vec3;
 use twill_proto::v1 as pb;
-use twill_sim::{
-    CpuSolver, Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset,
-};
+use twill_sim::{Edge, FabricSpec, Model, Placement, Scene, SimParams, Solver, Wind, preset};
+
+use crate::backend::Backend;
 
 #[derive(Args, Debug, Default)]
 pub struct DemoArgs {
@@ -20,15 +20,18 @@ pub struct DemoArgs {
     /// Stop after this many simulated seconds (default: run until killed).
     #[arg(long)]
     pub seconds: Option<f64>,
+    /// Solver backend: auto, cpu or gpu (as for `twill serve`).
+    #[arg(long, default_value = "auto")]
+    pub backend: crate::backend::BackendKind,
 }
 
 /// The demo fabric: a `size`² cotton plain-weave curtain hung by its top
 /// edge, and the gusting breeze it hangs in.
-pub fn demo_fabric(size: usize) -> Result<(CpuSolver, Scene)> {
+pub fn demo_fabric(backend: &Backend, size: usize) -> Result<(Box<dyn Solver>, Scene)> {
     let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;
     let spec = FabricSpec::panel(&cotton, size, size, 5e-3)
         .with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
-    let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::default())?;
+    let mut solver = backend.solver(spec, Model::Pair, SimParams::default())?;
     // Hung along its top edge, like a curtain on a rod.
     solver.pin_edge(Edge::First)?;
     let scene = Scene {
@@ -122,11 +125,14 @@ pub fn floor() -> pb::Collider {
 
 pub fn run(args: DemoArgs) -> Result<()> {
     let size = if args.size == 0 { 64 } else { args.size };
-    let (mut solver, scene) = demo_fabric(size)?;
+    let backend = Backend::select(args.backend)?;
+    let (mut solver, scene) = demo_fabric(&backend, size)?;
     let params = *solver.params();
     println!(
-        "twill demo: {size}×{size} cotton plain weave, pair model, cpu backend, {} Hz × {} substeps",
-        params.rate_hz, params.substeps
+        "twill demo: {size}×{size} cotton plain weave, pair model, {} backend, {} Hz × {} substeps",
+        backend.describe(),
+        params.rate_hz,
+        params.substeps
     );
     println!("(headless: the simulation core alone; `twill serve` runs it behind the API)");
     let tick = Duration::from_secs_f32(params.tick_secs());

@@ -64,9 +64,11 @@ pub fn run(args: ExportArgs) -> Result<()> {
             crate::bake::geometry(&offline, args.scale.into())
         }
         None => {
-            let (mut solver, scene) = demo::demo_fabric(args.size)?;
-            step(&mut solver, &scene, 120);
-            geometry_of(&solver, args.scale.into())
+            // The CPU backend: an export is a one-off, and bit-reproducible on it.
+            let (mut solver, scene) =
+                demo::demo_fabric(&twill_server::backend::Backend::cpu(), args.size)?;
+            step(&mut *solver, &scene, 120);
+            geometry_of(&*solver, args.scale.into())
         }
     };
     write(&geometry, &args.out)?;

@@ -1,0 +1,54 @@
+//! The demo curtain (cotton plain weave, 5 mm weave points, hung by its top
+//! edge in the demo's gusting 1.5 m/s breeze) for 8 simulated seconds:
+//! links torn and peak strains, per size and strain-limiting iterations.
+//! `cargo run --release -p twill-sim --example curtain_tears -- 128 4,8`
+use glam::Vec3;
+use twill_sim::*;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let size: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(128);
+    let iterations: Vec<u32> = args.get(2).map_or(vec![4], |a| {
+        a.split(',').filter_map(|x| x.parse().ok()).collect()
+    });
+    let scene = Scene {
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 1.5),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.4,
+            turbulence: 0.3,
+            turbulence_scale_m: 0.2,
+        },
+        colliders: Vec::new(),
+    };
+    for it in iterations {
+        let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), size, size, 5e-3)
+            .with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
+        let params = SimParams {
+            strain_iterations: it,
+            ..SimParams::default()
+        };
+        let mut s = CpuSolver::new(spec, Model::Pair, params).unwrap();
+        s.pin_edge(Edge::First).unwrap();
+        let mut peak = [0.0f32; 2];
+        let mut first_tear = None;
+        let t0 = std::time::Instant::now();
+        for tick in 0..480 {
+            let r = s.tick(&scene);
+            peak[0] = peak[0].max(r.max_strain[0]);
+            peak[1] = peak[1].max(r.max_strain[1]);
+            if first_tear.is_none() && !r.torn.is_empty() {
+                first_tear = Some((tick, r.torn[0]));
+            }
+        }
+        let broken = s.connectivity().broken();
+        let weft = broken.iter().filter(|l| l.dir == LinkDir::Weft).count();
+        println!(
+            "{size}² iterations {it}: {} links torn ({weft} weft), peak strain weft {:.3} warp {:.3}, first tear {first_tear:?}, {:.1} s",
+            broken.len(),
+            peak[0],
+            peak[1],
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}
