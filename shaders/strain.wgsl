@@ -1,8 +1,8 @@
-// Strain limiting (CPU: `Lattice::limit_strain`), in place on `next`: weft
-// sweeps (Gauss–Seidel along each row) and warp links red-black. Entry
-// points by variant: all weft iterations at once (pair model) or one
-// forward / backward (single model, interleaved with warp), each in
-// workgroup memory or, for rows longer than SHARED_ROW, in global memory.
+// Strain limiting (CPU: `Lattice::limit_strain`), in place on `next`:
+// Gauss–Seidel sweeps along each row (weft) and down each column (warp).
+// Entry points by variant: all iterations at once (pair model) or one
+// forward / backward (single model, weft and warp interleaved); weft rows
+// in workgroup memory or, longer than SHARED_ROW, in global memory.
 
 // Provot's projection of one link of length `len` against `max`, per unit
 // of inverse mass (CPU: `limit_scale`).
@@ -133,8 +133,9 @@ fn weft_backward_global(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_inv
     sweep_global(wg.x, lid, 1u, 1u);
 }
 
-// Warp links red-black (CPU: `Lattice::project_warp`): links of one parity
-// join disjoint row pairs, so they project in parallel.
+// Warp links (CPU: `Lattice::project_warp`): Gauss–Seidel down each column,
+// one invocation per column walking it link after link, columns in
+// parallel; iterations `first..first + count`, odd ones upward.
 fn warp_links(s: u32, t: u32) {
     let m = sub.m;
     if s >= m || t + 1u >= sub.n {
@@ -157,12 +158,30 @@ fn warp_links(s: u32, t: u32) {
     store_next(s, t + 1u, sp, vec3<f32>(l.x - dx * b, l.y - dy * b, l.z - dz * b));
 }
 
-@compute @workgroup_size(64, 1, 1)
-fn warp_even(@builtin(global_invocation_id) id: vec3<u32>) {
-    warp_links(id.x, 2u * id.y);
+fn sweep_columns(s: u32, first: u32, count: u32) {
+    if s >= sub.m || sub.n < 2u {
+        return;
+    }
+    let n = sub.n;
+    for (var it = first; it < first + count; it++) {
+        let backward = it % 2u == 1u;
+        for (var k = 0u; k + 1u < n; k++) {
+            warp_links(s, select(k, n - 2u - k, backward));
+        }
+    }
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn warp_odd(@builtin(global_invocation_id) id: vec3<u32>) {
-    warp_links(id.x, 2u * id.y + 1u);
+fn warp_all(@builtin(global_invocation_id) id: vec3<u32>) {
+    sweep_columns(id.x, 0u, sub.iterations);
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn warp_forward(@builtin(global_invocation_id) id: vec3<u32>) {
+    sweep_columns(id.x, 0u, 1u);
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn warp_backward(@builtin(global_invocation_id) id: vec3<u32>) {
+    sweep_columns(id.x, 1u, 1u);
 }

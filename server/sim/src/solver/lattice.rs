@@ -376,9 +376,9 @@ impl Lattice {
     /// back to that length, split by inverse mass, over-relaxed by `omega`.
     ///
     /// Gauss–Seidel rather than Jacobi, in place: weft links are swept along
-    /// each row in turn (rows in parallel, direction alternating with the
-    /// iteration), warp links red-black (links of one parity join disjoint
-    /// row pairs, projected in parallel). Jacobi leaves a uniform overstretch
+    /// each row in turn (rows in parallel), warp links down each column in
+    /// turn (columns in parallel), direction alternating with the
+    /// iteration. Jacobi leaves a uniform overstretch
     /// almost untouched (each particle's two corrections cancel), which is
     /// exactly the load a hanging fabric puts on its yarns.
     pub fn limit_strain(&mut self, strain_limit: f32, omega: f32, iterations: u32) {
@@ -398,14 +398,12 @@ impl Lattice {
                 lattice.project_weft(*g, group.from, first, count, bound, omega);
             }
         };
-        let warp_sweep = |lattice: &mut Lattice| {
+        let warp_sweeps = |lattice: &mut Lattice, first: u32, count: u32| {
             for (g, group) in groups
                 .iter()
                 .filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Warp))
             {
-                for parity in 0..2 {
-                    lattice.project_warp(*g, group.from, parity, bound, omega);
-                }
+                lattice.project_warp(*g, group.from, first, count, bound, omega);
             }
         };
         if self.dims.species == 2 {
@@ -413,13 +411,11 @@ impl Lattice {
             // only warp particles, so all weft iterations may run first, in
             // one transposition, with exactly the result of interleaving.
             weft_sweeps(self, 0, iterations);
-            for _ in 0..iterations {
-                warp_sweep(self);
-            }
+            warp_sweeps(self, 0, iterations);
         } else {
             for iteration in 0..iterations {
                 weft_sweeps(self, iteration, 1);
-                warp_sweep(self);
+                warp_sweeps(self, iteration, 1);
             }
         }
     }
@@ -490,47 +486,67 @@ impl Lattice {
             );
     }
 
-    fn project_warp(&mut self, g: usize, sp: usize, parity: usize, bound: f32, omega: f32) {
+    /// Warp links join rows: sweep each column down (or up, on odd
+    /// iterations) in sequence, so one sweep carries a correction the whole
+    /// length of the warp yarn, as the weft sweeps do along rows. Columns
+    /// are independent: each step projects one row pair's links for a
+    /// whole run of columns (vectorised), and runs of columns go to
+    /// different threads. The result does not depend on how columns are
+    /// split. (Red-black passes, which this replaced, move a correction one
+    /// link per iteration: a 256-row curtain tore itself in a breeze.)
+    fn project_warp(
+        &mut self,
+        g: usize,
+        sp: usize,
+        first: u32,
+        count: u32,
+        bound: f32,
+        omega: f32,
+    ) {
         let dims = self.dims;
-        let m = dims.m;
+        let (m, n) = (dims.m, dims.n);
+        if n < 2 || count == 0 {
+            return;
+        }
         let row_len = dims.row_len();
         let stat_row = self.static_row_len();
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        // Rows (t, t+1) for t of the given parity, as disjoint mutable pairs.
-        let start = parity * row_len;
-        if start >= self.next.len() {
-            return;
+        // Runs of at least 16 columns, one per thread.
+        let runs = rayon::current_num_threads().clamp(1, m.div_ceil(16));
+        let width = m.div_ceil(runs);
+        // columns[r][t]: the x, y, z of run r's columns in row t.
+        let mut columns: Vec<Vec<[&mut [f32]; 3]>> =
+            (0..runs).map(|_| Vec::with_capacity(n)).collect();
+        for row in self.next.chunks_mut(row_len) {
+            let block = &mut row[sp * 3 * m..(sp + 1) * 3 * m];
+            let (mut x, rest) = block.split_at_mut(m);
+            let (mut y, mut z) = rest.split_at_mut(m);
+            for run in columns.iter_mut() {
+                let w = width.min(x.len());
+                let (xa, xb) = std::mem::take(&mut x).split_at_mut(w);
+                let (ya, yb) = std::mem::take(&mut y).split_at_mut(w);
+                let (za, zb) = std::mem::take(&mut z).split_at_mut(w);
+                run.push([xa, ya, za]);
+                (x, y, z) = (xb, yb, zb);
+            }
         }
-        self.next[start..]
-            .par_chunks_mut(2 * row_len)
+        let sweep = WarpSweep {
+            m,
+            n,
+            g,
+            sp,
+            first,
+            count,
+            bound,
+            omega,
+            stat_row,
+            width,
+            dims,
+        };
+        columns
+            .into_par_iter()
             .enumerate()
-            .for_each(|(i, pair)| {
-                if pair.len() < 2 * row_len {
-                    return; // last row alone: no link below it
-                }
-                let t = parity + 2 * i;
-                let (upper, lower) = pair.split_at_mut(row_len);
-                let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                let (rest, gain) = st.split_at(m);
-                let wu = &inv_mass[dims.scalar(0, t, sp)..][..m];
-                let wl = &inv_mass[dims.scalar(0, t + 1, sp)..][..m];
-                let base = sp * 3 * m;
-                let (ux, rest_u) = upper[base..base + 3 * m].split_at_mut(m);
-                let (uy, uz) = rest_u.split_at_mut(m);
-                let (lx, rest_l) = lower[base..base + 3 * m].split_at_mut(m);
-                let (ly, lz) = rest_l.split_at_mut(m);
-                // Equal lengths, stated, so the loop vectorises without bounds checks.
-                let (ux, uy, uz, lx, ly, lz) = (
-                    &mut ux[..m],
-                    &mut uy[..m],
-                    &mut uz[..m],
-                    &mut lx[..m],
-                    &mut ly[..m],
-                    &mut lz[..m],
-                );
-                let (rest, gain, wu, wl) = (&rest[..m], &gain[..m], &wu[..m], &wl[..m]);
-                warp_links_dispatch([ux, uy, uz], [lx, ly, lz], rest, gain, wu, wl, bound, omega);
-            });
+            .for_each(|(r, mut rows)| warp_sweep_dispatch(&sweep, r, &mut rows, stat, inv_mass));
     }
 
     /// What the tether pass needs that holds for a whole tick: per slot and
@@ -944,9 +960,65 @@ fn warp_links(
     }
 }
 
+/// The constants of one warp sweep (see `Lattice::project_warp`).
+pub(crate) struct WarpSweep {
+    m: usize,
+    n: usize,
+    g: usize,
+    sp: usize,
+    first: u32,
+    count: u32,
+    bound: f32,
+    omega: f32,
+    stat_row: usize,
+    width: usize,
+    dims: Dims,
+}
+
+/// Run `r` of a warp sweep: every iteration, down (or up) the columns of
+/// `rows` (run `r`'s slices of each row).
+#[inline(always)]
+fn warp_sweep(
+    w: &WarpSweep,
+    r: usize,
+    rows: &mut [[&mut [f32]; 3]],
+    stat: &[f32],
+    inv_mass: &[f32],
+) {
+    let s0 = r * w.width;
+    let len = rows[0][0].len();
+    if len == 0 {
+        return;
+    }
+    let m = w.m;
+    for iteration in w.first..w.first + w.count {
+        let backward = iteration % 2 == 1;
+        for step in 0..w.n - 1 {
+            let t = if backward { w.n - 2 - step } else { step };
+            let (above, below) = rows.split_at_mut(t + 1);
+            let [ux, uy, uz] = &mut above[t];
+            let [lx, ly, lz] = &mut below[0];
+            let st = &stat[t * w.stat_row + w.g * 2 * m..][..2 * m];
+            let (rest, gain) = st.split_at(m);
+            let wu = &inv_mass[w.dims.scalar(s0, t, w.sp)..][..len];
+            let wl = &inv_mass[w.dims.scalar(s0, t + 1, w.sp)..][..len];
+            warp_links(
+                [&mut ux[..], &mut uy[..], &mut uz[..]],
+                [&mut lx[..], &mut ly[..], &mut lz[..]],
+                &rest[s0..s0 + len],
+                &gain[s0..s0 + len],
+                wu,
+                wl,
+                w.bound,
+                w.omega,
+            );
+        }
+    }
+}
+
 avx2_dispatch! {
-    /// [`warp_links`], AVX2 where available.
-    fn warp_links_dispatch => warp_links(u: [&mut [f32]; 3], l: [&mut [f32]; 3], rest: &[f32], gain: &[f32], wu: &[f32], wl: &[f32], bound: f32, omega: f32)
+    /// [`warp_sweep`], AVX2 where available.
+    fn warp_sweep_dispatch => warp_sweep(w: &WarpSweep, r: usize, rows: &mut [[&mut [f32]; 3]], stat: &[f32], inv_mass: &[f32])
 }
 
 avx2_dispatch! {

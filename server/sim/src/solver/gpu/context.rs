@@ -46,7 +46,8 @@ pub(super) struct Pipelines {
     /// Weft sweeps, `[all, forward, backward]`, in workgroup memory / global memory.
     pub weft_shared: [wgpu::ComputePipeline; 3],
     pub weft_global: [wgpu::ComputePipeline; 3],
-    pub warp: [wgpu::ComputePipeline; 2],
+    /// Warp sweeps, `[all, forward, backward]`.
+    pub warp: [wgpu::ComputePipeline; 3],
     pub tethers: wgpu::ComputePipeline,
     pub collide: wgpu::ComputePipeline,
     pub measure: wgpu::ComputePipeline,
@@ -191,7 +192,7 @@ impl Pipelines {
                 "weft_backward_global",
             ]
             .map(|e| make("strain", e)),
-            warp: ["warp_even", "warp_odd"].map(|e| make("strain", e)),
+            warp: ["warp_all", "warp_forward", "warp_backward"].map(|e| make("strain", e)),
             tethers: make("tethers", "tethers"),
             collide: make("collide", "collide"),
             measure: make("measure", "measure"),

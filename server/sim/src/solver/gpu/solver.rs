@@ -514,25 +514,21 @@ impl GpuSolver {
                 pass.dispatch_workgroups((self.bufs.pin_capacity as u32).div_ceil(GROUP), 1, 1);
             }
             if limiting {
-                let warp = |pass: &mut wgpu::ComputePass<'_>| {
-                    for (parity, pipeline) in p.warp.iter().enumerate() {
-                        pass.set_pipeline(pipeline);
-                        pass.dispatch_workgroups(gx, (n - parity as u32).div_ceil(2), 1);
-                    }
-                };
                 if self.host.model == Model::Pair {
                     // Weft links move only weft particles and warp links only
-                    // warp ones: all weft iterations first, as on the CPU.
+                    // warp ones: all weft iterations, then all warp ones, as
+                    // on the CPU.
                     pass.set_pipeline(&weft[0]);
                     pass.dispatch_workgroups(n, 1, 1);
-                    for _ in 0..params.strain_iterations {
-                        warp(pass);
-                    }
+                    pass.set_pipeline(&p.warp[0]);
+                    pass.dispatch_workgroups(gx, 1, 1);
                 } else {
                     for iteration in 0..params.strain_iterations {
-                        pass.set_pipeline(&weft[1 + (iteration % 2) as usize]);
+                        let variant = 1 + (iteration % 2) as usize;
+                        pass.set_pipeline(&weft[variant]);
                         pass.dispatch_workgroups(n, 1, 1);
-                        warp(pass);
+                        pass.set_pipeline(&p.warp[variant]);
+                        pass.dispatch_workgroups(gx, 1, 1);
                     }
                 }
                 if tethers {
