@@ -14,9 +14,10 @@
 //! it ends, and integrates; the two run band by band so the buffer stays in
 //! cache (`step_forces`). Each row is written by one task and the arithmetic
 //! does not depend on how rows are split, so the result is bit-identical for
-//! any thread count. The force pass maps one-to-one onto GPU compute passes;
-//! strain limiting is Gauss–Seidel in place (`limit_strain`), which a GPU
-//! would run as coloured passes instead.
+//! any thread count. The force pass maps onto the GPU's `integrate` pass
+//! (which gathers instead of buffering link forces); strain limiting is
+//! Gauss–Seidel in place (`limit_strain`), sweeps along rows and down
+//! columns, which the GPU runs as one invocation per row or column.
 
 use glam::Vec3;
 use rayon::prelude::*;
