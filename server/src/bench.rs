@@ -87,8 +87,13 @@ fn bench_spec(size: usize) -> Result<FabricSpec> {
     Ok(spec)
 }
 
-/// Warm up, then tick for `seconds` (at least 3 ticks): ticks and seconds.
-fn time_ticks(solver: &mut dyn Solver, seconds: f64) -> (u64, f64) {
+/// Warm up, then tick for `seconds` (at least 3 ticks), calling `after`
+/// after each timed tick: ticks and seconds.
+fn time_ticks<S: Solver + ?Sized>(
+    solver: &mut S,
+    seconds: f64,
+    mut after: impl FnMut(&S),
+) -> (u64, f64) {
     let scene = bench_scene();
     for _ in 0..5 {
         solver.tick(&scene);
@@ -98,6 +103,7 @@ fn time_ticks(solver: &mut dyn Solver, seconds: f64) -> (u64, f64) {
     let mut ticks = 0u64;
     while ticks < 3 || start.elapsed() < budget {
         solver.tick(&scene);
+        after(solver);
         ticks += 1;
     }
     (ticks, start.elapsed().as_secs_f64())
@@ -124,7 +130,7 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
     let particles = model.species() * size * size;
     let substeps = solver.params().substeps as f64;
     pool.install(|| {
-        let (ticks, elapsed) = time_ticks(&mut solver, seconds);
+        let (ticks, elapsed) = time_ticks(&mut solver, seconds, |_| {});
         if std::env::var_os("TWILL_BENCH_DEBUG").is_some() {
             eprintln!(
                 "{} {size}: {} torn links, {ticks} ticks",
@@ -161,19 +167,7 @@ fn measure_gpu(
     let substeps = solver.params().substeps as f64;
     // The GPU time of each timed tick, read through the concrete type.
     let mut gpu_ms = Vec::new();
-    let scene = bench_scene();
-    for _ in 0..5 {
-        solver.tick(&scene);
-    }
-    let budget = Duration::from_secs_f64(seconds);
-    let start = Instant::now();
-    let mut ticks = 0u64;
-    while ticks < 3 || start.elapsed() < budget {
-        solver.tick(&scene);
-        gpu_ms.extend(solver.last_gpu_ms());
-        ticks += 1;
-    }
-    let elapsed = start.elapsed().as_secs_f64();
+    let (ticks, elapsed) = time_ticks(&mut solver, seconds, |s| gpu_ms.extend(s.last_gpu_ms()));
     let substeps_per_s = ticks as f64 * substeps / elapsed;
     Ok(Row {
         model: model.name(),

@@ -853,16 +853,7 @@ fn a_curtain_in_a_gusting_breeze_flutters_but_does_not_tear() {
         Model::Pair,
     );
     s.pin_edge(Edge::First).unwrap();
-    let breeze = Scene {
-        wind: Wind {
-            velocity: Vec3::new(0.0, 0.0, 1.5),
-            gust_amplitude: 0.5,
-            gust_frequency_hz: 0.4,
-            turbulence: 0.3,
-            turbulence_scale_m: 0.2,
-        },
-        colliders: vec![],
-    };
+    let breeze = demo_breeze();
     let reports = run(&mut s, &breeze, 300);
     assert!(reports.iter().all(|r| !r.restored));
     assert!(
@@ -887,16 +878,7 @@ fn a_128_curtain_in_the_demo_breeze_does_not_tear_itself() {
         .with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
     let mut s = solver(spec, Model::Pair);
     s.pin_edge(Edge::First).unwrap();
-    let breeze = Scene {
-        wind: Wind {
-            velocity: Vec3::new(0.0, 0.0, 1.5),
-            gust_amplitude: 0.5,
-            gust_frequency_hz: 0.4,
-            turbulence: 0.3,
-            turbulence_scale_m: 0.2,
-        },
-        colliders: vec![],
-    };
+    let breeze = demo_breeze();
     let reports = run(&mut s, &breeze, 240);
     assert!(reports.iter().all(|r| !r.restored));
     let peak = reports
@@ -951,4 +933,18 @@ fn a_sheet_dropped_from_80_cm_onto_a_sphere_does_not_tear() {
     // It landed: draped over the sphere, its centre on top of it.
     let top = s.particles().point(32, 32);
     assert!((top.y - 0.24).abs() < 0.02, "centre at {top}");
+}
+
+/// The demo session's gusting 1.5 m/s breeze (`server/src/demo.rs`).
+fn demo_breeze() -> Scene {
+    Scene {
+        wind: Wind {
+            velocity: Vec3::new(0.0, 0.0, 1.5),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.4,
+            turbulence: 0.3,
+            turbulence_scale_m: 0.2,
+        },
+        colliders: vec![],
+    }
 }

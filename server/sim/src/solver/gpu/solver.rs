@@ -568,11 +568,10 @@ impl GpuSolver {
 
     fn rebuild_buffers_for(&mut self, anchors: usize, pins: usize) {
         if anchors > self.bufs.anchor_capacity || pins > self.bufs.pin_capacity {
-            let len = self.host.lattice.dims.len();
             let anchor_capacity = anchors.max(self.bufs.anchor_capacity).next_power_of_two();
             let pin_capacity = pins.max(self.bufs.pin_capacity).next_power_of_two();
             self.bufs
-                .resize_pins(&self.gpu, len, anchor_capacity, pin_capacity);
+                .resize_pins(&self.gpu, anchor_capacity, pin_capacity);
         }
     }
 
@@ -633,6 +632,22 @@ fn map_blocking<T>(
     out
 }
 
+/// The anchor and pin-entry buffers, for this many of each.
+fn pin_buffers(device: &wgpu::Device, anchors: usize, pins: usize) -> (wgpu::Buffer, wgpu::Buffer) {
+    let make = |label: &str, size: usize| {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    };
+    (
+        make("anchors", anchors * std::mem::size_of::<Anchor>()),
+        make("pins", pins * std::mem::size_of::<PinEntry>()),
+    )
+}
+
 impl Buffers {
     fn new(
         gpu: &GpuContext,
@@ -654,6 +669,7 @@ impl Buffers {
         let state = U::STORAGE | U::COPY_DST | U::COPY_SRC;
         let bytes = bytes_of_floats(len);
         let readback_len = REPORT_HEADER + INLINE_BROKEN.min(o.broken_cap) + o.partial_count + 4;
+        let (anchors, pins) = pin_buffers(d, anchor_capacity, pin_capacity);
         let mut bufs = Buffers {
             positions: ["positions 0", "positions 1", "positions 2"].map(|l| make(l, bytes, state)),
             last_good: make("last good", bytes, state),
@@ -668,17 +684,9 @@ impl Buffers {
                 bytes_of_floats(o.work_len),
                 U::STORAGE | U::COPY_SRC,
             ),
-            anchors: make(
-                "anchors",
-                (anchor_capacity * std::mem::size_of::<Anchor>()) as u64,
-                U::STORAGE | U::COPY_DST,
-            ),
+            anchors,
             anchor_capacity,
-            pins: make(
-                "pins",
-                (pin_capacity * std::mem::size_of::<PinEntry>()) as u64,
-                U::STORAGE | U::COPY_DST,
-            ),
+            pins,
             pin_capacity,
             report: make(
                 "report",
@@ -715,27 +723,9 @@ impl Buffers {
         bufs
     }
 
-    fn resize_pins(
-        &mut self,
-        gpu: &GpuContext,
-        _len: usize,
-        anchor_capacity: usize,
-        pin_capacity: usize,
-    ) {
-        use wgpu::BufferUsages as U;
-        let d = &gpu.device;
-        self.anchors = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("anchors"),
-            size: (anchor_capacity * std::mem::size_of::<Anchor>()) as u64,
-            usage: U::STORAGE | U::COPY_DST,
-            mapped_at_creation: false,
-        });
-        self.pins = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("pins"),
-            size: (pin_capacity * std::mem::size_of::<PinEntry>()) as u64,
-            usage: U::STORAGE | U::COPY_DST,
-            mapped_at_creation: false,
-        });
+    /// Room for more pins: new anchor and pin-entry buffers, rebound.
+    fn resize_pins(&mut self, gpu: &GpuContext, anchor_capacity: usize, pin_capacity: usize) {
+        (self.anchors, self.pins) = pin_buffers(&gpu.device, anchor_capacity, pin_capacity);
         self.anchor_capacity = anchor_capacity;
         self.pin_capacity = pin_capacity;
         self.bind(gpu);
