@@ -243,25 +243,58 @@ fn run_gpu(args: &BenchArgs, models: &[Model]) -> Result<()> {
 /// One tessellation measurement.
 #[derive(Serialize)]
 struct TessRow {
+    /// "panel", "yarn" (tubes), "ribbon" (camera-facing yarns) or "fiber".
     scale: &'static str,
     size: usize,
+    /// A frame whose plan (LOD, tears) is unchanged: positions and normals
+    /// refreshed in place in a kept `Tessellation`, ms.
     ms_per_frame: f64,
+    /// A frame that also rebuilds the topology (an LOD switch, a tear) in
+    /// a kept `Tessellation`, reusing its buffers, ms.
+    ms_with_topology: f64,
+    /// The first frame: a new `Tessellation`, its memory freshly allocated, ms.
+    ms_first: f64,
+    /// Copying the particles out of the solver, which streaming pays
+    /// anyway and which is not in the two figures above, ms.
+    particles_ms: f64,
     vertices: usize,
+    /// Vertices per second at `ms_per_frame`.
     vertices_per_s: f64,
-    /// Fraction of a 60 Hz tick (16.7 ms) one frame takes.
+    /// Fraction of a 60 Hz tick (16.7 ms) `ms_per_frame` takes.
     tick_fraction: f64,
 }
 
+/// Mean seconds per call of `f`, over at least `seconds` and 3 calls.
+fn per_call(seconds: f64, mut f: impl FnMut()) -> f64 {
+    let start = Instant::now();
+    let mut calls = 0u32;
+    while calls < 3 || start.elapsed().as_secs_f64() < seconds {
+        f();
+        calls += 1;
+    }
+    start.elapsed().as_secs_f64() / calls as f64
+}
+
 fn run_tessellation(args: &BenchArgs) -> Result<()> {
-    use twill_sim::tessellate::Scale;
+    use twill_sim::tessellate::{
+        self, Fabric, Options, Patch, Region, Scale, Tessellation, YarnStyle,
+    };
     if !args.json {
         println!(
             "twill bench --tessellation: the bench curtain after 30 ticks, whole fabric at one scale, {} thread(s)",
             rayon::current_num_threads()
         );
         println!(
-            "{:>6} {:>6} {:>10} {:>12} {:>14} {:>10}",
-            "scale", "size", "ms/frame", "vertices", "vertices/s", "of a tick"
+            "{:>6} {:>6} {:>10} {:>13} {:>10} {:>12} {:>10} {:>12} {:>10}",
+            "scale",
+            "size",
+            "ms/frame",
+            "+topology ms",
+            "first ms",
+            "particles ms",
+            "vertices",
+            "vertices/s",
+            "of a tick"
         );
     }
     for &size in &args.sizes {
@@ -270,35 +303,70 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
         for _ in 0..30 {
             solver.tick(&scene);
         }
-        for (name, scale) in [
-            ("panel", Scale::Panel),
-            ("yarn", Scale::Yarn),
-            ("fiber", Scale::Fiber),
+        let particles_s = per_call(args.seconds / 4.0, || {
+            std::hint::black_box(solver.particles());
+        });
+        let particles = solver.particles();
+        let spec = solver.spec();
+        let fabric = Fabric {
+            particles: &particles,
+            connectivity: solver.connectivity(),
+            draft: &spec.draft,
+            spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+            yarn_diameter_m: spec.yarn_diameter_m,
+        };
+        // Ribbons face an eye a metre in front of the curtain.
+        let eye = particles.point(size / 2, size / 2) + glam::Vec3::new(0.0, 0.0, 1.0);
+        for (name, scale, yarn_style) in [
+            ("panel", Scale::Panel, YarnStyle::Tube),
+            ("yarn", Scale::Yarn, YarnStyle::Tube),
+            ("ribbon", Scale::Yarn, YarnStyle::Ribbon { eye }),
+            ("fiber", Scale::Fiber, YarnStyle::Tube),
         ] {
-            let start = Instant::now();
-            let mut frames = 0u32;
-            let mut vertices = 0;
-            while frames < 2 || start.elapsed().as_secs_f64() < args.seconds {
-                vertices = crate::export::geometry_of(&solver, scale).vertex_count();
-                frames += 1;
-            }
-            let ms = 1e3 * start.elapsed().as_secs_f64() / frames as f64;
+            let options = Options {
+                yarn_style,
+                ..Options::default()
+            };
+            let patches = [Patch {
+                region: Region::whole(&particles),
+                scale,
+                distance: 0.0,
+            }];
+            let first = per_call(args.seconds / 3.0, || {
+                std::hint::black_box(tessellate::tessellate(&fabric, &patches, &options));
+            });
+            let mut kept = Tessellation::new(&fabric, &patches, &options);
+            let with_topology = per_call(args.seconds / 3.0, || {
+                kept.rebuild(&fabric, &patches, &options);
+            });
+            let refresh = per_call(args.seconds / 3.0, || {
+                let rebuilt = kept.update(&fabric, &patches, &options);
+                debug_assert!(!rebuilt);
+            });
+            let vertices = kept.geometry().vertex_count();
+            let ms = 1e3 * refresh;
             let row = TessRow {
                 scale: name,
                 size,
                 ms_per_frame: ms,
+                ms_with_topology: 1e3 * with_topology,
+                ms_first: 1e3 * first,
+                particles_ms: 1e3 * particles_s,
                 vertices,
-                vertices_per_s: vertices as f64 / (ms / 1e3),
+                vertices_per_s: vertices as f64 / refresh,
                 tick_fraction: ms / (1e3 / 60.0),
             };
             if args.json {
                 println!("{}", serde_json::to_string(&row)?);
             } else {
                 println!(
-                    "{:>6} {:>5}² {:>10.2} {:>12} {:>13.1}M {:>9.2}",
+                    "{:>6} {:>5}² {:>10.2} {:>13.2} {:>10.2} {:>12.2} {:>10} {:>11.1}M {:>10.2}",
                     row.scale,
                     row.size,
                     row.ms_per_frame,
+                    row.ms_with_topology,
+                    row.ms_first,
+                    row.particles_ms,
                     row.vertices,
                     row.vertices_per_s / 1e6,
                     row.tick_fraction

@@ -22,6 +22,34 @@
 //! assert!(!report.restored);
 //! ```
 
+/// Defines `$name` as `$imp` compiled for AVX2 where the CPU has it (twice
+/// the lanes of the baseline SSE2 build), chosen at run time. Rust never
+/// fuses a multiply and an add on its own, so both builds compute
+/// bit-identical results; only the hot kernels (lattice, tessellation) get this.
+macro_rules! avx2_dispatch {
+    ($(#[$meta:meta])* fn $name:ident => $imp:ident($($arg:ident: $ty:ty),* $(,)?)) => {
+        $(#[$meta])*
+        #[allow(clippy::too_many_arguments)]
+        #[inline]
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx2($($arg: $ty),*) {
+                    $imp($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above, and
+                    // `avx2` needs nothing else beyond the baseline target.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $imp($($arg),*)
+        }
+    };
+}
+
 pub mod connectivity;
 pub mod cut;
 pub mod draft;

@@ -1,7 +1,9 @@
 //! Tessellation at the three scales and level of detail.
 
 use glam::Vec3;
-use twill_sim::tessellate::{self, Fabric, Geometry, Lod, Options, Region, Scale, YarnStyle};
+use twill_sim::tessellate::{
+    self, Fabric, Geometry, Lod, Options, Patch, Region, Scale, YarnStyle,
+};
 use twill_sim::*;
 
 const SPACING_M: f32 = 4e-3;
@@ -175,19 +177,22 @@ fn a_plain_weave_weft_yarn_crosses_over_and_under_the_warp_as_drafted() {
         yarn_diameter_m: s.spec().yarn_diameter_m,
     };
     let h = s.spec().yarn_diameter_m;
-    let mut mesh = tessellate::TriangleMesh::default();
     // Weft yarn t = 1 only.
-    tessellate::yarns(
-        &fabric.prepare(),
-        Region {
-            s0: 0,
-            s1: 9,
-            t0: 1,
-            t1: 2,
-        },
+    let mesh = tessellate::tessellate(
+        &fabric,
+        &[Patch {
+            region: Region {
+                s0: 0,
+                s1: 9,
+                t0: 1,
+                t1: 2,
+            },
+            scale: Scale::Yarn,
+            distance: 0.0,
+        }],
         &o,
-        &mut mesh,
-    );
+    )
+    .triangles;
     let k = o.yarn_samples_per_link;
     let ring_centre = |r: usize| -> Vec3 {
         (0..o.tube_sides)
@@ -232,16 +237,26 @@ fn patches_meet_without_seams() {
         spacing_m: (SPACING_M, SPACING_M),
         yarn_diameter_m: s.spec().yarn_diameter_m,
     };
-    let mut whole = tessellate::TriangleMesh::default();
-    let prepared = fabric.prepare();
-    tessellate::panel(&prepared, Region::whole(&p), &mut whole);
-    let mut parts = tessellate::TriangleMesh::default();
+    let panels = |regions: &[Region]| {
+        let patches: Vec<Patch> = regions
+            .iter()
+            .map(|&region| Patch {
+                region,
+                scale: Scale::Panel,
+                distance: 0.0,
+            })
+            .collect();
+        tessellate::tessellate(&fabric, &patches, &Options::default()).triangles
+    };
+    let whole = panels(&[Region::whole(&p)]);
     // Four patches of unequal size: [0, 8) and [8, 20) each way.
+    let mut quarters = Vec::new();
     for (s0, s1) in [(0, 8), (8, 20)] {
         for (t0, t1) in [(0, 8), (8, 20)] {
-            tessellate::panel(&prepared, Region { s0, s1, t0, t1 }, &mut parts);
+            quarters.push(Region { s0, s1, t0, t1 });
         }
     }
+    let parts = panels(&quarters);
     // Same triangles (as positions) and, at every shared position, the same normal.
     let tri_set = |mesh: &tessellate::TriangleMesh| {
         let mut v: Vec<[u32; 9]> = mesh
@@ -408,6 +423,123 @@ fn the_drawdown_texture_is_the_draft() {
                 draft.weft_colour(t)
             };
             assert_eq!(texel, expected.0);
+        }
+    }
+}
+
+#[test]
+fn a_kept_tessellation_refreshes_to_exactly_what_a_fresh_one_builds() {
+    // A hanging fabric in a breeze, its 16² patches at all three scales.
+    let mut s = flat(40, 40);
+    s.pin(Pin::at(0, 0)).unwrap();
+    s.pin(Pin::at(39, 0)).unwrap();
+    let scene = Scene {
+        wind: Wind::steady(Vec3::new(0.5, 0.0, 1.0)),
+        colliders: vec![],
+    };
+    let eye = Vec3::new(0.0, 0.0, 0.3);
+    let mut patches = Vec::new();
+    for (i, (s0, t0)) in [0, 16, 32]
+        .into_iter()
+        .flat_map(|t0| [0, 16, 32].map(|s0| (s0, t0)))
+        .enumerate()
+    {
+        patches.push(Patch {
+            region: Region {
+                s0,
+                s1: (s0 + 16).min(40),
+                t0,
+                t1: (t0 + 16).min(40),
+            },
+            scale: [Scale::Fiber, Scale::Yarn, Scale::Panel][i % 3],
+            distance: 0.0,
+        });
+    }
+    let mut kept: Option<tessellate::Tessellation> = None;
+    let mut rebuilds = Vec::new();
+    for frame in 0..6 {
+        for _ in 0..5 {
+            s.tick(&scene);
+        }
+        if frame == 3 {
+            // A tear changes the topology.
+            s.cut(&Cut::segment(
+                Vec3::new(0.06, 0.2, -1.0),
+                Vec3::new(0.06, -1.0, 1.0),
+            ))
+            .unwrap();
+        }
+        let p = s.particles();
+        let fabric = Fabric {
+            particles: &p,
+            connectivity: s.connectivity(),
+            draft: &s.spec().draft,
+            spacing_m: (SPACING_M, SPACING_M),
+            yarn_diameter_m: s.spec().yarn_diameter_m,
+        };
+        for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye }] {
+            let o = Options {
+                yarn_style: style,
+                ..Options::default()
+            };
+            let fresh = tessellate::tessellate(&fabric, &patches, &o);
+            check_buffers(&fresh);
+            if matches!(style, YarnStyle::Tube) {
+                let rebuilt = match kept.as_mut() {
+                    Some(t) => t.update(&fabric, &patches, &o),
+                    None => {
+                        kept = Some(tessellate::Tessellation::new(&fabric, &patches, &o));
+                        true
+                    }
+                };
+                rebuilds.push(rebuilt);
+                assert!(
+                    kept.as_ref().unwrap().geometry() == &fresh,
+                    "frame {frame}: the refreshed buffers equal a fresh build"
+                );
+            }
+        }
+    }
+    // Built once, rebuilt for the tear, refreshed in place otherwise.
+    assert_eq!(rebuilds, [true, false, false, true, false, false]);
+}
+
+#[test]
+fn a_collapsed_fabric_still_gives_finite_unit_normals_at_every_scale() {
+    // Every particle at one point, and one row folded back onto itself:
+    // zero tangents and zero normals everywhere, which the vector paths
+    // hand to their scalar fallbacks.
+    let s = flat(9, 6);
+    let (m, n) = (9, 6);
+    let mut p = s.particles();
+    for (i, q) in p.weft.iter_mut().enumerate() {
+        *q = if i / m == 2 {
+            Vec3::new((i % 2) as f32 * 1e-3, 0.0, 0.0)
+        } else {
+            Vec3::ZERO
+        };
+    }
+    p.warp.iter_mut().for_each(|q| *q = Vec3::ZERO);
+    let fabric = Fabric {
+        particles: &p,
+        connectivity: s.connectivity(),
+        draft: &s.spec().draft,
+        spacing_m: (SPACING_M, SPACING_M),
+        yarn_diameter_m: s.spec().yarn_diameter_m,
+    };
+    for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye: Vec3::ZERO }] {
+        let o = Options {
+            yarn_style: style,
+            ..Options::default()
+        };
+        for scale in [Scale::Panel, Scale::Yarn, Scale::Fiber] {
+            let g = tessellate::tessellate_at(&fabric, scale, &o);
+            check_buffers(&g);
+            assert!(g.vertex_count() > 0);
+            assert_eq!(
+                g.vertex_count(),
+                tessellate::patch_vertices(Region::whole(&p), m, n, scale, &o)
+            );
         }
     }
 }

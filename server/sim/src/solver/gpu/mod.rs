@@ -4,7 +4,7 @@
 //! **What lives where.** Particle state (three rotating position buffers,
 //! the tick-start copy and the rollback checkpoint), link statics
 //! (connectivity as gains, rest lengths), inverse masses and tethers stay
-//! resident on the GPU. A *host mirror* — a [`CpuSolver`] that never steps —
+//! resident on the GPU. A *host mirror* — a [`CpuSolver`](crate::CpuSolver) that never steps —
 //! keeps what commands need: the spec, pins, the connectivity matrices and
 //! the geodesic tethers. Commands run on the mirror (reading positions back
 //! first where they need them: pin, cut, save); what they change goes up
@@ -17,10 +17,10 @@
 //! the small report — max strain, a non-finite flag, the links past their
 //! tear strain as a compact list, kinetic energy partial sums — into a
 //! mapped buffer. The host waits for that report (a tick's tears must be
-//! known when it returns), applies the tear rule ([`super::cpu::TEAR_TICKS`])
+//! known when it returns), applies the tear rule (`TEAR_TICKS`)
 //! on the mirror and uploads the changed gain rows.
 //!
-//! **Streaming.** Once [`Solver::particles`] has been asked for, each tick
+//! **Streaming.** Once [`Solver::particles`](crate::Solver::particles) has been asked for, each tick
 //! also copies its final positions into one of two staging buffers, in the
 //! same submission; `particles()` reads the one the last tick filled while
 //! the next tick writes the other, so reading never waits on the GPU.
