@@ -60,7 +60,6 @@ fn zlib(bytes: &[u8], level: u8) -> Vec<u8> {
 pub struct Encoded {
     frame: pb::GeometryFrame,
     pub without_topology: Bytes,
-    geometry: tessellate::Geometry,
     patches: Vec<Patch>,
     level: u8,
     with_topology: std::cell::OnceCell<Bytes>,
@@ -75,16 +74,15 @@ fn body(f: pb::GeometryFrame) -> Bytes {
     )
 }
 
+/// Encode the positions and normals of `g`, the tessellation of `patches`.
 pub fn encode(
     fabric_id: u32,
     tick: u64,
-    fabric: &Fabric,
+    g: &tessellate::Geometry,
     patches: &[Patch],
-    options: &Options,
     topology_id: u64,
     level: u8,
 ) -> Encoded {
-    let g = tessellate::tessellate(fabric, patches, options);
     let (tri, lines) = (&g.triangles, &g.lines);
     let points: Vec<[f32; 3]> = tri
         .positions
@@ -126,7 +124,6 @@ pub fn encode(
     Encoded {
         without_topology: body(frame.clone()),
         frame,
-        geometry: g,
         patches: patches.to_vec(),
         level,
         with_topology: std::cell::OnceCell::new(),
@@ -134,12 +131,12 @@ pub fn encode(
 }
 
 impl Encoded {
-    /// The frame with its topology.
-    pub fn with_topology(&self) -> Bytes {
+    /// The frame with its topology, taken from `g`: any tessellation of
+    /// the same plan (the topology does not change with the frame).
+    pub fn with_topology(&self, g: &tessellate::Geometry) -> Bytes {
         self.with_topology
             .get_or_init(|| {
-                let (tri, lines, level) =
-                    (&self.geometry.triangles, &self.geometry.lines, self.level);
+                let (tri, lines, level) = (&g.triangles, &g.lines, self.level);
                 let indices: Vec<u8> = tri.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
                 let colors: Vec<u8> = tri
                     .colors

@@ -23,6 +23,7 @@ use prost::Message;
 use tokio::sync::{Notify, mpsc};
 use twill_proto::codec::{self, Grid};
 use twill_proto::v1 as pb;
+use twill_sim::tessellate::Tessellation;
 use twill_sim::{Draft, Edge, LinkDir, LinkId, Model, Pin, PinWhich, Scene, SimParams, Solver};
 
 use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
@@ -1826,6 +1827,14 @@ struct GeometryClient {
     frames: Arc<FrameQueue>,
 }
 
+/// Tessellations a geometry worker keeps beyond those in use, to rebuild
+/// instead of allocating anew when a plan changes.
+const SPARE_TESSELLATIONS: usize = 2;
+
+/// A fabric absent from this many geometry jobs in a row loses its kept
+/// tessellations (a few seconds at 60 Hz with a handful of fabrics).
+const FORGET_AFTER_JOBS: u64 = 600;
+
 /// Tessellation runs here, off the session thread, so a geometry client
 /// never delays the tick: the session hands over one job at a time and, while
 /// the worker is busy, skips (and counts) geometry frames.
@@ -1834,7 +1843,19 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
     let metrics = &ctx.metrics;
     // (client, fabric) → (subscription epoch, topology sent).
     let mut sent: HashMap<(ClientId, u32), (u64, u64)> = HashMap::new();
+    // (fabric, topology) → its tessellation, kept from job to job so that a
+    // frame of an unchanged plan only refreshes positions and normals.
+    let mut kept: HashMap<(u32, u64), Tessellation> = HashMap::new();
+    let mut spare: Vec<Tessellation> = Vec::new();
+    // Fabric → the job that last named it, to forget fabrics no one
+    // subscribes to any more (or that were removed).
+    let mut last_job: HashMap<u32, u64> = HashMap::new();
+    let mut jobs = 0u64;
     while let Ok(job) = rx.recv() {
+        jobs += 1;
+        last_job.insert(job.fabric, jobs);
+        last_job.retain(|_, &mut j| jobs - j < FORGET_AFTER_JOBS);
+        kept.retain(|(f, _), _| last_job.contains_key(f));
         let fabric = twill_sim::tessellate::Fabric {
             particles: &job.particles,
             connectivity: &job.connectivity,
@@ -1843,6 +1864,7 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
             yarn_diameter_m: job.yarn_diameter_m,
         };
         let mut cache: HashMap<(u64, Option<[u32; 3]>), crate::geometry::Encoded> = HashMap::new();
+        let mut used = BTreeSet::new();
         for GeometryClient {
             id,
             epoch,
@@ -1860,15 +1882,39 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
                     .then(|| eye.unwrap_or_default().to_array().map(f32::to_bits)),
             );
             let t0 = Instant::now();
+            let kept_key = (job.fabric, topology);
+            if let Some(t) = kept.get_mut(&kept_key) {
+                if !cache.contains_key(&key) {
+                    t.update(&fabric, &patches, &options);
+                }
+            } else {
+                // A new plan (an LOD switch, a tear): rebuild a spare one so
+                // its buffers' memory is reused.
+                let t = match spare.pop() {
+                    Some(mut t) => {
+                        t.rebuild(&fabric, &patches, &options);
+                        t
+                    }
+                    None => Tessellation::new(&fabric, &patches, &options),
+                };
+                kept.insert(kept_key, t);
+            }
+            let tessellation = &kept[&kept_key];
+            used.insert(topology);
             let encoded = cache.entry(key).or_insert_with(|| {
                 crate::geometry::encode(
-                    job.fabric, job.tick, &fabric, &patches, &options, topology, level,
+                    job.fabric,
+                    job.tick,
+                    tessellation.geometry(),
+                    &patches,
+                    topology,
+                    level,
                 )
             });
             metrics.frame_encode.observe(t0.elapsed().as_secs_f64());
             let first = sent.get(&(*id, job.fabric)) != Some(&(*epoch, topology));
             let bytes = if first {
-                encoded.with_topology()
+                encoded.with_topology(tessellation.geometry())
             } else {
                 encoded.without_topology.clone()
             };
@@ -1888,6 +1934,20 @@ fn geometry_worker(rx: Receiver<GeometryJob>, ctx: Arc<ServerCtx>) {
                 {
                     sent.remove(&(*id, lost.fabric));
                 }
+            }
+        }
+        // Keep only the tessellations this fabric's clients use now; a few
+        // others stay as spares for the next new plan.
+        let stale: Vec<(u32, u64)> = kept
+            .keys()
+            .filter(|&&(f, t)| f == job.fabric && !used.contains(&t))
+            .copied()
+            .collect();
+        for k in stale {
+            if let Some(t) = kept.remove(&k)
+                && spare.len() < SPARE_TESSELLATIONS
+            {
+                spare.push(t);
             }
         }
         // Forget clients that no longer subscribe to this fabric.

@@ -111,6 +111,7 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         );
         assert_eq!(t.line_vertices, 0);
         let first = c.geometry[&id].topology_id;
+        let start_positions = c.geometry[&id].positions.clone();
         // Later frames: positions only, same topology, indices in range.
         let before = c.geometry[&id].topologies;
         for _ in 0..20 {
@@ -122,6 +123,15 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         let v = &c.geometry[&id];
         assert_eq!(v.topologies, before);
         assert!(v.frames >= 20);
+        // The server refreshes its kept tessellation: the curtain moves in
+        // the wind, and so do the vertices.
+        let moved = v
+            .positions
+            .iter()
+            .zip(&start_positions)
+            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
+            .fold(0.0f32, f32::max);
+        assert!(moved > 1e-4, "vertices moved {moved} m in 20 frames");
         assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
         assert_eq!(v.normals.len(), t.triangle_vertices as usize);
         assert!(
