@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use glam::{Quat, Vec3};
 use rerun::{RecordingStream, RecordingStreamResult};
 use serde::{Deserialize, Serialize};
-use twill_sim::tessellate::{self, Scale};
+use twill_sim::tessellate::{self, Scale, Tessellation};
 use twill_sim::{Collider, LinkDir, Shape};
 
 use crate::frame::{FabricFrame, Frame};
@@ -50,6 +50,9 @@ impl Default for Options {
 struct Logged {
     /// The mesh topology the viewer has (indices, colours, UVs).
     topology: Option<u64>,
+    /// The fabric's tessellation, kept so that a frame of the same topology
+    /// only refreshes positions and normals.
+    tessellation: Option<Tessellation>,
 }
 
 /// Logs frames to a recording stream. Keeps what it already logged, so that
@@ -127,10 +130,10 @@ impl Recorder {
             self.fabrics.remove(&id);
         }
         for fabric in &frame.fabrics {
-            let logged = self
-                .fabrics
-                .entry(fabric.id)
-                .or_insert(Logged { topology: None });
+            let logged = self.fabrics.entry(fabric.id).or_insert(Logged {
+                topology: None,
+                tessellation: None,
+            });
             log_fabric(rec, &self.options, fabric, logged)?;
         }
 
@@ -257,6 +260,27 @@ fn positions(points: &[Vec3]) -> impl Iterator<Item = [f32; 3]> + '_ {
     points.iter().map(|p| p.to_array())
 }
 
+/// The whole fabric at `scale`, refreshed in `kept` (built there first).
+fn tessellation<'k>(
+    kept: &'k mut Option<Tessellation>,
+    fabric: &tessellate::Fabric,
+    scale: Scale,
+) -> &'k tessellate::Geometry {
+    let patches = [tessellate::Patch {
+        region: tessellate::Region::whole(fabric.particles),
+        scale,
+        distance: 0.0,
+    }];
+    let options = tessellate::Options::default();
+    match kept {
+        Some(t) => {
+            t.update(fabric, &patches, &options);
+        }
+        None => *kept = Some(Tessellation::new(fabric, &patches, &options)),
+    }
+    kept.as_ref().expect("just set").geometry()
+}
+
 fn log_fabric(
     rec: &RecordingStream,
     options: &Options,
@@ -302,8 +326,7 @@ fn log_fabric(
     match options.scale {
         None => {}
         Some(Scale::Panel) => {
-            let g =
-                tessellate::tessellate_at(&fabric, Scale::Panel, &tessellate::Options::default());
+            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Panel);
             let mesh = &g.triangles;
             if full {
                 let colours = mesh
@@ -365,8 +388,7 @@ fn log_fabric(
             )?;
         }
         Some(Scale::Fiber) => {
-            let g =
-                tessellate::tessellate_at(&fabric, Scale::Fiber, &tessellate::Options::default());
+            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Fiber);
             let lines = &g.lines;
             let mut strips = Vec::with_capacity(lines.strip_count());
             let mut colours = Vec::with_capacity(lines.strip_count());
