@@ -337,9 +337,20 @@ impl Lattice {
                     for t in t0..t1 {
                         let row = &mut next_band
                             [(t - t0) * dims.row_len()..(t - t0 + 1) * dims.row_len()];
-                        let link_rows =
-                            |r: usize| &links[(r - base) * out_row..(r - base + 1) * out_row];
-                        integrate_row(&inputs, t, row, &link_rows, acc, inv_mass, particle_mass);
+                        let band = BandLinks {
+                            links,
+                            first_row: base,
+                            row_len: out_row,
+                        };
+                        integrate_row_dispatch(
+                            &inputs,
+                            t,
+                            row,
+                            &band,
+                            acc,
+                            inv_mass,
+                            particle_mass,
+                        );
                     }
                 },
             );
@@ -425,35 +436,37 @@ impl Lattice {
                     let lanes_used = rows.len() / row_len;
                     // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
                     lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
-                    for k in 0..lanes_used {
-                        let t = t0 + k;
-                        let row = &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                        let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                        let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
-                        for s in 0..m {
-                            lanes.x[s][k] = row[s];
-                            lanes.y[s][k] = row[m + s];
-                            lanes.z[s][k] = row[2 * m + s];
-                            lanes.rest[s][k] = st[s];
-                            lanes.gain[s][k] = st[m + s];
-                            lanes.w[s][k] = w[s];
+                    // In blocks of columns, so the lanes being written stay in L1.
+                    for block in (0..m).step_by(TRANSPOSE_BLOCK) {
+                        let cols = block..(block + TRANSPOSE_BLOCK).min(m);
+                        for k in 0..lanes_used {
+                            let t = t0 + k;
+                            let row =
+                                &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
+                            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                            let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                            for s in cols.clone() {
+                                lanes.x[s][k] = row[s];
+                                lanes.y[s][k] = row[m + s];
+                                lanes.z[s][k] = row[2 * m + s];
+                                lanes.rest[s][k] = st[s];
+                                lanes.gain[s][k] = st[m + s];
+                                lanes.w[s][k] = w[s];
+                            }
                         }
                     }
-                    for iteration in first..first + count {
-                        let backward = iteration % 2 == 1;
-                        for step in 0..m - 1 {
-                            let s = if backward { m - 2 - step } else { step };
-                            lanes.project(s, bound, omega);
-                        }
-                    }
+                    weft_sweeps_dispatch(lanes, m, first, count, bound, omega);
                     // Transpose out.
-                    for k in 0..lanes_used {
-                        let row =
-                            &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                        for s in 0..m {
-                            row[s] = lanes.x[s][k];
-                            row[m + s] = lanes.y[s][k];
-                            row[2 * m + s] = lanes.z[s][k];
+                    for block in (0..m).step_by(TRANSPOSE_BLOCK) {
+                        let cols = block..(block + TRANSPOSE_BLOCK).min(m);
+                        for k in 0..lanes_used {
+                            let row =
+                                &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
+                            for s in cols.clone() {
+                                row[s] = lanes.x[s][k];
+                                row[m + s] = lanes.y[s][k];
+                                row[2 * m + s] = lanes.z[s][k];
+                            }
                         }
                     }
                 },
@@ -572,8 +585,6 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let points = dims.m * dims.n;
-        // Per row: gather each slot's anchor into runs of `m`, then project in
-        // one branch-free loop per slot and species (vectorised).
         self.next
             .par_chunks_mut(dims.row_len())
             .enumerate()
@@ -584,32 +595,9 @@ impl Lattice {
                         let ids = &plan.index[slot * points + t * m..][..m];
                         for sp in 0..dims.species {
                             let bound = &plan.bound[(sp * K + slot) * points + t * m..][..m];
-                            let (cx, rest) = gathered.split_at_mut(m);
-                            let (cy, cz) = rest.split_at_mut(m);
-                            for s in 0..m {
-                                let c = anchors[ids[s] as usize][sp];
-                                (cx[s], cy[s], cz[s]) = (c.x, c.y, c.z);
-                            }
                             let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
                             let (y, z) = rest_row.split_at_mut(m);
-                            let (x, y, z, cx, cy, cz) = (
-                                &mut x[..m],
-                                &mut y[..m],
-                                &mut z[..m],
-                                &cx[..m],
-                                &cy[..m],
-                                &cz[..m],
-                            );
-                            for s in 0..m {
-                                let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
-                                let len2 = dx * dx + dy * dy + dz * dz;
-                                let over = len2 > bound[s] * bound[s];
-                                let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
-                                // Select, not scale by 1: cx + (x − cx) need not round back to x.
-                                x[s] = if over { cx[s] + dx * k } else { x[s] };
-                                y[s] = if over { cy[s] + dy * k } else { y[s] };
-                                z[s] = if over { cz[s] + dz * k } else { z[s] };
-                            }
+                            tether_row_dispatch(anchors, sp, ids, bound, [x, y, z], gathered);
                         }
                     }
                 },
@@ -877,6 +865,70 @@ fn sub(dst: &mut [f32], src: &[f32]) {
 fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
     for (d, s) in dst.iter_mut().zip(src) {
         *d += *s * k;
+    }
+}
+
+avx2_dispatch! {
+    /// [`weft_sweeps`], vectorized 8 lanes wide where the CPU can.
+    fn weft_sweeps_dispatch => weft_sweeps(lanes: &mut Lanes, m: usize, first: u32, count: u32, bound: f32, omega: f32)
+}
+
+/// Sweeps `first..first + count` over the weft links of transposed rows
+/// (odd ones backward).
+#[inline(always)]
+fn weft_sweeps(lanes: &mut Lanes, m: usize, first: u32, count: u32, bound: f32, omega: f32) {
+    for iteration in first..first + count {
+        let backward = iteration % 2 == 1;
+        for step in 0..m - 1 {
+            let s = if backward { m - 2 - step } else { step };
+            lanes.project(s, bound, omega);
+        }
+    }
+}
+
+avx2_dispatch! {
+    /// [`tether_row`], vectorized 8 lanes wide where the CPU can.
+    fn tether_row_dispatch => tether_row(anchors: &[[Vec3; 2]], sp: usize, ids: &[u32], bound: &[f32], xyz: [&mut [f32]; 3], gathered: &mut [f32])
+}
+
+/// One tether slot of one row of species `sp`: gather each point's anchor
+/// into runs, then pull every point farther than its bound back onto it in
+/// one branch-free loop. All slices but `gathered` (3·len) have one length.
+#[inline(always)]
+fn tether_row(
+    anchors: &[[Vec3; 2]],
+    sp: usize,
+    ids: &[u32],
+    bound: &[f32],
+    xyz: [&mut [f32]; 3],
+    gathered: &mut [f32],
+) {
+    let m = ids.len();
+    let (cx, rest) = gathered.split_at_mut(m);
+    let (cy, cz) = rest.split_at_mut(m);
+    for s in 0..m {
+        let c = anchors[ids[s] as usize][sp];
+        (cx[s], cy[s], cz[s]) = (c.x, c.y, c.z);
+    }
+    let [x, y, z] = xyz;
+    let (x, y, z, cx, cy, cz, bound) = (
+        &mut x[..m],
+        &mut y[..m],
+        &mut z[..m],
+        &cx[..m],
+        &cy[..m],
+        &cz[..m],
+        &bound[..m],
+    );
+    for s in 0..m {
+        let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
+        let len2 = dx * dx + dy * dy + dz * dz;
+        let over = len2 > bound[s] * bound[s];
+        let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
+        // Select, not scale by 1: cx + (x − cx) need not round back to x.
+        x[s] = if over { cx[s] + dx * k } else { x[s] };
+        y[s] = if over { cy[s] + dy * k } else { y[s] };
+        z[s] = if over { cz[s] + dz * k } else { z[s] };
     }
 }
 
@@ -1475,17 +1527,34 @@ impl LinkInputs<'_> {
     }
 }
 
+avx2_dispatch! {
+    /// [`integrate_row`], vectorized 8 lanes wide where the CPU can.
+    fn integrate_row_dispatch => integrate_row(inp: &LinkInputs, t: usize, next_row: &mut [f32], band: &BandLinks, acc: &mut [f32], inv_mass: &[f32], particle_mass: f32)
+}
+
+/// A band's link output: rows of `row_len` floats from origin row `first_row` on.
+struct BandLinks<'a> {
+    links: &'a [f32],
+    first_row: usize,
+    row_len: usize,
+}
+
 /// Gather the forces on every particle of row `t` and take the Verlet step
-/// into `next_row`. `link_rows(r)` is the link output of origin row `r`.
-fn integrate_row<'b>(
+/// into `next_row`, the link output of origin rows coming from `band`.
+#[inline(always)]
+fn integrate_row(
     inp: &LinkInputs,
     t: usize,
     next_row: &mut [f32],
-    link_rows: &dyn Fn(usize) -> &'b [f32],
+    band: &BandLinks,
     acc: &mut [f32],
     inv_mass: &[f32],
     particle_mass: f32,
 ) {
+    let link_rows = |r: usize| {
+        let i = r - band.first_row;
+        &band.links[i * band.row_len..(i + 1) * band.row_len]
+    };
     let dims = inp.dims;
     let m = dims.m;
     let ctx = inp.ctx;
@@ -1559,6 +1628,9 @@ pub(crate) struct TetherPlan {
     /// `[species][slot][point]`: largest distance from the anchor, m.
     pub bound: Vec<f32>,
 }
+
+/// Columns per block of the transposition into and out of [`Lanes`].
+const TRANSPOSE_BLOCK: usize = 16;
 
 /// Rows a weft strain-limiting sweep advances in lockstep.
 const SWEEP_ROWS: usize = 16;
