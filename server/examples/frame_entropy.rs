@@ -1,0 +1,74 @@
+//! How far the particle frame coding is from what its residuals allow:
+//! `cargo run --release -p twill-server --example frame_entropy -- [size]`.
+//!
+//! Runs the demo fabric (2 s to settle), keyframes it on the server's grid,
+//! then codes a second of deltas against that keyframe as the server does,
+//! and prints bytes per particle at zlib levels 1 (the server's default) and
+//! 9 beside the order-0 entropy of the planar-prediction residuals the
+//! coder sees: no entropy coder of these residuals does better than that.
+
+use std::collections::HashMap;
+
+use twill_proto::codec::{self, Grid};
+use twill_server::backend::Backend;
+use twill_server::demo;
+
+fn main() -> anyhow::Result<()> {
+    let size: usize = std::env::args().nth(1).map_or(Ok(128), |s| s.parse())?;
+    let (mut solver, scene) = demo::demo_fabric(&Backend::cpu(), size)?;
+    for _ in 0..120 {
+        solver.tick(&scene);
+    }
+    let points = |s: &dyn twill_sim::Solver| -> Vec<[f32; 3]> {
+        let p = s.particles();
+        p.weft.iter().chain(&p.warp).map(|v| v.to_array()).collect()
+    };
+    let n = size * size;
+    let particles = points(&*solver).len();
+    let key_points = points(&*solver);
+    let grid = Grid::around(&key_points, 0.05);
+    let key = grid
+        .quantize(&key_points)
+        .ok_or_else(|| anyhow::anyhow!("the keyframe does not quantize"))?;
+    let (mut level1, mut level9, mut frames) = (0usize, 0usize, 0usize);
+    let mut histogram: HashMap<i32, f64> = HashMap::new();
+    for _ in 0..59 {
+        solver.tick(&scene);
+        let Some(q) = grid.quantize(&points(&*solver)) else {
+            break; // left the keyframe's box: the server would keyframe again
+        };
+        level1 += codec::encode_delta(&q, &key, n, size, 1).len();
+        level9 += codec::encode_delta(&q, &key, n, size, 9).len();
+        frames += 1;
+        let delta: Vec<i32> = q.iter().zip(&key).map(|(&a, &b)| a as i32 - b as i32).collect();
+        for plane in delta.chunks(n) {
+            for t in 1..size {
+                for s in 1..size {
+                    let j = t * size + s;
+                    let guess = plane[j - 1] + plane[j - size] - plane[j - size - 1];
+                    *histogram.entry(plane[j] - guess).or_default() += 1.0;
+                }
+            }
+        }
+    }
+    let total: f64 = histogram.values().sum();
+    let bits: f64 = histogram
+        .values()
+        .map(|&c| -(c / total) * (c / total).log2())
+        .sum();
+    let per = |bytes: usize| bytes as f64 / (frames * particles) as f64;
+    println!(
+        "{size}² demo fabric, {frames} deltas on a {:.1} µm grid step:",
+        1e6 * grid.error_bound().iter().fold(0.0f32, |a, &b| a.max(b)) * 2.0
+    );
+    println!(
+        "  coded: {:.2} B/particle (zlib level 1), {:.2} (level 9)",
+        per(level1),
+        per(level9)
+    );
+    println!(
+        "  order-0 entropy of the residuals: {bits:.2} bits per coordinate = {:.2} B/particle",
+        3.0 * bits / 8.0
+    );
+    Ok(())
+}
