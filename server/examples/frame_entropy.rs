@@ -6,6 +6,9 @@
 //! and prints bytes per particle at zlib levels 1 (the server's default) and
 //! 9 beside the order-0 entropy of the planar-prediction residuals the
 //! coder sees: no entropy coder of these residuals does better than that.
+//! For comparison, the same entropy under other predictors: median edge
+//! (LOCO-I), gradient along the row, and planar on the warp plane minus
+//! the weft plane (a pair moves together).
 
 use std::collections::HashMap;
 
@@ -31,7 +34,8 @@ fn main() -> anyhow::Result<()> {
         .quantize(&key_points)
         .ok_or_else(|| anyhow::anyhow!("the keyframe does not quantize"))?;
     let (mut level1, mut level9, mut frames) = (0usize, 0usize, 0usize);
-    let mut histogram: HashMap<i32, f64> = HashMap::new();
+    // planar (the coder's), median edge, gradient, planar of warp − weft
+    let mut histograms: Vec<HashMap<i32, f64>> = vec![HashMap::new(); 4];
     for _ in 0..59 {
         solver.tick(&scene);
         let Some(q) = grid.quantize(&points(&*solver)) else {
@@ -40,22 +44,56 @@ fn main() -> anyhow::Result<()> {
         level1 += codec::encode_delta(&q, &key, n, size, 1).len();
         level9 += codec::encode_delta(&q, &key, n, size, 9).len();
         frames += 1;
-        let delta: Vec<i32> = q.iter().zip(&key).map(|(&a, &b)| a as i32 - b as i32).collect();
-        for plane in delta.chunks(n) {
+        let delta: Vec<i32> = q
+            .iter()
+            .zip(&key)
+            .map(|(&a, &b)| a as i32 - b as i32)
+            .collect();
+        let mut pair_difference = delta.clone();
+        for axis in 0..3 {
+            for i in 0..n {
+                pair_difference[(2 * axis + 1) * n + i] -= delta[2 * axis * n + i];
+            }
+        }
+        for (plane, paired) in delta.chunks(n).zip(pair_difference.chunks(n)) {
             for t in 1..size {
                 for s in 1..size {
                     let j = t * size + s;
-                    let guess = plane[j - 1] + plane[j - size] - plane[j - size - 1];
-                    *histogram.entry(plane[j] - guess).or_default() += 1.0;
+                    let (a, b, c) = (plane[j - 1], plane[j - size], plane[j - size - 1]);
+                    let planar = a + b - c;
+                    let median = if c >= a.max(b) {
+                        a.min(b)
+                    } else if c <= a.min(b) {
+                        a.max(b)
+                    } else {
+                        planar
+                    };
+                    let gradient = if s + 1 < size {
+                        a + (plane[j - size + 1] - c) / 2
+                    } else {
+                        planar
+                    };
+                    let paired_planar =
+                        paired[j] - (paired[j - 1] + paired[j - size] - paired[j - size - 1]);
+                    for (h, residual) in histograms.iter_mut().zip([
+                        plane[j] - planar,
+                        plane[j] - median,
+                        plane[j] - gradient,
+                        paired_planar,
+                    ]) {
+                        *h.entry(residual).or_default() += 1.0;
+                    }
                 }
             }
         }
     }
-    let total: f64 = histogram.values().sum();
-    let bits: f64 = histogram
-        .values()
-        .map(|&c| -(c / total) * (c / total).log2())
-        .sum();
+    let entropy = |h: &HashMap<i32, f64>| {
+        let total: f64 = h.values().sum();
+        h.values()
+            .map(|&c| -(c / total) * (c / total).log2())
+            .sum::<f64>()
+    };
+    let bits = entropy(&histograms[0]);
     let per = |bytes: usize| bytes as f64 / (frames * particles) as f64;
     println!(
         "{size}² demo fabric, {frames} deltas on a {:.1} µm grid step:",
@@ -69,6 +107,12 @@ fn main() -> anyhow::Result<()> {
     println!(
         "  order-0 entropy of the residuals: {bits:.2} bits per coordinate = {:.2} B/particle",
         3.0 * bits / 8.0
+    );
+    println!(
+        "  other predictors, bits per coordinate: median edge {:.2}, gradient {:.2}, warp predicted from weft {:.2}",
+        entropy(&histograms[1]),
+        entropy(&histograms[2]),
+        entropy(&histograms[3])
     );
     Ok(())
 }
