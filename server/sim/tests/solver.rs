@@ -533,6 +533,13 @@ fn bend_and_shear_links_across_a_tear_carry_no_force() {
 }
 
 fn scripted_run(model: Model, threads: usize) -> FabricState {
+    scripted_run_reloading(model, threads, false)
+}
+
+/// The scripted run; with `reload`, the solver saves and reloads itself
+/// after every command, so nothing it derives from its state (tether plan,
+/// transposed link data, gains) survives from before the command.
+fn scripted_run_reloading(model: Model, threads: usize, reload: bool) -> FabricState {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -574,6 +581,14 @@ fn scripted_run(model: Model, threads: usize) -> FabricState {
             if tick == 45 {
                 s.move_pin(corner, Vec3::new(-0.05, 1.05, 0.02)).unwrap();
             }
+            if tick == 60 {
+                // A new pin: inverse masses and tethers change.
+                s.pin(Pin::at(16, 0)).unwrap();
+            }
+            if reload && [30, 45, 60].contains(&tick) {
+                let state = s.save();
+                s.load(&state).unwrap();
+            }
             s.tick(&scene);
         }
         s.save()
@@ -582,6 +597,23 @@ fn scripted_run(model: Model, threads: usize) -> FabricState {
 
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn state_derived_inside_the_solver_follows_every_command() {
+    // A run that reloads itself after each command (so it derives
+    // everything afresh) and one that keeps going must agree bit for bit:
+    // no cache survives a cut, a moved pin or a new pin.
+    for model in [Model::Pair, Model::Single] {
+        let kept = scripted_run_reloading(model, 2, false);
+        let reloaded = scripted_run_reloading(model, 2, true);
+        assert_eq!(
+            bits(&kept.positions),
+            bits(&reloaded.positions),
+            "{model:?}"
+        );
+        assert_eq!(kept.connectivity, reloaded.connectivity, "{model:?}");
+    }
 }
 
 #[test]

@@ -275,6 +275,7 @@ impl CpuSolver {
                 self.lattice.inv_mass[dims.scalar(pin.pin.s, pin.pin.t, sp)] = 0.0;
             }
         }
+        self.lattice.statics_changed();
     }
 
     fn point_in_range(&self, s: usize, t: usize) -> CommandResult<()> {

@@ -144,13 +144,19 @@ pub(crate) struct Lattice {
     pub mids: Vec<f32>,
     /// Air velocity sampled every [`WIND_GRID`] weave points this substep.
     wind_grid: Vec<Vec3>,
-    /// `[t][sp][m]`: inverse mass, 0 where pinned.
+    /// `[t][sp][m]`: inverse mass, 0 where pinned. Call
+    /// [`Lattice::statics_changed`] after writing it.
     pub inv_mass: Vec<f32>,
     /// `m` ones (see [`LinkInputs`]).
     ones: Vec<f32>,
     pub particle_mass: f32,
     /// Interlace sliding ratio (pair model), copied from the material.
     pub slide: f32,
+    /// Counts changes of `link_static` and `inv_mass`: `set_rest`,
+    /// `set_gain` and [`Lattice::statics_changed`] (which whoever writes
+    /// `inv_mass` calls) bump it, and copies derived from them compare it.
+    statics_version: u64,
+    weft_statics: WeftStaticsCache,
 }
 
 /// What one row contributes to a substep's measurements.
@@ -178,6 +184,8 @@ impl Lattice {
             ones: vec![1.0; dims.m],
             particle_mass,
             slide: 0.0,
+            statics_version: 0,
+            weft_statics: WeftStaticsCache::default(),
         }
     }
 
@@ -206,11 +214,13 @@ impl Lattice {
     pub fn set_rest(&mut self, g: usize, s: usize, t: usize, rest: f32) {
         let i = self.static_at(g, s, t);
         self.link_static[i] = rest;
+        self.statics_version += 1;
     }
 
     pub fn set_gain(&mut self, g: usize, s: usize, t: usize, gain: f32) {
         let i = self.static_at(g, s, t) + self.dims.m;
         self.link_static[i] = gain;
+        self.statics_version += 1;
     }
 
     pub fn position(&self, buf: &[f32], s: usize, t: usize, sp: usize) -> Vec3 {
@@ -424,38 +434,39 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let row_len = dims.row_len();
-        let stat_row = self.static_row_len();
-        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        self.refresh_weft_statics(g, sp);
+        let statics = &self.weft_statics.lanes;
         self.next
             .par_chunks_mut(SWEEP_ROWS * row_len)
-            .enumerate()
+            .zip(statics.par_chunks(3 * m))
             .for_each_init(
                 || Lanes::new(m),
-                |lanes, (chunk, rows)| {
-                    let t0 = chunk * SWEEP_ROWS;
+                |lanes, (rows, statics)| {
                     let lanes_used = rows.len() / row_len;
-                    // Transpose in: lane k is row t0 + k; missing rows stay inert (gain 0).
-                    lanes.gain.iter_mut().for_each(|g| *g = [0.0; SWEEP_ROWS]);
-                    // In blocks of columns, so the lanes being written stay in L1.
+                    // Transpose in (lane k is row k of the chunk), in blocks
+                    // of columns so the lanes being written stay in L1.
                     for block in (0..m).step_by(TRANSPOSE_BLOCK) {
                         let cols = block..(block + TRANSPOSE_BLOCK).min(m);
                         for k in 0..lanes_used {
-                            let t = t0 + k;
                             let row =
                                 &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                            let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                            let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
                             for s in cols.clone() {
                                 lanes.x[s][k] = row[s];
                                 lanes.y[s][k] = row[m + s];
                                 lanes.z[s][k] = row[2 * m + s];
-                                lanes.rest[s][k] = st[s];
-                                lanes.gain[s][k] = st[m + s];
-                                lanes.w[s][k] = w[s];
                             }
                         }
                     }
-                    weft_sweeps_dispatch(lanes, m, first, count, bound, omega);
+                    let (rest, others) = statics.split_at(m);
+                    let (gain, w) = others.split_at(m);
+                    weft_sweeps_dispatch(
+                        lanes,
+                        WeftStatics { rest, gain, w },
+                        first,
+                        count,
+                        bound,
+                        omega,
+                    );
                     // Transpose out.
                     for block in (0..m).step_by(TRANSPOSE_BLOCK) {
                         let cols = block..(block + TRANSPOSE_BLOCK).min(m);
@@ -471,6 +482,49 @@ impl Lattice {
                     }
                 },
             );
+    }
+
+    /// Rebuild the transposed rest lengths, gains and inverse masses of the
+    /// weft sweeps of group `g`, species `sp`, if they are not those of the
+    /// current statics (see [`Lattice::statics_version`]).
+    fn refresh_weft_statics(&mut self, g: usize, sp: usize) {
+        let key = (self.statics_version, g, sp);
+        if self.weft_statics.key == Some(key) {
+            return;
+        }
+        let dims = self.dims;
+        let m = dims.m;
+        let stat_row = self.static_row_len();
+        let chunks = dims.n.div_ceil(SWEEP_ROWS);
+        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        let lanes = &mut self.weft_statics.lanes;
+        lanes.clear();
+        // Missing rows of the last chunk stay inert (gain 0).
+        lanes.resize(chunks * 3 * m, [0.0; SWEEP_ROWS]);
+        lanes
+            .par_chunks_mut(3 * m)
+            .enumerate()
+            .for_each(|(chunk, out)| {
+                let (rest, others) = out.split_at_mut(m);
+                let (gain, w_out) = others.split_at_mut(m);
+                for k in 0..SWEEP_ROWS.min(dims.n - chunk * SWEEP_ROWS) {
+                    let t = chunk * SWEEP_ROWS + k;
+                    let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                    let w = &inv_mass[dims.scalar(0, t, sp)..][..m];
+                    for s in 0..m {
+                        rest[s][k] = st[s];
+                        gain[s][k] = st[m + s];
+                        w_out[s][k] = w[s];
+                    }
+                }
+            });
+        self.weft_statics.key = Some(key);
+    }
+
+    /// Record that rest lengths, gains or inverse masses changed, so the
+    /// copies derived from them (the weft sweeps' lanes) are rebuilt.
+    pub fn statics_changed(&mut self) {
+        self.statics_version += 1;
     }
 
     /// Warp links join rows: sweep each column down (or up, on odd
@@ -870,18 +924,26 @@ fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
 
 avx2_dispatch! {
     /// [`weft_sweeps`], vectorized 8 lanes wide where the CPU can.
-    fn weft_sweeps_dispatch => weft_sweeps(lanes: &mut Lanes, m: usize, first: u32, count: u32, bound: f32, omega: f32)
+    fn weft_sweeps_dispatch => weft_sweeps(lanes: &mut Lanes, links: WeftStatics, first: u32, count: u32, bound: f32, omega: f32)
 }
 
 /// Sweeps `first..first + count` over the weft links of transposed rows
 /// (odd ones backward).
 #[inline(always)]
-fn weft_sweeps(lanes: &mut Lanes, m: usize, first: u32, count: u32, bound: f32, omega: f32) {
+fn weft_sweeps(
+    lanes: &mut Lanes,
+    links: WeftStatics,
+    first: u32,
+    count: u32,
+    bound: f32,
+    omega: f32,
+) {
+    let m = links.rest.len();
     for iteration in first..first + count {
         let backward = iteration % 2 == 1;
         for step in 0..m - 1 {
             let s = if backward { m - 2 - step } else { step };
-            lanes.project(s, bound, omega);
+            lanes.project(&links, s, bound, omega);
         }
     }
 }
@@ -1635,15 +1697,29 @@ const TRANSPOSE_BLOCK: usize = 16;
 /// Rows a weft strain-limiting sweep advances in lockstep.
 const SWEEP_ROWS: usize = 16;
 
-/// [`SWEEP_ROWS`] rows of one species' weft particles and links, transposed
-/// so that the same `s` of every row sits side by side.
+/// [`SWEEP_ROWS`] rows of one species' weft particles, transposed so that
+/// the same `s` of every row sits side by side.
 struct Lanes {
     x: Vec<[f32; SWEEP_ROWS]>,
     y: Vec<[f32; SWEEP_ROWS]>,
     z: Vec<[f32; SWEEP_ROWS]>,
-    rest: Vec<[f32; SWEEP_ROWS]>,
-    gain: Vec<[f32; SWEEP_ROWS]>,
-    w: Vec<[f32; SWEEP_ROWS]>,
+}
+
+/// The links of those rows, transposed the same way (`m` entries each).
+#[derive(Clone, Copy)]
+struct WeftStatics<'a> {
+    rest: &'a [[f32; SWEEP_ROWS]],
+    gain: &'a [[f32; SWEEP_ROWS]],
+    w: &'a [[f32; SWEEP_ROWS]],
+}
+
+/// The weft sweeps' [`WeftStatics`] of every chunk of rows, kept while the
+/// statics they come from do not change: `[chunk][rest, gain, w][m]`.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct WeftStaticsCache {
+    /// `(statics_version, group, species)` they were built for.
+    key: Option<(u64, usize, usize)>,
+    lanes: Vec<[f32; SWEEP_ROWS]>,
 }
 
 impl Lanes {
@@ -1653,19 +1729,16 @@ impl Lanes {
             x: v(),
             y: v(),
             z: v(),
-            rest: v(),
-            gain: v(),
-            w: v(),
         }
     }
 
     /// Project link `s`–`s+1` of every lane back within `bound·rest`.
     #[inline(always)]
-    fn project(&mut self, s: usize, bound: f32, omega: f32) {
+    fn project(&mut self, links: &WeftStatics, s: usize, bound: f32, omega: f32) {
         let (x0, x1) = pair(&mut self.x, s);
         let (y0, y1) = pair(&mut self.y, s);
         let (z0, z1) = pair(&mut self.z, s);
-        let (rest, gain, w0, w1) = (&self.rest[s], &self.gain[s], &self.w[s], &self.w[s + 1]);
+        let (rest, gain, w0, w1) = (&links.rest[s], &links.gain[s], &links.w[s], &links.w[s + 1]);
         for k in 0..SWEEP_ROWS {
             let (dx, dy, dz) = (x1[k] - x0[k], y1[k] - y0[k], z1[k] - z0[k]);
             let l = (dx * dx + dy * dy + dz * dz).sqrt();
