@@ -74,12 +74,18 @@ impl Metrics {
         let ticks = Counter::default();
         let tick_overruns = Counter::default();
         let rollbacks = Counter::default();
-        // 0.25 ms .. ~0.5 s
-        let tick_duration = Histogram::new(exponential_buckets(0.00025, 2.0, 12));
+        // Half-millisecond buckets up to 40 ms, where ticks of any useful
+        // rate fall (a p50 or p99 read off doubling buckets could be off by
+        // a third of a 60 Hz tick), coarser beyond.
+        let coarse = [0.05, 0.1, 0.25, 0.5, 1.0, 2.5];
+        let work = [0.00025]
+            .into_iter()
+            .chain((1..80).map(|i| i as f64 * 0.0005));
+        let tick_duration = Histogram::new(work.chain(coarse));
         // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
         // so a p99 within 2 ms of nominal can be read off), coarser beyond.
         let fine = (10..80).map(|i| i as f64 * 0.0005);
-        let tick_interval = Histogram::new(fine.chain([0.05, 0.1, 0.25, 0.5, 1.0, 2.5]));
+        let tick_interval = Histogram::new(fine.chain(coarse));
         let frame_encode = Histogram::new(exponential_buckets(0.0001, 1.5, 20));
         let frames_sent = Counter::default();
         let frames_dropped = Counter::default();
