@@ -144,6 +144,10 @@ pub(crate) struct Lattice {
     pub mids: Vec<f32>,
     /// Air velocity sampled every [`WIND_GRID`] weave points this substep.
     wind_grid: Vec<Vec3>,
+    /// `[j][x, y, z][cell]`: the wind grid's row `j` interpolated to every
+    /// cell centre along the weft, so a row of cells only blends two of
+    /// these (see [`aero_row`]); empty without wind.
+    wind_rows: Vec<f32>,
     /// `[t][sp][m]`: inverse mass, 0 where pinned. Call
     /// [`Lattice::statics_changed`] after writing it.
     pub inv_mass: Vec<f32>,
@@ -180,6 +184,7 @@ impl Lattice {
             next: vec![0.0; dims.len()],
             mids: vec![0.0; dims.n * 6 * dims.m],
             wind_grid: Vec::new(),
+            wind_rows: Vec::new(),
             inv_mass: vec![1.0 / particle_mass; dims.n * dims.species * dims.m],
             ones: vec![1.0; dims.m],
             particle_mass,
@@ -282,6 +287,33 @@ impl Lattice {
                 }
             }
         }
+        self.interpolate_wind_rows();
+    }
+
+    /// Fill [`Lattice::wind_rows`] from the wind grid: the weft-wise half of
+    /// the bilinear interpolation, done once per grid row instead of once per
+    /// row of cells ([`WIND_GRID`] times fewer scalar gathers; the per-row
+    /// half left to [`aero_row`] is a plain blend that vectorises). Same
+    /// arithmetic, in the same order, as interpolating at each cell.
+    fn interpolate_wind_rows(&mut self) {
+        self.wind_rows.clear();
+        let cells = self.dims.m - 1;
+        if self.wind_grid.is_empty() || cells == 0 {
+            return;
+        }
+        let m = self.dims.m;
+        let gm = wind_grid_len(m);
+        let gn = self.wind_grid.len() / gm;
+        self.wind_rows.resize(gn * 3 * cells, 0.0);
+        for (j, out) in self.wind_rows.chunks_exact_mut(3 * cells).enumerate() {
+            let grid_row = &self.wind_grid[j * gm..(j + 1) * gm];
+            let at = |i: usize| grid_row[i.min(gm - 1)];
+            for s in 0..cells {
+                let (gi, fi) = grid_cell((s as f32 + 0.5) / WIND_GRID as f32, gm);
+                let air = at(gi).lerp(at(gi + 1), fi);
+                (out[s], out[cells + s], out[2 * cells + s]) = (air.x, air.y, air.z);
+            }
+        }
     }
 
     /// Passes 1 and 2, fused by bands of [`BAND`] rows: each rayon task
@@ -303,7 +335,7 @@ impl Lattice {
             stat: &self.link_static,
             groups: &self.groups,
             mids: &self.mids,
-            wind_grid: &self.wind_grid,
+            wind_rows: &self.wind_rows,
             ctx,
             stat_row: self.groups.len() * 2 * m,
             weft_stretch: self
@@ -1116,7 +1148,7 @@ avx2_dispatch! {
 
 avx2_dispatch! {
     /// [`aero_row`], AVX2 where available.
-    fn aero_row_dispatch => aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_grid: &[Vec3], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32)
+    fn aero_row_dispatch => aero_row(dims: Dims, upper: &[f32], lower: &[f32], t: usize, cell_gain: &[f32], wind_rows: &[f32], out: &mut [f32], scratch: &mut [f32], ctx: &StepCtx, inv_tau: f32)
 }
 
 avx2_dispatch! {
@@ -1384,7 +1416,7 @@ fn aero_row(
     lower: &[f32],
     t: usize,
     cell_gain: &[f32],
-    wind_grid: &[Vec3],
+    wind_rows: &[f32],
     out: &mut [f32],
     scratch: &mut [f32],
     ctx: &StepCtx,
@@ -1394,21 +1426,22 @@ fn aero_row(
     let cells = m - 1;
     let (ax, rest_scratch) = scratch[..3 * m].split_at_mut(m);
     let (ay, az) = rest_scratch.split_at_mut(m);
-    if wind_grid.is_empty() {
+    if wind_rows.is_empty() {
         ax.fill(0.0);
         ay.fill(0.0);
         az.fill(0.0);
     } else {
-        let gm = wind_grid_len(m);
-        let gn = wind_grid.len() / gm;
+        // Blend the two interpolated grid rows around this row of cells
+        // (`Vec3::lerp`'s arithmetic: a·(1 − f) + b·f).
+        let gn = wind_rows.len() / (3 * cells);
         let (gj, fj) = grid_cell((t as f32 + 0.5) / WIND_GRID as f32, gn);
-        let at = |i: usize, j: usize| wind_grid[j.min(gn - 1) * gm + i.min(gm - 1)];
-        for s in 0..cells {
-            let (gi, fi) = grid_cell((s as f32 + 0.5) / WIND_GRID as f32, gm);
-            let top = at(gi, gj).lerp(at(gi + 1, gj), fi);
-            let bottom = at(gi, gj + 1).lerp(at(gi + 1, gj + 1), fi);
-            let air = top.lerp(bottom, fj);
-            (ax[s], ay[s], az[s]) = (air.x, air.y, air.z);
+        let grid_row = |j: usize| &wind_rows[j.min(gn - 1) * 3 * cells..][..3 * cells];
+        let (top, bottom) = (grid_row(gj), grid_row(gj + 1));
+        for (c, a) in [&mut *ax, &mut *ay, &mut *az].into_iter().enumerate() {
+            let (top, bottom) = (&top[c * cells..][..cells], &bottom[c * cells..][..cells]);
+            for s in 0..cells {
+                a[s] = top[s] * (1.0 - fj) + bottom[s] * fj;
+            }
         }
     }
     let half_rho = 0.5 * ctx.air_density;
@@ -1488,7 +1521,7 @@ pub(crate) struct LinkInputs<'a> {
     stat: &'a [f32],
     groups: &'a [Group],
     mids: &'a [f32],
-    wind_grid: &'a [Vec3],
+    wind_rows: &'a [f32],
     ctx: &'a StepCtx,
     stat_row: usize,
     weft_stretch: Option<usize>,
@@ -1579,7 +1612,7 @@ impl LinkInputs<'_> {
                 self.mid_row(t + 1),
                 t,
                 self.gain_row(self.shear, t).unwrap_or(self.ones),
-                self.wind_grid,
+                self.wind_rows,
                 cells,
                 scratch,
                 self.ctx,
