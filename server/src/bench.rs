@@ -307,14 +307,7 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
             std::hint::black_box(solver.particles());
         });
         let particles = solver.particles();
-        let spec = solver.spec();
-        let fabric = Fabric {
-            particles: &particles,
-            connectivity: solver.connectivity(),
-            draft: &spec.draft,
-            spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
-            yarn_diameter_m: spec.yarn_diameter_m,
-        };
+        let fabric = Fabric::of(&solver, &particles);
         // Ribbons face an eye a metre in front of the curtain.
         let eye = particles.point(size / 2, size / 2) + glam::Vec3::new(0.0, 0.0, 1.0);
         for (name, scale, yarn_style) in [

@@ -91,14 +91,7 @@ fn step(solver: &mut dyn Solver, scene: &Scene, ticks: usize) {
 /// The whole fabric tessellated at `scale`.
 pub fn geometry_of(solver: &dyn Solver, scale: Scale) -> Geometry {
     let particles = solver.particles();
-    let spec = solver.spec();
-    let fabric = Fabric {
-        particles: &particles,
-        connectivity: solver.connectivity(),
-        draft: &spec.draft,
-        spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
-        yarn_diameter_m: spec.yarn_diameter_m,
-    };
+    let fabric = Fabric::of(solver, &particles);
     tessellate::tessellate_at(&fabric, scale, &Options::default())
 }
 

@@ -17,13 +17,7 @@ fn main() {
         solver.tick(&Scene::default());
     }
     let p = solver.particles();
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: solver.connectivity(),
-        draft: &solver.spec().draft,
-        spacing_m: (4e-3, 4e-3),
-        yarn_diameter_m: solver.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(&solver, &p);
     let (scale, style) = match what {
         "panel" => (Scale::Panel, YarnStyle::Tube),
         "ribbon" => (

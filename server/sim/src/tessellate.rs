@@ -37,6 +37,21 @@ pub struct Fabric<'a> {
     pub yarn_diameter_m: f32,
 }
 
+impl<'a> Fabric<'a> {
+    /// `particles` (read from `solver`) with what `solver`'s fabric is woven
+    /// of: its connectivity, draft, yarn spacing and diameter.
+    pub fn of<S: crate::solver::Solver + ?Sized>(solver: &'a S, particles: &'a Particles) -> Self {
+        let spec = solver.spec();
+        Fabric {
+            particles,
+            connectivity: solver.connectivity(),
+            draft: &spec.draft,
+            spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
+            yarn_diameter_m: spec.yarn_diameter_m,
+        }
+    }
+}
+
 /// The three scales of DESIGN.md §2, coarsest first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Scale {

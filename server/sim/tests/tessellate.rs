@@ -15,13 +15,7 @@ fn flat(m: usize, n: usize) -> CpuSolver {
 
 fn geometry(s: &CpuSolver, scale: Scale, options: &Options) -> Geometry {
     let p = s.particles();
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: s.connectivity(),
-        draft: &s.spec().draft,
-        spacing_m: (SPACING_M, SPACING_M),
-        yarn_diameter_m: s.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(s, &p);
     tessellate::tessellate_at(&fabric, scale, options)
 }
 
@@ -169,13 +163,7 @@ fn a_plain_weave_weft_yarn_crosses_over_and_under_the_warp_as_drafted() {
         ..Options::default()
     };
     let p = s.particles();
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: s.connectivity(),
-        draft: &s.spec().draft,
-        spacing_m: (SPACING_M, SPACING_M),
-        yarn_diameter_m: s.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(&s, &p);
     let h = s.spec().yarn_diameter_m;
     // Weft yarn t = 1 only.
     let mesh = tessellate::tessellate(
@@ -230,13 +218,7 @@ fn patches_meet_without_seams() {
         s.tick(&Scene::default());
     }
     let p = s.particles();
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: s.connectivity(),
-        draft: &s.spec().draft,
-        spacing_m: (SPACING_M, SPACING_M),
-        yarn_diameter_m: s.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(&s, &p);
     let panels = |regions: &[Region]| {
         let patches: Vec<Patch> = regions
             .iter()
@@ -286,13 +268,7 @@ fn patches_meet_without_seams() {
 fn lod_refines_from_quads_to_yarns_to_fibers_as_the_eye_approaches() {
     let s = flat(64, 64);
     let p = s.particles();
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: s.connectivity(),
-        draft: &s.spec().draft,
-        spacing_m: (SPACING_M, SPACING_M),
-        yarn_diameter_m: s.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(&s, &p);
     let lod = Lod::default();
     let o = Options::default();
     let scales = |eye: Vec3, lod: &Lod| tessellate::choose(&fabric, eye, lod, &o);
@@ -470,13 +446,7 @@ fn a_kept_tessellation_refreshes_to_exactly_what_a_fresh_one_builds() {
             .unwrap();
         }
         let p = s.particles();
-        let fabric = Fabric {
-            particles: &p,
-            connectivity: s.connectivity(),
-            draft: &s.spec().draft,
-            spacing_m: (SPACING_M, SPACING_M),
-            yarn_diameter_m: s.spec().yarn_diameter_m,
-        };
+        let fabric = Fabric::of(&s, &p);
         for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye }] {
             let o = Options {
                 yarn_style: style,
@@ -520,13 +490,7 @@ fn a_collapsed_fabric_still_gives_finite_unit_normals_at_every_scale() {
         };
     }
     p.warp.iter_mut().for_each(|q| *q = Vec3::ZERO);
-    let fabric = Fabric {
-        particles: &p,
-        connectivity: s.connectivity(),
-        draft: &s.spec().draft,
-        spacing_m: (SPACING_M, SPACING_M),
-        yarn_diameter_m: s.spec().yarn_diameter_m,
-    };
+    let fabric = Fabric::of(&s, &p);
     for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye: Vec3::ZERO }] {
         let o = Options {
             yarn_style: style,
