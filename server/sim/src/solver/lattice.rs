@@ -433,10 +433,29 @@ impl Lattice {
                 lattice.project_warp(*g, group.from, first, count, bound, omega);
             }
         };
-        if self.dims.species == 2 {
+        let of = |dir| {
+            let mut it = groups
+                .iter()
+                .filter(move |(_, g)| g.kind == GroupKind::Stretch(dir));
+            match (it.next(), it.next()) {
+                (Some(&(g, group)), None) => Some((g, group.from)),
+                _ => None,
+            }
+        };
+        if self.dims.species == 2
+            && let (Some(weft), Some(warp)) = (of(LinkDir::Weft), of(LinkDir::Warp))
+            && weft.1 != warp.1
+        {
             // Pair model: weft links move only weft particles and warp links
             // only warp particles, so all weft iterations may run first, in
-            // one transposition, with exactly the result of interleaving.
+            // one transposition, with exactly the result of interleaving;
+            // and the two sweeps, on disjoint particles, may run at once.
+            // The warp sweep then runs as one task, all columns on one core,
+            // while the weft sweep's chunks of rows balance the threads
+            // (split by columns over two threads, the warp sweep took 2.2×
+            // the CPU time per substep that it took on one).
+            self.project_both(weft, warp, iterations, bound, omega);
+        } else if self.dims.species == 2 {
             weft_sweeps(self, 0, iterations);
             warp_sweeps(self, 0, iterations);
         } else {
@@ -463,57 +482,70 @@ impl Lattice {
         bound: f32,
         omega: f32,
     ) {
-        let dims = self.dims;
-        let m = dims.m;
-        let row_len = dims.row_len();
         self.refresh_weft_statics(g, sp);
+        let m = self.dims.m;
+        let mut rows = species_rows(&mut self.next, self.dims);
+        weft_sweep_rows(
+            &mut rows[sp],
+            &self.weft_statics.lanes,
+            m,
+            first,
+            count,
+            bound,
+            omega,
+        );
+    }
+
+    /// A warp sweep over this lattice's shape: no iterations of group 0 yet.
+    fn warp_sweep(&self) -> WarpSweep {
+        let dims = self.dims;
+        WarpSweep {
+            m: dims.m,
+            n: dims.n,
+            g: 0,
+            sp: 0,
+            first: 0,
+            count: 0,
+            bound: 1.0,
+            omega: 1.0,
+            stat_row: self.static_row_len(),
+            dims,
+        }
+    }
+
+    /// The pair model's weft sweeps of group `weft.0` (on species `weft.1`)
+    /// and warp sweeps of group `warp.0` (on species `warp.1`, another one),
+    /// `iterations` each, side by side.
+    fn project_both(
+        &mut self,
+        weft: (usize, usize),
+        warp: (usize, usize),
+        iterations: u32,
+        bound: f32,
+        omega: f32,
+    ) {
+        self.refresh_weft_statics(weft.0, weft.1);
+        let dims = self.dims;
+        let sweep = WarpSweep {
+            g: warp.0,
+            sp: warp.1,
+            first: 0,
+            count: iterations,
+            bound,
+            omega,
+            ..self.warp_sweep()
+        };
+        let mut rows = species_rows(&mut self.next, dims);
+        let [a, b] = &mut rows[..] else {
+            unreachable!("the pair model has two species")
+        };
+        let (weft_rows, warp_rows) = if weft.1 == 0 { (a, b) } else { (b, a) };
         let statics = &self.weft_statics.lanes;
-        self.next
-            .par_chunks_mut(SWEEP_ROWS * row_len)
-            .zip(statics.par_chunks(3 * m))
-            .for_each_init(
-                || Lanes::new(m),
-                |lanes, (rows, statics)| {
-                    let lanes_used = rows.len() / row_len;
-                    // Transpose in (lane k is row k of the chunk), in blocks
-                    // of columns so the lanes being written stay in L1.
-                    for block in (0..m).step_by(TRANSPOSE_BLOCK) {
-                        let cols = block..(block + TRANSPOSE_BLOCK).min(m);
-                        for k in 0..lanes_used {
-                            let row =
-                                &rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                            for s in cols.clone() {
-                                lanes.x[s][k] = row[s];
-                                lanes.y[s][k] = row[m + s];
-                                lanes.z[s][k] = row[2 * m + s];
-                            }
-                        }
-                    }
-                    let (rest, others) = statics.split_at(m);
-                    let (gain, w) = others.split_at(m);
-                    weft_sweeps_dispatch(
-                        lanes,
-                        WeftStatics { rest, gain, w },
-                        first,
-                        count,
-                        bound,
-                        omega,
-                    );
-                    // Transpose out.
-                    for block in (0..m).step_by(TRANSPOSE_BLOCK) {
-                        let cols = block..(block + TRANSPOSE_BLOCK).min(m);
-                        for k in 0..lanes_used {
-                            let row =
-                                &mut rows[k * row_len + sp * 3 * m..k * row_len + (sp + 1) * 3 * m];
-                            for s in cols.clone() {
-                                row[s] = lanes.x[s][k];
-                                row[m + s] = lanes.y[s][k];
-                                row[2 * m + s] = lanes.z[s][k];
-                            }
-                        }
-                    }
-                },
-            );
+        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        rayon::join(
+            || weft_sweep_rows(weft_rows, statics, dims.m, 0, iterations, bound, omega),
+            || warp_sweep_rows(warp_rows, &sweep, 1, stat, inv_mass),
+        );
     }
 
     /// Rebuild the transposed rest lengths, gains and inverse masses of the
@@ -577,49 +609,25 @@ impl Lattice {
         omega: f32,
     ) {
         let dims = self.dims;
-        let (m, n) = (dims.m, dims.n);
-        if n < 2 || count == 0 {
-            return;
-        }
-        let row_len = dims.row_len();
-        let stat_row = self.static_row_len();
-        let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        // Runs of at least 16 columns, one per thread.
-        let runs = rayon::current_num_threads().clamp(1, m.div_ceil(16));
-        let width = m.div_ceil(runs);
-        // columns[r][t]: the x, y, z of run r's columns in row t.
-        let mut columns: Vec<Vec<[&mut [f32]; 3]>> =
-            (0..runs).map(|_| Vec::with_capacity(n)).collect();
-        for row in self.next.chunks_mut(row_len) {
-            let block = &mut row[sp * 3 * m..(sp + 1) * 3 * m];
-            let (mut x, rest) = block.split_at_mut(m);
-            let (mut y, mut z) = rest.split_at_mut(m);
-            for run in columns.iter_mut() {
-                let w = width.min(x.len());
-                let (xa, xb) = std::mem::take(&mut x).split_at_mut(w);
-                let (ya, yb) = std::mem::take(&mut y).split_at_mut(w);
-                let (za, zb) = std::mem::take(&mut z).split_at_mut(w);
-                run.push([xa, ya, za]);
-                (x, y, z) = (xb, yb, zb);
-            }
-        }
         let sweep = WarpSweep {
-            m,
-            n,
             g,
             sp,
             first,
             count,
             bound,
             omega,
-            stat_row,
-            width,
-            dims,
+            ..self.warp_sweep()
         };
-        columns
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(r, mut rows)| warp_sweep_dispatch(&sweep, r, &mut rows, stat, inv_mass));
+        // Runs of at least 16 columns, one per thread.
+        let runs = rayon::current_num_threads().clamp(1, dims.m.div_ceil(16));
+        let mut rows = species_rows(&mut self.next, dims);
+        warp_sweep_rows(
+            &mut rows[sp],
+            &sweep,
+            runs,
+            &self.link_static,
+            &self.inv_mass,
+        );
     }
 
     /// What the tether pass needs that holds for a whole tick: per slot and
@@ -1080,6 +1088,111 @@ fn warp_links(
     }
 }
 
+/// Each row's block of each species in `buf` (`[sp][t]`: the `x, y, z`
+/// runs of `m` of species `sp` in row `t`), as disjoint slices, so passes
+/// over different species may run at once.
+fn species_rows(buf: &mut [f32], dims: Dims) -> Vec<Vec<&mut [f32]>> {
+    let mut rows: Vec<Vec<&mut [f32]>> = (0..dims.species)
+        .map(|_| Vec::with_capacity(dims.n))
+        .collect();
+    for row in buf.chunks_mut(dims.row_len()) {
+        for (sp, block) in row.chunks_mut(3 * dims.m).enumerate() {
+            rows[sp].push(block);
+        }
+    }
+    rows
+}
+
+/// `count` weft sweeps (iterations `first..`) over `rows` (one species'
+/// blocks, see [`species_rows`]): chunks of [`SWEEP_ROWS`] rows in parallel,
+/// each transposed into lanes, swept, and transposed back; `statics` is
+/// [`WeftStaticsCache::lanes`] of the same group and species.
+fn weft_sweep_rows(
+    rows: &mut [&mut [f32]],
+    statics: &[[f32; SWEEP_ROWS]],
+    m: usize,
+    first: u32,
+    count: u32,
+    bound: f32,
+    omega: f32,
+) {
+    rows.par_chunks_mut(SWEEP_ROWS)
+        .zip(statics.par_chunks(3 * m))
+        .for_each_init(
+            || Lanes::new(m),
+            |lanes, (rows, statics)| {
+                // Transpose in (lane k is row k of the chunk), in blocks of
+                // columns so the lanes being written stay in L1.
+                for block in (0..m).step_by(TRANSPOSE_BLOCK) {
+                    let cols = block..(block + TRANSPOSE_BLOCK).min(m);
+                    for (k, row) in rows.iter().enumerate() {
+                        for s in cols.clone() {
+                            lanes.x[s][k] = row[s];
+                            lanes.y[s][k] = row[m + s];
+                            lanes.z[s][k] = row[2 * m + s];
+                        }
+                    }
+                }
+                let (rest, others) = statics.split_at(m);
+                let (gain, w) = others.split_at(m);
+                weft_sweeps_dispatch(
+                    lanes,
+                    WeftStatics { rest, gain, w },
+                    first,
+                    count,
+                    bound,
+                    omega,
+                );
+                // Transpose out.
+                for block in (0..m).step_by(TRANSPOSE_BLOCK) {
+                    let cols = block..(block + TRANSPOSE_BLOCK).min(m);
+                    for (k, row) in rows.iter_mut().enumerate() {
+                        for s in cols.clone() {
+                            row[s] = lanes.x[s][k];
+                            row[m + s] = lanes.y[s][k];
+                            row[2 * m + s] = lanes.z[s][k];
+                        }
+                    }
+                }
+            },
+        );
+}
+
+/// The warp sweeps `w` describes over `rows` (species `w.sp`'s blocks, see
+/// [`species_rows`]), the columns split into `runs` runs, one rayon task
+/// each. The result does not depend on `runs`.
+fn warp_sweep_rows(
+    rows: &mut [&mut [f32]],
+    w: &WarpSweep,
+    runs: usize,
+    stat: &[f32],
+    inv_mass: &[f32],
+) {
+    let (m, n) = (w.m, w.n);
+    if n < 2 || w.count == 0 {
+        return;
+    }
+    let width = m.div_ceil(runs.max(1));
+    // columns[r][t]: the x, y, z of run r's columns in row t.
+    let mut columns: Vec<Vec<[&mut [f32]; 3]>> = (0..runs).map(|_| Vec::with_capacity(n)).collect();
+    for block in rows.iter_mut() {
+        let (mut x, rest) = block.split_at_mut(m);
+        let (mut y, mut z) = rest.split_at_mut(m);
+        for run in columns.iter_mut() {
+            let cut = width.min(x.len());
+            let (xa, xb) = std::mem::take(&mut x).split_at_mut(cut);
+            let (ya, yb) = std::mem::take(&mut y).split_at_mut(cut);
+            let (za, zb) = std::mem::take(&mut z).split_at_mut(cut);
+            run.push([xa, ya, za]);
+            (x, y, z) = (xb, yb, zb);
+        }
+    }
+    columns
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(r, mut rows)| warp_sweep_dispatch(w, r * width, &mut rows, stat, inv_mass));
+}
+
 /// The constants of one warp sweep (see `Lattice::project_warp`).
 pub(crate) struct WarpSweep {
     m: usize,
@@ -1091,21 +1204,19 @@ pub(crate) struct WarpSweep {
     bound: f32,
     omega: f32,
     stat_row: usize,
-    width: usize,
     dims: Dims,
 }
 
-/// Run `r` of a warp sweep: every iteration, down (or up) the columns of
-/// `rows` (run `r`'s slices of each row).
+/// A run of a warp sweep: every iteration, down (or up) the columns of
+/// `rows` (the run's slices of each row, from column `s0`).
 #[inline(always)]
 fn warp_sweep(
     w: &WarpSweep,
-    r: usize,
+    s0: usize,
     rows: &mut [[&mut [f32]; 3]],
     stat: &[f32],
     inv_mass: &[f32],
 ) {
-    let s0 = r * w.width;
     let len = rows[0][0].len();
     if len == 0 {
         return;
@@ -1138,7 +1249,7 @@ fn warp_sweep(
 
 avx2_dispatch! {
     /// [`warp_sweep`], AVX2 where available.
-    fn warp_sweep_dispatch => warp_sweep(w: &WarpSweep, r: usize, rows: &mut [[&mut [f32]; 3]], stat: &[f32], inv_mass: &[f32])
+    fn warp_sweep_dispatch => warp_sweep(w: &WarpSweep, s0: usize, rows: &mut [[&mut [f32]; 3]], stat: &[f32], inv_mass: &[f32])
 }
 
 avx2_dispatch! {
