@@ -639,6 +639,13 @@ fn the_same_commands_give_bit_identical_states_on_any_thread_count() {
             bits(&c.positions),
             "{model:?}: 1 and 2 threads differ"
         );
+        // Four threads split the pair model's warp sweep into two runs.
+        let e = scripted_run(model, 4);
+        assert_eq!(
+            bits(&a.positions),
+            bits(&e.positions),
+            "{model:?}: 1 and 4 threads differ"
+        );
         assert_eq!(bits(&a.previous), bits(&c.previous));
         assert_eq!(a.connectivity, c.connectivity);
     }

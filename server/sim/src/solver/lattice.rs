@@ -450,10 +450,10 @@ impl Lattice {
             // only warp particles, so all weft iterations may run first, in
             // one transposition, with exactly the result of interleaving;
             // and the two sweeps, on disjoint particles, may run at once.
-            // The warp sweep then runs as one task, all columns on one core,
-            // while the weft sweep's chunks of rows balance the threads
-            // (split by columns over two threads, the warp sweep took 2.2×
-            // the CPU time per substep that it took on one).
+            // On two cores the warp sweep then runs as one task, all columns
+            // on one core, while the weft sweep's chunks of rows balance the
+            // threads (split by columns over two threads, the warp sweep took
+            // 2.2× the CPU time per substep that it took on one).
             self.project_both(weft, warp, iterations, bound, omega);
         } else if self.dims.species == 2 {
             weft_sweeps(self, 0, iterations);
@@ -542,9 +542,12 @@ impl Lattice {
         let (weft_rows, warp_rows) = if weft.1 == 0 { (a, b) } else { (b, a) };
         let statics = &self.weft_statics.lanes;
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
+        // The warp sweep's columns in runs for half the threads (one run on
+        // two cores), so with many cores it does not become the long pole.
+        let runs = (rayon::current_num_threads() / 2).clamp(1, dims.m.div_ceil(16));
         rayon::join(
             || weft_sweep_rows(weft_rows, statics, dims.m, 0, iterations, bound, omega),
-            || warp_sweep_rows(warp_rows, &sweep, 1, stat, inv_mass),
+            || warp_sweep_rows(warp_rows, &sweep, runs, stat, inv_mass),
         );
     }
 
