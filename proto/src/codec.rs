@@ -71,21 +71,24 @@ impl Grid {
     /// Quantized planes (x of all particles, then y, then z), or `None` when
     /// a particle lies outside the box (or is not finite).
     pub fn quantize(&self, particles: &[[f32; 3]]) -> Option<Vec<u16>> {
+        // Rounds to nearest (ties to even) by adding and taking away 2²³,
+        // exact for 0 ≤ v < 2²³: `f32::round` is a libm call per value on
+        // baseline x86-64, this loop vectorises (about 2 ms of a 256² frame).
+        const SHIFT: f32 = 8_388_608.0;
         let n = particles.len();
         let mut q = vec![0u16; 3 * n];
+        let mut inside = true;
         for a in 0..3 {
             let (lo, k) = (self.min[a], self.scale(a));
             let plane = &mut q[a * n..(a + 1) * n];
             for (out, p) in plane.iter_mut().zip(particles) {
-                let v = ((p[a] - lo) * k).round();
-                // `!(0..=MAX).contains` is also true for NaN.
-                if !(0.0..=Q_MAX).contains(&v) {
-                    return None;
-                }
-                *out = v as u16;
+                let v = (p[a] - lo) * k;
+                // Rounds into 0..=MAX; false for NaN.
+                inside &= v > -0.5 && v < Q_MAX + 0.5;
+                *out = ((v + SHIFT) - SHIFT) as u16;
             }
         }
-        Some(q)
+        inside.then_some(q)
     }
 
     /// Positions from quantized planes.
