@@ -496,18 +496,27 @@ impl Lattice {
         );
     }
 
-    /// A warp sweep over this lattice's shape: no iterations of group 0 yet.
-    fn warp_sweep(&self) -> WarpSweep {
+    /// `count` warp sweeps of group `g` on species `sp` (iterations
+    /// `first..`) over this lattice's shape.
+    fn warp_sweep(
+        &self,
+        g: usize,
+        sp: usize,
+        first: u32,
+        count: u32,
+        bound: f32,
+        omega: f32,
+    ) -> WarpSweep {
         let dims = self.dims;
         WarpSweep {
             m: dims.m,
             n: dims.n,
-            g: 0,
-            sp: 0,
-            first: 0,
-            count: 0,
-            bound: 1.0,
-            omega: 1.0,
+            g,
+            sp,
+            first,
+            count,
+            bound,
+            omega,
             stat_row: self.static_row_len(),
             dims,
         }
@@ -526,15 +535,7 @@ impl Lattice {
     ) {
         self.refresh_weft_statics(weft.0, weft.1);
         let dims = self.dims;
-        let sweep = WarpSweep {
-            g: warp.0,
-            sp: warp.1,
-            first: 0,
-            count: iterations,
-            bound,
-            omega,
-            ..self.warp_sweep()
-        };
+        let sweep = self.warp_sweep(warp.0, warp.1, 0, iterations, bound, omega);
         let mut rows = species_rows(&mut self.next, dims);
         let [a, b] = &mut rows[..] else {
             unreachable!("the pair model has two species")
@@ -612,15 +613,7 @@ impl Lattice {
         omega: f32,
     ) {
         let dims = self.dims;
-        let sweep = WarpSweep {
-            g,
-            sp,
-            first,
-            count,
-            bound,
-            omega,
-            ..self.warp_sweep()
-        };
+        let sweep = self.warp_sweep(g, sp, first, count, bound, omega);
         // Runs of at least 16 columns, one per thread.
         let runs = rayon::current_num_threads().clamp(1, dims.m.div_ceil(16));
         let mut rows = species_rows(&mut self.next, dims);
