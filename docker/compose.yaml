@@ -25,6 +25,11 @@ services:
       TWILL_RERUN: "connect:rerun+http://rerun:9876/proxy"
     volumes:
       - twill-state:/var/lib/twill
+    # Lets the (non-root) server put its tick threads under SCHED_FIFO at
+    # priority 10 (tick_priority = realtime); without it they run at normal
+    # priority and the log says so.
+    ulimits:
+      rtprio: 10
     depends_on:
       rerun:
         condition: service_healthy

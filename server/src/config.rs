@@ -156,6 +156,11 @@ pub struct Config {
     /// CPU), `cpu`, or `gpu` (any Vulkan adapter, software included; an
     /// error without one). Default `auto`.
     pub backend: crate::backend::BackendKind,
+    /// Scheduling of the session threads and the solver's thread pool:
+    /// `realtime` (`SCHED_FIFO` where the process may, else normal, said in
+    /// the start-up log and `twill_tick_realtime`) or `normal`. Default
+    /// `realtime`.
+    pub tick_priority: crate::priority::TickPriority,
 }
 
 /// The host name (`/etc/hostname`, `$HOSTNAME`), or "twill".
@@ -191,6 +196,7 @@ impl Default for Config {
             demo: DemoConfig::default(),
             rerun: RerunConfig::default(),
             backend: crate::backend::BackendKind::Auto,
+            tick_priority: crate::priority::TickPriority::Realtime,
         }
     }
 }
@@ -204,6 +210,9 @@ pub struct ServeArgs {
     /// Solver backend: auto, cpu or gpu [default auto].
     #[arg(long, env = "TWILL_BACKEND")]
     pub backend: Option<crate::backend::BackendKind>,
+    /// Tick threads' scheduling: realtime or normal [default realtime].
+    #[arg(long, env = "TWILL_TICK_PRIORITY")]
+    pub tick_priority: Option<crate::priority::TickPriority>,
     /// TOML configuration file (fields as in `Config`; flags and environment win).
     #[arg(long, env = "TWILL_CONFIG")]
     pub config: Option<PathBuf>,
@@ -277,6 +286,9 @@ impl ServeArgs {
         }
         if let Some(b) = self.backend {
             config.backend = b;
+        }
+        if let Some(p) = self.tick_priority {
+            config.tick_priority = p;
         }
         if let Some(r) = self.tick_rate {
             config.tick_rate_hz = r;

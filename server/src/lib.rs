@@ -12,6 +12,7 @@ pub mod config;
 pub mod demo;
 pub mod geometry;
 pub mod metrics;
+pub mod priority;
 pub mod scenario;
 pub mod serve;
 pub mod session;

@@ -15,6 +15,8 @@ pub struct Metrics {
     pub particles: Gauge,
     pub ticks: Counter,
     pub tick_overruns: Counter,
+    /// 1 when the tick threads run at real-time priority (`tick_priority`).
+    pub tick_realtime: Gauge,
     /// Fabric ticks whose state went non-finite and was rolled back.
     pub rollbacks: Counter,
     /// Wall time of a tick's work (commands, substeps, publishing), seconds.
@@ -73,6 +75,7 @@ impl Metrics {
         let particles = Gauge::default();
         let ticks = Counter::default();
         let tick_overruns = Counter::default();
+        let tick_realtime = Gauge::default();
         let rollbacks = Counter::default();
         // Half-millisecond buckets up to 40 ms, where ticks of any useful
         // rate fall (a p50 or p99 read off doubling buckets could be off by
@@ -123,6 +126,11 @@ impl Metrics {
             "tick_overruns",
             "Ticks whose work took longer than the tick period",
             tick_overruns.clone(),
+        );
+        registry.register(
+            "tick_realtime",
+            "1 when the session threads and the solver's pool run under SCHED_FIFO",
+            tick_realtime.clone(),
         );
         registry.register(
             "rollbacks",
@@ -181,6 +189,7 @@ impl Metrics {
             particles,
             ticks,
             tick_overruns,
+            tick_realtime,
             rollbacks,
             tick_duration,
             tick_interval,

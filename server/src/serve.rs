@@ -27,6 +27,7 @@ use twill_proto::v1 as pb;
 
 use crate::api::{self, ApiError, MAX_NAME_CHARS};
 use crate::config::Config;
+use crate::priority::{REALTIME_PRIORITY, TickPriority};
 use crate::session::{ClientLink, Outgoing, SERVER_CLIENT, ServerCtx, SessionHandle};
 
 use pb::ErrorCode;
@@ -187,6 +188,21 @@ pub async fn start(config: Config) -> Result<Running> {
             "solver backend: {}",
             ctx.backend.describe()
         ),
+    }
+    let pool = &ctx.tick_pool;
+    match (ctx.config.tick_priority, pool.realtime()) {
+        (TickPriority::Realtime, true) => tracing::info!(
+            threads = pool.threads(),
+            "tick threads under SCHED_FIFO, priority {REALTIME_PRIORITY}"
+        ),
+        (TickPriority::Realtime, false) => tracing::warn!(
+            threads = pool.threads(),
+            "tick threads at normal priority: SCHED_FIFO not permitted \
+             (needs CAP_SYS_NICE or an RLIMIT_RTPRIO; in a container, --cap-add SYS_NICE)"
+        ),
+        (TickPriority::Normal, _) => {
+            tracing::info!(threads = pool.threads(), "tick threads at normal priority")
+        }
     }
     let app = Arc::new(App {
         ctx: ctx.clone(),

@@ -30,6 +30,7 @@ use crate::api::{self, ApiError, ApiResult, Command, LinkIndices, WeaveEdit};
 use crate::backend::Backend;
 use crate::config::Config;
 use crate::metrics::Metrics;
+use crate::priority::TickPool;
 use crate::store::{FabricSnapshot, Record, SNAPSHOT_VERSION, SessionSnapshot, Store};
 
 use pb::ErrorCode;
@@ -48,6 +49,8 @@ pub struct ServerCtx {
     pub rerun_streams: AtomicU32,
     /// The solver backend every fabric of the process runs on.
     pub backend: Backend,
+    /// The threads every session's solver runs its parallel passes on.
+    pub tick_pool: TickPool,
 }
 
 impl ServerCtx {
@@ -55,23 +58,26 @@ impl ServerCtx {
     /// an adapter).
     pub fn new(config: Config) -> anyhow::Result<Arc<ServerCtx>> {
         let backend = Backend::select(config.backend)?;
-        Ok(ServerCtx::with_backend(config, backend))
+        ServerCtx::with_backend(config, backend)
     }
 
-    pub fn with_backend(config: Config, backend: Backend) -> Arc<ServerCtx> {
+    pub fn with_backend(config: Config, backend: Backend) -> anyhow::Result<Arc<ServerCtx>> {
+        let tick_pool = TickPool::new(config.tick_priority)?;
         let mut metrics = Metrics::new(&config.instance_id);
         metrics.register_backend(
             backend.name(),
             &backend.adapter().unwrap_or_else(|| "cpu".into()),
         );
-        Arc::new(ServerCtx {
+        metrics.tick_realtime.set(tick_pool.realtime() as i64);
+        Ok(Arc::new(ServerCtx {
             metrics,
             config,
             particles: AtomicU64::new(0),
             shutting_down: AtomicBool::new(false),
             rerun_streams: AtomicU32::new(0),
             backend,
-        })
+            tick_pool,
+        }))
     }
 }
 
@@ -741,6 +747,16 @@ impl Session {
     fn run(mut self) {
         let span = tracing::info_span!("session", instance = %self.ctx.config.instance_id, session = %self.name);
         let _entered = span.enter();
+        // The session thread runs commands and encodes frames between the
+        // pool's passes: it takes the pool's priority.
+        let realtime = self.ctx.tick_pool.realtime()
+            && match crate::priority::raise_current_thread() {
+                Ok(()) => true,
+                Err(e) => {
+                    tracing::warn!("session thread at normal priority: {e}");
+                    false
+                }
+            };
         let mut next = Instant::now();
         let mut last_start: Option<Instant> = None;
         let mut inbox = Vec::new();
@@ -802,6 +818,12 @@ impl Session {
             let now = Instant::now();
             if next + period < now {
                 next = now;
+            }
+            // At real-time priority a session that cannot keep its period
+            // would hold the CPUs (up to the kernel's throttle) and starve
+            // the API that could pause it: after an overrun, idle a while.
+            if realtime && work > period {
+                next = next.max(now + period.mul_f32(crate::priority::OVERRUN_IDLE));
             }
         }
     }
@@ -1578,7 +1600,9 @@ impl Session {
         let mut edits = Vec::new();
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();
-            let report = f.solver.tick(&self.scene);
+            let scene = &self.scene;
+            let solver = &mut f.solver;
+            let report = self.ctx.tick_pool.install(|| solver.tick(scene));
             f.stats = pb::TickStats {
                 kinetic_energy_j: report.kinetic_energy_j as f32,
                 max_strain_weft: report.max_strain[0],
@@ -1966,7 +1990,10 @@ pub struct Offline {
 }
 
 impl Offline {
-    pub fn new(name: &str, config: crate::config::Config) -> anyhow::Result<Offline> {
+    pub fn new(name: &str, mut config: crate::config::Config) -> anyhow::Result<Offline> {
+        // Stepped as fast as it goes: real-time priority would only take
+        // the machine from everything else.
+        config.tick_priority = crate::priority::TickPriority::Normal;
         let (tx, rx) = channel();
         let mut session = Session::new(name, rx, ServerCtx::new(config)?);
         session.params.rate_hz = session.ctx.config.tick_rate_hz;
