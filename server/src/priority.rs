@@ -1,13 +1,13 @@
 //! Scheduling priority of the tick threads (DESIGN.md §4: a fixed rate).
 //!
-//! A tick is a chain of fork-joins over the tick pool's threads (a 128²
-//! fabric does ~40 per tick). At normal priority, a pool thread that the
-//! kernel preempts for a WebSocket writer in the middle of its share holds
-//! up the join for a time slice (milliseconds), and under a hundred viewers
-//! that happens most ticks: the p99 tick ran at 1.3–1.7× the median. With
-//! `realtime`, the session threads and the tick pool run under `SCHED_FIFO`
-//! and no ordinary thread preempts them; the I/O threads get the time the
-//! ticks leave.
+//! A tick is a chain of fork-joins over the tick pool's threads (several
+//! per substep). At normal priority, a pool thread that the kernel preempts
+//! for a WebSocket writer in the middle of its share holds up the join for
+//! a time slice (milliseconds). Under a hundred viewers of a 128² fabric
+//! the p99 tick took 2.2× its median; under `SCHED_FIFO`, 1.2–1.3× (two A/B
+//! pairs of `twill-client load`). With `realtime`, the session threads and
+//! the tick pool run under `SCHED_FIFO` and no ordinary thread preempts
+//! them; the I/O threads get the time the ticks leave.
 //!
 //! The guard against a session that cannot keep its period (which would
 //! otherwise hold the CPUs at real-time priority, up to the kernel's 95 %
