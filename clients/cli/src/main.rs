@@ -67,6 +67,9 @@ struct LoadArgs {
     /// Frames per second each viewer asks for.
     #[arg(long, default_value_t = 60.0)]
     rate: f32,
+    /// The server's `--tick-priority` (realtime or normal) [default: the server's].
+    #[arg(long)]
+    tick_priority: Option<String>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -168,6 +171,11 @@ fn spawn_server(args: &LoadArgs) -> Result<ServerProc> {
             "--editor-token",
             "load-editor",
         ])
+        .args(
+            args.tick_priority
+                .iter()
+                .flat_map(|p| ["--tick-priority", p.as_str()]),
+        )
         .env("TWILL_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -426,8 +434,10 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     let dropped =
         counter(&m1, "twill_frames_dropped_total") - counter(&m0, "twill_frames_dropped_total");
     let sent = counter(&m1, "twill_frames_sent_total") - counter(&m0, "twill_frames_sent_total");
+    let realtime = counter(&m1, "twill_tick_realtime") == 1.0;
     let report = serde_json::json!({
         "size": args.size,
+        "tick_realtime": realtime,
         "clients": args.clients,
         "seconds": wall,
         "rate_hz": args.rate,
@@ -457,6 +467,14 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
             args.clients,
             args.rate,
             wall
+        );
+        println!(
+            "  tick threads          {}",
+            if realtime {
+                "SCHED_FIFO"
+            } else {
+                "normal priority"
+            }
         );
         println!("  ticks/s               {:.1} (nominal 60)", ticks / wall);
         println!(
