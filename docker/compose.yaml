@@ -23,11 +23,13 @@ services:
       TWILL_VIEWER_TOKEN: "change-me-viewer"
       # Every session streams to the Rerun proxy (and reconnects if it restarts).
       TWILL_RERUN: "connect:rerun+http://rerun:9876/proxy"
+      # A dedicated server: ticks under SCHED_FIFO (see ulimits below).
+      TWILL_TICK_PRIORITY: "realtime"
     volumes:
       - twill-state:/var/lib/twill
     # Lets the (non-root) server put its tick threads under SCHED_FIFO at
-    # priority 10 (tick_priority = realtime); without it they run at normal
-    # priority and the log says so.
+    # priority 10 (TWILL_TICK_PRIORITY above); without it they run at
+    # normal priority and the log says so.
     ulimits:
       rtprio: 10
     depends_on:

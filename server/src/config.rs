@@ -158,8 +158,8 @@ pub struct Config {
     pub backend: crate::backend::BackendKind,
     /// Scheduling of the session threads and the solver's thread pool:
     /// `realtime` (`SCHED_FIFO` where the process may, else normal, said in
-    /// the start-up log and `twill_tick_realtime`) or `normal`. Default
-    /// `realtime`.
+    /// the start-up log and `twill_tick_realtime`; for a dedicated server)
+    /// or `normal`. Default `normal`.
     pub tick_priority: crate::priority::TickPriority,
 }
 
@@ -196,7 +196,7 @@ impl Default for Config {
             demo: DemoConfig::default(),
             rerun: RerunConfig::default(),
             backend: crate::backend::BackendKind::Auto,
-            tick_priority: crate::priority::TickPriority::Realtime,
+            tick_priority: crate::priority::TickPriority::Normal,
         }
     }
 }
@@ -210,7 +210,7 @@ pub struct ServeArgs {
     /// Solver backend: auto, cpu or gpu [default auto].
     #[arg(long, env = "TWILL_BACKEND")]
     pub backend: Option<crate::backend::BackendKind>,
-    /// Tick threads' scheduling: realtime or normal [default realtime].
+    /// Tick threads' scheduling: realtime or normal [default normal].
     #[arg(long, env = "TWILL_TICK_PRIORITY")]
     pub tick_priority: Option<crate::priority::TickPriority>,
     /// TOML configuration file (fields as in `Config`; flags and environment win).

@@ -9,13 +9,19 @@
 //! the tick pool run under `SCHED_FIFO` and no ordinary thread preempts
 //! them; the I/O threads get the time the ticks leave.
 //!
+//! Not the default: on a machine shared with other work it takes the CPUs
+//! from everything else whenever a tick runs. The end-to-end browser test
+//! (Chromium rendering in software beside the server on two cores) timed
+//! out in two of three runs with real-time ticks, and passed in two of two
+//! without. It is for a dedicated server: the compose file turns it on.
+//!
 //! The guard against a session that cannot keep its period (which would
 //! otherwise hold the CPUs at real-time priority, up to the kernel's 95 %
 //! throttle, and starve the API that could pause it) is in the session
 //! loop: after an overrun it idles at least [`OVERRUN_IDLE`] of a period.
 //!
-//! Raising needs `CAP_SYS_NICE` or an `RLIMIT_RTPRIO` (root has both; in a
-//! container, `--cap-add SYS_NICE`). Without it the threads stay at normal
+//! Raising needs `CAP_SYS_NICE` or an `RLIMIT_RTPRIO` (root has both; the
+//! image runs as uid 10001: `--ulimit rtprio=10`). Without it the threads stay at normal
 //! priority and the start-up log says so; nothing else changes.
 
 use std::fmt;
@@ -37,10 +43,10 @@ pub const OVERRUN_IDLE: f32 = 0.125;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TickPriority {
-    /// `SCHED_FIFO` where permitted, else normal (default).
-    #[default]
+    /// `SCHED_FIFO` where permitted, else normal.
     Realtime,
-    /// The ordinary time-sharing scheduler.
+    /// The ordinary time-sharing scheduler (default).
+    #[default]
     Normal,
 }
 
