@@ -108,17 +108,26 @@ pub fn current_thread_is_realtime() -> bool {
     false
 }
 
-/// The thread pool every session's solver runs its parallel passes on,
-/// apart from rayon's global pool (tessellation for geometry clients, the
-/// Rerun recorder), whose threads stay at normal priority.
+/// The thread pool every session's solver runs its parallel passes on.
+/// At `realtime`, a pool of its own, apart from rayon's global pool
+/// (tessellation for geometry clients, the Rerun recorder), whose threads
+/// stay at normal priority. At `normal`, the global pool itself: servers
+/// in one process (the tests run dozens at once) then share its threads
+/// instead of each adding one per core.
 pub struct TickPool {
-    pool: rayon::ThreadPool,
+    pool: Option<rayon::ThreadPool>,
     realtime: bool,
 }
 
 impl TickPool {
     /// One thread per core, raised as `priority` asks where permitted.
     pub fn new(priority: TickPriority) -> Result<TickPool> {
+        if priority == TickPriority::Normal {
+            return Ok(TickPool {
+                pool: None,
+                realtime: false,
+            });
+        }
         let refused = std::sync::Arc::new(AtomicBool::new(false));
         let flag = refused.clone();
         let pool = rayon::ThreadPoolBuilder::new()
@@ -131,8 +140,11 @@ impl TickPool {
             .build()?;
         // The start handlers have run once every thread has taken a job.
         pool.broadcast(|_| ());
-        let realtime = priority == TickPriority::Realtime && !refused.load(Ordering::SeqCst);
-        Ok(TickPool { pool, realtime })
+        let realtime = !refused.load(Ordering::SeqCst);
+        Ok(TickPool {
+            pool: Some(pool),
+            realtime,
+        })
     }
 
     /// Whether its threads run under `SCHED_FIFO`.
@@ -141,12 +153,27 @@ impl TickPool {
     }
 
     pub fn threads(&self) -> usize {
-        self.pool.current_num_threads()
+        match &self.pool {
+            Some(p) => p.current_num_threads(),
+            None => rayon::current_num_threads(),
+        }
     }
 
     /// Runs `f` with the pool as rayon's current pool.
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        self.pool.install(f)
+        match &self.pool {
+            Some(p) => p.install(f),
+            None => f(),
+        }
+    }
+
+    /// Runs `f` once on each of the pool's threads.
+    #[cfg(test)]
+    fn broadcast<R: Send>(&self, f: impl Fn() -> R + Sync) -> Vec<R> {
+        match &self.pool {
+            Some(p) => p.broadcast(|_| f()),
+            None => rayon::broadcast(|_| f()),
+        }
     }
 }
 
@@ -170,10 +197,15 @@ mod tests {
             .join()
             .unwrap();
         assert_eq!(pool.realtime(), permitted);
-        let seen: Vec<bool> = pool.pool.broadcast(|_| current_thread_is_realtime());
+        let seen: Vec<bool> = pool.broadcast(current_thread_is_realtime);
         assert!(seen.iter().all(|&r| r == pool.realtime()), "{seen:?}");
         let normal = TickPool::new(TickPriority::Normal).unwrap();
         assert!(!normal.realtime());
-        assert!(!normal.pool.broadcast(|_| current_thread_is_realtime())[0]);
+        assert!(
+            normal
+                .broadcast(current_thread_is_realtime)
+                .iter()
+                .all(|r| !r)
+        );
     }
 }
