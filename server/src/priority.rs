@@ -133,7 +133,7 @@ impl TickPool {
         let pool = rayon::ThreadPoolBuilder::new()
             .thread_name(|i| format!("tick-{i}"))
             .start_handler(move |_| {
-                if priority == TickPriority::Realtime && raise_current_thread().is_err() {
+                if raise_current_thread().is_err() {
                     flag.store(true, Ordering::SeqCst);
                 }
             })

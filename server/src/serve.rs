@@ -198,7 +198,7 @@ pub async fn start(config: Config) -> Result<Running> {
         (TickPriority::Realtime, false) => tracing::warn!(
             threads = pool.threads(),
             "tick threads at normal priority: SCHED_FIFO not permitted \
-             (needs CAP_SYS_NICE or an RLIMIT_RTPRIO; in a container, --cap-add SYS_NICE)"
+             (needs CAP_SYS_NICE or an RLIMIT_RTPRIO; in a container, --ulimit rtprio=10)"
         ),
         (TickPriority::Normal, _) => {
             tracing::info!(threads = pool.threads(), "tick threads at normal priority")
