@@ -548,14 +548,16 @@ fn scripted_run_reloading(model: Model, threads: usize, reload: bool) -> FabricS
         let mut s = solver(
             spec(
                 "denim-twill",
+                // Over the lattice's serial threshold (1024 points), so the
+                // passes do split over threads.
+                40,
                 32,
-                24,
                 Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
             ),
             model,
         );
         let corner = s.pin(Pin::at(0, 0)).unwrap();
-        s.pin(Pin::at(31, 0)).unwrap();
+        s.pin(Pin::at(39, 0)).unwrap();
         let scene = Scene {
             wind: Wind {
                 velocity: Vec3::new(0.5, 0.0, 2.0),

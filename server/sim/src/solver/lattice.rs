@@ -161,6 +161,9 @@ pub(crate) struct Lattice {
     /// `inv_mass` calls) bump it, and copies derived from them compare it.
     statics_version: u64,
     weft_statics: WeftStaticsCache,
+    /// Whether the passes run on the calling thread alone (see
+    /// [`SERIAL_BELOW_POINTS`]).
+    serial: bool,
 }
 
 /// What one row contributes to a substep's measurements.
@@ -191,7 +194,20 @@ impl Lattice {
             slide: 0.0,
             statics_version: 0,
             weft_statics: WeftStaticsCache::default(),
+            serial: dims.m * dims.n < SERIAL_BELOW_POINTS,
         }
+    }
+
+    /// The least items a rayon task of a pass takes: all of them (no
+    /// splitting, so the pass runs on the calling thread) for a serial
+    /// lattice.
+    fn min_len(&self) -> usize {
+        if self.serial { usize::MAX } else { 1 }
+    }
+
+    /// The threads a pass may spread over.
+    fn threads(&self) -> usize {
+        if self.serial { 1 } else { rayon::current_num_threads() }
     }
 
     fn static_row_len(&self) -> usize {
@@ -248,8 +264,10 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let (pos, prev) = (&self.pos, &self.prev);
+        let min_len = self.min_len();
         self.mids
             .par_chunks_mut(6 * m)
+            .with_min_len(min_len)
             .enumerate()
             .for_each(|(t, row)| {
                 for c in 0..3 {
@@ -351,8 +369,10 @@ impl Lattice {
         };
         let out_row = self.out_row_len();
         let (inv_mass, particle_mass) = (&self.inv_mass, self.particle_mass);
+        let min_len = self.min_len();
         self.next
             .par_chunks_mut(BAND * dims.row_len())
+            .with_min_len(min_len)
             .enumerate()
             .for_each_init(
                 || {
@@ -484,6 +504,7 @@ impl Lattice {
     ) {
         self.refresh_weft_statics(g, sp);
         let m = self.dims.m;
+        let min_len = self.min_len();
         let mut rows = species_rows(&mut self.next, self.dims);
         weft_sweep_rows(
             &mut rows[sp],
@@ -493,6 +514,7 @@ impl Lattice {
             count,
             bound,
             omega,
+            min_len,
         );
     }
 
@@ -536,6 +558,10 @@ impl Lattice {
         self.refresh_weft_statics(weft.0, weft.1);
         let dims = self.dims;
         let sweep = self.warp_sweep(warp.0, warp.1, 0, iterations, bound, omega);
+        // The warp sweep's columns in runs for half the threads (one run on
+        // two cores), so with many cores it does not become the long pole.
+        let runs = (self.threads() / 2).clamp(1, dims.m.div_ceil(16));
+        let (serial, min_len) = (self.serial, self.min_len());
         let mut rows = species_rows(&mut self.next, dims);
         let [a, b] = &mut rows[..] else {
             unreachable!("the pair model has two species")
@@ -543,13 +569,16 @@ impl Lattice {
         let (weft_rows, warp_rows) = if weft.1 == 0 { (a, b) } else { (b, a) };
         let statics = &self.weft_statics.lanes;
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
-        // The warp sweep's columns in runs for half the threads (one run on
-        // two cores), so with many cores it does not become the long pole.
-        let runs = (rayon::current_num_threads() / 2).clamp(1, dims.m.div_ceil(16));
-        rayon::join(
-            || weft_sweep_rows(weft_rows, statics, dims.m, 0, iterations, bound, omega),
-            || warp_sweep_rows(warp_rows, &sweep, runs, stat, inv_mass),
-        );
+        let mut weft = || {
+            weft_sweep_rows(weft_rows, statics, dims.m, 0, iterations, bound, omega, min_len)
+        };
+        let mut warp = || warp_sweep_rows(warp_rows, &sweep, runs, stat, inv_mass);
+        if serial {
+            weft();
+            warp();
+        } else {
+            rayon::join(weft, warp);
+        }
     }
 
     /// Rebuild the transposed rest lengths, gains and inverse masses of the
@@ -615,7 +644,7 @@ impl Lattice {
         let dims = self.dims;
         let sweep = self.warp_sweep(g, sp, first, count, bound, omega);
         // Runs of at least 16 columns, one per thread.
-        let runs = rayon::current_num_threads().clamp(1, dims.m.div_ceil(16));
+        let runs = self.threads().clamp(1, dims.m.div_ceil(16));
         let mut rows = species_rows(&mut self.next, dims);
         warp_sweep_rows(
             &mut rows[sp],
@@ -675,8 +704,10 @@ impl Lattice {
         let dims = self.dims;
         let m = dims.m;
         let points = dims.m * dims.n;
+        let min_len = self.min_len();
         self.next
             .par_chunks_mut(dims.row_len())
+            .with_min_len(min_len)
             .enumerate()
             .for_each_init(
                 || vec![0.0f32; 3 * m],
@@ -706,8 +737,10 @@ impl Lattice {
         let m = dims.m;
         let species = dims.species;
         let pos = &self.pos;
+        let min_len = self.min_len();
         self.next
             .par_chunks_mut(dims.row_len())
+            .with_min_len(min_len)
             .enumerate()
             .for_each(|(t, row)| {
                 for s in 0..m {
@@ -763,6 +796,7 @@ impl Lattice {
         let half_mass_over_tau2 = 0.5 * self.particle_mass as f64 / (tau as f64 * tau as f64);
         (0..dims.n)
             .into_par_iter()
+            .with_min_len(self.min_len())
             .map(|t| {
                 let mut report = RowReport {
                     finite: true,
@@ -1103,6 +1137,7 @@ fn species_rows(buf: &mut [f32], dims: Dims) -> Vec<Vec<&mut [f32]>> {
 /// blocks, see [`species_rows`]): chunks of [`SWEEP_ROWS`] rows in parallel,
 /// each transposed into lanes, swept, and transposed back; `statics` is
 /// [`WeftStaticsCache::lanes`] of the same group and species.
+#[allow(clippy::too_many_arguments)]
 fn weft_sweep_rows(
     rows: &mut [&mut [f32]],
     statics: &[[f32; SWEEP_ROWS]],
@@ -1111,9 +1146,11 @@ fn weft_sweep_rows(
     count: u32,
     bound: f32,
     omega: f32,
+    min_len: usize,
 ) {
     rows.par_chunks_mut(SWEEP_ROWS)
         .zip(statics.par_chunks(3 * m))
+        .with_min_len(min_len)
         .for_each_init(
             || Lanes::new(m),
             |lanes, (rows, statics)| {
@@ -1830,6 +1867,15 @@ pub(crate) struct TetherPlan {
     /// `[species][slot][point]`: largest distance from the anchor, m.
     pub bound: Vec<f32>,
 }
+
+/// Fabrics of fewer weave points than this (up to 31²) tick on one thread.
+/// At 24² (the demo) a second thread gave +25 % substeps per second for
+/// +60 % CPU time (`twill bench --sizes 24 --threads 1` against
+/// `--threads 2` under `time`, 2-core machine), and one thread already
+/// runs a 60 Hz tick of 8 substeps in under 3 ms; the CPU is better spent
+/// on other sessions and the network. The result does not depend on it: no
+/// pass's result depends on how its rows are split.
+const SERIAL_BELOW_POINTS: usize = 1024;
 
 /// Columns per block of the transposition into and out of [`Lanes`].
 const TRANSPOSE_BLOCK: usize = 16;
