@@ -22,10 +22,11 @@
 //! assert!(!report.restored);
 //! ```
 
-/// Defines `$name` as `$imp` compiled for AVX2 where the CPU has it (twice
-/// the lanes of the baseline SSE2 build), chosen at run time. Rust never
-/// fuses a multiply and an add on its own, so both builds compute
-/// bit-identical results; only the hot kernels (lattice, tessellation) get this.
+/// Defines `$name` as `$imp` compiled for AVX-512 or AVX2 where the CPU has
+/// it (four or two times the lanes of the baseline SSE2 build), chosen at
+/// run time. Rust never fuses a multiply and an add on its own, so all
+/// builds compute bit-identical results; only the hot kernels (lattice,
+/// tessellation) get this.
 macro_rules! avx2_dispatch {
     ($(#[$meta:meta])* fn $name:ident => $imp:ident($($arg:ident: $ty:ty),* $(,)?)) => {
         $(#[$meta])*

@@ -895,7 +895,7 @@ impl<'a> Frame<'a> {
 }
 
 avx2_dispatch! {
-    /// [`Frame::fill_triangles`], vectorized 8 lanes wide where the CPU can.
+    /// [`Frame::fill_triangles`], vectorized 16 or 8 lanes wide where the CPU can.
     fn fill_triangles => fill_triangles_in(frame: &Frame, curve: &mut Curve, unit: &Unit, positions: &mut [[f32; 3]], normals: &mut [[f32; 3]])
 }
 

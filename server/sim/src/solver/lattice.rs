@@ -993,7 +993,7 @@ fn add_scaled(dst: &mut [f32], src: &[f32], k: f32) {
 }
 
 avx2_dispatch! {
-    /// [`weft_sweeps`], vectorized 8 lanes wide where the CPU can.
+    /// [`weft_sweeps`], vectorized 16 or 8 lanes wide where the CPU can.
     fn weft_sweeps_dispatch => weft_sweeps(lanes: &mut Lanes, links: WeftStatics, first: u32, count: u32, bound: f32, omega: f32)
 }
 
@@ -1019,7 +1019,7 @@ fn weft_sweeps(
 }
 
 avx2_dispatch! {
-    /// [`tether_row`], vectorized 8 lanes wide where the CPU can.
+    /// [`tether_row`], vectorized 16 or 8 lanes wide where the CPU can.
     fn tether_row_dispatch => tether_row(anchors: &[[Vec3; 2]], sp: usize, ids: &[u32], bound: &[f32], xyz: [&mut [f32]; 3], gathered: &mut [f32])
 }
 
@@ -1767,7 +1767,7 @@ impl LinkInputs<'_> {
 }
 
 avx2_dispatch! {
-    /// [`integrate_row`], vectorized 8 lanes wide where the CPU can.
+    /// [`integrate_row`], vectorized 16 or 8 lanes wide where the CPU can.
     fn integrate_row_dispatch => integrate_row(inp: &LinkInputs, t: usize, next_row: &mut [f32], band: &BandLinks, acc: &mut [f32], inv_mass: &[f32], particle_mass: f32)
 }
 
