@@ -672,8 +672,10 @@ impl Lattice {
         let mut plan = TetherPlan {
             index: vec![pins as u32; K * points],
             bound: vec![f32::INFINITY; dims.species * K * points],
+            runs: Vec::new(),
         };
         if tethers.anchor.len() != points {
+            plan.runs = plan.find_runs(dims);
             return plan;
         }
         for (i, (ids, lengths)) in tethers.anchor.iter().zip(&tethers.length).enumerate() {
@@ -689,6 +691,7 @@ impl Lattice {
                 }
             }
         }
+        plan.runs = plan.find_runs(dims);
         plan
     }
 
@@ -705,6 +708,11 @@ impl Lattice {
         let m = dims.m;
         let points = dims.m * dims.n;
         let min_len = self.min_len();
+        // The anchors per species as x, y and z arrays, for runs of
+        // consecutive anchors to read as slices.
+        let columns: Vec<[Vec<f32>; 3]> = (0..dims.species)
+            .map(|sp| [0, 1, 2].map(|c| anchors.iter().map(|a| a[sp][c]).collect()))
+            .collect();
         self.next
             .par_chunks_mut(dims.row_len())
             .with_min_len(min_len)
@@ -714,11 +722,19 @@ impl Lattice {
                 |gathered, (t, row)| {
                     for slot in 0..K {
                         let ids = &plan.index[slot * points + t * m..][..m];
+                        let runs = plan.runs[slot * dims.n + t].as_deref();
                         for sp in 0..dims.species {
                             let bound = &plan.bound[(sp * K + slot) * points + t * m..][..m];
                             let (x, rest_row) = row[sp * 3 * m..(sp + 1) * 3 * m].split_at_mut(m);
                             let (y, z) = rest_row.split_at_mut(m);
-                            tether_row_dispatch(anchors, sp, ids, bound, [x, y, z], gathered);
+                            let xyz = [x, y, z];
+                            match runs {
+                                Some(runs) => {
+                                    let [ax, ay, az] = &columns[sp];
+                                    tether_runs_dispatch([ax, ay, az], runs, bound, xyz)
+                                }
+                                None => tether_row_dispatch(anchors, sp, ids, bound, xyz, gathered),
+                            }
                         }
                     }
                 },
@@ -1023,9 +1039,9 @@ avx2_dispatch! {
     fn tether_row_dispatch => tether_row(anchors: &[[Vec3; 2]], sp: usize, ids: &[u32], bound: &[f32], xyz: [&mut [f32]; 3], gathered: &mut [f32])
 }
 
-/// One tether slot of one row of species `sp`: gather each point's anchor
-/// into runs, then pull every point farther than its bound back onto it in
-/// one branch-free loop. All slices but `gathered` (3·len) have one length.
+/// One tether slot of one row of species `sp`: gather each point's anchor,
+/// then pull every point farther than its bound back onto it in one
+/// branch-free loop. All slices but `gathered` (3·len) have one length.
 #[inline(always)]
 fn tether_row(
     anchors: &[[Vec3; 2]],
@@ -1053,15 +1069,65 @@ fn tether_row(
         &bound[..m],
     );
     for s in 0..m {
-        let (dx, dy, dz) = (x[s] - cx[s], y[s] - cy[s], z[s] - cz[s]);
-        let len2 = dx * dx + dy * dy + dz * dz;
-        let over = len2 > bound[s] * bound[s];
-        let k = bound[s] / len2.sqrt().max(f32::MIN_POSITIVE);
-        // Select, not scale by 1: cx + (x − cx) need not round back to x.
-        x[s] = if over { cx[s] + dx * k } else { x[s] };
-        y[s] = if over { cy[s] + dy * k } else { y[s] };
-        z[s] = if over { cz[s] + dz * k } else { z[s] };
+        let c = Vec3::new(cx[s], cy[s], cz[s]);
+        (x[s], y[s], z[s]) = tether_pull(x[s], y[s], z[s], c, bound[s]);
     }
+}
+
+avx2_dispatch! {
+    /// [`tether_runs`], vectorized 16 or 8 lanes wide where the CPU can.
+    fn tether_runs_dispatch => tether_runs(anchors: [&[f32]; 3], runs: &[TetherRun], bound: &[f32], xyz: [&mut [f32]; 3])
+}
+
+/// [`tether_row`] for a row whose anchors come in runs (see
+/// [`TetherPlan::runs`]), `anchors` one species' anchor coordinates: a run
+/// of one anchor holds it in registers, a run of consecutive anchors reads
+/// them as slices, so nothing is gathered. The same arithmetic, point by
+/// point.
+#[inline(always)]
+fn tether_runs(anchors: [&[f32]; 3], runs: &[TetherRun], bound: &[f32], xyz: [&mut [f32]; 3]) {
+    let [x, y, z] = xyz;
+    let [ax, ay, az] = anchors;
+    let mut start = 0;
+    for run in runs {
+        let end = run.end as usize;
+        let (x, y, z, bound) = (
+            &mut x[start..end],
+            &mut y[start..end],
+            &mut z[start..end],
+            &bound[start..end],
+        );
+        let first = run.first as usize;
+        if run.step == 0 {
+            let c = Vec3::new(ax[first], ay[first], az[first]);
+            for s in 0..bound.len() {
+                (x[s], y[s], z[s]) = tether_pull(x[s], y[s], z[s], c, bound[s]);
+            }
+        } else {
+            let len = bound.len();
+            let (cx, cy, cz) = (&ax[first..][..len], &ay[first..][..len], &az[first..][..len]);
+            for s in 0..len {
+                let c = Vec3::new(cx[s], cy[s], cz[s]);
+                (x[s], y[s], z[s]) = tether_pull(x[s], y[s], z[s], c, bound[s]);
+            }
+        }
+        start = end;
+    }
+}
+
+/// A point at `(x, y, z)` pulled back within `bound` of anchor `c`.
+#[inline(always)]
+fn tether_pull(x: f32, y: f32, z: f32, c: Vec3, bound: f32) -> (f32, f32, f32) {
+    let (dx, dy, dz) = (x - c.x, y - c.y, z - c.z);
+    let len2 = dx * dx + dy * dy + dz * dz;
+    let over = len2 > bound * bound;
+    let k = bound / len2.sqrt().max(f32::MIN_POSITIVE);
+    // Select, not scale by 1: cx + (x − cx) need not round back to x.
+    (
+        if over { c.x + dx * k } else { x },
+        if over { c.y + dy * k } else { y },
+        if over { c.z + dz * k } else { z },
+    )
 }
 
 /// Provot's projection of one link of length `len` against its bound `max`:
@@ -1866,6 +1932,68 @@ pub(crate) struct TetherPlan {
     pub index: Vec<u32>,
     /// `[species][slot][point]`: largest distance from the anchor, m.
     pub bound: Vec<f32>,
+    /// `[slot][row]`: the row's anchors as runs, where they come in runs
+    /// of [`MIN_TETHER_RUN`] points or more on average, else `None` and the
+    /// pass gathers them point by point. A fabric hung from a few pins has
+    /// runs of one anchor (each half of a row has one nearest pin); one
+    /// hung by an edge, runs of consecutive anchors (each column's nearest
+    /// pin is the one above it, pinned in column order).
+    pub runs: Vec<Option<Vec<TetherRun>>>,
+}
+
+/// Points `previous end..end` of a row are tethered to anchors `first`,
+/// `first + step`, `first + 2·step`, … (`step` 0 or 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct TetherRun {
+    end: u32,
+    first: u32,
+    step: u32,
+}
+
+/// The mean run length over which [`TetherPlan::runs`] pays: below it the
+/// loop per run costs more than the gather it saves.
+const MIN_TETHER_RUN: usize = 16;
+
+impl TetherPlan {
+    fn find_runs(&self, dims: Dims) -> Vec<Option<Vec<TetherRun>>> {
+        let (m, n) = (dims.m, dims.n);
+        let slots = self.index.len() / (m * n).max(1);
+        (0..slots * n)
+            .map(|row| {
+                let runs = tether_runs_of(&self.index[row * m..(row + 1) * m]);
+                (runs.len() * MIN_TETHER_RUN <= m).then_some(runs)
+            })
+            .collect()
+    }
+}
+
+/// `ids` as the fewest [`TetherRun`]s, greedily.
+fn tether_runs_of(ids: &[u32]) -> Vec<TetherRun> {
+    let mut runs: Vec<TetherRun> = Vec::new();
+    let mut start = 0;
+    for (s, &id) in ids.iter().enumerate() {
+        let end = s as u32 + 1;
+        if let Some(run) = runs.last_mut() {
+            let k = s as u32 - start;
+            if k == 1 && (id == run.first || id == run.first.wrapping_add(1)) {
+                // A run's second point sets its step.
+                run.step = id - run.first;
+                run.end = end;
+                continue;
+            }
+            if k > 1 && id == run.first.wrapping_add(run.step * k) {
+                run.end = end;
+                continue;
+            }
+            start = run.end;
+        }
+        runs.push(TetherRun {
+            end,
+            first: id,
+            step: 0,
+        });
+    }
+    runs
 }
 
 /// Fabrics of fewer weave points than this (up to 31²) tick on one thread.
@@ -1947,4 +2075,41 @@ impl Lanes {
 fn pair<T>(v: &mut [T], s: usize) -> (&mut T, &mut T) {
     let (a, b) = v[s..s + 2].split_at_mut(1);
     (&mut a[0], &mut b[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(end: u32, first: u32, step: u32) -> TetherRun {
+        TetherRun { end, first, step }
+    }
+
+    /// Expand runs back into one anchor per point.
+    fn ids_of(runs: &[TetherRun]) -> Vec<u32> {
+        let mut ids = Vec::new();
+        for r in runs {
+            let start = ids.len() as u32;
+            ids.extend((0..r.end - start).map(|k| r.first + r.step * k));
+        }
+        ids
+    }
+
+    #[test]
+    fn tether_runs_cover_a_row_exactly() {
+        // Two corner pins: each half of the row has one nearest pin.
+        let corners = [0, 0, 0, 1, 1, 1];
+        assert_eq!(tether_runs_of(&corners), [run(3, 0, 0), run(6, 1, 0)]);
+        // A pinned edge: slot 1 of column 0 is pin 1, then s − 1 for s ≥ 1.
+        let edge = [1, 0, 1, 2, 3];
+        assert_eq!(tether_runs_of(&edge), [run(1, 1, 0), run(5, 0, 1)]);
+        let mixed = [5, 6, 7, 7, 7, 2, 9, 4, 4];
+        let runs = tether_runs_of(&mixed);
+        assert_eq!(ids_of(&runs), mixed);
+        assert_eq!(
+            runs,
+            [run(3, 5, 1), run(5, 7, 0), run(6, 2, 0), run(7, 9, 0), run(9, 4, 0)]
+        );
+        assert!(tether_runs_of(&[]).is_empty());
+    }
 }
