@@ -207,7 +207,11 @@ impl Lattice {
 
     /// The threads a pass may spread over.
     fn threads(&self) -> usize {
-        if self.serial { 1 } else { rayon::current_num_threads() }
+        if self.serial {
+            1
+        } else {
+            rayon::current_num_threads()
+        }
     }
 
     fn static_row_len(&self) -> usize {
@@ -570,7 +574,9 @@ impl Lattice {
         let statics = &self.weft_statics.lanes;
         let (stat, inv_mass) = (&self.link_static, &self.inv_mass);
         let mut weft = || {
-            weft_sweep_rows(weft_rows, statics, dims.m, 0, iterations, bound, omega, min_len)
+            weft_sweep_rows(
+                weft_rows, statics, dims.m, 0, iterations, bound, omega, min_len,
+            )
         };
         let mut warp = || warp_sweep_rows(warp_rows, &sweep, runs, stat, inv_mass);
         if serial {
@@ -813,66 +819,66 @@ impl Lattice {
         (0..dims.n)
             .into_par_iter()
             .with_min_len(self.min_len())
-            .map(|t| {
-                let mut report = RowReport {
-                    finite: true,
-                    ..RowReport::default()
-                };
-                for (g, group) in groups.iter().enumerate() {
-                    let GroupKind::Stretch(dir) = group.kind else {
-                        continue;
+            .map_init(
+                || vec![0.0f32; m],
+                |strains, t| {
+                    let mut report = RowReport {
+                        finite: true,
+                        ..RowReport::default()
                     };
-                    if !group.has_row(t, dims.n) {
-                        continue;
-                    }
-                    let d = dir as usize;
-                    let (s0, s1) = group.s_range(m);
-                    let tt = t + group.dt;
-                    let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
-                    let (rest, gain) = st.split_at(m);
-                    for s in s0..s1 {
-                        if gain[s] <= 0.0 {
+                    for (g, group) in groups.iter().enumerate() {
+                        let GroupKind::Stretch(dir) = group.kind else {
+                            continue;
+                        };
+                        if !group.has_row(t, dims.n) {
                             continue;
                         }
-                        let ts = (s as isize + group.ds) as usize;
-                        let a = Vec3::new(
-                            next[dims.at(t, group.from, 0) + s],
-                            next[dims.at(t, group.from, 1) + s],
-                            next[dims.at(t, group.from, 2) + s],
+                        let d = dir as usize;
+                        let (s0, s1) = group.s_range(m);
+                        let len = s1 - s0;
+                        let tt = t + group.dt;
+                        let ts0 = (s0 as isize + group.ds) as usize;
+                        let st = &stat[t * stat_row + g * 2 * m..][..2 * m];
+                        let (rest, gain) = st.split_at(m);
+                        let from = [0, 1, 2].map(|c| dims.at(t, group.from, c) + s0);
+                        let to = [0, 1, 2].map(|c| dims.at(tt, group.to, c) + ts0);
+                        let strains = &mut strains[..len];
+                        strain_row_dispatch(
+                            xyz(next, from, len),
+                            xyz(next, to, len),
+                            &rest[s0..s1],
+                            &gain[s0..s1],
+                            strains,
                         );
-                        let b = Vec3::new(
-                            next[dims.at(tt, group.to, 0) + ts],
-                            next[dims.at(tt, group.to, 1) + ts],
-                            next[dims.at(tt, group.to, 2) + ts],
-                        );
-                        let strain = (b - a).length() / rest[s] - 1.0;
-                        if strain > report.max_strain[d] {
-                            report.max_strain[d] = strain;
-                        }
-                        if strain > tear_strain[d] {
-                            report.broken.push((dir, s, t));
+                        for (i, &strain) in strains.iter().enumerate() {
+                            if strain > report.max_strain[d] {
+                                report.max_strain[d] = strain;
+                            }
+                            if strain > tear_strain[d] {
+                                report.broken.push((dir, s0 + i, t));
+                            }
                         }
                     }
-                }
-                if stats {
-                    let mut sum = 0.0f64;
-                    let base = t * dims.row_len();
-                    let row_next = &next[base..base + dims.row_len()];
-                    let row_pos = &pos[base..base + dims.row_len()];
-                    for (a, b) in row_next.iter().zip(row_pos) {
-                        let v = (a - b) as f64;
-                        sum += v * v;
-                        if !a.is_finite() {
+                    if stats {
+                        let mut sum = 0.0f64;
+                        let base = t * dims.row_len();
+                        let row_next = &next[base..base + dims.row_len()];
+                        let row_pos = &pos[base..base + dims.row_len()];
+                        for (a, b) in row_next.iter().zip(row_pos) {
+                            let v = (a - b) as f64;
+                            sum += v * v;
+                            if !a.is_finite() {
+                                report.finite = false;
+                            }
+                        }
+                        report.kinetic = sum * half_mass_over_tau2;
+                        if !sum.is_finite() {
                             report.finite = false;
                         }
                     }
-                    report.kinetic = sum * half_mass_over_tau2;
-                    if !sum.is_finite() {
-                        report.finite = false;
-                    }
-                }
-                report
-            })
+                    report
+                },
+            )
             .collect()
     }
 
@@ -1105,7 +1111,11 @@ fn tether_runs(anchors: [&[f32]; 3], runs: &[TetherRun], bound: &[f32], xyz: [&m
             }
         } else {
             let len = bound.len();
-            let (cx, cy, cz) = (&ax[first..][..len], &ay[first..][..len], &az[first..][..len]);
+            let (cx, cy, cz) = (
+                &ax[first..][..len],
+                &ay[first..][..len],
+                &az[first..][..len],
+            );
             for s in 0..len {
                 let c = Vec3::new(cx[s], cy[s], cz[s]);
                 (x[s], y[s], z[s]) = tether_pull(x[s], y[s], z[s], c, bound[s]);
@@ -1128,6 +1138,31 @@ fn tether_pull(x: f32, y: f32, z: f32, c: Vec3, bound: f32) -> (f32, f32, f32) {
         if over { c.y + dy * k } else { y },
         if over { c.z + dz * k } else { z },
     )
+}
+
+avx2_dispatch! {
+    /// [`strain_row`], vectorized 16 or 8 lanes wide where the CPU can.
+    fn strain_row_dispatch => strain_row(a: [&[f32]; 3], b: [&[f32]; 3], rest: &[f32], gain: &[f32], out: &mut [f32])
+}
+
+/// The strain `|b − a| / L0 − 1` of each link from `a` to `b` into `out`,
+/// −∞ for a torn one (gain 0). All slices have one length.
+#[inline(always)]
+fn strain_row(a: [&[f32]; 3], b: [&[f32]; 3], rest: &[f32], gain: &[f32], out: &mut [f32]) {
+    let n = out.len();
+    let [ax, ay, az] = a.map(|v| &v[..n]);
+    let [bx, by, bz] = b.map(|v| &v[..n]);
+    let (rest, gain) = (&rest[..n], &gain[..n]);
+    for i in 0..n {
+        let (dx, dy, dz) = (bx[i] - ax[i], by[i] - ay[i], bz[i] - az[i]);
+        // glam's `length`, term for term.
+        let strain = (dx * dx + dy * dy + dz * dz).sqrt() / rest[i] - 1.0;
+        out[i] = if gain[i] > 0.0 {
+            strain
+        } else {
+            f32::NEG_INFINITY
+        };
+    }
 }
 
 /// Provot's projection of one link of length `len` against its bound `max`:
@@ -1332,7 +1367,10 @@ mod simd_transpose {
     pub(super) fn rows_to_lanes(rows: &[&mut [f32]], lanes: &mut Lanes, m: usize) -> usize {
         assert!(rows.len() == SWEEP_ROWS && rows.iter().all(|r| r.len() >= 3 * m));
         let full = m / 8 * 8;
-        for (c, dst) in [&mut lanes.x, &mut lanes.y, &mut lanes.z].into_iter().enumerate() {
+        for (c, dst) in [&mut lanes.x, &mut lanes.y, &mut lanes.z]
+            .into_iter()
+            .enumerate()
+        {
             assert!(dst.len() >= m);
             for s in (0..full).step_by(8) {
                 for h in 0..SWEEP_ROWS / 8 {
@@ -2228,7 +2266,13 @@ mod tests {
         assert_eq!(ids_of(&runs), mixed);
         assert_eq!(
             runs,
-            [run(3, 5, 1), run(5, 7, 0), run(6, 2, 0), run(7, 9, 0), run(9, 4, 0)]
+            [
+                run(3, 5, 1),
+                run(5, 7, 0),
+                run(6, 2, 0),
+                run(7, 9, 0),
+                run(9, 4, 0)
+            ]
         );
         assert!(tether_runs_of(&[]).is_empty());
     }
