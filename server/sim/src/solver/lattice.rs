@@ -2254,6 +2254,39 @@ mod tests {
     }
 
     #[test]
+    fn the_transposition_moves_every_float_to_its_lane_and_back() {
+        // 21 columns: two full 8-column tiles and a scalar remainder.
+        let m = 21;
+        for count in [SWEEP_ROWS, 5] {
+            let value = |k: usize, i: usize| (k * 1000 + i) as f32;
+            let mut storage: Vec<Vec<f32>> = (0..count)
+                .map(|k| (0..3 * m).map(|i| value(k, i)).collect())
+                .collect();
+            let mut rows: Vec<&mut [f32]> = storage.iter_mut().map(|r| &mut r[..]).collect();
+            let mut lanes = Lanes::new(m);
+            transpose_in(&rows, &mut lanes, m);
+            for k in 0..count {
+                for s in 0..m {
+                    assert_eq!(lanes.x[s][k], value(k, s));
+                    assert_eq!(lanes.y[s][k], value(k, m + s));
+                    assert_eq!(lanes.z[s][k], value(k, 2 * m + s));
+                }
+            }
+            for lane in lanes.x.iter_mut().chain(&mut lanes.y).chain(&mut lanes.z) {
+                for v in lane.iter_mut() {
+                    *v = -*v;
+                }
+            }
+            transpose_out(&mut rows, &lanes, m);
+            for (k, row) in rows.iter().enumerate() {
+                for (i, v) in row.iter().enumerate() {
+                    assert_eq!(*v, -value(k, i), "row {k}, float {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn tether_runs_cover_a_row_exactly() {
         // Two corner pins: each half of the row has one nearest pin.
         let corners = [0, 0, 0, 1, 1, 1];
