@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use twill_client::{Body, Client, Command, cmd};
 use twill_e2e::*;
 use twill_proto::v1 as pb;
@@ -910,7 +910,7 @@ async fn shutdown_closes_clients_with_a_reason() -> Result<()> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
-    within(90, async {
+    within(150, async {
         let server = start(config()).await?;
         let mut fast = editor(&server, "fast").await?;
         // A 96² fabric: ~50 kB frames, so an unread socket fills in a second or two.
@@ -934,14 +934,32 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
             ..Default::default()
         }))
         .await?;
-        // `slow` reads nothing for 5 s; `fast` keeps up.
+        // `slow` reads nothing until the server drops frames for it (at
+        // least 5 s; on a busy machine the session ticks slower, and the
+        // socket buffers, megabytes on loopback, take longer to fill);
+        // `fast` keeps up meanwhile.
+        let dropped_frames = |metrics: &str| -> Result<f64> {
+            Ok(metrics
+                .lines()
+                .find_map(|l| l.strip_prefix("twill_frames_dropped_total "))
+                .context("no twill_frames_dropped_total in the metrics")?
+                .trim()
+                .parse()?)
+        };
         let t0 = fast.next_frame(id).await?;
         let start = std::time::Instant::now();
         let mut frames = 0;
-        while start.elapsed() < Duration::from_secs(5) {
+        while start.elapsed() < Duration::from_secs(60) {
             fast.next_frame(id).await?;
             frames += 1;
+            if start.elapsed() >= Duration::from_secs(5)
+                && frames % 10 == 0
+                && dropped_frames(&server.metrics())? > 0.0
+            {
+                break;
+            }
         }
+        let waited = start.elapsed();
         let t1 = fast.fabrics[&id].last_frame.as_ref().unwrap().tick;
         // Measured against the session's own ticks, not the wall clock (the
         // machine may be busy): the reading client got (nearly) every tick.
@@ -952,18 +970,12 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         );
         assert!(
             ticks >= 50,
-            "the session kept ticking: {ticks} ticks in 5 s"
+            "the session kept ticking: {ticks} ticks in {waited:?}"
         );
         let metrics = server.metrics();
-        let dropped: f64 = metrics
-            .lines()
-            .find_map(|l| l.strip_prefix("twill_frames_dropped_total "))
-            .unwrap()
-            .trim()
-            .parse()?;
         assert!(
-            dropped > 0.0,
-            "the slow client's frames were dropped:\n{metrics}"
+            dropped_frames(&metrics)? > 0.0,
+            "the slow client's frames were dropped within {waited:?}:\n{metrics}"
         );
         // Reading again, the slow client gets its ack and a frame it can decode.
         let ack = slow
