@@ -24,8 +24,9 @@ async function open(token, name) {
   const ctx = await browser.newContext({ viewport: { width: 1100, height: 760 } });
   const page = await ctx.newPage();
   page.on("pageerror", (e) => failures.push(`${name}: ${e.message}`));
-  await page.goto(`${base}/?token=${token}&name=${name}`);
-  await page.waitForFunction(() => window.twill && window.twill.frames > 20, null, { timeout: 30000 });
+  // Generous: on a 2-core machine each open page renders WebGL in software.
+  await page.goto(`${base}/?token=${token}&name=${name}`, { timeout: 60000 });
+  await page.waitForFunction(() => window.twill && window.twill.frames > 20, null, { timeout: 60000 });
   return page;
 }
 const hook = (page, fn, arg) => page.evaluate(fn, arg);
@@ -107,6 +108,11 @@ try {
   await waitFor(a, (n) => window.twill.frames > n + 10, g0);
   await a.waitForTimeout(800);
   await a.screenshot({ path: path.join(shots, "viewer-server-lod.png") });
+
+  // The editors are done. Close their pages, which render in software
+  // (one of them server geometry), so the viewer's page gets the CPU: on a
+  // slow day its load timed out beside them.
+  for (const p of [a, b]) await p.context().close();
 
   // A viewer: no editing controls, and clicking the fabric sends nothing.
   const v = await open(process.env.TWILL_VIEWER, "guest");
