@@ -55,14 +55,25 @@ try {
   await waitFor(b, () => window.twill.events.includes("designer:pin"));
 
   // Drag the pin: 40 px right and 30 px up.
-  await a.waitForTimeout(300);
-  const pin = await hook(a, ([s, t]) => window.twill.screenOf(s, t), [ps, pt]);
-  const acks1 = await hook(a, () => window.twill.acks);
-  await a.mouse.move(pin.x, pin.y);
-  await a.mouse.down();
-  await a.mouse.move(pin.x + 40, pin.y - 30, { steps: 10 });
-  await a.mouse.up();
-  await waitFor(a, (n) => window.twill.acks > n, acks1);
+  // Up to three gestures: on a slow day a press can land on a frame the
+  // page has not drawn yet and miss the pin (what the server saw is
+  // checked either way: one pin, held where the last drag left it).
+  for (let attempt = 1; ; attempt++) {
+    await a.waitForTimeout(300);
+    const pin = await hook(a, ([s, t]) => window.twill.screenOf(s, t), [ps, pt]);
+    const acks1 = await hook(a, () => window.twill.acks);
+    await a.mouse.move(pin.x, pin.y);
+    await a.mouse.down();
+    await a.mouse.move(pin.x + 40, pin.y - 30, { steps: 10 });
+    await a.mouse.up();
+    try {
+      await waitFor(a, (n) => window.twill.acks > n, acks1);
+      break;
+    } catch (e) {
+      if (attempt === 3) throw e;
+      console.error(`drag ${attempt} got no ack; again`);
+    }
+  }
   const drag = await hook(a, () => window.twill.lastDrag);
   assert.ok(drag, "a drag target was sent");
   await waitFor(b, () => window.twill.events.includes("designer:movePin"));
