@@ -1357,10 +1357,6 @@ mod simd_transpose {
         ]
     }
 
-    fn lanes_of(lanes: &Lanes, c: usize) -> &[[f32; SWEEP_ROWS]] {
-        [&lanes.x, &lanes.y, &lanes.z][c]
-    }
-
     /// The columns `0..8·⌊m/8⌋` of [`super::transpose_in`]; returns where
     /// it stopped.
     #[target_feature(enable = "avx")]
@@ -1395,8 +1391,7 @@ mod simd_transpose {
     pub(super) fn lanes_to_rows(lanes: &Lanes, rows: &mut [&mut [f32]], m: usize) -> usize {
         assert!(rows.len() == SWEEP_ROWS && rows.iter().all(|r| r.len() >= 3 * m));
         let full = m / 8 * 8;
-        for c in 0..3 {
-            let src = lanes_of(lanes, c);
+        for (c, src) in [&lanes.x, &lanes.y, &lanes.z].into_iter().enumerate() {
             assert!(src.len() >= m);
             for s in (0..full).step_by(8) {
                 for h in 0..SWEEP_ROWS / 8 {
