@@ -28,7 +28,7 @@ use twill_proto::v1 as pb;
 use crate::api::{self, ApiError, MAX_NAME_CHARS};
 use crate::config::Config;
 use crate::priority::{REALTIME_PRIORITY, TickPriority};
-use crate::session::{ClientLink, Outgoing, SERVER_CLIENT, ServerCtx, SessionHandle};
+use crate::session::{ClientLink, Outgoing, ServerCtx, SessionHandle};
 
 use pb::ErrorCode;
 
@@ -210,18 +210,22 @@ pub async fn start(config: Config) -> Result<Running> {
     });
     let mut demo_tokens = None;
     if ctx.config.demo.enabled {
-        let session = SessionHandle::spawn(
+        let setup = crate::demo::demo_commands(ctx.config.demo.size)
+            .into_iter()
+            .map(|msg| {
+                let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
+                Ok((msg, cmd))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        // The demo fabric is there from the first tick (a `serve` stream's
+        // late viewer sees it from tick 1).
+        let session = SessionHandle::spawn_with(
             DEMO_SESSION,
             ctx.config.demo.viewer_token.clone(),
             ctx.config.demo.editor_token.clone(),
             ctx.clone(),
+            setup,
         )?;
-        if !session.restored {
-            for msg in crate::demo::demo_commands(ctx.config.demo.size) {
-                let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
-                session.command(SERVER_CLIENT, msg, cmd);
-            }
-        }
         demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
         app.sessions
             .write()

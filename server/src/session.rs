@@ -194,6 +194,20 @@ impl SessionHandle {
         editor_token: Option<String>,
         ctx: Arc<ServerCtx>,
     ) -> std::io::Result<Arc<SessionHandle>> {
+        Self::spawn_with(name, viewer_token, editor_token, ctx, Vec::new())
+    }
+
+    /// [`SessionHandle::spawn`], running `setup` (validated commands, as
+    /// from the server itself) before the first tick unless the session was
+    /// restored. Sent after the thread starts, they could arrive a tick or
+    /// more late, and the first ticks would go out without them.
+    pub fn spawn_with(
+        name: &str,
+        viewer_token: Option<String>,
+        editor_token: Option<String>,
+        ctx: Arc<ServerCtx>,
+        setup: Vec<(pb::ClientMessage, Command)>,
+    ) -> std::io::Result<Arc<SessionHandle>> {
         let (tx, rx) = channel();
         let clients = Arc::new(AtomicU32::new(0));
         let mut session = Session::new(name, rx, ctx.clone());
@@ -224,6 +238,13 @@ impl SessionHandle {
         if !restored {
             // The journal starts from this empty session.
             session.save();
+            for (msg, cmd) in setup {
+                session.handle(Inbound::Command {
+                    client: SERVER_CLIENT,
+                    msg: Box::new(msg),
+                    cmd,
+                });
+            }
         }
         session.start_configured_rerun();
         let thread = std::thread::Builder::new()
