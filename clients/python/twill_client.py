@@ -2,8 +2,8 @@
 
 Messages are Google protobuf classes generated from proto/twill/v1/twill.proto
 (run generate.py once); frames are decoded here as the proto documents
-(16-bit grid, planar prediction, zigzag varints, zlib), independently of the
-Rust implementation.
+(16-bit grid, planar prediction and its diagonal residual guess, zigzag
+varints, zlib), independently of the Rust implementation.
 """
 from __future__ import annotations
 
@@ -35,7 +35,23 @@ def _varints(raw: bytes, count: int) -> list[int]:
     return out
 
 
+def _planar(v: list[int], start: int, i: int, row: int) -> int:
+    """The planar guess (predictor 3) of value i of the plane starting at start."""
+    j = i - start
+    s, t = j % row, j // row
+    if s == 0 and t == 0:
+        return 0
+    if t == 0:
+        return v[i - 1]
+    if s == 0:
+        return v[i - row]
+    return v[i - 1] + v[i - row] - v[i - row - 1]
+
+
 def _unpredict(res: list[int], plane: int, row: int, predictor: int) -> list[int]:
+    if predictor not in (1, 2, 3, 4):
+        raise ValueError(f"frame predictor {predictor} is not 1, 2, 3 or 4")
+    plane, row = max(plane, 1), max(row, 1)
     v = [0] * len(res)
     for start in range(0, len(res), plane):
         for j in range(min(plane, len(res) - start)):
@@ -45,17 +61,24 @@ def _unpredict(res: list[int], plane: int, row: int, predictor: int) -> list[int
             elif predictor == 2:
                 g = 0 if j == 0 else v[i - 1] if j == 1 else 2 * v[i - 1] - v[i - 2]
             else:
-                s, t = j % row, j // row
-                if s == 0 and t == 0:
-                    g = 0
-                elif t == 0:
-                    g = v[i - 1]
-                elif s == 0:
-                    g = v[i - row]
-                else:
-                    g = v[i - 1] + v[i - row] - v[i - row - 1]
+                g = _planar(v, start, i, row)
+                s = j % row
+                if predictor == 4 and j >= row:
+                    # The planar residuals on the two diagonals above: their mean, rounded down.
+                    up = i - row
+                    near = [v[k] - _planar(v, start, k, row) for k, ok in ((up - 1, s > 0), (up + 1, s + 1 < row)) if ok]
+                    if len(near) == 2:
+                        g += (near[0] + near[1]) >> 1
+                    elif near:
+                        g += near[0]
             v[i] = g + res[i]
     return v
+
+
+def decode_values(data: bytes, count: int, plane: int, row: int, predictor: int) -> list[int]:
+    """The count values a frame's data holds (a keyframe's q, or a delta's
+    q - q_base), decoded as the proto's Frame comment specifies."""
+    return _unpredict(_varints(zlib.decompress(data), count), plane, row, predictor)
 
 
 class FrameDecoder:
@@ -67,7 +90,7 @@ class FrameDecoder:
 
     def decode(self, f: "pb.Frame") -> list[tuple[float, float, float]]:
         n = f.point_count * f.particles_per_point
-        values = _unpredict(_varints(zlib.decompress(f.data), 3 * n), f.point_count, f.row_length, f.predictor)
+        values = decode_values(f.data, 3 * n, f.point_count, f.row_length, f.predictor)
         if f.kind == pb.FRAME_KIND_KEY:
             q = values
             self.key_id, self.key_q = f.key_id, q

@@ -18,7 +18,7 @@ pub enum CodecError {
     Zlib(String),
     #[error("frame data ends inside a varint or holds {got} values where {want} were expected")]
     Length { got: usize, want: usize },
-    #[error("frame predictor {0} is not 1 or 2")]
+    #[error("frame predictor {0} is not 1, 2, 3 or 4")]
     Predictor(u32),
     #[error("a decoded value {0} is outside 0..=65535")]
     Range(i64),
@@ -117,41 +117,181 @@ fn put_varint(out: &mut Vec<u8>, mut u: u32) {
     out.push(u as u8);
 }
 
+/// The planar guess (predictor 3) of value `j` of a plane from the values
+/// before it: left + above − above-left, with the one neighbour there is on
+/// the first row and column.
+#[inline]
+fn planar(v: &[i32], j: usize, row: usize) -> i32 {
+    let (s, t) = (j % row, j / row);
+    match (s, t) {
+        (0, 0) => 0,
+        (_, 0) => v[j - 1],
+        (0, _) => v[j - row],
+        _ => v[j - 1]
+            .wrapping_add(v[j - row])
+            .wrapping_sub(v[j - row - 1]),
+    }
+}
+
+/// Predictor 4's guess of the planar residual at `(s, t)` from the planar
+/// residuals `up_left` and `up_right` at `(s − 1, t − 1)` and `(s + 1, t − 1)`
+/// (`None` outside the plane): their mean rounded down, the one there is,
+/// or 0.
+///
+/// Why: the planar residuals of a woven fabric are a checkerboard whose
+/// amplitude changes slowly over the cloth (the crimp of a plain weave, and
+/// the grid-scale mode every mass-spring lattice keeps), so a residual is
+/// close to those on its diagonals and the opposite of those beside it.
+#[inline]
+fn diagonal_guess(up_left: Option<i32>, up_right: Option<i32>) -> i32 {
+    match (up_left, up_right) {
+        (Some(a), Some(b)) => a.wrapping_add(b) >> 1,
+        (Some(a), None) | (None, Some(a)) => a,
+        (None, None) => 0,
+    }
+}
+
 /// The prediction of value `j` of a plane from the values before it.
 #[inline]
 fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
-    let at = |k: usize| v[k];
     match predictor {
         1 => {
             if j >= 1 {
-                at(j - 1)
+                v[j - 1]
             } else {
                 0
             }
         }
         2 => match j {
             0 => 0,
-            1 => at(0),
-            _ => at(j - 1).wrapping_mul(2).wrapping_sub(at(j - 2)),
+            1 => v[0],
+            _ => v[j - 1].wrapping_mul(2).wrapping_sub(v[j - 2]),
         },
+        3 => planar(v, j, row),
         _ => {
             let (s, t) = (j % row, j / row);
-            match (s, t) {
-                (0, 0) => 0,
-                (_, 0) => at(j - 1),
-                (0, _) => at(j - row),
-                _ => at(j - 1)
-                    .wrapping_add(at(j - row))
-                    .wrapping_sub(at(j - row - 1)),
-            }
+            let residual = |k: usize| v[k].wrapping_sub(planar(v, k, row));
+            let guess = if t == 0 {
+                0
+            } else {
+                let up = j - row;
+                diagonal_guess(
+                    (s > 0).then(|| residual(up - 1)),
+                    (s + 1 < row).then(|| residual(up + 1)),
+                )
+            };
+            planar(v, j, row).wrapping_add(guess)
         }
     }
 }
 
+/// Residuals of one plane under predictor 3 or 4, row by row without a
+/// division per value (the server's path): `plane.len()` is a multiple of
+/// `row`.
+fn put_rows(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32) {
+    let mut above = vec![0i32; row];
+    let mut here = vec![0i32; row];
+    for (t, r) in plane.chunks(row).enumerate() {
+        let up = if t > 0 {
+            &plane[(t - 1) * row..t * row]
+        } else {
+            &[][..]
+        };
+        for s in 0..row {
+            let guess = match (s, t) {
+                (0, 0) => 0,
+                (_, 0) => r[s - 1],
+                (0, _) => up[0],
+                _ => r[s - 1].wrapping_add(up[s]).wrapping_sub(up[s - 1]),
+            };
+            here[s] = r[s].wrapping_sub(guess);
+        }
+        if predictor == 3 || t == 0 {
+            for &e in &here {
+                put_varint(raw, zigzag(e));
+            }
+        } else {
+            for s in 0..row {
+                let g = diagonal_guess(
+                    (s > 0).then(|| above[s - 1]),
+                    (s + 1 < row).then(|| above[s + 1]),
+                );
+                put_varint(raw, zigzag(here[s].wrapping_sub(g)));
+            }
+        }
+        std::mem::swap(&mut above, &mut here);
+    }
+}
+
+/// Planes at least this long are coded in parallel, each to its own run of
+/// deflate blocks (smaller frames are not worth the threads).
+const PARALLEL_PLANE: usize = 4096;
+
+/// The varint residuals of one plane under `predictor`.
+fn plane_residuals(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32) {
+    if (predictor == 3 || predictor == 4) && plane.len() % row == 0 {
+        put_rows(raw, plane, row, predictor);
+    } else {
+        for j in 0..plane.len() {
+            put_varint(
+                raw,
+                zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))),
+            );
+        }
+    }
+}
+
+/// Raw deflate of `raw` at `level` with `strategy` (miniz's, as zlib's:
+/// 0 default, 3 runs only), ended by a sync flush (an empty stored block,
+/// so the next part starts on a byte) or, for the last part, by the final
+/// block.
+fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
+    use miniz_oxide::deflate::core::{
+        CompressorOxide, TDEFLFlush, TDEFLStatus, compress_to_output,
+        create_comp_flags_from_zip_params,
+    };
+    // Negative window bits: raw deflate, the zlib wrapper is written once
+    // around all the parts. At level 1 miniz_oxide 0.8 takes its fast path,
+    // which ignores the run-only flag; a run search has no probes to set,
+    // so level 2 is the same search without that path.
+    let level = if strategy == 3 { level.max(2) } else { level };
+    let flags = create_comp_flags_from_zip_params(level.into(), -15, strategy);
+    let mut compressor = CompressorOxide::new(flags);
+    let mut out = Vec::with_capacity(raw.len() / 2 + 64);
+    let flush = if last {
+        TDEFLFlush::Finish
+    } else {
+        TDEFLFlush::Sync
+    };
+    let (status, _) = compress_to_output(&mut compressor, raw, flush, |bytes| {
+        out.extend_from_slice(bytes);
+        true
+    });
+    debug_assert!(
+        matches!(status, TDEFLStatus::Okay | TDEFLStatus::Done),
+        "{status:?}"
+    );
+    out
+}
+
 /// Predicts each plane of `values` (planes of `plane_len`, rows of `row`)
 /// with `predictor` (1: previous value, 2: linear along the plane, 3:
-/// planar from the left, upper and upper-left neighbours), varint-codes the
-/// residuals and zlib-compresses them.
+/// planar from the left, upper and upper-left neighbours, 4: planar, then
+/// the planar residual predicted from the two above it on the diagonals),
+/// varint-codes the residuals and zlib-compresses them.
+///
+/// Under the grid predictors (3, 4) deflate looks for runs only (zlib's
+/// `Z_RLE`), not for earlier strings: the residuals of a moving fabric
+/// hold no repeats worth a match, so searching for them costs time and
+/// bytes (block codes spent on poor matches), while the runs of a fabric
+/// at rest still shrink to almost nothing. On a delta of the 128² and the
+/// 256² demo curtain that is 2 % and 10 % fewer bytes than level 1's
+/// matching (2.19 → 2.16 and 1.59 → 1.43 bytes per particle).
+///
+/// Long planes are coded in parallel (rayon), each plane deflated on its
+/// own and the parts joined as pigz joins them: one zlib header, the
+/// parts' blocks (all but the last end in a sync flush), one Adler-32 of
+/// the whole. It is one zlib stream like any other.
 pub fn encode_values(
     values: &[i32],
     plane_len: usize,
@@ -159,37 +299,41 @@ pub fn encode_values(
     predictor: u32,
     level: u8,
 ) -> Vec<u8> {
-    let mut raw = Vec::with_capacity(values.len() * 2);
+    use rayon::prelude::*;
     let row = row.max(1);
-    for plane in values.chunks(plane_len.max(1)) {
-        if predictor == 3 && plane.len() % row == 0 {
-            // The server's path, row by row without a division per value.
-            for (t, r) in plane.chunks(row).enumerate() {
-                let up = if t > 0 {
-                    &plane[(t - 1) * row..t * row]
-                } else {
-                    &[][..]
-                };
-                for s in 0..row {
-                    let guess = match (s, t) {
-                        (0, 0) => 0,
-                        (_, 0) => r[s - 1],
-                        (0, _) => up[0],
-                        _ => r[s - 1].wrapping_add(up[s]).wrapping_sub(up[s - 1]),
-                    };
-                    put_varint(&mut raw, zigzag(r[s].wrapping_sub(guess)));
-                }
-            }
-        } else {
-            for j in 0..plane.len() {
-                put_varint(
-                    &mut raw,
-                    zigzag(plane[j].wrapping_sub(predict(plane, j, row, predictor))),
-                );
-            }
+    let plane_len = plane_len.max(1);
+    let strategy = if predictor >= 3 { 3 } else { 0 };
+    let code = |planes: &[i32], last: bool| {
+        let mut raw = Vec::with_capacity(planes.len() * 2);
+        for plane in planes.chunks(plane_len) {
+            plane_residuals(&mut raw, plane, row, predictor);
         }
+        let part = deflate_part(&raw, level, strategy, last);
+        (raw, part)
+    };
+    // (the varint bytes, their deflate part), one part per plane or one in all
+    let parts: Vec<(Vec<u8>, Vec<u8>)> = if plane_len < PARALLEL_PLANE || values.len() <= plane_len
+    {
+        vec![code(values, true)]
+    } else {
+        let planes = values.len().div_ceil(plane_len);
+        values
+            .par_chunks(plane_len)
+            .enumerate()
+            .map(|(k, plane)| code(plane, k + 1 == planes))
+            .collect()
+    };
+    // CMF 0x78 (deflate, 32 KiB window), FLG 0x01: no dictionary, the
+    // check bits making 0x7801 a multiple of 31.
+    let mut out = Vec::with_capacity(6 + parts.iter().map(|p| p.1.len()).sum::<usize>());
+    out.extend_from_slice(&[0x78, 0x01]);
+    let mut adler = 1u32;
+    for (raw, part) in &parts {
+        adler = miniz_oxide::mz_adler32_oxide(adler, raw);
+        out.extend_from_slice(part);
     }
-    miniz_oxide::deflate::compress_to_vec_zlib(&raw, level)
+    out.extend_from_slice(&adler.to_be_bytes());
+    out
 }
 
 /// The inverse of [`encode_values`]: exactly `count` values.
@@ -200,7 +344,7 @@ pub fn decode_values(
     row: usize,
     predictor: u32,
 ) -> Result<Vec<i32>, CodecError> {
-    if !(1..=3).contains(&predictor) {
+    if !(1..=4).contains(&predictor) {
         return Err(CodecError::Predictor(predictor));
     }
     // A varint of a 32-bit value takes at most 5 bytes: a bigger output is
@@ -245,8 +389,12 @@ pub fn decode_values(
 
 /// The predictor the server uses, for keyframes and deltas alike: a fabric's
 /// positions (and their changes) are smooth over the weave grid, so the
-/// planar guess from three neighbours leaves small residuals.
-pub const PREDICTOR: u32 = 3;
+/// planar guess from three neighbours leaves small residuals, and those
+/// residuals form a checkerboard, so the diagonal guess of predictor 4
+/// takes out most of what is left (on the 128² demo curtain it codes 15–18 %
+/// fewer bytes than predictor 3: `cargo run --release -p twill-server
+/// --example frame_entropy`).
+pub const PREDICTOR: u32 = 4;
 
 /// Keyframe data of quantized planes (planes of `plane_len` = points per
 /// species, rows of `row` = warp count).
@@ -368,7 +516,7 @@ mod tests {
             decode_q(&d, pts.len(), 250, 25, PREDICTOR, Some(&q)).unwrap(),
             q2
         );
-        for predictor in 1..=3 {
+        for predictor in 1..=4 {
             let v: Vec<i32> = (0..300).map(|i| (i * i % 97) - 40).collect();
             assert_eq!(
                 decode_values(
@@ -382,6 +530,76 @@ mod tests {
                 v
             );
         }
+    }
+
+    #[test]
+    fn every_predictor_round_trips_rows_that_do_not_divide_the_plane() {
+        // 100-value planes in rows of 7: the encoder's general path, not
+        // the row-by-row one, and rows of 1 (no diagonal neighbours).
+        let v: Vec<i32> = (0..300).map(|i| (i * 37 % 101) - 50).collect();
+        for row in [7, 1, 100, 150] {
+            for predictor in 1..=4 {
+                let data = encode_values(&v, 100, row, predictor, 1);
+                assert_eq!(
+                    decode_values(&data, 300, 100, row, predictor).unwrap(),
+                    v,
+                    "predictor {predictor}, row {row}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn planes_coded_in_parallel_parts_make_one_zlib_stream() {
+        // Six planes of 64 × 80 (at least PARALLEL_PLANE): one part each.
+        let plane = 64 * 80;
+        assert!(plane >= PARALLEL_PLANE);
+        let v: Vec<i32> = (0..6 * plane)
+            .map(|i| ((i % 64) * (i / 64 % 80)) as i32 % 997 - (i / plane) as i32 * 300)
+            .collect();
+        for predictor in 1..=4 {
+            let data = encode_values(&v, plane, 64, predictor, 1);
+            // Any zlib reader takes it: here miniz's own, without our framing.
+            let raw = miniz_oxide::inflate::decompress_to_vec_zlib(&data).expect("valid zlib");
+            let mut one = Vec::new();
+            for p in v.chunks(plane) {
+                plane_residuals(&mut one, p, 64, predictor);
+            }
+            assert_eq!(raw, one, "predictor {predictor}");
+            assert_eq!(
+                decode_values(&data, v.len(), plane, 64, predictor).unwrap(),
+                v
+            );
+        }
+    }
+
+    #[test]
+    fn the_diagonal_guess_takes_a_checkerboard_out_of_the_planar_residuals() {
+        // A smooth surface plus a crimp checkerboard whose amplitude drifts
+        // over the cloth, and a little noise (an LCG), quantized: what a
+        // plain weave frame looks like.
+        let (m, n) = (64usize, 64usize);
+        let mut seed = 12345u32;
+        let v: Vec<i32> = (0..m * n)
+            .map(|i| {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let noise = (seed >> 24) as f32 / 32.0 - 4.0;
+                let (s, t) = ((i % m) as f32, (i / m) as f32);
+                let smooth = 2000.0 * (0.05 * s).sin() + 30.0 * t + 0.4 * s * t;
+                let sign = if (i % m + i / m) % 2 == 0 { 1.0 } else { -1.0 };
+                (30_000.0 + smooth + noise + sign * (20.0 + 0.2 * s)).round() as i32
+            })
+            .collect();
+        let planar = encode_values(&v, m * n, m, 3, 6).len();
+        let diagonal = encode_values(&v, m * n, m, 4, 6).len();
+        assert!(
+            (diagonal as f64) < 0.8 * planar as f64,
+            "predictor 4: {diagonal} bytes, predictor 3: {planar}"
+        );
+        assert_eq!(
+            decode_values(&encode_values(&v, m * n, m, 4, 6), m * n, m * n, m, 4).unwrap(),
+            v
+        );
     }
 
     #[test]
@@ -405,6 +623,10 @@ mod tests {
         assert_eq!(
             decode_values(&short, 3, 3, 3, 7),
             Err(CodecError::Predictor(7))
+        );
+        assert_eq!(
+            decode_values(&short, 3, 3, 3, 0),
+            Err(CodecError::Predictor(0))
         );
     }
 }

@@ -3,9 +3,10 @@
 //!
 //! Runs the demo fabric (2 s to settle), keyframes it on the server's grid,
 //! then codes a second of deltas against that keyframe as the server does,
-//! and prints bytes per particle at zlib levels 1 (the server's default) and
-//! 9 beside the order-0 entropy of the planar-prediction residuals the
-//! coder sees: no entropy coder of these residuals does better than that.
+//! and prints bytes per particle under predictor 4 (the server's) and 3 (the
+//! planar guess alone) at zlib levels 1 (the server's default) and 9,
+//! beside the order-0 entropy of the residuals each leaves: no coder of
+//! those residuals that takes them one at a time does better than that.
 //! For comparison, the same entropy under other predictors: median edge
 //! (LOCO-I), gradient along the row, and planar on the warp plane minus
 //! the weft plane (a pair moves together).
@@ -34,8 +35,10 @@ fn main() -> anyhow::Result<()> {
         .quantize(&key_points)
         .ok_or_else(|| anyhow::anyhow!("the keyframe does not quantize"))?;
     let (mut level1, mut level9, mut frames) = (0usize, 0usize, 0usize);
-    // planar (the coder's), median edge, gradient, planar of warp − weft
-    let mut histograms: Vec<HashMap<i32, f64>> = vec![HashMap::new(); 4];
+    let (mut planar1, mut planar9) = (0usize, 0usize);
+    // planar (predictor 3), median edge, gradient, planar of warp − weft,
+    // planar plus the diagonal guess (predictor 4)
+    let mut histograms: Vec<HashMap<i32, f64>> = vec![HashMap::new(); 5];
     for _ in 0..59 {
         solver.tick(&scene);
         let Some(q) = grid.quantize(&points(&*solver)) else {
@@ -49,6 +52,8 @@ fn main() -> anyhow::Result<()> {
             .zip(&key)
             .map(|(&a, &b)| a as i32 - b as i32)
             .collect();
+        planar1 += codec::encode_values(&delta, n, size, 3, 1).len();
+        planar9 += codec::encode_values(&delta, n, size, 3, 9).len();
         let mut pair_difference = delta.clone();
         for axis in 0..3 {
             for i in 0..n {
@@ -56,9 +61,18 @@ fn main() -> anyhow::Result<()> {
             }
         }
         for (plane, paired) in delta.chunks(n).zip(pair_difference.chunks(n)) {
+            let planar_residual =
+                |j: usize| plane[j] - (plane[j - 1] + plane[j - size] - plane[j - size - 1]);
             for t in 1..size {
                 for s in 1..size {
                     let j = t * size + s;
+                    // Predictor 4 inside the plane (its edge rules aside).
+                    let diagonal = if t >= 2 && s >= 2 && s + 1 < size {
+                        planar_residual(j)
+                            - ((planar_residual(j - size - 1) + planar_residual(j - size + 1)) >> 1)
+                    } else {
+                        planar_residual(j)
+                    };
                     let (a, b, c) = (plane[j - 1], plane[j - size], plane[j - size - 1]);
                     let planar = a + b - c;
                     let median = if c >= a.max(b) {
@@ -80,6 +94,7 @@ fn main() -> anyhow::Result<()> {
                         plane[j] - median,
                         plane[j] - gradient,
                         paired_planar,
+                        diagonal,
                     ]) {
                         *h.entry(residual).or_default() += 1.0;
                     }
@@ -93,19 +108,22 @@ fn main() -> anyhow::Result<()> {
             .map(|&c| -(c / total) * (c / total).log2())
             .sum::<f64>()
     };
-    let bits = entropy(&histograms[0]);
+    let (bits, diagonal_bits) = (entropy(&histograms[0]), entropy(&histograms[4]));
     let per = |bytes: usize| bytes as f64 / (frames * particles) as f64;
     println!(
         "{size}² demo fabric, {frames} deltas on a {:.1} µm grid step:",
         1e6 * grid.error_bound().iter().fold(0.0f32, |a, &b| a.max(b)) * 2.0
     );
     println!(
-        "  coded: {:.2} B/particle (zlib level 1), {:.2} (level 9)",
+        "  predictor 4 (the server's): {:.2} B/particle coded (zlib level 1), {:.2} (level 9); residual entropy {diagonal_bits:.2} bits per coordinate = {:.2} B/particle",
         per(level1),
-        per(level9)
+        per(level9),
+        3.0 * diagonal_bits / 8.0
     );
     println!(
-        "  order-0 entropy of the residuals: {bits:.2} bits per coordinate = {:.2} B/particle",
+        "  predictor 3 (planar):       {:.2} B/particle coded (zlib level 1), {:.2} (level 9); residual entropy {bits:.2} bits per coordinate = {:.2} B/particle",
+        per(planar1),
+        per(planar9),
         3.0 * bits / 8.0
     );
     println!(

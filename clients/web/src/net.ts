@@ -57,6 +57,17 @@ function residuals(raw: Uint8Array, count: number): Int32Array {
   return out;
 }
 
+/** The planar guess (predictor 3) of value `i` of the plane starting at `start`. */
+function planar(v: Int32Array, start: number, i: number, row: number): number {
+  const j = i - start;
+  const s = j % row;
+  const t = (j - s) / row;
+  if (s === 0 && t === 0) return 0;
+  if (t === 0) return v[i - 1];
+  if (s === 0) return v[i - row];
+  return v[i - 1] + v[i - row] - v[i - row - 1];
+}
+
 function unpredict(r: Int32Array, plane: number, row: number, predictor: number): Int32Array {
   const v = new Int32Array(r.length);
   for (let start = 0; start < r.length; start += plane) {
@@ -67,17 +78,37 @@ function unpredict(r: Int32Array, plane: number, row: number, predictor: number)
       if (predictor === 1) g = j >= 1 ? v[i - 1] : 0;
       else if (predictor === 2) g = j === 0 ? 0 : j === 1 ? v[i - 1] : 2 * v[i - 1] - v[i - 2];
       else {
+        g = planar(v, start, i, row);
         const s = j % row;
-        const t = (j - s) / row;
-        if (s === 0 && t === 0) g = 0;
-        else if (t === 0) g = v[i - 1];
-        else if (s === 0) g = v[i - row];
-        else g = v[i - 1] + v[i - row] - v[i - row - 1];
+        if (predictor === 4 && j >= row) {
+          // The planar residuals on the two diagonals above: their mean, rounded down.
+          const up = i - row;
+          const left = s > 0 ? v[up - 1] - planar(v, start, up - 1, row) : null;
+          const right = s + 1 < row ? v[up + 1] - planar(v, start, up + 1, row) : null;
+          if (left !== null && right !== null) g += (left + right) >> 1;
+          else if (left !== null) g += left;
+          else if (right !== null) g += right;
+        }
       }
       v[i] = g + r[i];
     }
   }
   return v;
+}
+
+/**
+ * The `count` values a frame's `data` holds (a keyframe's q, or a delta's
+ * q − q_base), decoded as the proto's `Frame` comment specifies.
+ */
+export async function decodeValues(
+  data: Uint8Array,
+  count: number,
+  plane: number,
+  row: number,
+  predictor: number,
+): Promise<Int32Array> {
+  if (![1, 2, 3, 4].includes(predictor)) throw new Error(`frame predictor ${predictor} is not 1, 2, 3 or 4`);
+  return unpredict(residuals(await inflate(data), count), Math.max(plane, 1), Math.max(row, 1), predictor);
 }
 
 /** Decodes the frames of one fabric; keeps its last keyframe. */
@@ -88,7 +119,7 @@ export class FrameDecoder {
   /** Positions as x, y, z triples: weft particles, then warp particles. */
   async decode(f: Frame): Promise<Float32Array | null> {
     const n = f.pointCount * f.particlesPerPoint;
-    const values = unpredict(residuals(await inflate(f.data), 3 * n), f.pointCount, f.rowLength, f.predictor);
+    const values = await decodeValues(f.data, 3 * n, f.pointCount, f.rowLength, f.predictor);
     let q = values;
     if (f.kind === FrameKind.KEY) {
       this.keyId = f.keyId;
