@@ -128,9 +128,14 @@ pub struct Config {
     /// (an `Origin` whose host:port is the request's `Host`). Default none.
     /// `"*"` allows every origin.
     pub allowed_origins: Vec<String>,
-    /// Ticks between particle keyframes (default 60: one a second).
+    /// Most ticks between particle keyframes (default 60: one a second).
+    /// A delta that codes larger than its keyframe brings the next one
+    /// sooner.
     pub keyframe_interval_ticks: u32,
-    /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1.
+    /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1. It
+    /// sets the string search of geometry frames; particle frames search
+    /// for runs only (see `twill_proto::codec::encode_values`), where levels
+    /// 1 and 2 are the same and higher ones change little.
     pub frame_compression_level: u8,
     /// Directory of the built browser viewer, served at `/` (default: the
     /// source tree's `clients/web/dist`, which `scripts/run` builds).

@@ -360,6 +360,11 @@ struct Key {
     grid: Grid,
     q: Vec<u16>,
     bytes: Bytes,
+    /// Its coded data, bytes.
+    data_len: usize,
+    /// A delta against it coded larger than it: the next frame is a new
+    /// keyframe.
+    outgrown: bool,
 }
 
 struct Fabric {
@@ -1666,6 +1671,9 @@ impl Session {
         let level = self.ctx.config.frame_compression_level;
         let interval = self.ctx.config.keyframe_interval_ticks as u64;
         let metrics = &self.ctx.metrics;
+        // The coding runs its planes in parallel: on the tick pool, so that
+        // under real-time ticks it keeps their priority.
+        let pool = &self.ctx.tick_pool;
         for f in self.fabrics.values_mut() {
             let wanted: Vec<ClientId> = due
                 .iter()
@@ -1761,11 +1769,17 @@ impl Session {
                         row_length: row,
                     }))
                 };
-            // A delta against the current keyframe, unless a new keyframe is due.
+            // A delta against the current keyframe, unless a new keyframe is
+            // due: `keyframe_interval_ticks` after the last, or as soon as a
+            // delta codes larger than its keyframe. Each viewer gets each
+            // keyframe once, so a delta that saves nothing is not worth
+            // sending again and again: a fabric that moves at the scale of
+            // the weave (the demo curtain in its gusts) is then sent as
+            // keyframes, one at rest as small deltas.
             let stale = f
                 .key
                 .as_ref()
-                .is_none_or(|k| self.tick.saturating_sub(k.made_tick) >= interval);
+                .is_none_or(|k| k.outgrown || self.tick.saturating_sub(k.made_tick) >= interval);
             let delta_q = if stale {
                 None
             } else {
@@ -1773,9 +1787,11 @@ impl Session {
             };
             let delta = match delta_q {
                 Some(q) => {
-                    let k = f.key.as_ref().expect("delta needs a key");
-                    let data =
-                        codec::encode_delta(&q, &k.q, point_count as usize, row as usize, level);
+                    let k = f.key.as_mut().expect("delta needs a key");
+                    let data = pool.install(|| {
+                        codec::encode_delta(&q, &k.q, point_count as usize, row as usize, level)
+                    });
+                    k.outgrown |= data.len() > k.data_len;
                     Some(frame(
                         pb::FrameKind::Delta,
                         k.id,
@@ -1790,8 +1806,10 @@ impl Session {
                         Some(q) => {
                             let id = f.next_key;
                             f.next_key += 1;
-                            let data =
-                                codec::encode_key(&q, point_count as usize, row as usize, level);
+                            let data = pool.install(|| {
+                                codec::encode_key(&q, point_count as usize, row as usize, level)
+                            });
+                            let data_len = data.len();
                             let bytes =
                                 frame(pb::FrameKind::Key, id, &grid, codec::PREDICTOR, data);
                             f.key = Some(Key {
@@ -1800,6 +1818,8 @@ impl Session {
                                 grid,
                                 q,
                                 bytes,
+                                data_len,
+                                outgrown: false,
                             });
                             None
                         }
