@@ -765,6 +765,9 @@ impl Lattice {
             .with_min_len(min_len)
             .enumerate()
             .for_each(|(t, row)| {
+                if !row_may_touch(row, m, species, colliders, gap) {
+                    return;
+                }
                 for s in 0..m {
                     let idx = |sp: usize, c: usize| (sp * 3 + c) * m + s;
                     let mut mid = Vec3::ZERO;
@@ -989,6 +992,40 @@ impl Lattice {
 
 /// Three component slices of `len` floats starting at `starts`.
 #[inline]
+/// Whether any point of a row of `next` (species planes of x, y, z) may
+/// come within reach of a collider: false when, for every collider, the
+/// distance at the centre of the row's bounding box exceeds the collider's
+/// clearance by more than the box's half diagonal. Collider distances are
+/// exact signed distances, so they change by at most the distance moved,
+/// and no point of the box (nor any pair midpoint, which lies in it) can
+/// be closer; the per-point pass would leave the row as it is. A row that
+/// is not finite goes to that pass, as before. (A hanging curtain over
+/// the demo's floor: the pass was a scalar loop over every point of every
+/// substep.)
+fn row_may_touch(row: &[f32], m: usize, species: usize, colliders: &[Collider], gap: f32) -> bool {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for sp in 0..species {
+        for c in 0..3 {
+            for &x in &row[(sp * 3 + c) * m..][..m] {
+                lo[c] = lo[c].min(x);
+                hi[c] = hi[c].max(x);
+            }
+        }
+    }
+    let (lo, hi) = (Vec3::from(lo), Vec3::from(hi));
+    if !(lo.is_finite() && hi.is_finite()) {
+        return true;
+    }
+    let center = 0.5 * (lo + hi);
+    // A little over the half diagonal and the clearance, for rounding.
+    let reach = 0.5 * (hi - lo).length() * (1.0 + 1e-4) + 1e-5;
+    colliders.iter().any(|col| {
+        let (d, _) = col.distance(center);
+        !(d > col.thickness_m + gap + reach)
+    })
+}
+
 fn xyz(buf: &[f32], starts: [usize; 3], len: usize) -> [&[f32]; 3] {
     starts.map(|i| &buf[i..i + len])
 }
