@@ -391,9 +391,9 @@ pub fn decode_values(
 /// positions (and their changes) are smooth over the weave grid, so the
 /// planar guess from three neighbours leaves small residuals, and those
 /// residuals form a checkerboard, so the diagonal guess of predictor 4
-/// takes out most of what is left (on the 128² demo curtain it codes 15–18 %
-/// fewer bytes than predictor 3: `cargo run --release -p twill-server
-/// --example frame_entropy`).
+/// takes out most of what is left (the demo curtain's deltas code in 19 %
+/// fewer bytes than under predictor 3 at 128², 28 % at 256²: `cargo run
+/// --release -p twill-server --example frame_entropy -- 128`).
 pub const PREDICTOR: u32 = 4;
 
 /// Keyframe data of quantized planes (planes of `plane_len` = points per
