@@ -128,9 +128,9 @@ pub struct Config {
     /// (an `Origin` whose host:port is the request's `Host`). Default none.
     /// `"*"` allows every origin.
     pub allowed_origins: Vec<String>,
-    /// Most ticks between particle keyframes (default 60: one a second).
-    /// A delta that codes larger than its keyframe brings the next one
-    /// sooner.
+    /// Most ticks between particle keyframes (default 60: one a second);
+    /// a paused session counts its idle ticks too. A delta that codes
+    /// larger than its keyframe brings the next one sooner.
     pub keyframe_interval_ticks: u32,
     /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1. It
     /// sets the string search of geometry frames; particle frames search

@@ -355,8 +355,8 @@ fn particle_count(spec: &twill_sim::FabricSpec, model: Model) -> u64 {
 
 struct Key {
     id: u64,
-    /// The session tick it was made at.
-    made_tick: u64,
+    /// The `Session::rounds` it was made at.
+    made_round: u64,
     grid: Grid,
     q: Vec<u16>,
     bytes: Bytes,
@@ -432,6 +432,11 @@ struct Session {
     rx: Receiver<Inbound>,
     ctx: Arc<ServerCtx>,
     tick: u64,
+    /// Calls of `publish`, one a pass of the loop, paused or not: the clock
+    /// of the keyframe interval, so that a paused fabric is keyframed anew
+    /// too (its deltas against an older keyframe would stay as large as
+    /// they were when it stopped).
+    rounds: u64,
     params: SimParams,
     paused: bool,
     steps_pending: u32,
@@ -622,6 +627,7 @@ impl Session {
             rx,
             ctx,
             tick: 0,
+            rounds: 0,
             params,
             paused: false,
             steps_pending: 0,
@@ -1651,6 +1657,7 @@ impl Session {
     }
 
     fn publish(&mut self) {
+        self.rounds += 1;
         // Who is due a frame this tick.
         let mut due: Vec<ClientId> = Vec::new();
         for (&id, c) in self.clients.iter_mut() {
@@ -1779,7 +1786,7 @@ impl Session {
             let stale = f
                 .key
                 .as_ref()
-                .is_none_or(|k| k.outgrown || self.tick.saturating_sub(k.made_tick) >= interval);
+                .is_none_or(|k| k.outgrown || self.rounds.saturating_sub(k.made_round) >= interval);
             let delta_q = if stale {
                 None
             } else {
@@ -1814,7 +1821,7 @@ impl Session {
                                 frame(pb::FrameKind::Key, id, &grid, codec::PREDICTOR, data);
                             f.key = Some(Key {
                                 id,
-                                made_tick: self.tick,
+                                made_round: self.rounds,
                                 grid,
                                 q,
                                 bytes,

@@ -1016,3 +1016,93 @@ async fn a_full_session_refuses_the_next_client() -> Result<()> {
     })
     .await
 }
+
+/// The next `count` particle frames of `fabric`.
+async fn frames_of(c: &mut Client, fabric: u32, count: usize) -> Result<Vec<pb::Frame>> {
+    let mut frames = Vec::new();
+    while frames.len() < count {
+        if let Some(Body::Frame(f)) = c.next().await?.body
+            && f.fabric_id == fabric
+        {
+            frames.push(f);
+        }
+    }
+    Ok(frames)
+}
+
+/// The keyframe schedule. In the demo breeze a delta that codes larger
+/// than its keyframe is followed by a new keyframe (and there are such
+/// deltas: the curtain moves at the scale of the weave); no delta is sent
+/// against a keyframe older than the interval; a paused fabric gets a new
+/// keyframe within the interval and then deltas of a few bytes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keyframes_come_when_deltas_stop_saving_bytes() -> Result<()> {
+    within(60, async {
+        let mut config = config();
+        config.demo.size = 64;
+        let interval = config.keyframe_interval_ticks as u64;
+        let server = start(config).await?;
+        let mut c = editor(&server, "keys").await?;
+        let id = c.welcome.fabrics[0].fabric_id;
+        c.ok(cmd::subscribe_all(60.0)).await?;
+        let frames = frames_of(&mut c, id, 150).await?;
+        let is_key = |f: &pb::Frame| f.kind == pb::FrameKind::Key as i32;
+        // key id → (its tick, its data length)
+        let mut keys = std::collections::HashMap::new();
+        let (mut outgrown, mut deltas) = (0, 0);
+        for (i, f) in frames.iter().enumerate() {
+            if is_key(f) {
+                keys.insert(f.key_id, (f.tick, f.data.len()));
+                continue;
+            }
+            let Some(&(key_tick, key_len)) = keys.get(&f.key_id) else {
+                continue; // against a keyframe sent before the subscription
+            };
+            deltas += 1;
+            assert!(
+                f.tick - key_tick < interval,
+                "a delta at tick {} against the keyframe of tick {key_tick}",
+                f.tick
+            );
+            let next = frames.get(i + 1).filter(|n| n.tick == f.tick + 1);
+            if f.data.len() > key_len
+                && let Some(next) = next
+            {
+                outgrown += 1;
+                assert!(
+                    is_key(next),
+                    "tick {}: a delta of {} bytes against a keyframe of {key_len}, then a delta again",
+                    f.tick,
+                    f.data.len()
+                );
+            }
+        }
+        assert!(
+            outgrown >= 1 && deltas >= 20,
+            "{outgrown} deltas outgrew their keyframe, of {deltas} deltas in {} frames",
+            frames.len()
+        );
+
+        // Paused: within the interval a keyframe of the resting fabric
+        // comes, and the deltas after it are a few bytes (against the
+        // keyframe of before the pause they stay as large as they were).
+        c.ok(Command::Pause(pb::Pause {})).await?;
+        let paused = frames_of(&mut c, id, interval as usize + 30).await?;
+        let particles = (2 * 64 * 64) as f64;
+        // The first few may predate the pause.
+        let k = 5 + paused[5..]
+            .iter()
+            .position(is_key)
+            .context("no keyframe in the interval while paused")?;
+        for f in &paused[k + 1..k + 21] {
+            assert!(!is_key(f), "another keyframe of a fabric at rest, tick {}", f.tick);
+            assert!(
+                (f.data.len() as f64) < 0.05 * particles,
+                "a delta of a fabric at rest took {} bytes",
+                f.data.len()
+            );
+        }
+        server.shutdown().await
+    })
+    .await
+}
