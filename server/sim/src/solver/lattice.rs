@@ -990,8 +990,6 @@ impl Lattice {
     }
 }
 
-/// Three component slices of `len` floats starting at `starts`.
-#[inline]
 /// Whether any point of a row of `next` (species planes of x, y, z) may
 /// come within reach of a collider: false when, for every collider, the
 /// distance at the centre of the row's bounding box exceeds the collider's
@@ -1026,6 +1024,8 @@ fn row_may_touch(row: &[f32], m: usize, species: usize, colliders: &[Collider], 
     })
 }
 
+/// Three component slices of `len` floats starting at `starts`.
+#[inline]
 fn xyz(buf: &[f32], starts: [usize; 3], len: usize) -> [&[f32]; 3] {
     starts.map(|i| &buf[i..i + len])
 }
