@@ -53,6 +53,8 @@ def _unpredict(res: list[int], plane: int, row: int, predictor: int) -> list[int
         raise ValueError(f"frame predictor {predictor} is not 1, 2, 3 or 4")
     plane, row = max(plane, 1), max(row, 1)
     v = [0] * len(res)
+    # Predictor 4: the planar residual of every value decoded so far.
+    e = [0] * len(res)
     for start in range(0, len(res), plane):
         for j in range(min(plane, len(res) - start)):
             i = start + j
@@ -62,16 +64,20 @@ def _unpredict(res: list[int], plane: int, row: int, predictor: int) -> list[int
                 g = 0 if j == 0 else v[i - 1] if j == 1 else 2 * v[i - 1] - v[i - 2]
             else:
                 g = _planar(v, start, i, row)
-                s = j % row
-                if predictor == 4 and j >= row:
-                    # The planar residuals on the two diagonals above: their mean, rounded down.
-                    up = i - row
-                    near = [v[k] - _planar(v, start, k, row) for k, ok in ((up - 1, s > 0), (up + 1, s + 1 < row)) if ok]
-                    if len(near) == 2:
-                        g += (near[0] + near[1]) >> 1
-                    elif near:
-                        g += near[0]
-            v[i] = g + res[i]
+            r = res[i]
+            if predictor == 4:
+                # The planar residuals on the two diagonals above: their mean, rounded down.
+                d = 0
+                if j >= row:
+                    s, up = j % row, i - row
+                    if 0 < s < row - 1:
+                        d = (e[up - 1] + e[up + 1]) >> 1
+                    elif s > 0:
+                        d = e[up - 1]
+                    elif s + 1 < row:
+                        d = e[up + 1]
+                e[i] = r = d + r
+            v[i] = g + r
     return v
 
 

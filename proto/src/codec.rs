@@ -151,7 +151,20 @@ fn diagonal_guess(up_left: Option<i32>, up_right: Option<i32>) -> i32 {
     }
 }
 
-/// The prediction of value `j` of a plane from the values before it.
+/// Predictor 4's guess of the planar residual of value `j` of a plane, from
+/// `e`, the planar residuals of the values before it.
+#[inline]
+fn diagonal_of(e: &[i32], j: usize, row: usize) -> i32 {
+    let (s, t) = (j % row, j / row);
+    if t == 0 {
+        return 0;
+    }
+    let up = j - row;
+    diagonal_guess((s > 0).then(|| e[up - 1]), (s + 1 < row).then(|| e[up + 1]))
+}
+
+/// The prediction of value `j` of a plane from the values before it, for
+/// predictors 1 to 3 (predictor 4 adds [`diagonal_of`] to predictor 3's).
 #[inline]
 fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
     match predictor {
@@ -167,21 +180,7 @@ fn predict(v: &[i32], j: usize, row: usize, predictor: u32) -> i32 {
             1 => v[0],
             _ => v[j - 1].wrapping_mul(2).wrapping_sub(v[j - 2]),
         },
-        3 => planar(v, j, row),
-        _ => {
-            let (s, t) = (j % row, j / row);
-            let residual = |k: usize| v[k].wrapping_sub(planar(v, k, row));
-            let guess = if t == 0 {
-                0
-            } else {
-                let up = j - row;
-                diagonal_guess(
-                    (s > 0).then(|| residual(up - 1)),
-                    (s + 1 < row).then(|| residual(up + 1)),
-                )
-            };
-            planar(v, j, row).wrapping_add(guess)
-        }
+        _ => planar(v, j, row),
     }
 }
 
@@ -231,6 +230,13 @@ const PARALLEL_PLANE: usize = 4096;
 fn plane_residuals(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32) {
     if (predictor == 3 || predictor == 4) && plane.len() % row == 0 {
         put_rows(raw, plane, row, predictor);
+    } else if predictor == 4 {
+        let e: Vec<i32> = (0..plane.len())
+            .map(|j| plane[j].wrapping_sub(planar(plane, j, row)))
+            .collect();
+        for j in 0..plane.len() {
+            put_varint(raw, zigzag(e[j].wrapping_sub(diagonal_of(&e, j, row))));
+        }
     } else {
         for j in 0..plane.len() {
             put_varint(
@@ -352,6 +358,8 @@ pub fn decode_values(
     let raw = miniz_oxide::inflate::decompress_to_vec_zlib_with_limit(data, count * 5 + 16)
         .map_err(|e| CodecError::Zlib(format!("{:?}", e.status)))?;
     let mut out = Vec::with_capacity(count);
+    // Predictor 4: the planar residual of every value decoded so far.
+    let mut planar_residuals: Vec<i32> = Vec::new();
     let mut bytes = raw.iter();
     let plane_len = plane_len.max(1);
     let row = row.max(1);
@@ -375,8 +383,15 @@ pub fn decode_values(
         }
         let start = out.len() - out.len() % plane_len;
         let j = out.len() - start;
-        let guess = predict(&out[start..], j, row, predictor);
-        out.push(guess.wrapping_add(unzigzag(u)));
+        let r = unzigzag(u);
+        if predictor == 4 {
+            let p = planar(&out[start..], j, row);
+            let e = diagonal_of(&planar_residuals[start..], j, row).wrapping_add(r);
+            planar_residuals.push(e);
+            out.push(p.wrapping_add(e));
+        } else {
+            out.push(predict(&out[start..], j, row, predictor).wrapping_add(r));
+        }
     }
     if bytes.next().is_some() {
         return Err(CodecError::Length {

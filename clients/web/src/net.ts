@@ -70,6 +70,8 @@ function planar(v: Int32Array, start: number, i: number, row: number): number {
 
 function unpredict(r: Int32Array, plane: number, row: number, predictor: number): Int32Array {
   const v = new Int32Array(r.length);
+  // Predictor 4: the planar residual of every value decoded so far.
+  const e = predictor === 4 ? new Int32Array(r.length) : null;
   for (let start = 0; start < r.length; start += plane) {
     const end = Math.min(start + plane, r.length);
     for (let i = start; i < end; i++) {
@@ -77,20 +79,20 @@ function unpredict(r: Int32Array, plane: number, row: number, predictor: number)
       let g = 0;
       if (predictor === 1) g = j >= 1 ? v[i - 1] : 0;
       else if (predictor === 2) g = j === 0 ? 0 : j === 1 ? v[i - 1] : 2 * v[i - 1] - v[i - 2];
-      else {
-        g = planar(v, start, i, row);
-        const s = j % row;
-        if (predictor === 4 && j >= row) {
-          // The planar residuals on the two diagonals above: their mean, rounded down.
+      else g = planar(v, start, i, row);
+      if (e !== null) {
+        // The planar residuals on the two diagonals above: their mean, rounded down.
+        let d = 0;
+        if (j >= row) {
+          const s = j % row;
           const up = i - row;
-          const left = s > 0 ? v[up - 1] - planar(v, start, up - 1, row) : null;
-          const right = s + 1 < row ? v[up + 1] - planar(v, start, up + 1, row) : null;
-          if (left !== null && right !== null) g += (left + right) >> 1;
-          else if (left !== null) g += left;
-          else if (right !== null) g += right;
+          if (s > 0 && s + 1 < row) d = (e[up - 1] + e[up + 1]) >> 1;
+          else if (s > 0) d = e[up - 1];
+          else if (s + 1 < row) d = e[up + 1];
         }
+        e[i] = d + r[i];
       }
-      v[i] = g + r[i];
+      v[i] = g + (e !== null ? e[i] : r[i]);
     }
   }
   return v;
