@@ -70,6 +70,11 @@ struct LoadArgs {
     /// The server's `--tick-priority` (realtime or normal) [default: the server's].
     #[arg(long)]
     tick_priority: Option<String>,
+    /// Seconds of a baseline before the viewers connect: the same session
+    /// ticking with no viewer (so no frame is coded or sent), for the
+    /// ratio of tick times with and without them; 0 skips it.
+    #[arg(long, default_value_t = 10.0)]
+    baseline_seconds: f64,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -361,10 +366,40 @@ async fn viewer(
     Ok(())
 }
 
+/// Tick figures over a stretch of a load run, from two `/metrics` scrapes.
+struct TickWindow {
+    rate_hz: f64,
+    duration_ms: [f64; 2],
+    interval_ms: [f64; 2],
+}
+
+impl TickWindow {
+    fn between(m0: &str, m1: &str, wall: f64) -> TickWindow {
+        let q = |name: &str, p: f64| 1e3 * quantile(&histogram(m0, name), &histogram(m1, name), p);
+        let ticks = counter(m1, "twill_ticks_total") - counter(m0, "twill_ticks_total");
+        TickWindow {
+            rate_hz: ticks / wall,
+            duration_ms: [0.5, 0.99].map(|p| q("twill_tick_duration_seconds", p)),
+            interval_ms: [0.5, 0.99].map(|p| q("twill_tick_interval_seconds", p)),
+        }
+    }
+}
+
 fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     let server = spawn_server(&args)?;
     let pid = server.child.id();
     let url = twill_client::session_url(&server.addr, "demo", "load-viewer", "load");
+    // The baseline: the demo session alone, after the same 3 s of warm-up.
+    let baseline = if args.baseline_seconds > 0.0 {
+        std::thread::sleep(Duration::from_secs(3));
+        let m0 = http_get(&server.addr, "/metrics")?;
+        let t0 = Instant::now();
+        std::thread::sleep(Duration::from_secs_f64(args.baseline_seconds));
+        let m1 = http_get(&server.addr, "/metrics")?;
+        Some(TickWindow::between(&m0, &m1, t0.elapsed().as_secs_f64()))
+    } else {
+        None
+    };
     let stats: Vec<Arc<ViewerStats>> = (0..args.clients)
         .map(|_| Arc::new(ViewerStats::default()))
         .collect();
@@ -417,36 +452,29 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
     let delta_bpp = sum(|s| &s.delta_bytes) / sum(|s| &s.delta_particles).max(1.0);
     let all_bpp = (sum(|s| &s.key_bytes) + sum(|s| &s.delta_bytes))
         / (sum(|s| &s.key_particles) + sum(|s| &s.delta_particles)).max(1.0);
-    let ms = |v: f64| v * 1e3;
-    let (d0, d1) = (
-        histogram(&m0, "twill_tick_duration_seconds"),
-        histogram(&m1, "twill_tick_duration_seconds"),
-    );
-    let (i0, i1) = (
-        histogram(&m0, "twill_tick_interval_seconds"),
-        histogram(&m1, "twill_tick_interval_seconds"),
-    );
-    let (e0, e1) = (
-        histogram(&m0, "twill_frame_encode_seconds"),
-        histogram(&m1, "twill_frame_encode_seconds"),
-    );
-    let ticks = counter(&m1, "twill_ticks_total") - counter(&m0, "twill_ticks_total");
+    let ticks = TickWindow::between(&m0, &m1, wall);
+    let encode_ms = 1e3
+        * quantile(
+            &histogram(&m0, "twill_frame_encode_seconds"),
+            &histogram(&m1, "twill_frame_encode_seconds"),
+            0.5,
+        );
     let dropped =
         counter(&m1, "twill_frames_dropped_total") - counter(&m0, "twill_frames_dropped_total");
     let sent = counter(&m1, "twill_frames_sent_total") - counter(&m0, "twill_frames_sent_total");
     let realtime = counter(&m1, "twill_tick_realtime") == 1.0;
-    let report = serde_json::json!({
+    let mut report = serde_json::json!({
         "size": args.size,
         "tick_realtime": realtime,
         "clients": args.clients,
         "seconds": wall,
         "rate_hz": args.rate,
-        "tick_rate_hz": ticks / wall,
-        "tick_duration_ms_p50": ms(quantile(&d0, &d1, 0.5)),
-        "tick_duration_ms_p99": ms(quantile(&d0, &d1, 0.99)),
-        "frame_encode_ms_p50": ms(quantile(&e0, &e1, 0.5)),
-        "tick_interval_ms_p50": ms(quantile(&i0, &i1, 0.5)),
-        "tick_interval_ms_p99": ms(quantile(&i0, &i1, 0.99)),
+        "tick_rate_hz": ticks.rate_hz,
+        "tick_duration_ms_p50": ticks.duration_ms[0],
+        "tick_duration_ms_p99": ticks.duration_ms[1],
+        "frame_encode_ms_p50": encode_ms,
+        "tick_interval_ms_p50": ticks.interval_ms[0],
+        "tick_interval_ms_p99": ticks.interval_ms[1],
         "frames_per_client_per_s_mean": mean_fps,
         "frames_per_client_per_s_min": min_fps,
         "frames_sent": sent,
@@ -457,6 +485,19 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
         "bytes_per_particle_delta": delta_bpp,
         "bytes_per_particle_mean": all_bpp,
     });
+    if let Some(b) = &baseline {
+        let fields = serde_json::json!({
+            "baseline_seconds": args.baseline_seconds,
+            "baseline_tick_rate_hz": b.rate_hz,
+            "baseline_tick_duration_ms_p50": b.duration_ms[0],
+            "baseline_tick_duration_ms_p99": b.duration_ms[1],
+            "baseline_tick_interval_ms_p99": b.interval_ms[1],
+            "tick_duration_p50_ratio_to_baseline": ticks.duration_ms[0] / b.duration_ms[0],
+        });
+        if let (Some(r), serde_json::Value::Object(f)) = (report.as_object_mut(), fields) {
+            r.extend(f);
+        }
+    }
     if args.json {
         println!("{report}");
     } else {
@@ -476,20 +517,17 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
                 "normal priority"
             }
         );
-        println!("  ticks/s               {:.1} (nominal 60)", ticks / wall);
+        println!("  ticks/s               {:.1} (nominal 60)", ticks.rate_hz);
         println!(
             "  tick duration  p50/p99 {:.2} / {:.2} ms",
-            ms(quantile(&d0, &d1, 0.5)),
-            ms(quantile(&d0, &d1, 0.99))
+            ticks.duration_ms[0], ticks.duration_ms[1]
         );
         println!(
-            "  frame encode   p50     {:.2} ms (once per fabric per tick, shared by all viewers)",
-            ms(quantile(&e0, &e1, 0.5))
+            "  frame encode   p50     {encode_ms:.2} ms (once per fabric per tick, shared by all viewers)"
         );
         println!(
             "  tick interval  p50/p99 {:.2} / {:.2} ms (nominal 16.67; 0.5 ms histogram buckets)",
-            ms(quantile(&i0, &i1, 0.5)),
-            ms(quantile(&i0, &i1, 0.99))
+            ticks.interval_ms[0], ticks.interval_ms[1]
         );
         println!("  frames/client/s       mean {mean_fps:.1}, min {min_fps:.1}");
         println!("  frames sent / dropped {sent} / {dropped}");
@@ -500,6 +538,20 @@ fn load(rt: &tokio::runtime::Runtime, args: LoadArgs) -> Result<()> {
         println!(
             "  bytes/particle/frame  keyframes {key_bpp:.2}, deltas {delta_bpp:.2}, all {all_bpp:.2} (whole WebSocket payload)"
         );
+        if let Some(b) = &baseline {
+            println!(
+                "  baseline, no viewers  {:.1} ticks/s, tick duration p50/p99 {:.2} / {:.2} ms, interval p99 {:.2} ms ({:.0} s before they connected)",
+                b.rate_hz,
+                b.duration_ms[0],
+                b.duration_ms[1],
+                b.interval_ms[1],
+                args.baseline_seconds
+            );
+            println!(
+                "  with viewers / alone  {:.2}× the tick duration (p50)",
+                ticks.duration_ms[0] / b.duration_ms[0]
+            );
+        }
     }
     Ok(())
 }
