@@ -228,7 +228,7 @@ const PARALLEL_PLANE: usize = 4096;
 
 /// The varint residuals of one plane under `predictor`.
 fn plane_residuals(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32) {
-    if (predictor == 3 || predictor == 4) && plane.len() % row == 0 {
+    if (predictor == 3 || predictor == 4) && plane.len().is_multiple_of(row) {
         put_rows(raw, plane, row, predictor);
     } else if predictor == 4 {
         let e: Vec<i32> = (0..plane.len())

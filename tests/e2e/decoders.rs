@@ -27,8 +27,10 @@ fn root() -> PathBuf {
         .to_owned()
 }
 
-/// The cases: (name, values, plane length, row length, predictor).
-fn cases() -> Result<Vec<(String, Vec<i32>, usize, usize, u32)>> {
+/// One case: (name, values, plane length, row length, predictor).
+type Case = (String, Vec<i32>, usize, usize, u32);
+
+fn cases() -> Result<Vec<Case>> {
     let (m, n) = (70, 64);
     let spec = FabricSpec::panel(&preset("denim-twill").unwrap(), m, n, 0.01)
         .with_placement(Placement::hanging(Vec3::new(-0.35, 1.2, 0.0)));

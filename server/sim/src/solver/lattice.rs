@@ -1020,7 +1020,8 @@ fn row_may_touch(row: &[f32], m: usize, species: usize, colliders: &[Collider], 
     let reach = 0.5 * (hi - lo).length() * (1.0 + 1e-4) + 1e-5;
     colliders.iter().any(|col| {
         let (d, _) = col.distance(center);
-        !(d > col.thickness_m + gap + reach)
+        // A distance that is NaN may touch: only a sure miss skips the row.
+        d.is_nan() || d <= col.thickness_m + gap + reach
     })
 }
 
