@@ -273,27 +273,7 @@ impl Lattice {
             .par_chunks_mut(6 * m)
             .with_min_len(min_len)
             .enumerate()
-            .for_each(|(t, row)| {
-                for c in 0..3 {
-                    let (p_out, rest) = row[c * m..].split_at_mut(m);
-                    let d_out = &mut rest[2 * m..3 * m];
-                    let p0 = &pos[dims.at(t, 0, c)..][..m];
-                    let q0 = &prev[dims.at(t, 0, c)..][..m];
-                    if dims.species == 2 {
-                        let p1 = &pos[dims.at(t, 1, c)..][..m];
-                        let q1 = &prev[dims.at(t, 1, c)..][..m];
-                        for i in 0..m {
-                            p_out[i] = 0.5 * (p0[i] + p1[i]);
-                            d_out[i] = 0.5 * ((p0[i] - q0[i]) + (p1[i] - q1[i]));
-                        }
-                    } else {
-                        for i in 0..m {
-                            p_out[i] = p0[i];
-                            d_out[i] = p0[i] - q0[i];
-                        }
-                    }
-                }
-            });
+            .for_each(|(t, row)| mid_row_dispatch(dims, pos, prev, t, row));
         // The wind field varies over eddies (tens of centimetres), not over
         // yarns: sample it on a coarse grid and interpolate per cell, instead
         // of evaluating its sines at every cell.
@@ -1001,17 +981,12 @@ impl Lattice {
 /// the demo's floor: the pass was a scalar loop over every point of every
 /// substep.)
 fn row_may_touch(row: &[f32], m: usize, species: usize, colliders: &[Collider], gap: f32) -> bool {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for sp in 0..species {
-        for c in 0..3 {
-            for &x in &row[(sp * 3 + c) * m..][..m] {
-                lo[c] = lo[c].min(x);
-                hi[c] = hi[c].max(x);
-            }
-        }
-    }
-    let (lo, hi) = (Vec3::from(lo), Vec3::from(hi));
+    let mut bounds = [0.0f32; 6];
+    row_bounds_dispatch(row, m, species, &mut bounds);
+    let (lo, hi) = (
+        Vec3::from_slice(&bounds[..3]),
+        Vec3::from_slice(&bounds[3..]),
+    );
     if !(lo.is_finite() && hi.is_finite()) {
         return true;
     }
@@ -1023,6 +998,78 @@ fn row_may_touch(row: &[f32], m: usize, species: usize, colliders: &[Collider], 
         // A distance that is NaN may touch: only a sure miss skips the row.
         d.is_nan() || d <= col.thickness_m + gap + reach
     })
+}
+
+avx2_dispatch! {
+    /// [`mid_row`], vectorized 16 or 8 lanes wide where the CPU can.
+    fn mid_row_dispatch => mid_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, row: &mut [f32])
+}
+
+/// Row `t` of [`Lattice::mids`]: the pair midpoints' x, y, z, then their
+/// motion over the last substep (the particle itself in the single model).
+#[inline(always)]
+fn mid_row(dims: Dims, pos: &[f32], prev: &[f32], t: usize, row: &mut [f32]) {
+    let m = dims.m;
+    for c in 0..3 {
+        let (p_out, rest) = row[c * m..].split_at_mut(m);
+        let (p_out, d_out) = (&mut p_out[..m], &mut rest[2 * m..3 * m]);
+        let p0 = &pos[dims.at(t, 0, c)..][..m];
+        let q0 = &prev[dims.at(t, 0, c)..][..m];
+        if dims.species == 2 {
+            let p1 = &pos[dims.at(t, 1, c)..][..m];
+            let q1 = &prev[dims.at(t, 1, c)..][..m];
+            for i in 0..m {
+                p_out[i] = 0.5 * (p0[i] + p1[i]);
+                d_out[i] = 0.5 * ((p0[i] - q0[i]) + (p1[i] - q1[i]));
+            }
+        } else {
+            for i in 0..m {
+                p_out[i] = p0[i];
+                d_out[i] = p0[i] - q0[i];
+            }
+        }
+    }
+}
+
+avx2_dispatch! {
+    /// [`row_bounds`], vectorized 16 or 8 lanes wide where the CPU can.
+    fn row_bounds_dispatch => row_bounds(row: &[f32], m: usize, species: usize, out: &mut [f32; 6])
+}
+
+/// Lanes of the running minima and maxima in [`row_bounds`].
+const BOUNDS_LANES: usize = 16;
+
+/// The bounding box of a row of `next` (species planes of x, y, z) into
+/// `out` (`[lo; 3]` then `[hi; 3]`), skipping NaNs as `f32::min` does.
+/// Lane-wise minima and maxima, reduced at the end: a running `f32::min`
+/// over the row is a chain the compiler cannot vectorize, and it was a
+/// tenth of a 256² session's tick over its floor.
+#[inline(always)]
+fn row_bounds(row: &[f32], m: usize, species: usize, out: &mut [f32; 6]) {
+    const L: usize = BOUNDS_LANES;
+    // `x < lo` is false for a NaN x, so a NaN never enters the box.
+    let lower = |lo: f32, x: f32| if x < lo { x } else { lo };
+    let upper = |hi: f32, x: f32| if x > hi { x } else { hi };
+    for c in 0..3 {
+        let mut lo = [f32::INFINITY; L];
+        let mut hi = [f32::NEG_INFINITY; L];
+        for sp in 0..species {
+            let xs = &row[(sp * 3 + c) * m..][..m];
+            let mut chunks = xs.chunks_exact(L);
+            for chunk in &mut chunks {
+                for j in 0..L {
+                    lo[j] = lower(lo[j], chunk[j]);
+                    hi[j] = upper(hi[j], chunk[j]);
+                }
+            }
+            for (j, &x) in chunks.remainder().iter().enumerate() {
+                lo[j] = lower(lo[j], x);
+                hi[j] = upper(hi[j], x);
+            }
+        }
+        out[c] = lo.into_iter().fold(f32::INFINITY, lower);
+        out[3 + c] = hi.into_iter().fold(f32::NEG_INFINITY, upper);
+    }
 }
 
 /// Three component slices of `len` floats starting at `starts`.
