@@ -5,7 +5,8 @@
 //! Written here rather than taken from a crate: the layout is ours (planes
 //! by axis and species, a delta against a keyframe on the same grid), and the
 //! pieces (a varint, a zigzag, a second difference) are a few lines each; the
-//! only heavy part, deflate, is `miniz_oxide`.
+//! only heavy part, deflate, is zlib-rs (the run-only search of the grid
+//! predictors) and `miniz_oxide` (the rest, and inflate).
 
 use thiserror::Error;
 
@@ -247,20 +248,23 @@ fn plane_residuals(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32)
     }
 }
 
-/// Raw deflate of `raw` at `level` with `strategy` (miniz's, as zlib's:
-/// 0 default, 3 runs only), ended by a sync flush (an empty stored block,
-/// so the next part starts on a byte) or, for the last part, by the final
-/// block.
+/// Raw deflate of `raw` at `level` with `strategy` (zlib's: 0 default,
+/// 3 runs only), ended by a sync flush (an empty stored block, so the next
+/// part starts on a byte) or, for the last part, by the final block.
+///
+/// zlib-rs (zlib-ng's algorithms) codes the run-only search in about
+/// two thirds of miniz_oxide's time on a 256² frame; miniz_oxide, which
+/// the geometry frames keep, does the rest, as before.
 fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
+    if strategy == 3 {
+        return deflate_runs(raw, level, last);
+    }
     use miniz_oxide::deflate::core::{
         CompressorOxide, TDEFLFlush, TDEFLStatus, compress_to_output,
         create_comp_flags_from_zip_params,
     };
     // Negative window bits: raw deflate, the zlib wrapper is written once
-    // around all the parts. At level 1 miniz_oxide 0.8 takes its fast path,
-    // which ignores the run-only flag; a run search has no probes to set,
-    // so level 2 is the same search without that path.
-    let level = if strategy == 3 { level.max(2) } else { level };
+    // around all the parts.
     let flags = create_comp_flags_from_zip_params(level.into(), -15, strategy);
     let mut compressor = CompressorOxide::new(flags);
     let mut out = Vec::with_capacity(raw.len() / 2 + 64);
@@ -278,6 +282,47 @@ fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
         "{status:?}"
     );
     out
+}
+
+/// [`deflate_part`] with the run-only search (`Z_RLE`), by zlib-rs.
+fn deflate_runs(raw: &[u8], level: u8, last: bool) -> Vec<u8> {
+    use zlib_rs::{Deflate, DeflateConfig, DeflateFlush, Status, Strategy};
+    let mut deflate = Deflate::new_with_config(DeflateConfig {
+        // A run search has no probes to set: any level above 0 is the same.
+        level: i32::from(level.max(1)),
+        window_bits: -15, // raw deflate
+        strategy: Strategy::Rle,
+        ..DeflateConfig::default()
+    });
+    let flush = if last {
+        DeflateFlush::Finish
+    } else {
+        DeflateFlush::SyncFlush
+    };
+    // Room for incompressible input (stored blocks) and the flush's marker:
+    // one call does it all, but a call that fills the buffer gets more.
+    let room = zlib_rs::compress_bound(raw.len()) + 16;
+    let mut out = Vec::new();
+    let mut consumed = 0;
+    loop {
+        let start = out.len();
+        out.resize(start + room, 0);
+        let (total_in, total_out) = (deflate.total_in(), deflate.total_out());
+        let status = deflate
+            .compress(&raw[consumed..], &mut out[start..], flush)
+            .expect("a deflate stream of our own configuration");
+        consumed += (deflate.total_in() - total_in) as usize;
+        let written = (deflate.total_out() - total_out) as usize;
+        out.truncate(start + written);
+        let flushed = if last {
+            status == Status::StreamEnd
+        } else {
+            written < room
+        };
+        if consumed == raw.len() && flushed {
+            return out;
+        }
+    }
 }
 
 /// Predicts each plane of `values` (planes of `plane_len`, rows of `row`)
@@ -586,6 +631,40 @@ mod tests {
                 v
             );
         }
+    }
+
+    #[test]
+    fn incompressible_parts_and_empty_ones_still_make_one_zlib_stream() {
+        // Noise over ±2^20 (an LCG): residuals deflate cannot shrink, so the
+        // run-only coder falls back to stored blocks, in parallel parts and
+        // in one; and all-zero planes, one run each.
+        let plane = 64 * 80;
+        let mut x = 0x2545_f491u32;
+        let noise: Vec<i32> = (0..6 * plane)
+            .map(|_| {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (x >> 11) as i32 - (1 << 20)
+            })
+            .collect();
+        let zeros = vec![0i32; 6 * plane];
+        for v in [&noise, &zeros] {
+            for (plane_len, row) in [(plane, 64), (100, 10)] {
+                let len = if plane_len == plane { v.len() } else { 600 };
+                let v = &v[..len];
+                let data = encode_values(v, plane_len, row, 4, 1);
+                let raw = miniz_oxide::inflate::decompress_to_vec_zlib(&data).expect("valid zlib");
+                let mut one = Vec::new();
+                for p in v.chunks(plane_len) {
+                    plane_residuals(&mut one, p, row, 4);
+                }
+                assert_eq!(raw, one);
+                assert_eq!(decode_values(&data, len, plane_len, row, 4).unwrap(), v);
+            }
+        }
+        // The noise does not shrink; the zeros nearly vanish.
+        let stored = encode_values(&noise, plane, 64, 4, 1).len();
+        assert!(stored > 2 * noise.len(), "{stored} bytes");
+        assert!(encode_values(&zeros, plane, 64, 4, 1).len() < 200);
     }
 
     #[test]
