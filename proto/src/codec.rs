@@ -248,16 +248,17 @@ fn plane_residuals(raw: &mut Vec<u8>, plane: &[i32], row: usize, predictor: u32)
     }
 }
 
-/// Raw deflate of `raw` at `level` with `strategy` (zlib's: 0 default,
-/// 3 runs only), ended by a sync flush (an empty stored block, so the next
-/// part starts on a byte) or, for the last part, by the final block.
+/// Raw deflate of `raw`, ended by a sync flush (an empty stored block, so
+/// the next part starts on a byte) or, for the last part, by the final
+/// block: a search for runs only (`runs_only`, zlib's `Z_RLE`, where the
+/// level changes nothing), else zlib's string search at `level`.
 ///
 /// zlib-rs (zlib-ng's algorithms) codes the run-only search in about
 /// two thirds of miniz_oxide's time on a 256² frame; miniz_oxide, which
-/// the geometry frames keep, does the rest, as before.
-fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
-    if strategy == 3 {
-        return deflate_runs(raw, level, last);
+/// the geometry frames keep, does the string search, as before.
+fn deflate_part(raw: &[u8], level: u8, runs_only: bool, last: bool) -> Vec<u8> {
+    if runs_only {
+        return deflate_runs(raw, last);
     }
     use miniz_oxide::deflate::core::{
         CompressorOxide, TDEFLFlush, TDEFLStatus, compress_to_output,
@@ -265,7 +266,7 @@ fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
     };
     // Negative window bits: raw deflate, the zlib wrapper is written once
     // around all the parts.
-    let flags = create_comp_flags_from_zip_params(level.into(), -15, strategy);
+    let flags = create_comp_flags_from_zip_params(level.into(), -15, 0);
     let mut compressor = CompressorOxide::new(flags);
     let mut out = Vec::with_capacity(raw.len() / 2 + 64);
     let flush = if last {
@@ -285,11 +286,12 @@ fn deflate_part(raw: &[u8], level: u8, strategy: i32, last: bool) -> Vec<u8> {
 }
 
 /// [`deflate_part`] with the run-only search (`Z_RLE`), by zlib-rs.
-fn deflate_runs(raw: &[u8], level: u8, last: bool) -> Vec<u8> {
+fn deflate_runs(raw: &[u8], last: bool) -> Vec<u8> {
     use zlib_rs::{Deflate, DeflateConfig, DeflateFlush, Status, Strategy};
     let mut deflate = Deflate::new_with_config(DeflateConfig {
-        // A run search has no probes to set: any level above 0 is the same.
-        level: i32::from(level.max(1)),
+        // A run search has no probes to set: every level above 0 (0 would
+        // store) codes alike.
+        level: 1,
         window_bits: -15, // raw deflate
         strategy: Strategy::Rle,
         ..DeflateConfig::default()
@@ -353,13 +355,13 @@ pub fn encode_values(
     use rayon::prelude::*;
     let row = row.max(1);
     let plane_len = plane_len.max(1);
-    let strategy = if predictor >= 3 { 3 } else { 0 };
+    let runs_only = predictor >= 3;
     let code = |planes: &[i32], last: bool| {
         let mut raw = Vec::with_capacity(planes.len() * 2);
         for plane in planes.chunks(plane_len) {
             plane_residuals(&mut raw, plane, row, predictor);
         }
-        let part = deflate_part(&raw, level, strategy, last);
+        let part = deflate_part(&raw, level, runs_only, last);
         (raw, part)
     };
     // (the varint bytes, their deflate part), one part per plane or one in all

@@ -4,9 +4,10 @@
 //! Runs the demo fabric (2 s to settle), keyframes it on the server's grid,
 //! then codes a second of deltas against that keyframe as the server does,
 //! and prints bytes per particle under predictor 4 (the server's) and 3 (the
-//! planar guess alone) at zlib levels 1 (the server's default) and 9,
-//! beside the order-0 entropy of the residuals each leaves: no coder of
-//! those residuals that takes them one at a time does better than that.
+//! planar guess alone), coded as the server codes them (deflate searching
+//! runs only, which no zlib level changes), beside the order-0 entropy of
+//! the residuals each leaves: no coder of those residuals that takes them
+//! one at a time does better than that.
 //! For comparison, the same entropy under other predictors: median edge
 //! (LOCO-I), gradient along the row, and planar on the warp plane minus
 //! the weft plane (a pair moves together).
@@ -34,8 +35,7 @@ fn main() -> anyhow::Result<()> {
     let key = grid
         .quantize(&key_points)
         .ok_or_else(|| anyhow::anyhow!("the keyframe does not quantize"))?;
-    let (mut level1, mut level9, mut frames) = (0usize, 0usize, 0usize);
-    let (mut planar1, mut planar9) = (0usize, 0usize);
+    let (mut coded, mut planar_coded, mut frames) = (0usize, 0usize, 0usize);
     // planar (predictor 3), median edge, gradient, planar of warp − weft,
     // planar plus the diagonal guess (predictor 4)
     let mut histograms: Vec<HashMap<i32, f64>> = vec![HashMap::new(); 5];
@@ -44,16 +44,14 @@ fn main() -> anyhow::Result<()> {
         let Some(q) = grid.quantize(&points(&*solver)) else {
             break; // left the keyframe's box: the server would keyframe again
         };
-        level1 += codec::encode_delta(&q, &key, n, size, 1).len();
-        level9 += codec::encode_delta(&q, &key, n, size, 9).len();
+        coded += codec::encode_delta(&q, &key, n, size, 1).len();
         frames += 1;
         let delta: Vec<i32> = q
             .iter()
             .zip(&key)
             .map(|(&a, &b)| a as i32 - b as i32)
             .collect();
-        planar1 += codec::encode_values(&delta, n, size, 3, 1).len();
-        planar9 += codec::encode_values(&delta, n, size, 3, 9).len();
+        planar_coded += codec::encode_values(&delta, n, size, 3, 1).len();
         let mut pair_difference = delta.clone();
         for axis in 0..3 {
             for i in 0..n {
@@ -115,15 +113,13 @@ fn main() -> anyhow::Result<()> {
         1e6 * grid.error_bound().iter().fold(0.0f32, |a, &b| a.max(b)) * 2.0
     );
     println!(
-        "  predictor 4 (the server's): {:.2} B/particle coded (zlib level 1), {:.2} (level 9); residual entropy {diagonal_bits:.2} bits per coordinate = {:.2} B/particle",
-        per(level1),
-        per(level9),
+        "  predictor 4 (the server's): {:.2} B/particle coded; residual entropy {diagonal_bits:.2} bits per coordinate = {:.2} B/particle",
+        per(coded),
         3.0 * diagonal_bits / 8.0
     );
     println!(
-        "  predictor 3 (planar):       {:.2} B/particle coded (zlib level 1), {:.2} (level 9); residual entropy {bits:.2} bits per coordinate = {:.2} B/particle",
-        per(planar1),
-        per(planar9),
+        "  predictor 3 (planar):       {:.2} B/particle coded; residual entropy {bits:.2} bits per coordinate = {:.2} B/particle",
+        per(planar_coded),
         3.0 * bits / 8.0
     );
     println!(

@@ -134,8 +134,8 @@ pub struct Config {
     pub keyframe_interval_ticks: u32,
     /// zlib level of frame data, 1 (fast) ..= 9 (small); default 1. It
     /// sets the string search of geometry frames; particle frames search
-    /// for runs only (see `twill_proto::codec::encode_values`), where levels
-    /// 1 and 2 are the same and higher ones change little.
+    /// for runs only (see `twill_proto::codec::encode_values`), which no
+    /// level changes.
     pub frame_compression_level: u8,
     /// Directory of the built browser viewer, served at `/` (default: the
     /// source tree's `clients/web/dist`, which `scripts/run` builds).
