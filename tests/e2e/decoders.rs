@@ -101,11 +101,7 @@ fn cases() -> Result<Vec<Case>> {
     Ok(out)
 }
 
-fn check(
-    who: &str,
-    decoded: &Value,
-    cases: &[(String, Vec<i32>, usize, usize, u32)],
-) -> Result<()> {
+fn check(who: &str, decoded: &Value, cases: &[Case]) -> Result<()> {
     let decoded = decoded.as_array().context("an array of cases")?;
     ensure!(
         decoded.len() == cases.len(),
