@@ -1,4 +1,4 @@
-// Shared types and bindings of the GPU solver (DESIGN.md §3). Every pass
+// Shared types and bindings of the GPU solver (docs/model.md, "Backends"). Every pass
 // file is compiled with this one in front of it, and every pipeline uses the
 // one bind group layout declared here (`twill_sim::solver::gpu::layout`
 // builds it and holds the `#[repr(C)]` mirrors of these structs).

@@ -16,13 +16,7 @@ fn main() {
         a.split(',').filter_map(|x| x.parse().ok()).collect()
     });
     let scene = Scene {
-        wind: Wind {
-            velocity: Vec3::new(0.0, 0.0, 1.5),
-            gust_amplitude: 0.5,
-            gust_frequency_hz: 0.4,
-            turbulence: 0.3,
-            turbulence_scale_m: 0.2,
-        },
+        wind: Wind::demo_breeze(),
         colliders: Vec::new(),
     };
     for it in iterations {

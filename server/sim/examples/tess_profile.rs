@@ -1,7 +1,7 @@
 //! Profile a kept tessellation's refresh: `cargo run --release -p twill-sim
 //! --example tess_profile -- [panel|yarn|ribbon|fiber] [size] [frames]`.
 use glam::Vec3;
-use twill_sim::tessellate::{Fabric, Options, Patch, Region, Scale, Tessellation, YarnStyle};
+use twill_sim::tessellate::{FabricView, Options, Patch, Region, Scale, Tessellation, YarnStyle};
 use twill_sim::*;
 
 fn main() {
@@ -17,7 +17,7 @@ fn main() {
         solver.tick(&Scene::default());
     }
     let p = solver.particles();
-    let fabric = Fabric::of(&solver, &p);
+    let fabric = FabricView::of(&solver, &p);
     let (scale, style) = match what {
         "panel" => (Scale::Panel, YarnStyle::Tube),
         "ribbon" => (

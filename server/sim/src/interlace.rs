@@ -1,6 +1,6 @@
 //! The interlace rule: a 5-bit code of the draft around a weave point picks
 //! one of six coefficient classes for the spring between its weft and warp
-//! particles (DESIGN.md §1).
+//! particles (docs/model.md, "Interlacing").
 
 use serde::{Deserialize, Serialize};
 
@@ -49,7 +49,7 @@ pub fn class_of_code(code: u8) -> InterlaceClass {
 }
 
 /// Multipliers of the base interlace stiffness `α0` and damping `β0`, one per
-/// class, loosest first. Configuration; the defaults are DESIGN.md's.
+/// class, loosest first. Configuration; the defaults are those of docs/model.md, "Interlacing".
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InterlaceMultipliers(pub [f32; InterlaceClass::COUNT]);
 

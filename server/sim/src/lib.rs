@@ -1,7 +1,7 @@
 //! # twill-sim
 //!
 //! The pure simulation core of twill: woven fabrics as *particle pair
-//! systems* (DESIGN.md §1). Every weave point `(s,t)` holds a weft particle and
+//! systems* (docs/model.md, "The particle pair system"). Every weave point `(s,t)` holds a weft particle and
 //! a warp particle joined by an interlace spring whose coefficients come from
 //! the weave around it; stretch, bend and shear springs run along each yarn
 //! direction separately; two connectivity matrices let weft and warp tear
@@ -22,17 +22,17 @@
 //! assert!(!report.restored);
 //! ```
 
-/// Defines `$name` as `$imp` compiled for AVX-512 or AVX2 where the CPU has
+/// Defines `$name` (with visibility `$vis`) as `$imp` compiled for AVX-512 or AVX2 where the CPU has
 /// it (four or two times the lanes of the baseline SSE2 build), chosen at
 /// run time. Rust never fuses a multiply and an add on its own, so all
 /// builds compute bit-identical results; only the hot kernels (lattice,
 /// tessellation) get this.
-macro_rules! avx2_dispatch {
-    ($(#[$meta:meta])* fn $name:ident => $imp:ident($($arg:ident: $ty:ty),* $(,)?)) => {
+macro_rules! simd_dispatch {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident => $imp:ident($($arg:ident: $ty:ty),* $(,)?)) => {
         $(#[$meta])*
         #[allow(clippy::too_many_arguments)]
         #[inline]
-        fn $name($($arg: $ty),*) {
+        $vis fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx2")]
@@ -86,7 +86,7 @@ pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
 pub use material::{
     DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset,
 };
-pub use params::SimParams;
+pub use params::{MAX_COORDINATE_M, SimParams};
 pub use scene::{Collider, Scene, Shape, Wind};
 #[cfg(feature = "gpu")]
 pub use solver::{AdapterPolicy, GpuContext, GpuError, GpuSolver};

@@ -7,7 +7,7 @@
 //! the weight per area true and the tear strains in their real proportions
 //! (see [`DirectionalMaterial::tear_strain`]); stretch, shear, bend and
 //! interlace stiffness are capped by what the explicit substep can hold
-//! (DESIGN.md §1 "Scale and stiffness", [`crate::SimParams`]), and
+//! (docs/model.md, "Integration and stiffness"; [`crate::SimParams`]), and
 //! [`crate::FabricSpec::stiffness_report`] says by how much for a given spec.
 
 use serde::{Deserialize, Serialize};

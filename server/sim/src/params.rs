@@ -7,6 +7,12 @@ use serde::{Deserialize, Serialize};
 use crate::error::{SpecError, SpecResult};
 use crate::material::check_range;
 
+/// Farthest any coordinate may be from the origin, m (10 km): a fabric
+/// lives in a room, not in orbit, and at this distance f32 still resolves
+/// a millimetre while squared lengths stay far inside its range. Every
+/// check of a position, pin target, collider or placement uses this one.
+pub const MAX_COORDINATE_M: f32 = 1e4;
+
 /// How the solver steps. Shared by every fabric of a session.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimParams {
@@ -79,12 +85,12 @@ pub const MAX_SUBSTEPS: u32 = 64;
 
 impl SimParams {
     /// The substep τ, seconds.
-    pub fn substep_secs(&self) -> f32 {
+    pub fn substep_s(&self) -> f32 {
         1.0 / (self.rate_hz * self.substeps as f32)
     }
 
     /// The tick length, seconds.
-    pub fn tick_secs(&self) -> f32 {
+    pub fn tick_s(&self) -> f32 {
         1.0 / self.rate_hz
     }
 

@@ -4,6 +4,7 @@ use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CommandError, CommandResult};
+use crate::params::MAX_COORDINATE_M;
 
 /// Most colliders in one scene; each costs a pass over every particle.
 pub const MAX_COLLIDERS: usize = 64;
@@ -25,6 +26,19 @@ pub struct Wind {
 }
 
 impl Wind {
+    /// The demo's gusting 1.5 m/s breeze along +z: the wind the demo
+    /// curtain hangs in (`twill serve`, `twill demo`), and the one the
+    /// tests hang curtains in to check it neither tears nor goes still.
+    pub fn demo_breeze() -> Wind {
+        Wind {
+            velocity: Vec3::new(0.0, 0.0, 1.5),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.4,
+            turbulence: 0.3,
+            turbulence_scale_m: 0.2,
+        }
+    }
+
     pub fn steady(velocity: Vec3) -> Wind {
         Wind {
             velocity,
@@ -134,16 +148,20 @@ impl Collider {
     }
 
     pub fn validate(&self) -> CommandResult<()> {
-        let finite = |v: Vec3| v.is_finite() && v.abs().max_element() < 1e4;
+        let finite = |v: Vec3| v.is_finite() && v.abs().max_element() < MAX_COORDINATE_M;
         let ok = match self.shape {
             Shape::Plane { point, normal } => {
                 finite(point) && finite(normal) && normal.length() > 1e-6
             }
             Shape::Sphere { center, radius } => {
-                finite(center) && radius.is_finite() && radius > 0.0 && radius < 1e4
+                finite(center) && radius.is_finite() && radius > 0.0 && radius < MAX_COORDINATE_M
             }
             Shape::Capsule { a, b, radius } => {
-                finite(a) && finite(b) && radius.is_finite() && radius > 0.0 && radius < 1e4
+                finite(a)
+                    && finite(b)
+                    && radius.is_finite()
+                    && radius > 0.0
+                    && radius < MAX_COORDINATE_M
             }
             Shape::Box {
                 center,

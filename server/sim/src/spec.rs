@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::draft::Draft;
 use crate::error::{SpecError, SpecResult};
 use crate::material::{Material, Preset, check_range};
-use crate::params::SimParams;
+use crate::params::{MAX_COORDINATE_M, SimParams};
 
 /// Most yarns in one direction of one fabric. 4096² pairs is 33 M particles,
 /// past what one GPU steps at 60 Hz; the server sets lower per-session limits.
@@ -140,7 +140,7 @@ impl FabricSpec {
         }
         self.material.validate()?;
         if !self.placement.translation.is_finite()
-            || self.placement.translation.abs().max_element() > 1e4
+            || self.placement.translation.abs().max_element() > MAX_COORDINATE_M
         {
             return Err(SpecError::field(
                 "placement.translation",

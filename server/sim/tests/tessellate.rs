@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 use twill_sim::tessellate::{
-    self, Fabric, Geometry, Lod, Options, Patch, Region, Scale, YarnStyle,
+    self, FabricView, Geometry, Lod, Options, Patch, Region, Scale, YarnStyle,
 };
 use twill_sim::*;
 
@@ -15,7 +15,7 @@ fn flat(m: usize, n: usize) -> CpuSolver {
 
 fn geometry(s: &CpuSolver, scale: Scale, options: &Options) -> Geometry {
     let p = s.particles();
-    let fabric = Fabric::of(s, &p);
+    let fabric = FabricView::of(s, &p);
     tessellate::tessellate_at(&fabric, scale, options)
 }
 
@@ -143,7 +143,7 @@ fn nothing_joins_the_two_sides_of_a_cut() {
     }
     // Each weft yarn became two runs (left of 6 points, right of 6), warp yarns are whole.
     let p = s.particles();
-    let fabric = Fabric {
+    let fabric = FabricView {
         particles: &p,
         connectivity: s.connectivity(),
         draft: &s.spec().draft,
@@ -163,7 +163,7 @@ fn a_plain_weave_weft_yarn_crosses_over_and_under_the_warp_as_drafted() {
         ..Options::default()
     };
     let p = s.particles();
-    let fabric = Fabric::of(&s, &p);
+    let fabric = FabricView::of(&s, &p);
     let h = s.spec().yarn_diameter_m;
     // Weft yarn t = 1 only.
     let mesh = tessellate::tessellate(
@@ -218,7 +218,7 @@ fn patches_meet_without_seams() {
         s.tick(&Scene::default());
     }
     let p = s.particles();
-    let fabric = Fabric::of(&s, &p);
+    let fabric = FabricView::of(&s, &p);
     let panels = |regions: &[Region]| {
         let patches: Vec<Patch> = regions
             .iter()
@@ -268,7 +268,7 @@ fn patches_meet_without_seams() {
 fn lod_refines_from_quads_to_yarns_to_fibers_as_the_eye_approaches() {
     let s = flat(64, 64);
     let p = s.particles();
-    let fabric = Fabric::of(&s, &p);
+    let fabric = FabricView::of(&s, &p);
     let lod = Lod::default();
     let o = Options::default();
     let scales = |eye: Vec3, lod: &Lod| tessellate::choose(&fabric, eye, lod, &o);
@@ -446,7 +446,7 @@ fn a_kept_tessellation_refreshes_to_exactly_what_a_fresh_one_builds() {
             .unwrap();
         }
         let p = s.particles();
-        let fabric = Fabric::of(&s, &p);
+        let fabric = FabricView::of(&s, &p);
         for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye }] {
             let o = Options {
                 yarn_style: style,
@@ -490,7 +490,7 @@ fn a_collapsed_fabric_still_gives_finite_unit_normals_at_every_scale() {
         };
     }
     p.warp.iter_mut().for_each(|q| *q = Vec3::ZERO);
-    let fabric = Fabric::of(&s, &p);
+    let fabric = FabricView::of(&s, &p);
     for style in [YarnStyle::Tube, YarnStyle::Ribbon { eye: Vec3::ZERO }] {
         let o = Options {
             yarn_style: style,

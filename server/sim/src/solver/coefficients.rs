@@ -1,5 +1,5 @@
 //! From a material's real properties to the spring constants the explicit
-//! substep can hold (DESIGN.md §1 "Scale and stiffness").
+//! substep can hold (docs/model.md, "Integration and stiffness").
 //!
 //! Every spring constant is `min(real, cap·m/τ²)` with `m` half a weave
 //! point's mass. Both models use the same constants per weave point, so a
@@ -57,7 +57,7 @@ pub struct Coefficients {
 
 impl Coefficients {
     pub fn new(spec: &FabricSpec, params: &SimParams) -> Coefficients {
-        let tau = params.substep_secs();
+        let tau = params.substep_s();
         let m = 0.5 * spec.point_mass_kg();
         let mu = 0.5 * m; // reduced mass of two particles of mass m
         let cap = |c: f32| c * m / (tau * tau);

@@ -1,4 +1,4 @@
-//! The GPU solver (DESIGN.md §3): the CPU solver's substep on wgpu compute,
+//! The GPU solver (docs/model.md, "Backends"): the CPU solver's substep on wgpu compute,
 //! WGSL in `shaders/`.
 //!
 //! **What lives where.** Particle state (three rotating position buffers,
@@ -28,9 +28,13 @@
 pub mod layout;
 
 #[cfg(feature = "gpu")]
-mod context;
+mod buffers;
 #[cfg(feature = "gpu")]
+mod context;
+mod encode;
+mod readback;
 mod solver;
+mod upload;
 
 #[cfg(feature = "gpu")]
 pub use context::{AdapterPolicy, GpuContext, GpuError};

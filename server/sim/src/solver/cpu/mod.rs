@@ -1,6 +1,8 @@
 //! The CPU solver: the reference implementation of [`Solver`], parallel over
 //! rows with rayon (in whatever rayon pool the caller runs it).
 
+mod host;
+
 use std::collections::BTreeMap;
 
 use glam::Vec3;
@@ -13,34 +15,27 @@ use crate::cut::{Blade, Cut};
 use crate::draft::Draft;
 use crate::error::{CommandError, CommandResult, SpecResult};
 use crate::interlace::{class_of_code, code};
-use crate::params::SimParams;
+use crate::params::{MAX_COORDINATE_M, SimParams};
 use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
 use crate::state::{FabricState, PinState, STATE_VERSION};
 
-/// Ticks in a row a link must stay past its tear strain to break: 3 ticks
-/// (50 ms at 60 Hz) outlast the strain limiter's lag under a sudden gust,
-/// and are still instant to a user dragging a pin.
-pub const TEAR_TICKS: u32 = 3;
+pub(super) use host::TickInputs;
+pub(super) use host::{Rollback, TickEnd};
 
-/// Ticks between rollback checkpoints (one second at 60 Hz).
-const CHECKPOINT_TICKS: u64 = 60;
-
-/// Farthest a pin target may be from the origin, m: well inside f32 range so
-/// that squared lengths stay finite.
-const MAX_COORDINATE_M: f32 = 1e4;
-
+/// The reference solver: every pass of the lattice on the CPU, and the
+/// host bookkeeping of `host.rs` around them.
 #[derive(Clone, Debug)]
 pub struct CpuSolver {
-    pub(super) model: Model,
-    pub(super) spec: FabricSpec,
-    pub(super) params: SimParams,
-    pub(super) lattice: Lattice,
-    pub(super) conn: Connectivity,
-    pub(super) pins: BTreeMap<PinId, PinState>,
+    model: Model,
+    spec: FabricSpec,
+    params: SimParams,
+    lattice: Lattice,
+    conn: Connectivity,
+    pins: BTreeMap<PinId, PinState>,
     next_pin_id: PinId,
-    pub(super) tick: u64,
-    pub(super) time_s: f64,
+    tick: u64,
+    time_s: f64,
     /// Positions at the start of the current tick, for rollback.
     last_good: Vec<f32>,
     /// Positions at the start of a tick every [`CHECKPOINT_TICKS`] that ended finite.
@@ -52,15 +47,15 @@ pub struct CpuSolver {
     overloaded: BTreeMap<LinkId, u32>,
     tethers: Tethers,
     /// Pin ids in the order of the tethers' anchor indices.
-    pub(super) tether_pins: Vec<PinId>,
+    tether_pins: Vec<PinId>,
     /// Pins or connectivity changed since the tethers were computed.
     tethers_stale: bool,
     /// The tethers as the substep's pass reads them, rebuilt when the
     /// tethers, the pins or the strain limit change.
-    pub(super) tether_plan: TetherPlan,
+    tether_plan: TetherPlan,
     tether_plan_stale: bool,
     /// Counts rebuilds of the plan, so a backend knows when to upload it.
-    pub(super) tether_plan_generation: u64,
+    tether_plan_generation: u64,
 }
 
 /// The spring groups of a model, in the order the passes visit them.
@@ -207,65 +202,6 @@ impl CpuSolver {
         self.lattice.prev.clone_from(&self.lattice.pos);
     }
 
-    /// Rest lengths from the ideal layout of the current draft, and gains.
-    fn rebuild_links(&mut self) {
-        let dims = self.dims();
-        for g in 0..self.lattice.groups.len() {
-            let group = self.lattice.groups[g];
-            let (s0, s1) = group.s_range(dims.m);
-            for t in 0..dims.n.saturating_sub(group.dt) {
-                for s in s0..s1 {
-                    let rest = if group.kind == GroupKind::Interlace {
-                        let warp_up = self.spec.draft.get(s as i64, t as i64);
-                        if warp_up {
-                            self.spec.yarn_diameter_m
-                        } else {
-                            -self.spec.yarn_diameter_m
-                        }
-                    } else {
-                        let a = layout_point(&self.spec, self.model, s, t, group.from);
-                        let b = layout_point(
-                            &self.spec,
-                            self.model,
-                            (s as isize + group.ds) as usize,
-                            t + group.dt,
-                            group.to,
-                        );
-                        (b - a).length()
-                    };
-                    self.lattice.set_rest(g, s, t, rest);
-                }
-            }
-        }
-        self.refresh_gains(0, dims.m, 0, dims.n);
-    }
-
-    /// Recompute gains for link origins in `s0..s1` × `t0..t1` (clamped).
-    fn refresh_gains(&mut self, s0: usize, s1: usize, t0: usize, t1: usize) {
-        let dims = self.dims();
-        let multipliers = self.spec.material.interlace.multipliers;
-        for g in 0..self.lattice.groups.len() {
-            let group = self.lattice.groups[g];
-            let (gs0, gs1) = group.s_range(dims.m);
-            for t in t0..t1.min(dims.n.saturating_sub(group.dt)) {
-                for s in s0.max(gs0)..s1.min(gs1) {
-                    let gain = if group.kind == GroupKind::Interlace {
-                        multipliers.of(class_of_code(code(&self.spec.draft, s as i64, t as i64)))
-                    } else {
-                        f32::from(u8::from(group.connected(&self.conn, s, t)))
-                    };
-                    self.lattice.set_gain(g, s, t, gain);
-                }
-            }
-        }
-    }
-
-    fn refresh_gains_around(&mut self, link: LinkId) {
-        self.tethers_stale = true;
-        let (s, t) = (link.s as usize, link.t as usize);
-        self.refresh_gains(s.saturating_sub(2), s + 3, t.saturating_sub(2), t + 3);
-    }
-
     fn rebuild_inv_mass(&mut self) {
         self.tethers_stale = true;
         let dims = self.dims();
@@ -318,59 +254,6 @@ impl CpuSolver {
     /// Position of particle `sp` of `(s,t)`, world frame.
     fn particle(&self, s: usize, t: usize, sp: usize) -> Vec3 {
         self.lattice.position(&self.lattice.pos, s, t, sp)
-    }
-
-    /// Set every link (all checked first); returns those that changed.
-    fn set_links(&mut self, links: &[LinkId], connected: bool) -> CommandResult<Vec<LinkId>> {
-        links.iter().try_for_each(|&l| self.conn.check(l))?;
-        let mut changed = Vec::new();
-        for &link in links {
-            if self.conn.set(link, connected) {
-                self.refresh_gains_around(link);
-                changed.push(link);
-            }
-        }
-        Ok(changed)
-    }
-
-    fn refresh_tethers(&mut self) {
-        if !self.tethers_stale {
-            return;
-        }
-        self.tether_pins = self.pins.keys().copied().collect();
-        let points: Vec<(usize, usize)> = self.pins.values().map(|p| (p.pin.s, p.pin.t)).collect();
-        self.tethers = Tethers::compute(
-            &self.conn,
-            (self.spec.warp_spacing_m, self.spec.weft_spacing_m),
-            &points,
-        );
-        self.tethers_stale = false;
-        self.tether_plan_stale = true;
-    }
-
-    /// The per-tick half of the tether pass (see `Lattice::tether_plan`).
-    fn plan_tethers(&mut self) {
-        if !self.tether_plan_stale {
-            return;
-        }
-        self.tether_plan_stale = false;
-        self.tether_plan_generation += 1;
-        // Slack only for species a pin does not hold (their offset is up to h).
-        let slack = if self
-            .pins
-            .values()
-            .all(|p| p.offsets.len() == self.dims().species)
-        {
-            0.0
-        } else {
-            self.spec.yarn_diameter_m
-        };
-        self.tether_plan = self.lattice.tether_plan(
-            &self.tethers,
-            self.tether_pins.len(),
-            1.0 + self.params.strain_limit,
-            slack,
-        );
     }
 
     fn apply_tethers(&mut self, fraction: f32) {
@@ -439,7 +322,7 @@ impl CpuSolver {
 
     fn ctx(&self, scene_wind: Wind) -> StepCtx {
         StepCtx {
-            tau: self.params.substep_secs(),
+            tau: self.params.substep_s(),
             damping: self.params.damping,
             gravity: self.params.gravity,
             strain_limit: self.params.strain_limit,
@@ -451,140 +334,6 @@ impl CpuSolver {
             slide: self.spec.material.interlace.slide_ratio,
         }
     }
-
-    /// The parts of a tick both backends share, before the substeps: the
-    /// scene's usable parts and the tick's constants; tethers and their plan
-    /// brought up to date.
-    pub(super) fn tick_inputs(&mut self, scene: &Scene) -> TickInputs {
-        // The server validates commands; a scene that is still bad here is
-        // not worth failing a tick over: its bad parts are left out.
-        let wind = if scene.wind.validate().is_ok() {
-            scene.wind
-        } else {
-            Wind::default()
-        };
-        let colliders: Vec<_> = scene
-            .colliders
-            .iter()
-            .copied()
-            .filter(|c| c.validate().is_ok())
-            .collect();
-        let tear = [
-            self.spec.material.weft.tear_strain,
-            self.spec.material.warp.tear_strain,
-        ];
-        let tearing = tear.iter().any(|s| s.is_finite());
-        // Tethers follow pins and tears once a tick: recomputing geodesics
-        // is the one super-linear step, and a piece torn mid-tick is let go
-        // at the next tick.
-        self.refresh_tethers();
-        self.plan_tethers();
-        TickInputs {
-            wind,
-            colliders,
-            substeps: self.params.substeps,
-            tau: self.params.substep_secs(),
-            tear: if tearing { tear } else { [f32::INFINITY; 2] },
-            // A pair's midpoint sits a yarn diameter off the surface (its lower
-            // particle half a diameter); a single particle, half a diameter.
-            clearance: if self.model == Model::Pair {
-                self.spec.yarn_diameter_m
-            } else {
-                0.5 * self.spec.yarn_diameter_m
-            },
-            friction: self.spec.material.friction,
-        }
-    }
-
-    /// Links found past their tear strain at the end of a tick, in row
-    /// order (row, then weft before warp, then `s`): each tears once it has
-    /// stayed past for [`TEAR_TICKS`] ticks in a row (a real pull holds,
-    /// while the strain limiter's lag under a gust lasts a tick).
-    pub(super) fn register_overloads(&mut self, broken: Vec<LinkId>, report: &mut StepReport) {
-        let mut overloaded = BTreeMap::new();
-        for link in broken {
-            let ticks = self.overloaded.get(&link).copied().unwrap_or(0) + 1;
-            if ticks >= TEAR_TICKS {
-                if self.conn.set(link, false) {
-                    self.refresh_gains_around(link);
-                    report.torn.push(link);
-                }
-            } else {
-                overloaded.insert(link, ticks);
-            }
-        }
-        self.overloaded = overloaded;
-    }
-
-    /// The bookkeeping after the substeps: pins arrive, the clocks advance,
-    /// and a tick that went non-finite is undone (its tears mended); the
-    /// caller moves the particles as the answer says.
-    pub(super) fn finish_tick(
-        &mut self,
-        report: &mut StepReport,
-        finite: bool,
-        has_checkpoint: bool,
-    ) -> TickEnd {
-        for pin in self.pins.values_mut() {
-            pin.start = pin.target;
-        }
-        self.tick += 1;
-        self.time_s += self.params.tick_secs() as f64;
-        report.tick = self.tick;
-        report.time_s = self.time_s;
-        let finite = finite
-            && report.kinetic_energy_j.is_finite()
-            && report.max_strain.iter().all(|s| s.is_finite());
-        if finite {
-            self.failures = 0;
-            return TickEnd::Fine {
-                checkpoint: self.tick.is_multiple_of(CHECKPOINT_TICKS),
-            };
-        }
-        // Roll back, at rest, and undo this tick's tears. A state that was
-        // finite but already wild fails again, so repeated failures step
-        // back further: the start of this tick, then the last checkpoint,
-        // then the rest layout (pins and tears kept).
-        self.failures += 1;
-        for link in std::mem::take(&mut report.torn) {
-            self.conn.set(link, true);
-            self.refresh_gains_around(link);
-        }
-        report.restored = true;
-        report.kinetic_energy_j = 0.0;
-        report.max_strain = [0.0; 2];
-        TickEnd::Restore(match self.failures {
-            1 => Rollback::TickStart,
-            2 if has_checkpoint => Rollback::Checkpoint,
-            _ => Rollback::Layout,
-        })
-    }
-}
-
-/// What a tick reads that holds for all its substeps.
-pub(super) struct TickInputs {
-    pub wind: Wind,
-    pub colliders: Vec<crate::scene::Collider>,
-    pub substeps: u32,
-    pub tau: f32,
-    /// Tear strains, infinite where that direction does not tear.
-    pub tear: [f32; 2],
-    pub clearance: f32,
-    pub friction: f32,
-}
-
-/// How a tick ended.
-pub(super) enum TickEnd {
-    /// Finite; with `checkpoint`, the tick's starting state becomes the checkpoint.
-    Fine { checkpoint: bool },
-    /// Non-finite: put the particles back here, at rest.
-    Restore(Rollback),
-}
-
-pub(super) enum Rollback {
-    TickStart,
-    Checkpoint,
-    Layout,
 }
 
 impl Solver for CpuSolver {
@@ -852,7 +601,7 @@ impl Solver for CpuSolver {
     }
 
     fn energy(&self) -> Energy {
-        let tau = self.params.substep_secs() as f64;
+        let tau = self.params.substep_s() as f64;
         let mass = self.lattice.particle_mass as f64;
         let g = self.params.gravity;
         let kinetic: f64 = self

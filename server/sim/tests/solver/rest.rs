@@ -1,0 +1,234 @@
+//! Hanging, energy, crimp, and pair against single at panel scale.
+
+use glam::Vec3;
+use twill_sim::*;
+
+use super::*;
+
+#[test]
+fn every_preset_hangs_from_two_corners_comes_to_rest_and_stays_finite() {
+    for name in PRESET_NAMES {
+        let mut s = solver(
+            spec(name, 64, 64, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))),
+            Model::Pair,
+        );
+        s.pin(Pin::at(0, 0)).unwrap();
+        s.pin(Pin::at(63, 0)).unwrap();
+        let reports = run(&mut s, &Scene::default(), 600); // 10 simulated seconds
+        assert!(
+            reports.iter().all(|r| !r.restored),
+            "{name}: a tick went non-finite"
+        );
+        assert!(s.particles().is_finite());
+        assert!(
+            s.connectivity().broken().is_empty(),
+            "{name}: hanging tore {} links",
+            s.connectivity().broken().len()
+        );
+        // At rest: RMS speed below 2 mm/s.
+        let mass = 64.0 * 64.0 * s.spec().point_mass_kg() as f64;
+        let rms = (2.0 * reports.last().unwrap().kinetic_energy_j / mass).sqrt();
+        assert!(rms < 2e-3, "{name}: still moving at {rms} m/s RMS");
+        // It hangs: the bottom is below the pins, and the fabric is not stretched past its limit by much.
+        let p = s.particles();
+        assert!(
+            p.point(32, 63).y < 1.0 - 0.2,
+            "{name}: bottom at {}",
+            p.point(32, 63)
+        );
+        assert!(
+            reports.last().unwrap().max_strain.iter().all(|&e| e < 0.12),
+            "{name}: strain {:?}",
+            reports.last().unwrap().max_strain
+        );
+    }
+}
+
+#[test]
+fn with_damping_and_no_external_force_energy_never_grows() {
+    for model in [Model::Pair, Model::Single] {
+        let params = SimParams {
+            gravity: Vec3::ZERO,
+            air_density_kg_m3: 0.0,
+            ..SimParams::default()
+        };
+        let mut s = CpuSolver::new(
+            spec("cotton-plain", 24, 24, Placement::default()),
+            model,
+            params,
+        )
+        .unwrap();
+        // Start from a rippled state: out-of-plane waves that bend and shear,
+        // small enough to stay under the strain limit (a projection moves
+        // positions without their history, which is not an energy-conserving
+        // force and is not what this test is about).
+        let mut state = s.save();
+        let m = 24;
+        let species = model.species();
+        for t in 0..24 {
+            for sp in 0..species {
+                for sidx in 0..m {
+                    let z = ((t * species + sp) * 3 + 2) * m + sidx;
+                    let wave = 0.0004 * ((sidx as f32 * 0.7).sin() + (t as f32 * 0.45).cos());
+                    state.positions[z] += wave;
+                    state.previous[z] += wave;
+                }
+            }
+        }
+        s.load(&state).unwrap();
+        let mut last = s.energy().total();
+        assert!(last > 0.0);
+        for tick in 0..300 {
+            s.tick(&Scene::default());
+            let e = s.energy().total();
+            // Relative tolerance for f32 rounding of a nearly settled state.
+            assert!(
+                e <= last * (1.0 + 1e-6) + 1e-15,
+                "{model:?} tick {tick}: energy grew from {last:e} to {e:e}"
+            );
+            last = e;
+        }
+    }
+}
+
+/// The fabric normal at a weave point from its neighbours' midpoints.
+fn normal(p: &Particles, s: usize, t: usize) -> Vec3 {
+    let (s0, s1) = (s.saturating_sub(1), (s + 1).min(p.m - 1));
+    let (t0, t1) = (t.saturating_sub(1), (t + 1).min(p.n - 1));
+    (p.point(s1, t) - p.point(s0, t))
+        .cross(p.point(s, t1) - p.point(s, t0))
+        .normalize()
+}
+
+/// Fraction of weave points where the weft lies on the side the draft says.
+fn crimp_agreement(s: &CpuSolver) -> f32 {
+    let p = s.particles();
+    let draft = &s.spec().draft;
+    let mut agree = 0;
+    for t in 0..p.n {
+        for si in 0..p.m {
+            let i = t * p.m + si;
+            let weft_above = (p.weft[i] - p.warp[i]).dot(normal(&p, si, t)) > 0.0;
+            if weft_above != draft.get(si as i64, t as i64) {
+                agree += 1;
+            }
+        }
+    }
+    agree as f32 / (p.m * p.n) as f32
+}
+
+#[test]
+fn crimp_survives_draping_over_a_sphere() {
+    for name in ["cotton-plain", "denim-twill"] {
+        // 48² at 4 mm (19 cm) dropped flat onto a 6 cm sphere.
+        let mut s = solver(
+            spec(
+                name,
+                48,
+                48,
+                Placement::flat(Vec3::new(-0.096, 0.08, 0.096)),
+            ),
+            Model::Pair,
+        );
+        assert_eq!(crimp_agreement(&s), 1.0, "the layout follows the draft");
+        let scene = Scene {
+            colliders: vec![Collider::new(Shape::Sphere {
+                center: Vec3::ZERO,
+                radius: 0.06,
+            })],
+            ..Scene::default()
+        };
+        run(&mut s, &scene, 180);
+        let p = s.particles();
+        assert!(
+            p.point(0, 0).y < 0.0,
+            "{name}: the corners fell past the sphere's equator: {}",
+            p.point(0, 0)
+        );
+        let centre = p.point(24, 24);
+        assert!(
+            (centre.length() - 0.06).abs() < 0.01,
+            "{name}: the middle rests on the sphere: {centre}"
+        );
+        let agreement = crimp_agreement(&s);
+        assert!(
+            agreement > 0.99,
+            "{name}: weft on the draft's side at only {:.1}% of points",
+            100.0 * agreement
+        );
+    }
+}
+
+#[test]
+fn a_weave_edit_moves_the_crimp_live() {
+    let mut s = solver(
+        spec("cotton-plain", 24, 24, Placement::default()),
+        Model::Pair,
+    );
+    s.set_draft(Draft::plain().inverted()).unwrap();
+    assert!(
+        crimp_agreement(&s) < 0.01,
+        "before any step every pair is on the old side"
+    );
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        ..SimParams::default()
+    };
+    s.set_params(params).unwrap();
+    run(&mut s, &Scene::default(), 120);
+    assert!(
+        crimp_agreement(&s) > 0.99,
+        "after 2 s the weft moved to the new side at {:.1}% of points",
+        100.0 * crimp_agreement(&s)
+    );
+}
+
+#[test]
+fn pair_and_single_models_drape_alike_at_panel_scale() {
+    // The seed's claim, after 4 s of settling from two and from three pins.
+    // Bounds, as fractions of the fabric's size: the mean distance between
+    // pair midpoints and single particles under 2% (measured 1.0% and 0.6%),
+    // the largest, at the free fold between the pins, under 10% (8.7%, 5.7%).
+    let size_m = 47.0 * SPACING_M;
+    for pins in [vec![(0, 0), (47, 0)], vec![(0, 0), (47, 0), (24, 0)]] {
+        let mut points = Vec::new();
+        for model in [Model::Pair, Model::Single] {
+            let mut s = solver(
+                spec(
+                    "cotton-plain",
+                    48,
+                    48,
+                    Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+                ),
+                model,
+            );
+            for &(ps, pt) in &pins {
+                s.pin(Pin::at(ps, pt)).unwrap();
+            }
+            run(&mut s, &Scene::default(), 240);
+            let p = s.particles();
+            points.push(
+                (0..48 * 48)
+                    .map(|i| p.point(i % 48, i / 48))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let distances: Vec<f32> = points[0]
+            .iter()
+            .zip(&points[1])
+            .map(|(a, b)| a.distance(*b))
+            .collect();
+        let mean = distances.iter().sum::<f32>() / distances.len() as f32;
+        let max = distances.iter().copied().fold(0.0, f32::max);
+        assert!(
+            mean < 0.02 * size_m,
+            "pins {pins:?}: mean difference {:.2}% of the size",
+            100.0 * mean / size_m
+        );
+        assert!(
+            max < 0.10 * size_m,
+            "pins {pins:?}: largest difference {:.2}% of the size",
+            100.0 * max / size_m
+        );
+    }
+}
