@@ -6,7 +6,7 @@
 //! file), and the worker thread that keeps all of it off the simulation
 //! thread ([`Stream`]).
 //!
-//! The session hands over one [`Frame`] per tick: owned copies of what the
+//! The session hands over one [`TickRecord`] per tick: owned copies of what the
 //! solver holds, nothing borrowed, so the tick never waits on the viewer.
 //! The stream's queue is bounded; when the viewer falls behind, frames are
 //! dropped and counted, and the next frame that gets through brings the
@@ -37,11 +37,11 @@
 //! A removed fabric or collider is cleared (recursively) at the tick it goes.
 //! Every 600 frames (`REFRESH_FRAMES`) everything is logged again.
 
-mod frame;
+mod record;
 mod recorder;
 mod stream;
 
-pub use frame::{ColliderFrame, FabricFrame, Frame};
+pub use record::{ColliderRecord, FabricRecord, TickRecord};
 pub use recorder::{ColorBy, Options, REFRESH_FRAMES, Recorder};
 pub use stream::{Counters, Stream, Target, TargetError};
 

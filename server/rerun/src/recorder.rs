@@ -1,4 +1,4 @@
-//! What a session looks like in Rerun: each [`Frame`] logged on the entity
+//! What a session looks like in Rerun: each [`TickRecord`] logged on the entity
 //! paths the crate documentation lists.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use twill_sim::tessellate::{self, Scale, Tessellation};
 use twill_sim::{Collider, LinkDir, Shape};
 
-use crate::frame::{FabricFrame, Frame};
+use crate::record::{FabricRecord, TickRecord};
 
 /// How particles are coloured.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -103,7 +103,7 @@ impl Recorder {
     }
 
     /// Log one frame at its tick and simulated time.
-    pub fn log(&mut self, frame: &Frame) -> RecordingStreamResult<()> {
+    pub fn log(&mut self, frame: &TickRecord) -> RecordingStreamResult<()> {
         if self.frames > 0 && self.frames.is_multiple_of(REFRESH_FRAMES) {
             self.resend();
         }
@@ -213,7 +213,7 @@ fn strain_colour(strain: f32) -> rerun::Color {
 /// Per particle of one species, the largest strain of its intact stretch
 /// links along its own yarn (weft particles along `s`, warp along `t`),
 /// against the yarn spacing as rest length.
-fn strains(f: &FabricFrame, weft: bool) -> Vec<f32> {
+fn strains(f: &FabricRecord, weft: bool) -> Vec<f32> {
     let (m, n) = (f.particles.m, f.particles.n);
     let p = if weft {
         &f.particles.weft
@@ -240,7 +240,7 @@ fn strains(f: &FabricFrame, weft: bool) -> Vec<f32> {
     out
 }
 
-fn particle_colours(options: &Options, f: &FabricFrame, weft: bool) -> Vec<rerun::Color> {
+fn particle_colours(options: &Options, f: &FabricRecord, weft: bool) -> Vec<rerun::Color> {
     let (m, n) = (f.particles.m, f.particles.n);
     match options.color_by {
         ColorBy::Strain => strains(f, weft).into_iter().map(strain_colour).collect(),
@@ -263,7 +263,7 @@ fn positions(points: &[Vec3]) -> impl Iterator<Item = [f32; 3]> + '_ {
 /// The whole fabric at `scale`, refreshed in `kept` (built there first).
 fn tessellation<'k>(
     kept: &'k mut Option<Tessellation>,
-    fabric: &tessellate::Fabric,
+    fabric: &tessellate::FabricView,
     scale: Scale,
 ) -> &'k tessellate::Geometry {
     let patches = [tessellate::Patch {
@@ -281,19 +281,55 @@ fn tessellation<'k>(
     kept.as_ref().expect("just set").geometry()
 }
 
+/// One fabric: its particles, its geometry at the options' scale, its pins
+/// and torn links, and its statistics.
 fn log_fabric(
     rec: &RecordingStream,
     options: &Options,
-    f: &FabricFrame,
+    f: &FabricRecord,
     logged: &mut Logged,
 ) -> RecordingStreamResult<()> {
     let base = format!("world/fabrics/{}", f.id);
-    let radius = 0.5 * f.yarn_diameter_m;
-    let pair = !f.particles.warp.is_empty();
     // Topology, yarn colours and radii change only with the fabric's
     // topology: logged then, positions alone otherwise (strain colours
     // change every frame).
     let full = logged.topology != Some(f.topology);
+    log_particles(rec, options, f, &base, full)?;
+    let fabric = tessellate::FabricView {
+        particles: &f.particles,
+        connectivity: &f.connectivity,
+        draft: &f.draft,
+        spacing_m: f.spacing_m,
+        yarn_diameter_m: f.yarn_diameter_m,
+    };
+    match options.scale {
+        None => {}
+        Some(Scale::Panel) => {
+            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Panel);
+            log_panel(rec, &g.triangles, &base, full)?;
+        }
+        Some(Scale::Yarn) => log_yarns(rec, f, &fabric, &base)?,
+        Some(Scale::Fiber) => {
+            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Fiber);
+            log_fibers(rec, &g.lines, 0.5 * f.yarn_diameter_m, &base)?;
+        }
+    }
+    logged.topology = Some(f.topology);
+    let torn = log_pins_and_tears(rec, f, &base)?;
+    log_stats(rec, f, torn)
+}
+
+/// The particles, weft and warp apart in the pair model: in full (radii,
+/// colours) when the topology changed or colours follow strain, else only
+/// their positions.
+fn log_particles(
+    rec: &RecordingStream,
+    options: &Options,
+    f: &FabricRecord,
+    base: &str,
+    full: bool,
+) -> RecordingStreamResult<()> {
+    let radius = 0.5 * f.yarn_diameter_m;
     let points = |path: String, species: &[Vec3], weft: bool| {
         if full || options.color_by == ColorBy::Strain {
             rec.log(
@@ -309,113 +345,123 @@ fn log_fabric(
             )
         }
     };
-    if pair {
+    if !f.particles.warp.is_empty() {
         points(format!("{base}/weft"), &f.particles.weft, true)?;
-        points(format!("{base}/warp"), &f.particles.warp, false)?;
+        points(format!("{base}/warp"), &f.particles.warp, false)
     } else {
-        points(format!("{base}/particles"), &f.particles.weft, true)?;
+        points(format!("{base}/particles"), &f.particles.weft, true)
     }
+}
 
-    let fabric = tessellate::Fabric {
-        particles: &f.particles,
-        connectivity: &f.connectivity,
-        draft: &f.draft,
-        spacing_m: f.spacing_m,
-        yarn_diameter_m: f.yarn_diameter_m,
-    };
-    match options.scale {
-        None => {}
-        Some(Scale::Panel) => {
-            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Panel);
-            let mesh = &g.triangles;
-            if full {
-                let colours = mesh
-                    .colors
-                    .iter()
-                    .map(|c| rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
-                rec.log(
-                    format!("{base}/mesh"),
-                    &rerun::Mesh3D::new(mesh.positions.iter().copied())
-                        .with_vertex_normals(mesh.normals.iter().copied())
-                        .with_vertex_colors(colours)
-                        .with_vertex_texcoords(mesh.uvs.iter().copied())
-                        .with_triangle_indices(
-                            mesh.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]),
-                        ),
-                )?;
-            } else {
-                rec.log(
-                    format!("{base}/mesh"),
-                    &rerun::Mesh3D::update_fields()
-                        .with_vertex_positions(mesh.positions.iter().copied())
-                        .with_vertex_normals(mesh.normals.iter().copied()),
-                )?;
-            }
-        }
-        Some(Scale::Yarn) => {
-            // Yarn centrelines through their own particles; a torn link
-            // ends a run, so the line breaks there.
-            let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
-            let mut colours = Vec::new();
-            let m = f.particles.m;
-            for run in tessellate::runs(&fabric, tessellate::Region::whole(&f.particles)) {
-                let strip: Vec<[f32; 3]> = (run.first..=run.last)
-                    .map(|i| {
-                        if run.weft {
-                            f.particles.weft[run.yarn * m + i]
-                        } else {
-                            f.particles
-                                .warp
-                                .get(i * m + run.yarn)
-                                .copied()
-                                .unwrap_or(f.particles.weft[i * m + run.yarn])
-                        }
-                        .to_array()
-                    })
-                    .collect();
-                strips.push(strip);
-                colours.push(rgb(if run.weft {
-                    f.draft.weft_colour(run.yarn).0
+/// The panel mesh: whole when its topology changed, else its positions and
+/// normals.
+fn log_panel(
+    rec: &RecordingStream,
+    mesh: &tessellate::TriangleMesh,
+    base: &str,
+    full: bool,
+) -> RecordingStreamResult<()> {
+    if full {
+        let colours = mesh
+            .colors
+            .iter()
+            .map(|c| rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
+        rec.log(
+            format!("{base}/mesh"),
+            &rerun::Mesh3D::new(mesh.positions.iter().copied())
+                .with_vertex_normals(mesh.normals.iter().copied())
+                .with_vertex_colors(colours)
+                .with_vertex_texcoords(mesh.uvs.iter().copied())
+                .with_triangle_indices(mesh.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]])),
+        )
+    } else {
+        rec.log(
+            format!("{base}/mesh"),
+            &rerun::Mesh3D::update_fields()
+                .with_vertex_positions(mesh.positions.iter().copied())
+                .with_vertex_normals(mesh.normals.iter().copied()),
+        )
+    }
+}
+
+/// Yarn centrelines through their own particles; a torn link ends a run,
+/// so the line breaks there.
+fn log_yarns(
+    rec: &RecordingStream,
+    f: &FabricRecord,
+    fabric: &tessellate::FabricView,
+    base: &str,
+) -> RecordingStreamResult<()> {
+    let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
+    let mut colours = Vec::new();
+    let m = f.particles.m;
+    for run in tessellate::runs(fabric, tessellate::Region::whole(&f.particles)) {
+        let strip: Vec<[f32; 3]> = (run.first..=run.last)
+            .map(|i| {
+                if run.weft {
+                    f.particles.weft[run.yarn * m + i]
                 } else {
-                    f.draft.warp_colour(run.yarn).0
-                }));
-            }
-            rec.log(
-                format!("{base}/yarns"),
-                &rerun::LineStrips3D::new(strips)
-                    .with_radii([radius])
-                    .with_colors(colours),
-            )?;
-        }
-        Some(Scale::Fiber) => {
-            let g = tessellation(&mut logged.tessellation, &fabric, Scale::Fiber);
-            let lines = &g.lines;
-            let mut strips = Vec::with_capacity(lines.strip_count());
-            let mut colours = Vec::with_capacity(lines.strip_count());
-            for w in lines.strip_offsets.windows(2) {
-                let (a, b) = (w[0] as usize, w[1] as usize);
-                strips.push(lines.positions[a..b].to_vec());
-                let c = lines.colors.get(a).copied().unwrap_or([255; 4]);
-                colours.push(rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
-            }
-            rec.log(
-                format!("{base}/fibers"),
-                &rerun::LineStrips3D::new(strips)
-                    .with_radii([radius / 4.0])
-                    .with_colors(colours),
-            )?;
-        }
+                    f.particles
+                        .warp
+                        .get(i * m + run.yarn)
+                        .copied()
+                        .unwrap_or(f.particles.weft[i * m + run.yarn])
+                }
+                .to_array()
+            })
+            .collect();
+        strips.push(strip);
+        colours.push(rgb(if run.weft {
+            f.draft.weft_colour(run.yarn).0
+        } else {
+            f.draft.warp_colour(run.yarn).0
+        }));
     }
+    rec.log(
+        format!("{base}/yarns"),
+        &rerun::LineStrips3D::new(strips)
+            .with_radii([0.5 * f.yarn_diameter_m])
+            .with_colors(colours),
+    )
+}
 
-    logged.topology = Some(f.topology);
+/// The fiber strips, a quarter of the yarn radius thick.
+fn log_fibers(
+    rec: &RecordingStream,
+    lines: &tessellate::LineStrips,
+    radius: f32,
+    base: &str,
+) -> RecordingStreamResult<()> {
+    let mut strips = Vec::with_capacity(lines.strip_count());
+    let mut colours = Vec::with_capacity(lines.strip_count());
+    for w in lines.strip_offsets.windows(2) {
+        let (a, b) = (w[0] as usize, w[1] as usize);
+        strips.push(lines.positions[a..b].to_vec());
+        let c = lines.colors.get(a).copied().unwrap_or([255; 4]);
+        colours.push(rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3]));
+    }
+    rec.log(
+        format!("{base}/fibers"),
+        &rerun::LineStrips3D::new(strips)
+            .with_radii([radius / 4.0])
+            .with_colors(colours),
+    )
+}
 
+/// The pins, and each torn link as a red segment; the torn links' count.
+fn log_pins_and_tears(
+    rec: &RecordingStream,
+    f: &FabricRecord,
+    base: &str,
+) -> RecordingStreamResult<usize> {
+    let radius = 0.5 * f.yarn_diameter_m;
+    let pair = !f.particles.warp.is_empty();
     rec.log(
         format!("{base}/pins"),
         &rerun::Points3D::new(positions(&f.pins))
             .with_radii([radius * 3.0])
             .with_colors([rerun::Color::from_rgb(255, 80, 200)]),
     )?;
-
     let torn: Vec<[[f32; 3]; 2]> = f
         .connectivity
         .broken()
@@ -441,24 +487,20 @@ fn log_fabric(
             .with_radii([radius])
             .with_colors([rerun::Color::from_rgb(255, 60, 40)]),
     )?;
+    Ok(torn_count)
+}
 
+/// The fabric's scalars: kinetic energy, largest strains, torn links.
+fn log_stats(rec: &RecordingStream, f: &FabricRecord, torn: usize) -> RecordingStreamResult<()> {
     let stats = format!("stats/fabrics/{}", f.id);
-    rec.log(
-        format!("{stats}/kinetic_energy"),
-        &rerun::Scalars::single(f.kinetic_energy_j as f64),
-    )?;
-    rec.log(
-        format!("{stats}/max_strain/weft"),
-        &rerun::Scalars::single(f.max_strain[0] as f64),
-    )?;
-    rec.log(
-        format!("{stats}/max_strain/warp"),
-        &rerun::Scalars::single(f.max_strain[1] as f64),
-    )?;
-    rec.log(
-        format!("{stats}/links_torn"),
-        &rerun::Scalars::single(torn_count as f64),
-    )?;
+    for (path, value) in [
+        ("kinetic_energy", f.kinetic_energy_j as f64),
+        ("max_strain/weft", f.max_strain[0] as f64),
+        ("max_strain/warp", f.max_strain[1] as f64),
+        ("links_torn", torn as f64),
+    ] {
+        rec.log(format!("{stats}/{path}"), &rerun::Scalars::single(value))?;
+    }
     Ok(())
 }
 

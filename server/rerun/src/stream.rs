@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use rerun::RecordingStreamBuilder;
 use rerun::sink::{GrpcSink, GrpcSinkConnectionState, LogSink};
 
-use crate::frame::Frame;
+use crate::record::TickRecord;
 use crate::recorder::{Options, Recorder};
 
 /// The default viewer address (`rerun`'s own default).
@@ -177,7 +177,7 @@ impl LogSink for Watched {
 }
 
 enum Msg {
-    Frame(Box<Frame>),
+    Record(Box<TickRecord>),
     Flush(SyncSender<()>),
 }
 
@@ -286,10 +286,10 @@ impl Stream {
 
     /// Hand over a frame without waiting: `false` if the queue was full and
     /// the frame was dropped (and counted).
-    pub fn offer(&self, frame: Frame) -> bool {
+    pub fn offer(&self, record: TickRecord) -> bool {
         self.counters.offered.fetch_add(1, Ordering::Relaxed);
         let Some(tx) = &self.tx else { return false };
-        match tx.try_send(Msg::Frame(Box::new(frame))) {
+        match tx.try_send(Msg::Record(Box::new(record))) {
             Ok(()) => true,
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
@@ -299,10 +299,10 @@ impl Stream {
     }
 
     /// Hand over a frame, waiting for room (offline baking: nothing dropped).
-    pub fn send(&self, frame: Frame) {
+    pub fn send(&self, record: TickRecord) {
         self.counters.offered.fetch_add(1, Ordering::Relaxed);
         if let Some(tx) = &self.tx
-            && tx.send(Msg::Frame(Box::new(frame))).is_err()
+            && tx.send(Msg::Record(Box::new(record))).is_err()
         {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -351,7 +351,7 @@ fn worker(
 ) {
     while let Ok(msg) = rx.recv() {
         match msg {
-            Msg::Frame(frame) => {
+            Msg::Record(record) => {
                 // A viewer that went away: connect again (the SDK's client
                 // gives up once a connection is lost) and log everything
                 // again for the viewer that comes back.
@@ -366,7 +366,7 @@ fn worker(
                     tracing::info!(url = %url, "rerun viewer gone; reconnecting");
                 }
                 let t0 = Instant::now();
-                match recorder.log(&frame) {
+                match recorder.log(&record) {
                     Ok(()) => {
                         counters.logged.fetch_add(1, Ordering::Relaxed);
                     }

@@ -6,13 +6,13 @@ use twill_sim::{Collider, Connectivity, Draft, Particles, Solver, Wind};
 
 /// One tick of a session.
 #[derive(Clone, Debug)]
-pub struct Frame {
+pub struct TickRecord {
     pub tick: u64,
     /// Simulated time, s.
     pub time_s: f64,
     pub wind: Wind,
-    pub colliders: Vec<ColliderFrame>,
-    pub fabrics: Vec<FabricFrame>,
+    pub colliders: Vec<ColliderRecord>,
+    pub fabrics: Vec<FabricRecord>,
     /// Wall time the tick spent stepping its fabrics, ms.
     pub tick_ms: f32,
     /// Substeps per tick (for `stats/substep_ms`).
@@ -21,14 +21,14 @@ pub struct Frame {
 
 /// A collider with its session id.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ColliderFrame {
+pub struct ColliderRecord {
     pub id: u32,
     pub collider: Collider,
 }
 
 /// One fabric at the end of a tick.
 #[derive(Clone, Debug)]
-pub struct FabricFrame {
+pub struct FabricRecord {
     pub id: u32,
     pub name: String,
     pub particles: Particles,
@@ -47,7 +47,7 @@ pub struct FabricFrame {
     pub max_strain: [f32; 2],
 }
 
-impl FabricFrame {
+impl FabricRecord {
     /// A copy of what `solver` holds now. `topology` is the caller's
     /// counter of link and draft changes; the statistics are the last tick's.
     pub fn of(
@@ -57,7 +57,7 @@ impl FabricFrame {
         topology: u64,
         kinetic_energy_j: f32,
         max_strain: [f32; 2],
-    ) -> FabricFrame {
+    ) -> FabricRecord {
         let particles = solver.particles();
         let spec = solver.spec();
         let pins = solver
@@ -65,7 +65,7 @@ impl FabricFrame {
             .into_iter()
             .map(|(_, p)| particles.point(p.s, p.t))
             .collect();
-        FabricFrame {
+        FabricRecord {
             id,
             name: name.to_owned(),
             connectivity: solver.connectivity().clone(),
