@@ -1,4 +1,4 @@
-//! Which solver backend the server's fabrics run on (DESIGN.md §3).
+//! Which solver backend the server's fabrics run on (docs/model.md, "Backends").
 //!
 //! `auto` takes a hardware GPU adapter when Vulkan offers one and the CPU
 //! solver otherwise; `gpu` insists (a software adapter such as Mesa's

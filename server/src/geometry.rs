@@ -10,12 +10,12 @@ use glam::Vec3;
 use prost::Message;
 use twill_proto::codec::{self, Grid};
 use twill_proto::v1 as pb;
-use twill_sim::tessellate::{self, Fabric, Options, Patch, Scale, YarnStyle};
+use twill_sim::tessellate::{self, FabricView, Options, Patch, Scale, YarnStyle};
 
-use crate::api::GeometrySub;
+use crate::api::{GeometrySub, vec3_to_proto};
 
 /// The patches and options one client gets for a fabric now.
-pub fn plan(fabric: &Fabric, eye: Option<Vec3>, sub: &GeometrySub) -> (Vec<Patch>, Options) {
+pub fn plan(fabric: &FabricView, eye: Option<Vec3>, sub: &GeometrySub) -> (Vec<Patch>, Options) {
     // Without a camera every patch is far away: panel quads.
     let eye_or_far = eye.unwrap_or(Vec3::splat(1e9));
     let options = Options {
@@ -103,13 +103,7 @@ pub fn encode(
         .iter()
         .flat_map(|n| n.map(|c| (c.clamp(-1.0, 1.0) * 127.0).round() as i8 as u8))
         .collect();
-    let v3 = |a: [f32; 3]| {
-        Some(pb::Vec3 {
-            x: a[0],
-            y: a[1],
-            z: a[2],
-        })
-    };
+    let v3 = |a: [f32; 3]| Some(vec3_to_proto(a.into()));
     let frame = pb::GeometryFrame {
         fabric_id,
         tick,

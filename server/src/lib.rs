@@ -7,8 +7,10 @@
 //! commands (bench, export, render).
 
 pub mod api;
+pub mod auth;
 pub mod backend;
 pub mod config;
+pub mod context;
 pub mod demo;
 pub mod geometry;
 pub mod metrics;

@@ -6,10 +6,9 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-mod bake;
-mod bench;
-mod export;
-mod render;
+mod cli;
+
+use cli::{bake, bench, demo, export, render};
 
 #[derive(Parser)]
 #[command(
@@ -28,7 +27,7 @@ enum Command {
     Serve(Box<twill_server::config::ServeArgs>),
     /// Run the demo fabric (hanging plain-weave cotton in the wind) in real
     /// time and print its state once a second.
-    Demo(twill_server::demo::DemoArgs),
+    Demo(demo::DemoArgs),
     /// Measure solver throughput: substeps and particle updates per second.
     Bench(bench::BenchArgs),
     /// Export a fabric tessellated at one scale as .glb or .obj.
@@ -47,7 +46,7 @@ fn main() -> Result<()> {
         .unwrap_or_else(|| Command::Serve(Box::new(ServeOnly::parse_from(["twill"]).args)))
     {
         Command::Serve(args) => serve(*args),
-        Command::Demo(args) => twill_server::demo::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
         Command::Render(args) => render::run(args),
@@ -86,7 +85,7 @@ fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
             let ws = |t: &str| {
                 format!(
                     "{ws_base}{}?token={t}",
-                    twill_proto::ws_path(twill_server::serve::DEMO_SESSION)
+                    twill_proto::ws_path(twill_server::demo::DEMO_SESSION)
                 )
             };
             println!("demo session: viewer token {viewer}, editor token {editor}");

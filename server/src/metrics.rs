@@ -4,7 +4,7 @@ use prometheus_client::encoding::text::encode;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
-use prometheus_client::registry::Registry;
+use prometheus_client::registry::{Metric, Registry};
 
 /// Every metric the server exports; clone the handles freely (they share
 /// their values).
@@ -61,8 +61,8 @@ impl Metrics {
     /// Metrics of the instance named `instance` (exported as
     /// `twill_instance_info{instance="…"} 1`).
     pub fn new(instance: &str) -> Self {
-        let mut registry = Registry::with_prefix("twill");
-        registry.register(
+        let mut r = Registry::with_prefix("twill");
+        r.register(
             "instance",
             "This server instance",
             prometheus_client::metrics::info::Info::new(vec![(
@@ -70,13 +70,6 @@ impl Metrics {
                 instance.to_owned(),
             )]),
         );
-        let sessions = Gauge::default();
-        let clients = Gauge::default();
-        let particles = Gauge::default();
-        let ticks = Counter::default();
-        let tick_overruns = Counter::default();
-        let tick_realtime = Gauge::default();
-        let rollbacks = Counter::default();
         // Half-millisecond buckets up to 40 ms, where ticks of any useful
         // rate fall (a p50 or p99 read off doubling buckets could be off by
         // a third of a 60 Hz tick), coarser beyond.
@@ -84,125 +77,82 @@ impl Metrics {
         let work = [0.00025]
             .into_iter()
             .chain((1..80).map(|i| i as f64 * 0.0005));
-        let tick_duration = Histogram::new(work.chain(coarse));
         // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
         // so a p99 within 2 ms of nominal can be read off), coarser beyond.
         let fine = (10..80).map(|i| i as f64 * 0.0005);
-        let tick_interval = Histogram::new(fine.chain(coarse));
-        let frame_encode = Histogram::new(exponential_buckets(0.0001, 1.5, 20));
-        let frames_sent = Counter::default();
-        let frames_dropped = Counter::default();
-        let bytes_out = Counter::default();
-        let commands_accepted = Counter::default();
-        let commands_rejected = Counter::default();
-        let connections_refused = Counter::default();
-        let rerun_frames = Counter::default();
-        let rerun_frames_dropped = Counter::default();
-        let rerun_streams = Gauge::default();
-        registry.register(
-            "rerun_frames",
-            "Session frames handed to Rerun streams",
-            rerun_frames.clone(),
-        );
-        registry.register(
-            "rerun_frames_dropped",
-            "Rerun frames dropped because the stream was still busy",
-            rerun_frames_dropped.clone(),
-        );
-        registry.register(
-            "rerun_streams",
-            "Rerun streams running",
-            rerun_streams.clone(),
-        );
-        registry.register("sessions", "Sessions running", sessions.clone());
-        registry.register("clients", "WebSocket clients connected", clients.clone());
-        registry.register(
-            "particles",
-            "Particles simulated over all sessions",
-            particles.clone(),
-        );
-        registry.register("ticks", "Session ticks run", ticks.clone());
-        registry.register(
-            "tick_overruns",
-            "Ticks whose work took longer than the tick period",
-            tick_overruns.clone(),
-        );
-        registry.register(
-            "tick_realtime",
-            "1 when the session threads and the solver's pool run under SCHED_FIFO",
-            tick_realtime.clone(),
-        );
-        registry.register(
-            "rollbacks",
-            "Fabric ticks rolled back after the state went non-finite",
-            rollbacks.clone(),
-        );
-        registry.register(
-            "tick_duration_seconds",
-            "Wall time of a tick's work",
-            tick_duration.clone(),
-        );
-        registry.register(
-            "tick_interval_seconds",
-            "Wall time between consecutive tick starts",
-            tick_interval.clone(),
-        );
-        registry.register(
-            "frame_encode_seconds",
-            "Wall time encoding one fabric's frame",
-            frame_encode.clone(),
-        );
-        registry.register(
-            "frames_sent",
-            "Particle frames written to clients",
-            frames_sent.clone(),
-        );
-        registry.register(
-            "frames_dropped",
-            "Particle frames dropped because a client's queue was full",
-            frames_dropped.clone(),
-        );
-        registry.register(
-            "bytes_out",
-            "Bytes of WebSocket payload written to clients",
-            bytes_out.clone(),
-        );
-        registry.register(
-            "commands_accepted",
-            "Client commands acknowledged",
-            commands_accepted.clone(),
-        );
-        registry.register(
-            "commands_rejected",
-            "Client messages answered with an error",
-            commands_rejected.clone(),
-        );
-        registry.register(
-            "connections_refused",
-            "WebSocket handshakes refused (token, origin, limits)",
-            connections_refused.clone(),
-        );
+        // Fields in the order they are registered (and exported).
         Metrics {
-            registry,
-            sessions,
-            clients,
-            particles,
-            ticks,
-            tick_overruns,
-            tick_realtime,
-            rollbacks,
-            tick_duration,
-            tick_interval,
-            frame_encode,
-            frames_sent,
-            frames_dropped,
-            bytes_out,
-            commands_accepted,
-            commands_rejected,
-            connections_refused,
-            rerun_frames,
-            rerun_frames_dropped,
-            rerun_streams,
+            rerun_frames: add(
+                &mut r,
+                "rerun_frames",
+                "Session frames handed to Rerun streams",
+            ),
+            rerun_frames_dropped: add(
+                &mut r,
+                "rerun_frames_dropped",
+                "Rerun frames dropped because the stream was still busy",
+            ),
+            rerun_streams: add(&mut r, "rerun_streams", "Rerun streams running"),
+            sessions: add(&mut r, "sessions", "Sessions running"),
+            clients: add(&mut r, "clients", "WebSocket clients connected"),
+            particles: add(&mut r, "particles", "Particles simulated over all sessions"),
+            ticks: add(&mut r, "ticks", "Session ticks run"),
+            tick_overruns: add(
+                &mut r,
+                "tick_overruns",
+                "Ticks whose work took longer than the tick period",
+            ),
+            tick_realtime: add(
+                &mut r,
+                "tick_realtime",
+                "1 when the session threads and the solver's pool run under SCHED_FIFO",
+            ),
+            rollbacks: add(
+                &mut r,
+                "rollbacks",
+                "Fabric ticks rolled back after the state went non-finite",
+            ),
+            tick_duration: add_histogram(
+                &mut r,
+                "tick_duration_seconds",
+                "Wall time of a tick's work",
+                Histogram::new(work.chain(coarse)),
+            ),
+            tick_interval: add_histogram(
+                &mut r,
+                "tick_interval_seconds",
+                "Wall time between consecutive tick starts",
+                Histogram::new(fine.chain(coarse)),
+            ),
+            frame_encode: add_histogram(
+                &mut r,
+                "frame_encode_seconds",
+                "Wall time encoding one fabric's frame",
+                Histogram::new(exponential_buckets(0.0001, 1.5, 20)),
+            ),
+            frames_sent: add(&mut r, "frames_sent", "Particle frames written to clients"),
+            frames_dropped: add(
+                &mut r,
+                "frames_dropped",
+                "Particle frames dropped because a client's queue was full",
+            ),
+            bytes_out: add(
+                &mut r,
+                "bytes_out",
+                "Bytes of WebSocket payload written to clients",
+            ),
+            commands_accepted: add(&mut r, "commands_accepted", "Client commands acknowledged"),
+            commands_rejected: add(
+                &mut r,
+                "commands_rejected",
+                "Client messages answered with an error",
+            ),
+            connections_refused: add(
+                &mut r,
+                "connections_refused",
+                "WebSocket handshakes refused (token, origin, limits)",
+            ),
+            registry: r,
         }
     }
 
@@ -213,4 +163,17 @@ impl Metrics {
         encode(&mut out, &self.registry).expect("metrics encode into a String");
         out
     }
+}
+
+/// A new counter or gauge, registered as `name`.
+fn add<M: Metric + Clone + Default>(r: &mut Registry, name: &str, help: &str) -> M {
+    let m = M::default();
+    r.register(name, help, m.clone());
+    m
+}
+
+/// `h`, registered as `name`.
+fn add_histogram(r: &mut Registry, name: &str, help: &str, h: Histogram) -> Histogram {
+    r.register(name, help, h.clone());
+    h
 }

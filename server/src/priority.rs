@@ -1,4 +1,4 @@
-//! Scheduling priority of the tick threads (DESIGN.md §4: a fixed rate).
+//! Scheduling priority of the tick threads (docs/model.md, "The server": a fixed rate).
 //!
 //! A tick is a chain of fork-joins over the tick pool's threads (several
 //! per substep). At normal priority, a pool thread that the kernel preempts

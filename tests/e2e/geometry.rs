@@ -102,92 +102,8 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         };
         c.ok(geometry(0)).await?;
 
-        // No camera: four patches of panel quads, with the formula's counts.
-        let t = new_topology(&mut c, id, 0).await?;
-        assert_eq!(scales(&t), vec![pb::Scale::Panel as i32; 4]);
-        assert_eq!(
-            (t.triangle_vertices as usize, t.line_vertices as usize),
-            expected_vertices(&t)
-        );
-        assert_eq!(t.line_vertices, 0);
-        let first = c.geometry[&id].topology_id;
-        let start_positions = c.geometry[&id].positions.clone();
-        // Later frames: positions only, same topology, indices in range.
-        let before = c.geometry[&id].topologies;
-        for _ in 0..20 {
-            if let Some(Body::Geometry(g)) = c.next().await?.body {
-                assert_eq!(g.topology_id, first);
-                assert!(g.topology.is_none(), "topology is sent once");
-            }
-        }
-        let v = &c.geometry[&id];
-        assert_eq!(v.topologies, before);
-        assert!(v.frames >= 20);
-        // The server refreshes its kept tessellation: the curtain moves in
-        // the wind, and so do the vertices.
-        let moved = v
-            .positions
-            .iter()
-            .zip(&start_positions)
-            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
-            .fold(0.0f32, f32::max);
-        assert!(moved > 1e-4, "vertices moved {moved} m in 20 frames");
-        assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
-        assert_eq!(v.normals.len(), t.triangle_vertices as usize);
-        assert!(
-            v.normals
-                .iter()
-                .all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 0.03)
-        );
-        // The panel vertices lie on the curtain.
-        assert!(
-            v.positions
-                .iter()
-                .all(|p| p[1] > 1.1 && p[1] < 1.51 && p[0] > -0.05 && p[0] < 0.37),
-            "positions on the fabric"
-        );
-
-        // A camera 1.5 m away (d = 150): yarn tubes everywhere.
-        c.ok(Command::Camera(pb::Camera {
-            eye: cmd::v3(0.15, 1.35, -1.5),
-            target: cmd::v3(0.15, 1.35, 0.0),
-            fov_y_rad: 0.8,
-        }))
-        .await?;
-        let t = new_topology(&mut c, id, first).await?;
-        assert_eq!(scales(&t), vec![pb::Scale::Yarn as i32; 4]);
-        assert_eq!(
-            (t.triangle_vertices as usize, t.line_vertices as usize),
-            expected_vertices(&t)
-        );
-        let yarn = c.geometry[&id].topology_id;
-
-        // 5 cm from the top-left corner (d = 5 there, d_micro = 15): that
-        // patch shows fibers as line strips, the farther ones yarns.
-        c.ok(Command::Camera(pb::Camera {
-            eye: cmd::v3(0.0, 1.5, -0.05),
-            target: cmd::v3(0.0, 1.5, 0.0),
-            fov_y_rad: 0.8,
-        }))
-        .await?;
-        let t = new_topology(&mut c, id, yarn).await?;
-        assert_eq!(
-            t.patches[0].scale,
-            pb::Scale::Fiber as i32,
-            "{:?}",
-            scales(&t)
-        );
-        assert!(
-            t.patches.iter().any(|p| p.scale != pb::Scale::Fiber as i32),
-            "{:?}",
-            scales(&t)
-        );
-        assert_eq!(
-            (t.triangle_vertices as usize, t.line_vertices as usize),
-            expected_vertices(&t)
-        );
-        assert_eq!(*t.strip_offsets.last().unwrap(), t.line_vertices);
-        let near = c.geometry[&id].topology_id;
+        let first = panel_quads_without_a_camera(&mut c, id).await?;
+        let near = the_camera_refines_near_patches(&mut c, id, first).await?;
 
         // A tear changes the topology too.
         let y = 1.5 - 0.155;
@@ -223,4 +139,102 @@ async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() ->
         server.shutdown().await
     })
     .await?
+}
+
+/// No camera: four patches of panel quads with the formula's counts, then
+/// frames of positions only under the same topology, the vertices moving
+/// with the curtain. Returns the topology id.
+async fn panel_quads_without_a_camera(c: &mut Client, id: u32) -> Result<u64> {
+    // No camera: four patches of panel quads, with the formula's counts.
+    let t = new_topology(c, id, 0).await?;
+    assert_eq!(scales(&t), vec![pb::Scale::Panel as i32; 4]);
+    assert_eq!(
+        (t.triangle_vertices as usize, t.line_vertices as usize),
+        expected_vertices(&t)
+    );
+    assert_eq!(t.line_vertices, 0);
+    let first = c.geometry[&id].topology_id;
+    let start_positions = c.geometry[&id].positions.clone();
+    // Later frames: positions only, same topology, indices in range.
+    let before = c.geometry[&id].topologies;
+    for _ in 0..20 {
+        if let Some(Body::Geometry(g)) = c.next().await?.body {
+            assert_eq!(g.topology_id, first);
+            assert!(g.topology.is_none(), "topology is sent once");
+        }
+    }
+    let v = &c.geometry[&id];
+    assert_eq!(v.topologies, before);
+    assert!(v.frames >= 20);
+    // The server refreshes its kept tessellation: the curtain moves in
+    // the wind, and so do the vertices.
+    let moved = v
+        .positions
+        .iter()
+        .zip(&start_positions)
+        .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
+        .fold(0.0f32, f32::max);
+    assert!(moved > 1e-4, "vertices moved {moved} m in 20 frames");
+    assert!(v.indices.iter().all(|&i| (i as usize) < v.positions.len()));
+    assert_eq!(v.normals.len(), t.triangle_vertices as usize);
+    assert!(
+        v.normals
+            .iter()
+            .all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 0.03)
+    );
+    // The panel vertices lie on the curtain.
+    assert!(
+        v.positions
+            .iter()
+            .all(|p| p[1] > 1.1 && p[1] < 1.51 && p[0] > -0.05 && p[0] < 0.37),
+        "positions on the fabric"
+    );
+    Ok(first)
+}
+
+/// A camera 1.5 m away gives yarn tubes everywhere; 5 cm from a corner,
+/// that patch's fibers. Returns the last topology id.
+async fn the_camera_refines_near_patches(c: &mut Client, id: u32, first: u64) -> Result<u64> {
+    // A camera 1.5 m away (d = 150): yarn tubes everywhere.
+    c.ok(Command::Camera(pb::Camera {
+        eye: cmd::v3(0.15, 1.35, -1.5),
+        target: cmd::v3(0.15, 1.35, 0.0),
+        fov_y_rad: 0.8,
+    }))
+    .await?;
+    let t = new_topology(c, id, first).await?;
+    assert_eq!(scales(&t), vec![pb::Scale::Yarn as i32; 4]);
+    assert_eq!(
+        (t.triangle_vertices as usize, t.line_vertices as usize),
+        expected_vertices(&t)
+    );
+    let yarn = c.geometry[&id].topology_id;
+
+    // 5 cm from the top-left corner (d = 5 there, d_micro = 15): that
+    // patch shows fibers as line strips, the farther ones yarns.
+    c.ok(Command::Camera(pb::Camera {
+        eye: cmd::v3(0.0, 1.5, -0.05),
+        target: cmd::v3(0.0, 1.5, 0.0),
+        fov_y_rad: 0.8,
+    }))
+    .await?;
+    let t = new_topology(c, id, yarn).await?;
+    assert_eq!(
+        t.patches[0].scale,
+        pb::Scale::Fiber as i32,
+        "{:?}",
+        scales(&t)
+    );
+    assert!(
+        t.patches.iter().any(|p| p.scale != pb::Scale::Fiber as i32),
+        "{:?}",
+        scales(&t)
+    );
+    assert_eq!(
+        (t.triangle_vertices as usize, t.line_vertices as usize),
+        expected_vertices(&t)
+    );
+    assert_eq!(*t.strip_offsets.last().unwrap(), t.line_vertices);
+    let near = c.geometry[&id].topology_id;
+    Ok(near)
 }

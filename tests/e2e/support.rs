@@ -4,6 +4,7 @@
 use anyhow::Result;
 use twill_client::{Client, session_url};
 use twill_server::config::Config;
+use twill_server::demo;
 use twill_server::serve::{self, Running};
 
 pub const VIEWER: &str = "viewer-token";
@@ -27,7 +28,7 @@ pub async fn start(config: Config) -> Result<Running> {
 }
 
 pub fn url(server: &Running, token: &str, name: &str) -> String {
-    session_url(&server.addr.to_string(), serve::DEMO_SESSION, token, name)
+    session_url(&server.addr.to_string(), demo::DEMO_SESSION, token, name)
 }
 
 pub async fn editor(server: &Running, name: &str) -> Result<Client> {

@@ -63,7 +63,14 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
         r["drag"]["z"].as_f64().unwrap() as f32,
     ];
 
-    // The watcher heard the browser's edits as events naming it.
+    the_watcher_heard_the_designer_only(&mut watcher).await?;
+    the_pin_holds_where_the_drag_left_it(&server, demo, pins_before, (s, t), drag, &r).await?;
+    server.shutdown().await
+}
+
+/// The watcher heard the browser's edits as events naming it, and none from
+/// the read-only page.
+async fn the_watcher_heard_the_designer_only(watcher: &mut twill_client::Client) -> Result<()> {
     let mut heard = Vec::new();
     while let Some(m) = watcher.next_within(Duration::from_millis(200)).await? {
         if let Some(Body::Event(e)) = m.body
@@ -87,9 +94,20 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
         heard.iter().all(|(n, _)| n != "guest"),
         "the viewer page changed nothing: {heard:?}"
     );
+    Ok(())
+}
 
-    // A fresh client: one new pin, at the clicked point, held where it was dragged.
-    let mut check = viewer(&server, "check").await?;
+/// A fresh client: one new pin, at the clicked point, held where it was
+/// dragged; the stroke's tear, known the same to both browsers.
+async fn the_pin_holds_where_the_drag_left_it(
+    server: &twill_server::serve::Running,
+    demo: u32,
+    pins_before: usize,
+    (s, t): (u32, u32),
+    drag: [f32; 3],
+    r: &serde_json::Value,
+) -> Result<()> {
+    let mut check = viewer(server, "check").await?;
     let f = check
         .welcome
         .fabrics
@@ -153,5 +171,5 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
         worst < 1e-4,
         "the pinned point holds where it was dragged: {worst} m off beyond the frame's error bound (rollbacks so far: {rollbacks})"
     );
-    server.shutdown().await
+    Ok(())
 }

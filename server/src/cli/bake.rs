@@ -11,7 +11,7 @@ use twill_server::scenario::Scenario;
 use twill_server::session::Offline;
 use twill_sim::tessellate::{Geometry, Scale};
 
-use crate::export;
+use crate::cli::export;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum LogScale {

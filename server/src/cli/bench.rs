@@ -277,7 +277,7 @@ fn per_call(seconds: f64, mut f: impl FnMut()) -> f64 {
 
 fn run_tessellation(args: &BenchArgs) -> Result<()> {
     use twill_sim::tessellate::{
-        self, Fabric, Options, Patch, Region, Scale, Tessellation, YarnStyle,
+        self, FabricView, Options, Patch, Region, Scale, Tessellation, YarnStyle,
     };
     if !args.json {
         println!(
@@ -307,7 +307,7 @@ fn run_tessellation(args: &BenchArgs) -> Result<()> {
             std::hint::black_box(solver.particles());
         });
         let particles = solver.particles();
-        let fabric = Fabric::of(&solver, &particles);
+        let fabric = FabricView::of(&solver, &particles);
         // Ribbons face an eye a metre in front of the curtain.
         let eye = particles.point(size / 2, size / 2) + glam::Vec3::new(0.0, 0.0, 1.0);
         for (name, scale, yarn_style) in [
@@ -433,7 +433,7 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
                 let t0 = Instant::now();
                 let report = solver.tick(&scene);
                 let t1 = Instant::now();
-                let fabric = twill_rerun::FabricFrame::of(
+                let fabric = twill_rerun::FabricRecord::of(
                     1,
                     "bench",
                     &solver,
@@ -441,7 +441,7 @@ fn run_rerun(args: &BenchArgs) -> Result<()> {
                     report.kinetic_energy_j as f32,
                     report.max_strain,
                 );
-                let frame = twill_rerun::Frame {
+                let frame = twill_rerun::TickRecord {
                     tick: report.tick,
                     time_s: report.time_s,
                     wind: scene.wind,

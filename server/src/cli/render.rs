@@ -212,7 +212,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         ("yarn", Scale::Yarn, 0.010),
         ("fiber", Scale::Fiber, 0.005),
     ] {
-        let geometry = crate::export::geometry_of(&solver, scale);
+        let geometry = crate::cli::export::geometry_of(&solver, scale);
         let camera = Camera {
             eye: centre + Vec3::new(0.35, 1.0, 0.6).normalize() * distance,
             target: centre,

@@ -17,7 +17,7 @@ use glam::Vec3;
 use gltf_json as json;
 use json::validation::Checked::Valid;
 use json::validation::USize64;
-use twill_sim::tessellate::{self, Fabric, Geometry, Options, Scale};
+use twill_sim::tessellate::{self, FabricView, Geometry, LineStrips, Options, Scale, TriangleMesh};
 use twill_sim::{Scene, Solver};
 
 use twill_server::demo;
@@ -60,8 +60,8 @@ pub fn run(args: ExportArgs) -> Result<()> {
     let geometry = match &args.scenario {
         Some(path) => {
             let scenario = twill_server::scenario::Scenario::load(path)?;
-            let offline = crate::bake::run_scenario(&scenario, None, |_| {})?;
-            crate::bake::geometry(&offline, args.scale.into())
+            let offline = crate::cli::bake::run_scenario(&scenario, None, |_| {})?;
+            crate::cli::bake::geometry(&offline, args.scale.into())
         }
         None => {
             // The CPU backend: an export is a one-off, and bit-reproducible on it.
@@ -91,7 +91,7 @@ fn step(solver: &mut dyn Solver, scene: &Scene, ticks: usize) {
 /// The whole fabric tessellated at `scale`.
 pub fn geometry_of(solver: &dyn Solver, scale: Scale) -> Geometry {
     let particles = solver.particles();
-    let fabric = Fabric::of(solver, &particles);
+    let fabric = FabricView::of(solver, &particles);
     tessellate::tessellate_at(&fabric, scale, &Options::default())
 }
 
@@ -208,95 +208,18 @@ fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     (lo.to_array(), hi.to_array())
 }
 
-/// The geometry as a glTF 2.0 binary.
+/// The geometry as a glTF 2.0 binary: one mesh of a triangle primitive
+/// (positions, normals, colours, UVs) and a line primitive (fibers as
+/// segment pairs), whichever are not empty.
 pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
-    use json::accessor::{ComponentType as C, Type as T};
-    use json::buffer::Target;
     let mut root = json::Root::default();
     let mut bin = Bin { bytes: Vec::new() };
     let mut primitives = Vec::new();
-    let tri = &geometry.triangles;
-    if !tri.indices.is_empty() {
-        let mut attributes = BTreeMap::new();
-        let v = bin.push(&mut root, &tri.positions, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::Positions),
-            accessor(
-                &mut root,
-                v,
-                tri.positions.len(),
-                C::F32,
-                T::Vec3,
-                false,
-                Some(bounds(&tri.positions)),
-            ),
-        );
-        let v = bin.push(&mut root, &tri.normals, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::Normals),
-            accessor(
-                &mut root,
-                v,
-                tri.normals.len(),
-                C::F32,
-                T::Vec3,
-                false,
-                None,
-            ),
-        );
-        let v = bin.push(&mut root, &tri.colors, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::Colors(0)),
-            accessor(&mut root, v, tri.colors.len(), C::U8, T::Vec4, true, None),
-        );
-        let v = bin.push(&mut root, &tri.uvs, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::TexCoords(0)),
-            accessor(&mut root, v, tri.uvs.len(), C::F32, T::Vec2, false, None),
-        );
-        let v = bin.push(&mut root, &tri.indices, Target::ElementArrayBuffer);
-        let indices = accessor(
-            &mut root,
-            v,
-            tri.indices.len(),
-            C::U32,
-            T::Scalar,
-            false,
-            None,
-        );
-        primitives.push(primitive(attributes, indices, json::mesh::Mode::Triangles));
+    if !geometry.triangles.indices.is_empty() {
+        primitives.push(triangle_primitive(&mut root, &mut bin, &geometry.triangles));
     }
-    let lines = &geometry.lines;
-    if !lines.positions.is_empty() {
-        // Strips as segment pairs, so one primitive holds them all.
-        let mut segments: Vec<u32> = Vec::new();
-        for w in lines.strip_offsets.windows(2) {
-            for i in w[0]..w[1].saturating_sub(1) {
-                segments.extend([i, i + 1]);
-            }
-        }
-        let mut attributes = BTreeMap::new();
-        let v = bin.push(&mut root, &lines.positions, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::Positions),
-            accessor(
-                &mut root,
-                v,
-                lines.positions.len(),
-                C::F32,
-                T::Vec3,
-                false,
-                Some(bounds(&lines.positions)),
-            ),
-        );
-        let v = bin.push(&mut root, &lines.colors, Target::ArrayBuffer);
-        attributes.insert(
-            Valid(json::mesh::Semantic::Colors(0)),
-            accessor(&mut root, v, lines.colors.len(), C::U8, T::Vec4, true, None),
-        );
-        let v = bin.push(&mut root, &segments, Target::ElementArrayBuffer);
-        let indices = accessor(&mut root, v, segments.len(), C::U32, T::Scalar, false, None);
-        primitives.push(primitive(attributes, indices, json::mesh::Mode::Lines));
+    if !geometry.lines.positions.is_empty() {
+        primitives.push(line_primitive(&mut root, &mut bin, &geometry.lines));
     }
     if primitives.is_empty() {
         bail!("nothing to export: the geometry is empty");
@@ -324,8 +247,94 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
     });
     root.scene = Some(scene);
     root.asset.generator = Some(format!("twill {}", env!("CARGO_PKG_VERSION")));
-    let json_string = json::serialize::to_string(&root).context("serialising glTF JSON")?;
-    let length = 12 + 8 + json_string.len().next_multiple_of(4) + 8 + bin.bytes.len();
+    container(&root, bin.bytes)
+}
+
+/// The triangle mesh's attributes and indices, pushed into `bin`.
+fn triangle_primitive(
+    root: &mut json::Root,
+    bin: &mut Bin,
+    tri: &TriangleMesh,
+) -> json::mesh::Primitive {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
+    let mut attributes = BTreeMap::new();
+    let v = bin.push(root, &tri.positions, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::Positions),
+        accessor(
+            root,
+            v,
+            tri.positions.len(),
+            C::F32,
+            T::Vec3,
+            false,
+            Some(bounds(&tri.positions)),
+        ),
+    );
+    let v = bin.push(root, &tri.normals, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::Normals),
+        accessor(root, v, tri.normals.len(), C::F32, T::Vec3, false, None),
+    );
+    let v = bin.push(root, &tri.colors, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::Colors(0)),
+        accessor(root, v, tri.colors.len(), C::U8, T::Vec4, true, None),
+    );
+    let v = bin.push(root, &tri.uvs, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::TexCoords(0)),
+        accessor(root, v, tri.uvs.len(), C::F32, T::Vec2, false, None),
+    );
+    let v = bin.push(root, &tri.indices, Target::ElementArrayBuffer);
+    let indices = accessor(root, v, tri.indices.len(), C::U32, T::Scalar, false, None);
+    primitive(attributes, indices, json::mesh::Mode::Triangles)
+}
+
+/// The line strips as segment pairs (so one primitive holds them all),
+/// pushed into `bin`.
+fn line_primitive(
+    root: &mut json::Root,
+    bin: &mut Bin,
+    lines: &LineStrips,
+) -> json::mesh::Primitive {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
+    let mut segments: Vec<u32> = Vec::new();
+    for w in lines.strip_offsets.windows(2) {
+        for i in w[0]..w[1].saturating_sub(1) {
+            segments.extend([i, i + 1]);
+        }
+    }
+    let mut attributes = BTreeMap::new();
+    let v = bin.push(root, &lines.positions, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::Positions),
+        accessor(
+            root,
+            v,
+            lines.positions.len(),
+            C::F32,
+            T::Vec3,
+            false,
+            Some(bounds(&lines.positions)),
+        ),
+    );
+    let v = bin.push(root, &lines.colors, Target::ArrayBuffer);
+    attributes.insert(
+        Valid(json::mesh::Semantic::Colors(0)),
+        accessor(root, v, lines.colors.len(), C::U8, T::Vec4, true, None),
+    );
+    let v = bin.push(root, &segments, Target::ElementArrayBuffer);
+    let indices = accessor(root, v, segments.len(), C::U32, T::Scalar, false, None);
+    primitive(attributes, indices, json::mesh::Mode::Lines)
+}
+
+/// The GLB container: header, JSON chunk, binary chunk.
+fn container(root: &json::Root, bin: Vec<u8>) -> Result<Vec<u8>> {
+    let json_string = json::serialize::to_string(root).context("serialising glTF JSON")?;
+    let length = 12 + 8 + json_string.len().next_multiple_of(4) + 8 + bin.len();
     let glb = gltf::binary::Glb {
         header: gltf::binary::Header {
             magic: *b"glTF",
@@ -333,7 +342,7 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
             length: u32::try_from(length).context("a .glb is limited to 4 GiB")?,
         },
         json: Cow::Owned(json_string.into_bytes()),
-        bin: Some(Cow::Owned(bin.bytes)),
+        bin: Some(Cow::Owned(bin)),
     };
     glb.to_vec().context("writing the GLB container")
 }

@@ -1,0 +1,14 @@
+//! The `twill` binary's offline commands (the server itself is the
+//! library's [`twill_server::serve`]).
+//!
+//! - `bake.rs`: `twill bake`, a scenario run offline and recorded to `.rrd`;
+//! - `bench.rs`: `twill bench`, solver, tessellation and Rerun benchmarks;
+//! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
+//! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
+//! - `render.rs`: `twill render`, pictures of a swatch at each scale.
+
+pub mod bake;
+pub mod bench;
+pub mod demo;
+pub mod export;
+pub mod render;

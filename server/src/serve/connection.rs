@@ -1,0 +1,285 @@
+//! One client's connection: the reader (size, rate limit, decode,
+//! validate, role; refusals answered here) and the writer (control first,
+//! then frames).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use axum::extract::ws::{CloseFrame, Message, WebSocket};
+use futures_util::{SinkExt, StreamExt};
+use twill_proto::v1 as pb;
+
+use crate::api::{self, ApiError};
+use crate::session::{ClientLink, Outgoing, ServerCtx, SessionHandle};
+
+use pb::ErrorCode;
+
+use super::*;
+
+fn error_bytes(e: &ApiError, seq: u32) -> axum::body::Bytes {
+    api::encode(pb::server_message::Body::Error(e.to_proto(seq)))
+}
+
+/// A token bucket: `rate` per second, up to `burst` at once.
+struct Bucket {
+    tokens: f64,
+    rate: f64,
+    burst: f64,
+    last: Instant,
+}
+
+impl Bucket {
+    fn take(&mut self) -> bool {
+        let now = Instant::now();
+        self.tokens = (self.tokens + (now - self.last).as_secs_f64() * self.rate).min(self.burst);
+        self.last = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// How the reader goes on after a message.
+enum Flow {
+    Next,
+    /// Stop reading (the client closed, or its control queue is full).
+    Stop,
+    /// Stop reading, and give the client a moment before closing: the
+    /// unread rest of an oversized message sits in the socket, and closing
+    /// at once would reset the connection before it reads our close frame.
+    StopAndLinger,
+}
+
+/// The reading half of a connection: limits, decoding, validation and the
+/// role check, with refusals answered on the client's control queue.
+struct Reader {
+    ctx: Arc<ServerCtx>,
+    session: Arc<SessionHandle>,
+    id: u32,
+    role: pb::Role,
+    control_tx: tokio::sync::mpsc::Sender<Outgoing>,
+    bucket: Bucket,
+    /// Refused messages since the last accepted one.
+    refusals: u32,
+}
+
+pub(super) async fn connection(
+    socket: WebSocket,
+    app: Arc<App>,
+    session: Arc<SessionHandle>,
+    role: pb::Role,
+    name: String,
+) {
+    let (mut sink, mut stream) = socket.split();
+    let link = match session.join(name, role) {
+        Ok(l) => l,
+        Err(e) => {
+            let _ = sink.send(Message::Binary(error_bytes(&e, 0))).await;
+            let _ = sink
+                .send(Message::Close(Some(CloseFrame {
+                    code: 1013,
+                    reason: e.message.into(),
+                })))
+                .await;
+            return;
+        }
+    };
+    let ClientLink {
+        id,
+        control_tx,
+        control,
+        frames,
+    } = link;
+    let ctx = app.ctx.clone();
+    let writer = tokio::spawn(write_loop(sink, control, frames, ctx.clone()));
+    let limits = &ctx.config.limits;
+    let mut reader = Reader {
+        bucket: Bucket {
+            tokens: limits.command_burst as f64,
+            rate: limits.commands_per_second as f64,
+            burst: limits.command_burst as f64,
+            last: Instant::now(),
+        },
+        ctx: ctx.clone(),
+        session: session.clone(),
+        id,
+        role,
+        control_tx,
+        refusals: 0,
+    };
+    let mut linger = false;
+    while let Some(msg) = stream.next().await {
+        match reader.on_message(msg) {
+            Flow::Next => {}
+            Flow::Stop => break,
+            Flow::StopAndLinger => {
+                linger = true;
+                break;
+            }
+        }
+    }
+    session.leave(id);
+    drop(reader);
+    // The writer ends once the session drops its sender (on leave) or after
+    // writing a close.
+    let _ = tokio::time::timeout(WRITE_TIMEOUT, writer).await;
+    if linger {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    drop(stream);
+}
+
+impl Reader {
+    /// One WebSocket message: a binary one goes on to [`Reader::on_bytes`].
+    fn on_message(&mut self, msg: Result<Message, axum::Error>) -> Flow {
+        match msg {
+            Ok(Message::Binary(b)) => self.on_bytes(&b),
+            Ok(Message::Text(_)) => self.refuse(
+                ApiError::new(
+                    ErrorCode::Malformed,
+                    "",
+                    "text frames are not part of the API: send binary twill.v1.ClientMessage frames",
+                ),
+                0,
+            ),
+            Ok(Message::Close(_)) => Flow::Stop,
+            Ok(_) => Flow::Next,
+            Err(e) => {
+                // Past the transport's hard size cap, or a broken frame.
+                let reason = format!("unreadable WebSocket message: {e}");
+                let _ = self.control_tx.try_send(Outgoing::Message(error_bytes(
+                    &ApiError::new(ErrorCode::TooLarge, "", reason.clone()),
+                    0,
+                )));
+                let _ = self
+                    .control_tx
+                    .try_send(Outgoing::Close(1009, truncate(&reason, 120)));
+                Flow::StopAndLinger
+            }
+        }
+    }
+
+    /// A binary message: the refusal limit, the size limit, the rate limit,
+    /// then decoding, validation and the role; what passes goes to the
+    /// session.
+    fn on_bytes(&mut self, bytes: &[u8]) -> Flow {
+        let limits = &self.ctx.config.limits;
+        if self.refusals >= limits.max_refusals_in_a_row {
+            let reason = format!("{} refused messages in a row", self.refusals);
+            let closing = api::encode(pb::server_message::Body::Closing(pb::Closing {
+                reason: reason.clone(),
+            }));
+            let _ = self.control_tx.try_send(Outgoing::Message(closing));
+            let _ = self.control_tx.try_send(Outgoing::Close(1008, reason));
+            return Flow::Stop;
+        }
+        if bytes.len() > limits.max_message_bytes as usize {
+            let e = ApiError::new(
+                ErrorCode::TooLarge,
+                "",
+                format!(
+                    "message of {} bytes is over the limit of {}",
+                    bytes.len(),
+                    limits.max_message_bytes
+                ),
+            );
+            return self.refuse(e, 0);
+        }
+        if !self.bucket.take() {
+            let seq = api::decode(bytes).map(|m| m.seq).unwrap_or(0);
+            let e = ApiError::new(
+                ErrorCode::RateLimited,
+                "",
+                format!(
+                    "over {} commands per second (burst {}); command dropped",
+                    limits.commands_per_second, limits.command_burst
+                ),
+            );
+            return self.refuse(e, seq);
+        }
+        let msg = match api::decode(bytes) {
+            Ok(m) => m,
+            Err(e) => return self.refuse(e, 0),
+        };
+        let seq = msg.seq;
+        match api::validate(&msg) {
+            Ok(cmd) if self.role != pb::Role::Editor && !cmd.viewer_may() => {
+                let e = ApiError::new(
+                    ErrorCode::PermissionDenied,
+                    "",
+                    "this client joined with the viewer token: it may only subscribe and set its camera",
+                );
+                self.refuse(e, seq)
+            }
+            Ok(cmd) => {
+                self.refusals = 0;
+                self.session.command(self.id, msg, cmd);
+                Flow::Next
+            }
+            Err(e) => self.refuse(e, seq),
+        }
+    }
+
+    /// Answers a refused message; stops when the control queue is full.
+    fn refuse(&mut self, e: ApiError, seq: u32) -> Flow {
+        self.ctx.metrics.commands_rejected.inc();
+        self.refusals += 1;
+        match self
+            .control_tx
+            .try_send(Outgoing::Message(error_bytes(&e, seq)))
+        {
+            Ok(()) => Flow::Next,
+            Err(_) => Flow::Stop,
+        }
+    }
+}
+
+fn truncate(s: &str, max: usize) -> String {
+    s.chars().take(max).collect()
+}
+
+/// The writing half: the control queue first, then frames.
+async fn write_loop(
+    mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
+    mut control: tokio::sync::mpsc::Receiver<Outgoing>,
+    frames: Arc<crate::session::FrameQueue>,
+    ctx: Arc<ServerCtx>,
+) {
+    let m = &ctx.metrics;
+    loop {
+        tokio::select! {
+            biased;
+            out = control.recv() => match out {
+                Some(Outgoing::Message(b)) => {
+                    let n = b.len();
+                    if !matches!(tokio::time::timeout(WRITE_TIMEOUT, sink.send(Message::Binary(b))).await, Ok(Ok(()))) {
+                        return;
+                    }
+                    m.bytes_out.inc_by(n as u64);
+                }
+                Some(Outgoing::Close(code, reason)) => {
+                    let _ = tokio::time::timeout(WRITE_TIMEOUT, sink.send(Message::Close(Some(CloseFrame { code, reason: reason.into() })))).await;
+                    return;
+                }
+                None => {
+                    let _ = sink.close().await;
+                    return;
+                }
+            },
+            _ = frames.notify.notified() => {
+                while let Some(b) = frames.pop() {
+                    let n = b.len();
+                    if !matches!(tokio::time::timeout(WRITE_TIMEOUT, sink.send(Message::Binary(b))).await, Ok(Ok(()))) {
+                        return;
+                    }
+                    m.frames_sent.inc();
+                    m.bytes_out.inc_by(n as u64);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,259 @@
+//! `twill serve`: the HTTP and WebSocket front of the sessions.
+//!
+//! Routes: `GET /healthz`, `GET /metrics` (Prometheus text), `GET /v1/sessions`
+//! (JSON: names and client counts), `GET /v1/sessions/{session}/ws` (the API;
+//! see `proto/twill/v1/twill.proto` for the handshake) and `GET /` (the
+//! browser viewer's landing page).
+//!
+//! - `routes.rs`: the plain HTTP routes (health, metrics, session list and
+//!   creation, the landing page);
+//! - `ws.rs`: the WebSocket handshake (session, origin, token → role, room);
+//! - `connection.rs`: one client's connection, its reader (size, rate
+//!   limit, decode, validate, role) and writer (control first, then frames).
+
+mod connection;
+mod routes;
+mod ws;
+
+use routes::{create_session, index, metrics, sessions};
+use ws::ws;
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, RwLock};
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use axum::Router;
+use axum::routing::get;
+use tokio::sync::oneshot;
+
+use crate::api::{self};
+use crate::config::Config;
+use crate::demo::DEMO_SESSION;
+use crate::priority::{REALTIME_PRIORITY, TickPriority};
+use crate::session::{ServerCtx, SessionHandle};
+
+/// Longest a single WebSocket write may take before the client is dropped.
+const WRITE_TIMEOUT: Duration = Duration::from_secs(10);
+
+struct App {
+    ctx: Arc<ServerCtx>,
+    sessions: RwLock<HashMap<String, Arc<SessionHandle>>>,
+}
+
+/// Session names are path segments and directory names: 1..=64 of
+/// `A-Z a-z 0-9 _ -`.
+pub fn valid_session_name(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
+impl App {
+    /// A running session, or a saved one restored now (an instance taking
+    /// over the sessions of one that left).
+    fn session(&self, name: &str) -> Option<Arc<SessionHandle>> {
+        if let Some(s) = self
+            .sessions
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(name)
+            .cloned()
+        {
+            return Some(s);
+        }
+        let root = self.ctx.config.state_dir.as_ref()?;
+        if !valid_session_name(name)
+            || !crate::store::Store::exists(root, name)
+            || self.ctx.shutting_down.load(Ordering::SeqCst)
+        {
+            return None;
+        }
+        let mut sessions = self.sessions.write().unwrap_or_else(|e| e.into_inner());
+        if let Some(s) = sessions.get(name) {
+            return Some(s.clone());
+        }
+        match SessionHandle::spawn(name, None, None, self.ctx.clone()) {
+            Ok(s) => {
+                sessions.insert(name.to_owned(), s.clone());
+                Some(s)
+            }
+            Err(e) => {
+                tracing::error!(session = name, error = %e, "restoring a saved session failed");
+                None
+            }
+        }
+    }
+}
+
+/// A running server.
+pub struct Running {
+    pub addr: SocketAddr,
+    /// The base URL clients use: the configured public URL, or `http://addr`.
+    pub base_url: String,
+    /// The demo session's (viewer, editor) tokens, if it runs.
+    pub demo_tokens: Option<(String, String)>,
+    app: Arc<App>,
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Running {
+    pub fn metrics(&self) -> String {
+        self.app.ctx.metrics.render()
+    }
+
+    /// Graceful shutdown: stop accepting, let every session finish its tick
+    /// and close its clients with a reason, then wait for the connections.
+    pub async fn shutdown(mut self) -> Result<()> {
+        self.app.ctx.shutting_down.store(true, Ordering::SeqCst);
+        let sessions: Vec<_> = self
+            .app
+            .sessions
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .cloned()
+            .collect();
+        tokio::task::spawn_blocking(move || sessions.iter().for_each(|s| s.join_thread())).await?;
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        match tokio::time::timeout(Duration::from_secs(5), &mut self.task).await {
+            Ok(r) => r??,
+            Err(_) => tracing::warn!("connections still open 5 s after shutdown; leaving them"),
+        }
+        Ok(())
+    }
+
+    /// Serves until SIGINT or SIGTERM, then shuts down gracefully.
+    pub async fn until_signal(self) -> Result<()> {
+        wait_for_signal().await;
+        tracing::info!("signal received: finishing the tick and closing clients");
+        self.shutdown().await
+    }
+}
+
+async fn wait_for_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
+
+/// Binds, starts the demo session (if configured) and serves in the background.
+pub async fn start(config: Config) -> Result<Running> {
+    let listener = tokio::net::TcpListener::bind(config.addr)
+        .await
+        .with_context(|| format!("binding {}", config.addr))?;
+    let addr = listener.local_addr()?;
+    let ctx = ServerCtx::new(config)?;
+    match &ctx.backend.fallback {
+        Some(why) => tracing::info!(
+            backend = ctx.backend.name(),
+            "solver backend: {} (auto: {why})",
+            ctx.backend.describe()
+        ),
+        None => tracing::info!(
+            backend = ctx.backend.name(),
+            "solver backend: {}",
+            ctx.backend.describe()
+        ),
+    }
+    let pool = &ctx.tick_pool;
+    match (ctx.config.tick_priority, pool.realtime()) {
+        (TickPriority::Realtime, true) => tracing::info!(
+            threads = pool.threads(),
+            "tick threads under SCHED_FIFO, priority {REALTIME_PRIORITY}"
+        ),
+        (TickPriority::Realtime, false) => tracing::warn!(
+            threads = pool.threads(),
+            "tick threads at normal priority: SCHED_FIFO not permitted \
+             (needs CAP_SYS_NICE or an RLIMIT_RTPRIO; in a container, --ulimit rtprio=10)"
+        ),
+        (TickPriority::Normal, _) => {
+            tracing::info!(threads = pool.threads(), "tick threads at normal priority")
+        }
+    }
+    let app = Arc::new(App {
+        ctx: ctx.clone(),
+        sessions: RwLock::new(HashMap::new()),
+    });
+    let mut demo_tokens = None;
+    if ctx.config.demo.enabled {
+        let setup = crate::demo::demo_commands(ctx.config.demo.size)
+            .into_iter()
+            .map(|msg| {
+                let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
+                Ok((msg, cmd))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        // The demo fabric is there from the first tick (a `serve` stream's
+        // late viewer sees it from tick 1).
+        let session = SessionHandle::spawn_with(
+            DEMO_SESSION,
+            ctx.config.demo.viewer_token.clone(),
+            ctx.config.demo.editor_token.clone(),
+            ctx.clone(),
+            setup,
+        )?;
+        demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
+        app.sessions
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(DEMO_SESSION.to_owned(), session);
+    }
+    let router = Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/metrics", get(metrics))
+        .route("/v1/sessions", get(sessions).post(create_session))
+        .route("/v1/sessions/{session}/ws", get(ws));
+    let web_root = &ctx.config.web_root;
+    let router = if web_root.join("index.html").is_file() {
+        router.fallback_service(tower_http::services::ServeDir::new(web_root))
+    } else {
+        tracing::warn!(path = %web_root.display(), "browser viewer not built (scripts/run builds it); serving a landing page at /");
+        router.route("/", get(index))
+    };
+    let router = router.with_state(app.clone());
+    let (stop, stopped) = oneshot::channel::<()>();
+    let task = tokio::spawn(async move {
+        axum::serve(listener, router)
+            .with_graceful_shutdown(async move {
+                let _ = stopped.await;
+            })
+            .await
+    });
+    let base_url = ctx
+        .config
+        .public_url
+        .clone()
+        .map(|u| u.trim_end_matches('/').to_owned())
+        .unwrap_or_else(|| format!("http://{addr}"));
+    tracing::info!(instance = %ctx.config.instance_id, %addr, %base_url, "listening");
+    Ok(Running {
+        addr,
+        base_url,
+        demo_tokens,
+        app,
+        stop: Some(stop),
+        task,
+    })
+}

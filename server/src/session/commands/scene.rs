@@ -1,0 +1,47 @@
+//! The scene the fabrics share: wind and colliders.
+
+use twill_sim::{Collider, Wind};
+
+use super::{Applied, outcome};
+use crate::api::{ApiError, ApiResult};
+use crate::session::Session;
+use twill_proto::v1 as pb;
+
+impl Session {
+    pub(super) fn set_wind(&mut self, w: Wind) -> Applied {
+        self.scene.wind = w;
+        Ok(None)
+    }
+
+    pub(super) fn add_collider(&mut self, c: Collider) -> Applied {
+        let id = self.next_collider;
+        self.next_collider += 1;
+        self.collider_ids.push(id);
+        self.scene.colliders.push(c);
+        outcome(pb::Outcome {
+            collider_id: id,
+            ..Default::default()
+        })
+    }
+
+    pub(super) fn move_collider(&mut self, id: u32, c: Collider) -> Applied {
+        let i = self.collider_index(id, "move_collider.collider_id")?;
+        self.scene.colliders[i] = c;
+        Ok(None)
+    }
+
+    pub(super) fn remove_collider(&mut self, id: u32) -> Applied {
+        let i = self.collider_index(id, "remove_collider.collider_id")?;
+        self.collider_ids.remove(i);
+        self.scene.colliders.remove(i);
+        Ok(None)
+    }
+
+    /// Where collider `id` is in the scene's list, or a refusal naming `field`.
+    fn collider_index(&self, id: u32, field: &str) -> ApiResult<usize> {
+        self.collider_ids
+            .iter()
+            .position(|&c| c == id)
+            .ok_or_else(|| ApiError::not_found(field, format!("no collider {id}")))
+    }
+}

@@ -1,0 +1,188 @@
+//! [`SessionHandle`]: the async side's handle on a session thread (spawn,
+//! the tokens' roles, joins and leaves, commands in).
+
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc::{Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use tokio::sync::mpsc;
+use twill_proto::v1 as pb;
+
+use crate::api::{ApiError, ApiResult, Command};
+use crate::store::Store;
+
+use pb::ErrorCode;
+
+use super::*;
+use crate::auth::{random_token, tokens_match};
+
+/// The async side's handle on a session.
+pub struct SessionHandle {
+    pub name: String,
+    pub viewer_token: String,
+    pub editor_token: String,
+    /// It was restored from saved state (rather than started empty).
+    pub restored: bool,
+    tx: Mutex<Sender<Inbound>>,
+    clients: Arc<AtomicU32>,
+    next_client: AtomicU32,
+    thread: Mutex<Option<JoinHandle<()>>>,
+    ctx: Arc<ServerCtx>,
+}
+
+impl SessionHandle {
+    /// Starts a session's thread. With a state directory configured, a saved
+    /// session of this name is restored (its tokens too, unless given here)
+    /// and the session is saved from then on.
+    pub fn spawn(
+        name: &str,
+        viewer_token: Option<String>,
+        editor_token: Option<String>,
+        ctx: Arc<ServerCtx>,
+    ) -> std::io::Result<Arc<SessionHandle>> {
+        Self::spawn_with(name, viewer_token, editor_token, ctx, Vec::new())
+    }
+
+    /// [`SessionHandle::spawn`], running `setup` (validated commands, as
+    /// from the server itself) before the first tick unless the session was
+    /// restored. Sent after the thread starts, they could arrive a tick or
+    /// more late, and the first ticks would go out without them.
+    pub fn spawn_with(
+        name: &str,
+        viewer_token: Option<String>,
+        editor_token: Option<String>,
+        ctx: Arc<ServerCtx>,
+        setup: Vec<(pb::ClientMessage, Command)>,
+    ) -> std::io::Result<Arc<SessionHandle>> {
+        let (tx, rx) = channel();
+        let clients = Arc::new(AtomicU32::new(0));
+        let mut session = Session::new(name, rx, ctx.clone());
+        let mut restored = false;
+        let (mut viewer, mut editor) = (viewer_token, editor_token);
+        if let Some(root) = &ctx.config.state_dir {
+            let store = Store::open(root, name)?;
+            if let Some((snap, records)) = store.load()? {
+                viewer = viewer.or_else(|| Some(snap.viewer_token.clone()));
+                editor = editor.or_else(|| Some(snap.editor_token.clone()));
+                let n = records.len();
+                session
+                    .restore(snap, records)
+                    .map_err(std::io::Error::other)?;
+                tracing::info!(
+                    session = name,
+                    tick = session.tick,
+                    replayed = n,
+                    "session restored"
+                );
+                restored = true;
+            }
+            session.store = Some(store);
+        }
+        let viewer = viewer.unwrap_or_else(random_token);
+        let editor = editor.unwrap_or_else(random_token);
+        session.tokens = (viewer.clone(), editor.clone());
+        if !restored {
+            // The journal starts from this empty session.
+            session.save();
+            for (msg, cmd) in setup {
+                session.handle(Inbound::Command {
+                    client: SERVER_CLIENT,
+                    msg: Box::new(msg),
+                    cmd,
+                });
+            }
+        }
+        session.start_configured_rerun();
+        let thread = std::thread::Builder::new()
+            .name(format!("session-{name}"))
+            .spawn(move || session.run())?;
+        ctx.metrics.sessions.inc();
+        Ok(Arc::new(SessionHandle {
+            name: name.to_owned(),
+            viewer_token: viewer,
+            editor_token: editor,
+            restored,
+            tx: Mutex::new(tx),
+            clients,
+            next_client: AtomicU32::new(1),
+            thread: Mutex::new(Some(thread)),
+            ctx,
+        }))
+    }
+
+    /// The role a token grants in this session.
+    pub fn role_of(&self, token: &str) -> Option<pb::Role> {
+        if tokens_match(token, &self.editor_token) {
+            Some(pb::Role::Editor)
+        } else if tokens_match(token, &self.viewer_token) {
+            Some(pb::Role::Viewer)
+        } else {
+            None
+        }
+    }
+
+    pub(super) fn send(&self, msg: Inbound) {
+        // The session thread only ends at shutdown; a message sent after it
+        // is moot.
+        let _ = self.tx.lock().unwrap_or_else(|e| e.into_inner()).send(msg);
+    }
+
+    /// Whether a client would be refused for lack of room now.
+    pub fn is_full(&self) -> bool {
+        self.clients.load(Ordering::SeqCst) >= self.ctx.config.limits.max_clients_per_session
+    }
+
+    /// Admits a client, or refuses it when the session is full.
+    pub fn join(&self, name: String, role: pb::Role) -> ApiResult<ClientLink> {
+        let limits = &self.ctx.config.limits;
+        let max = limits.max_clients_per_session;
+        if self.clients.fetch_add(1, Ordering::SeqCst) >= max {
+            self.clients.fetch_sub(1, Ordering::SeqCst);
+            return Err(ApiError::new(
+                ErrorCode::LimitExceeded,
+                "",
+                format!("session {} is full ({max} clients)", self.name),
+            ));
+        }
+        let id = self.next_client.fetch_add(1, Ordering::SeqCst);
+        let (control_tx, control) = mpsc::channel(limits.control_queue);
+        let frames = Arc::new(FrameQueue::new(limits.frame_queue));
+        self.ctx.metrics.clients.inc();
+        self.send(Inbound::Join {
+            id,
+            name,
+            role,
+            control: control_tx.clone(),
+            frames: frames.clone(),
+        });
+        Ok(ClientLink {
+            id,
+            control_tx,
+            control,
+            frames,
+        })
+    }
+
+    pub fn leave(&self, id: ClientId) {
+        self.clients.fetch_sub(1, Ordering::SeqCst);
+        self.ctx.metrics.clients.dec();
+        self.send(Inbound::Leave { id });
+    }
+
+    pub fn command(&self, client: ClientId, msg: pb::ClientMessage, cmd: Command) {
+        self.send(Inbound::Command {
+            client,
+            msg: Box::new(msg),
+            cmd,
+        });
+    }
+
+    /// Waits for the session thread to finish its tick and close its clients
+    /// (after [`ServerCtx::shutting_down`] is set).
+    pub fn join_thread(&self) {
+        if let Some(t) = self.thread.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            let _ = t.join();
+        }
+    }
+}

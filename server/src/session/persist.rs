@@ -1,0 +1,136 @@
+//! Saving and restoring a session: the snapshot, and the journal replayed on it.
+
+use std::time::Instant;
+
+use twill_proto::v1 as pb;
+
+use crate::api::{self};
+use crate::store::{FabricSnapshot, Record, SNAPSHOT_VERSION, SessionSnapshot};
+
+use super::*;
+
+impl Session {
+    /// The whole session as a snapshot.
+    pub(super) fn snapshot(&self) -> SessionSnapshot {
+        SessionSnapshot {
+            version: SNAPSHOT_VERSION,
+            name: self.name.clone(),
+            viewer_token: self.tokens.0.clone(),
+            editor_token: self.tokens.1.clone(),
+            tick: self.tick,
+            params: self.params,
+            paused: self.paused,
+            steps_pending: self.steps_pending,
+            wind: self.scene.wind,
+            colliders: self
+                .collider_ids
+                .iter()
+                .copied()
+                .zip(self.scene.colliders.iter().copied())
+                .collect(),
+            next_collider: self.next_collider,
+            fabrics: self
+                .fabrics
+                .values()
+                .map(|f| FabricSnapshot {
+                    id: f.id,
+                    name: f.name.clone(),
+                    preset: f.preset.clone(),
+                    pin_edge: f.pin_edge,
+                    state: f.solver.save(),
+                })
+                .collect(),
+            next_fabric: self.next_fabric,
+        }
+    }
+
+    /// Writes a snapshot (and empties the journal), if the session is saved.
+    pub(super) fn save(&mut self) {
+        if self.store.is_none() {
+            return;
+        }
+        let snap = self.snapshot();
+        let t0 = Instant::now();
+        if let Some(store) = self.store.as_mut() {
+            match store.snapshot(&snap) {
+                Ok(()) => {
+                    tracing::debug!(session = %self.name, tick = self.tick, ms = t0.elapsed().as_secs_f64() * 1e3, "session saved")
+                }
+                Err(e) => {
+                    tracing::error!(session = %self.name, error = %e, "saving the session failed")
+                }
+            }
+        }
+        self.last_save = Instant::now();
+    }
+
+    /// Rebuilds a saved session: its snapshot, then every journaled edit
+    /// replayed at its tick (the solver is deterministic).
+    pub(super) fn restore(
+        &mut self,
+        snap: SessionSnapshot,
+        records: Vec<Record>,
+    ) -> Result<(), String> {
+        self.tick = snap.tick;
+        self.params = snap.params;
+        self.paused = snap.paused;
+        self.steps_pending = snap.steps_pending;
+        self.scene.wind = snap.wind;
+        self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
+        self.scene.colliders = snap.colliders.iter().map(|c| c.1).collect();
+        self.next_collider = snap.next_collider;
+        self.next_fabric = snap.next_fabric;
+        self.time_s = snap
+            .fabrics
+            .first()
+            .map_or(snap.tick as f64 * snap.params.tick_s() as f64, |f| {
+                f.state.time_s
+            });
+        for f in snap.fabrics {
+            let mut solver = self
+                .ctx
+                .backend
+                .solver(f.state.spec.clone(), f.state.model, f.state.params)
+                .map_err(|e| format!("fabric {}: {e}", f.id))?;
+            solver
+                .load(&f.state)
+                .map_err(|e| format!("fabric {}: {e}", f.id))?;
+            let budget =
+                ParticleBudget::restored(&self.ctx, particle_count(solver.spec(), solver.model()));
+            self.fabrics.insert(
+                f.id,
+                SessionFabric {
+                    id: f.id,
+                    name: f.name,
+                    preset: f.preset,
+                    solver,
+                    pin_edge: f.pin_edge,
+                    budget,
+                    keyframe: None,
+                    next_keyframe: 1,
+                    stats: pb::TickStats::default(),
+                    topology: 0,
+                },
+            );
+        }
+        for r in records {
+            while self.tick < r.tick {
+                if self.paused {
+                    self.steps_pending = self.steps_pending.saturating_sub(1);
+                }
+                self.step();
+            }
+            match api::validate(&r.msg) {
+                Ok(cmd) => {
+                    if let Err(e) = self.apply(r.client, cmd) {
+                        tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer applies");
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(session = %self.name, error = %e, "a journaled edit no longer validates")
+                }
+            }
+        }
+        Ok(())
+    }
+}
