@@ -1,0 +1,46 @@
+// What every part of the page shares: the element lookup, the activity
+// log, the test hooks, and the connected session with its send helper.
+
+import type { Ack, Command, FabricState, Session } from "./net";
+import type { View, Scale } from "./view";
+
+export const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
+
+export const log = (text: string, cls: "ok" | "err" | "ev" | "" = "") => {
+  const li = document.createElement("li");
+  li.textContent = text;
+  if (cls) li.className = cls;
+  const ol = $("log");
+  ol.prepend(li);
+  while (ol.children.length > 200) ol.lastChild?.remove();
+};
+
+/** Test hooks: what the page has seen (read by the Playwright tests). */
+export const hooks = {
+  frames: 0,
+  acks: 0,
+  errors: [] as string[],
+  events: [] as string[],
+  lastTick: "0",
+  role: "",
+  lastDrag: null as null | { pinId: number; x: number; y: number; z: number },
+  lastPinned: null as null | { s: number; t: number },
+  /** Client coordinates of weave point (s, t) of the first fabric. */
+  screenOf: (_s: number, _t: number): { x: number; y: number } | null => null,
+  /** The first fabric's box on screen and the share of its pixels that are not background. */
+  coverage: (): { box: number[]; share: number } | null => null,
+  /** Torn links of the first fabric, as this page knows them. */
+  torn: (): number => 0,
+  setScale: (_s: Scale) => {},
+  zoom: (_keep: number) => {},
+};
+
+/** The joined session as the page's parts use it. */
+export interface Page {
+  s: Session;
+  view: View;
+  editor: boolean;
+  /** Sends a command; logs its Ack or Error under `what` (null if refused). */
+  send: (what: string, command: Command) => Promise<Ack | null>;
+  firstFabric: () => FabricState | undefined;
+}
