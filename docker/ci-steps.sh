@@ -15,6 +15,15 @@ cargo build --release --locked -p twill-server --bin twill
 # Runtime: the image's layout under a temporary root.
 root="$(mktemp -d)"
 trap 'kill "${pid:-}" "${rerun_pid:-}" "${join_pid:-}" 2>/dev/null || true; rm -rf "$root"' EXIT
+# The address a `twill serve` writing to file $1 listens on, once it says
+# (empty if it has not within 10 s).
+listening_on() {
+    for _ in $(seq 100); do
+        grep -q "^twill listening on" "$1" 2>/dev/null && break
+        sleep 0.1
+    done
+    sed -n 's/^twill listening on //p' "$1"
+}
 free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 # SIGTERM (the Rerun service's STOPSIGNAL), then wait for the exit (at most
 # 20 s: a process that ignores its stop signal is a failure).
@@ -68,11 +77,7 @@ env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" XDG_RUNTIME_DIR="$root/xdg"
     TWILL_RERUN="connect:rerun+http://127.0.0.1:$grpc_port/proxy" \
     "${run_as[@]}" "$root/usr/local/bin/twill" serve >"$out" &
 pid=$!
-for _ in $(seq 100); do
-    grep -q "^twill listening on" "$out" 2>/dev/null && break
-    sleep 0.1
-done
-base="$(sed -n 's/^twill listening on //p' "$out")"
+base="$(listening_on "$out")"
 [ -n "$base" ] || { echo "ci-steps: the server did not start" >&2; exit 1; }
 # HEALTHCHECK.
 curl -fsS "$base/healthz" >/dev/null
@@ -106,11 +111,7 @@ env -i PATH=/usr/bin:/bin HOME="$root/var/lib/twill" XDG_RUNTIME_DIR="$root/xdg"
     TWILL_ADDR=127.0.0.1:0 TWILL_WEB_ROOT="$root/usr/share/twill/web" TWILL_LOG=info TWILL_BACKEND=gpu TWILL_DEMO_SIZE=32 \
     "${run_as[@]}" "$root/usr/local/bin/twill" serve >"$gpu_out" 2>&1 &
 pid=$!
-for _ in $(seq 100); do
-    grep -q "^twill listening on" "$gpu_out" 2>/dev/null && break
-    sleep 0.1
-done
-base="$(sed -n 's/^twill listening on //p' "$gpu_out")"
+base="$(listening_on "$gpu_out")"
 [ -n "$base" ] || { echo "ci-steps: the gpu variant did not start" >&2; cat "$gpu_out" >&2; exit 1; }
 grep -q "solver backend: gpu on" "$gpu_out" || { echo "ci-steps: the gpu variant did not log its adapter" >&2; exit 1; }
 for _ in $(seq 100); do
