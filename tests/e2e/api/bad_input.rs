@@ -210,7 +210,7 @@ async fn a_flood_is_rate_limited_and_each_answered(c: &mut Client) -> Result<()>
 
 /// Past the transport's hard cap: closed with a reason.
 async fn past_the_hard_cap_the_connection_closes(server: &Running) -> Result<()> {
-    let mut big = editor(&server, "big").await?;
+    let mut big = editor(server, "big").await?;
     big.send_raw(vec![1u8; 64 * 1024]).await?;
     let (code_, reason) = big.closed().await?;
     assert_eq!(code_, 1009, "{reason}");

@@ -84,7 +84,7 @@ async fn colliders_are_added_moved_and_removed(c: &mut Client, id: u32) -> Resul
             .map(|s| s.collider)
             .collect::<Vec<_>>()
     };
-    assert_eq!(mine(&c), vec![Some(sphere(0.1))]);
+    assert_eq!(mine(c), vec![Some(sphere(0.1))]);
     assert_eq!(
         c.fabrics[&id].last_frame.as_ref().unwrap().colliders[0].collider,
         Some(twill_server::demo::floor())
@@ -96,14 +96,14 @@ async fn colliders_are_added_moved_and_removed(c: &mut Client, id: u32) -> Resul
         }))
         .await?;
     c.frame_at(id, ack.tick).await?;
-    assert_eq!(mine(&c), vec![Some(sphere(0.2))]);
+    assert_eq!(mine(c), vec![Some(sphere(0.2))]);
     let ack = c
         .ok(Command::RemoveCollider(pb::RemoveCollider {
             collider_id: cid,
         }))
         .await?;
     c.frame_at(id, ack.tick).await?;
-    assert!(mine(&c).is_empty());
+    assert!(mine(c).is_empty());
     assert_eq!(
         c.fabrics[&id].last_frame.as_ref().unwrap().colliders.len(),
         1,
@@ -215,7 +215,7 @@ async fn the_tick_rate_changes_for_everyone(
 ) -> Result<()> {
     c.ok(Command::SetTickRate(pb::SetTickRate { rate_hz: 30.0 }))
         .await?;
-    let late = editor(&server, "late").await?;
+    let late = editor(server, "late").await?;
     assert_eq!(late.welcome.tick_rate_hz, 30.0);
     let t0 = c.next_frame(id).await?;
     let start = std::time::Instant::now();

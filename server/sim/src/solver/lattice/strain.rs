@@ -26,12 +26,18 @@ impl Lattice {
             .enumerate()
             .filter(|(_, g)| matches!(g.kind, GroupKind::Stretch(_)))
             .collect();
+        let sweeps = |first, count| Sweeps {
+            first,
+            count,
+            bound,
+            omega,
+        };
         let weft_sweeps = |lattice: &mut Lattice, first: u32, count: u32| {
             for (g, group) in groups
                 .iter()
                 .filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Weft))
             {
-                lattice.project_weft(*g, group.from, first, count, bound, omega);
+                lattice.project_weft(*g, group.from, sweeps(first, count));
             }
         };
         let warp_sweeps = |lattice: &mut Lattice, first: u32, count: u32| {
@@ -39,7 +45,7 @@ impl Lattice {
                 .iter()
                 .filter(|(_, g)| g.kind == GroupKind::Stretch(LinkDir::Warp))
             {
-                lattice.project_warp(*g, group.from, first, count, bound, omega);
+                lattice.project_warp(*g, group.from, sweeps(first, count));
             }
         };
         let of = |dir| {
@@ -63,7 +69,7 @@ impl Lattice {
             // on one core, while the weft sweep's chunks of rows balance the
             // threads (split by columns over two threads, the warp sweep took
             // 2.2× the CPU time per substep that it took on one).
-            self.project_both(weft, warp, iterations, bound, omega);
+            self.project_both(weft, warp, sweeps(0, iterations));
         } else if self.dims.species == 2 {
             weft_sweeps(self, 0, iterations);
             warp_sweeps(self, 0, iterations);
@@ -82,15 +88,13 @@ impl Lattice {
     /// rows are transposed into lanes and swept together, one SIMD lane each.
     /// Runs `count` sweeps, iteration numbers `first..first + count` (odd
     /// ones backward), in one transposition.
-    pub(super) fn project_weft(
-        &mut self,
-        g: usize,
-        sp: usize,
-        first: u32,
-        count: u32,
-        bound: f32,
-        omega: f32,
-    ) {
+    pub(super) fn project_weft(&mut self, g: usize, sp: usize, sweeps: Sweeps) {
+        let Sweeps {
+            first,
+            count,
+            bound,
+            omega,
+        } = sweeps;
         self.refresh_weft_statics(g, sp);
         let m = self.dims.m;
         let min_len = self.min_len();
@@ -109,15 +113,13 @@ impl Lattice {
 
     /// `count` warp sweeps of group `g` on species `sp` (iterations
     /// `first..`) over this lattice's shape.
-    pub(super) fn warp_sweep(
-        &self,
-        g: usize,
-        sp: usize,
-        first: u32,
-        count: u32,
-        bound: f32,
-        omega: f32,
-    ) -> WarpSweep {
+    pub(super) fn warp_sweep(&self, g: usize, sp: usize, sweeps: Sweeps) -> WarpSweep {
+        let Sweeps {
+            first,
+            count,
+            bound,
+            omega,
+        } = sweeps;
         let dims = self.dims;
         WarpSweep {
             m: dims.m,
@@ -140,13 +142,17 @@ impl Lattice {
         &mut self,
         weft: (usize, usize),
         warp: (usize, usize),
-        iterations: u32,
-        bound: f32,
-        omega: f32,
+        sweeps: Sweeps,
     ) {
+        let Sweeps {
+            count: iterations,
+            bound,
+            omega,
+            ..
+        } = sweeps;
         self.refresh_weft_statics(weft.0, weft.1);
         let dims = self.dims;
-        let sweep = self.warp_sweep(warp.0, warp.1, 0, iterations, bound, omega);
+        let sweep = self.warp_sweep(warp.0, warp.1, sweeps);
         // The warp sweep's columns in runs for half the threads (one run on
         // two cores), so with many cores it does not become the long pole.
         let runs = (self.threads() / 2).clamp(1, dims.m.div_ceil(16));
@@ -223,17 +229,9 @@ impl Lattice {
     /// different threads. The result does not depend on how columns are
     /// split. (Red-black passes, which this replaced, move a correction one
     /// link per iteration: a 256-row curtain tore itself in a breeze.)
-    pub(super) fn project_warp(
-        &mut self,
-        g: usize,
-        sp: usize,
-        first: u32,
-        count: u32,
-        bound: f32,
-        omega: f32,
-    ) {
+    pub(super) fn project_warp(&mut self, g: usize, sp: usize, sweeps: Sweeps) {
         let dims = self.dims;
-        let sweep = self.warp_sweep(g, sp, first, count, bound, omega);
+        let sweep = self.warp_sweep(g, sp, sweeps);
         // Runs of at least 16 columns, one per thread.
         let runs = self.threads().clamp(1, dims.m.div_ceil(16));
         let mut rows = species_rows(&mut self.next, dims);
@@ -343,14 +341,12 @@ pub(super) fn warp_links(
     );
     let (gain, wu, wl) = (&gain[..m], &wu[..m], &wl[..m]);
     for s in 0..m {
-        let link = Link {
-            max: bound * rest[s],
-            w: [wu[s], wl[s]],
-            gain: gain[s],
-        };
-        let [du, dl] = link.limit([ux[s], uy[s], uz[s]], [lx[s], ly[s], lz[s]], omega);
-        add3([&mut ux[s], &mut uy[s], &mut uz[s]], du);
-        add3([&mut lx[s], &mut ly[s], &mut lz[s]], dl);
+        let link = Link::new(bound * rest[s], [wu[s], wl[s]], gain[s]);
+        let (u, l) = (
+            [&mut ux[s], &mut uy[s], &mut uz[s]],
+            [&mut lx[s], &mut ly[s], &mut lz[s]],
+        );
+        link.project(u, l, omega);
     }
 }
 
@@ -364,6 +360,19 @@ struct Link {
 }
 
 impl Link {
+    #[inline(always)]
+    fn new(max: f32, w: [f32; 2], gain: f32) -> Link {
+        Link { max, w, gain }
+    }
+
+    /// Moves its ends `p` and `q` (x, y, z each) back within `max`.
+    #[inline(always)]
+    fn project(&self, p: [&mut f32; 3], q: [&mut f32; 3], omega: f32) {
+        let [dp, dq] = self.limit([*p[0], *p[1], *p[2]], [*q[0], *q[1], *q[2]], omega);
+        add3(p, dp);
+        add3(q, dq);
+    }
+
     /// The moves of its ends `p` and `q` that bring it back within `max`,
     /// split by inverse mass (zero where it is within, broken or pinned at
     /// both ends). `x - y` is `x + (-y)` exactly, so adding the second move
@@ -457,6 +466,17 @@ pub(super) fn warp_sweep_rows(
         .into_par_iter()
         .enumerate()
         .for_each(|(r, mut rows)| warp_sweep_dispatch(w, r * width, &mut rows, stat, inv_mass));
+}
+
+/// Which strain-limiting iterations a call runs (`first..first + count`;
+/// odd ones sweep backward), the longest a link may be (`bound·rest`), and
+/// the over-relaxation `omega`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Sweeps {
+    pub(super) first: u32,
+    pub(super) count: u32,
+    pub(super) bound: f32,
+    pub(super) omega: f32,
 }
 
 /// The constants of one warp sweep (see `Lattice::project_warp`).
@@ -564,14 +584,12 @@ impl Lanes {
         let (z0, z1) = pair(&mut self.z, s);
         let (rest, gain, w0, w1) = (&links.rest[s], &links.gain[s], &links.w[s], &links.w[s + 1]);
         for k in 0..SWEEP_ROWS {
-            let link = Link {
-                max: bound * rest[k],
-                w: [w0[k], w1[k]],
-                gain: gain[k],
-            };
-            let [d0, d1] = link.limit([x0[k], y0[k], z0[k]], [x1[k], y1[k], z1[k]], omega);
-            add3([&mut x0[k], &mut y0[k], &mut z0[k]], d0);
-            add3([&mut x1[k], &mut y1[k], &mut z1[k]], d1);
+            let link = Link::new(bound * rest[k], [w0[k], w1[k]], gain[k]);
+            let (p, q) = (
+                [&mut x0[k], &mut y0[k], &mut z0[k]],
+                [&mut x1[k], &mut y1[k], &mut z1[k]],
+            );
+            link.project(p, q, omega);
         }
     }
 }
