@@ -69,6 +69,14 @@ fn serve(args: twill_server::config::ServeArgs) -> Result<()> {
         )
         .init();
     let config = args.resolve()?;
+    // A write past the file-size limit (RLIMIT_FSIZE) raises SIGXFSZ, which
+    // kills the process by default. Ignored, the write fails with EFBIG,
+    // and a journaled edit is refused like on a full disk.
+    // SAFETY: setting a signal's disposition to SIG_IGN at start-up, before
+    // any other thread exists, is async-signal-safe and races with nothing.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     // Every log line names this instance (several run behind one gateway).
     let _instance = tracing::info_span!("twill", instance = %config.instance_id).entered();
     let runtime = tokio::runtime::Builder::new_multi_thread()

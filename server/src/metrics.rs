@@ -37,6 +37,10 @@ pub struct Metrics {
     pub rerun_frames_dropped: Counter,
     /// Rerun streams running.
     pub rerun_streams: Gauge,
+    /// Journal writes that failed (the edit was refused).
+    pub journal_failures: Counter,
+    /// Saved files set aside because they did not read.
+    pub state_quarantined: Counter,
 }
 
 impl Default for Metrics {
@@ -151,6 +155,16 @@ impl Metrics {
                 &mut r,
                 "connections_refused",
                 "WebSocket handshakes refused (token, origin, limits)",
+            ),
+            journal_failures: add(
+                &mut r,
+                "journal_failures",
+                "Journal writes that failed; each edit was refused",
+            ),
+            state_quarantined: add(
+                &mut r,
+                "state_quarantined",
+                "Saved session files set aside because they did not read",
             ),
             registry: r,
         }

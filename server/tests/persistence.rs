@@ -280,3 +280,280 @@ async fn a_created_session_moves_to_another_instance() -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+// The journal's crash cases, each through the real process. Each failed on
+// the build before the journal was framed, checksummed and synced.
+
+/// A config file for `--config`: snapshots only when this test says so.
+fn config_file(dir: &Path, snapshot_interval_s: f32) -> Result<std::path::PathBuf> {
+    std::fs::create_dir_all(dir)?;
+    let path = dir.with_extension("toml");
+    std::fs::write(
+        &path,
+        format!("snapshot_interval_s = {snapshot_interval_s}\n"),
+    )?;
+    Ok(path)
+}
+
+fn serve_configured(state: &Path, config: &Path) -> Result<Server> {
+    serve_with(
+        state,
+        &[
+            "--demo-size",
+            "16",
+            "--editor-token",
+            "ed",
+            "--viewer-token",
+            "vi",
+            "--config",
+            config.to_str().context("utf-8 path")?,
+        ],
+    )
+}
+
+/// Pins at `(s, 15)` for each `s`, each acked; their ids.
+async fn pin_row(c: &mut Client, fabric: u32, ss: std::ops::Range<u32>) -> Result<Vec<u32>> {
+    let mut ids = Vec::new();
+    for s in ss {
+        let ack = c.ok(cmd::pin(fabric, s, 15, None)).await?;
+        ids.extend(ack.outcome.context("pin outcome")?.pin_ids);
+    }
+    Ok(ids)
+}
+
+/// The demo fabric's pins as a restarted server has them.
+async fn pins_after_restart(addr: &str) -> Result<Vec<(u32, u32, u32)>> {
+    let c = Client::connect(&session_url(addr, "demo", "ed", "check")).await?;
+    let f = &c.welcome.fabrics[0];
+    Ok(f.pins.iter().map(|p| (p.pin_id, p.s, p.t)).collect())
+}
+
+fn kill(mut s: Server) -> Result<()> {
+    s.child.kill()?;
+    s.child.wait()?;
+    Ok(())
+}
+
+/// Regression: the restart kept a torn record at the journal's end and
+/// appended behind it; the next crash lost every edit acked in between
+/// (20 of 20).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_torn_tail_then_more_edits_then_another_crash_loses_nothing() -> Result<()> {
+    let dir = state_dir("torn");
+    let config = config_file(&dir, 3600.0)?;
+    let s = serve_configured(&dir, &config)?;
+    let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "a")).await?;
+    let demo = c.welcome.fabrics[0].fabric_id;
+    let first = pin_row(&mut c, demo, 0..5).await?;
+    kill(s)?;
+    // The crash cut a record short: its length says 60, 7 bytes made it.
+    let journal = dir.join("demo/journal.bin");
+    let mut f = std::fs::OpenOptions::new().append(true).open(&journal)?;
+    std::io::Write::write_all(&mut f, &[60, 0, 0, 0, 9, 9, 9, 9, 1, 2, 3])?;
+    drop(f);
+
+    let s = serve_configured(&dir, &config)?;
+    let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "b")).await?;
+    let second = pin_row(&mut c, demo, 5..10).await?;
+    kill(s)?;
+
+    let s = serve_configured(&dir, &config)?;
+    let pins = pins_after_restart(&s.addr).await?;
+    for id in first.iter().chain(&second) {
+        assert!(
+            pins.iter().any(|p| p.0 == *id),
+            "acked pin {id} lost; restored {pins:?}"
+        );
+    }
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Regression: with the disk full, edits were acked although the journal
+/// write failed, and the partial record hid every later one (10 of 10
+/// lost). The file-size limit (RLIMIT_FSIZE) stands in for a full disk.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_disk_refuses_edits_and_loses_none_it_acked() -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    let dir = state_dir("full");
+    let config = config_file(&dir, 3600.0)?;
+    // A first start writes the demo's snapshot and setup records.
+    let s = serve_configured(&dir, &config)?;
+    let c = Client::connect(&session_url(&s.addr, "demo", "ed", "a")).await?;
+    let demo = c.welcome.fabrics[0].fabric_id;
+    drop(c);
+    kill(s)?;
+    let journal = std::fs::metadata(dir.join("demo/journal.bin"))?.len();
+    let snapshot = std::fs::metadata(dir.join("demo/snapshot.bin"))?.len();
+    // Room for the files as they are and about twenty pin records more.
+    let limit = journal.max(snapshot) + 1500;
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"));
+    child
+        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "16"])
+        .args(["--editor-token", "ed", "--viewer-token", "vi"])
+        .arg("--config")
+        .arg(&config)
+        .arg("--state-dir")
+        .arg(&dir)
+        .env("TWILL_LOG", "error")
+        .stdout(Stdio::piped());
+    // SAFETY: setrlimit is async-signal-safe; the closure allocates nothing.
+    unsafe {
+        child.pre_exec(move || {
+            let rl = libc::rlimit {
+                rlim_cur: limit as libc::rlim_t,
+                rlim_max: limit as libc::rlim_t,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &rl) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let mut child = child.spawn()?;
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let addr = lines
+        .next()
+        .context("no output")??
+        .strip_prefix("twill listening on http://")
+        .context("first line")?
+        .to_owned();
+    std::thread::spawn(move || for _ in lines {});
+    let s = Server { child, addr };
+
+    let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "b")).await?;
+    let (mut acked, mut refused) = (Vec::new(), 0);
+    for i in 0..80u32 {
+        match c
+            .request(cmd::pin(demo, i % 16, 14 - (i / 16), None))
+            .await?
+        {
+            Ok(ack) => acked.extend(ack.outcome.context("pin outcome")?.pin_ids),
+            Err(e) => {
+                assert_eq!(e.code, pb::ErrorCode::Internal as i32, "{e:?}");
+                assert!(e.message.contains("could not be saved"), "{}", e.message);
+                refused += 1;
+            }
+        }
+    }
+    assert!(
+        !acked.is_empty() && refused > 0,
+        "the limit must fill: {} acked, {refused} refused",
+        acked.len()
+    );
+    // Refused edits did not happen: the live session has only the acked pins.
+    let live = pins_after_restart(&s.addr).await?;
+    let live_ids: Vec<u32> = live.iter().map(|p| p.0).collect();
+    assert!(acked.iter().all(|id| live_ids.contains(id)));
+    assert_eq!(
+        live.len(),
+        16 + acked.len(),
+        "the demo's edge pins and the acked ones"
+    );
+    kill(s)?;
+
+    let s = serve_configured(&dir, &config)?;
+    let restored = pins_after_restart(&s.addr).await?;
+    assert_eq!(restored, live, "every acked pin, and nothing refused");
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Regression: a crash between the snapshot's rename and the journal's
+/// truncation replayed the journal on a snapshot that already held it
+/// (fabrics, colliders and pins doubled). `TWILL_FAULT` aborts the process
+/// at exactly that point of its second snapshot (the first is the empty
+/// session's, at start).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_crash_between_snapshot_and_journal_cut_doubles_nothing() -> Result<()> {
+    let dir = state_dir("gen");
+    let config = config_file(&dir, 1.0)?;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "16"])
+        .args(["--editor-token", "ed", "--viewer-token", "vi"])
+        .arg("--config")
+        .arg(&config)
+        .arg("--state-dir")
+        .arg(&dir)
+        .env("TWILL_LOG", "error")
+        .env("TWILL_FAULT", "snapshot-renamed:2")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let addr = lines
+        .next()
+        .context("no output")??
+        .strip_prefix("twill listening on http://")
+        .context("first line")?
+        .to_owned();
+    std::thread::spawn(move || for _ in lines {});
+    let mut c = Client::connect(&session_url(&addr, "demo", "ed", "a")).await?;
+    let demo = c.welcome.fabrics[0].fabric_id;
+    let pins = pin_row(&mut c, demo, 0..3).await?;
+    c.ok(Cmd::AddCollider(pb::AddCollider {
+        collider: Some(pb::Collider {
+            shape: Some(pb::collider::Shape::Sphere(pb::Sphere {
+                center: cmd::v3(0.0, 1.2, 0.1),
+                radius: 0.05,
+            })),
+            thickness_m: 0.0,
+            friction: 0.3,
+        }),
+    }))
+    .await?;
+    // The snapshot within a second aborts the process after its rename.
+    let status = tokio::task::spawn_blocking(move || child.wait()).await??;
+    assert!(!status.success(), "the fault point aborted it: {status:?}");
+
+    let s = serve_configured(&dir, &config)?;
+    let c = Client::connect(&session_url(&s.addr, "demo", "ed", "check")).await?;
+    let w = &c.welcome;
+    assert_eq!(w.fabrics.len(), 1, "the demo fabric once");
+    assert_eq!(w.colliders.len(), 2, "the floor and ours, once each");
+    let restored: Vec<u32> = w.fabrics[0].pins.iter().map(|p| p.pin_id).collect();
+    assert_eq!(restored.len(), 16 + pins.len(), "{restored:?}");
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Regression: a corrupt snapshot of the demo session stopped the whole
+/// server from starting.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_corrupt_snapshot_is_set_aside_and_the_server_starts() -> Result<()> {
+    let dir = state_dir("corrupt");
+    let s = serve(&dir)?;
+    kill(s)?;
+    let path = dir.join("demo/snapshot.bin");
+    let mut raw = std::fs::read(&path)?;
+    for b in raw.iter_mut().take(64) {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&path, &raw)?;
+    let s = serve(&dir)?;
+    let c = Client::connect(&session_url(&s.addr, "demo", "ed", "a")).await?;
+    assert_eq!(c.welcome.fabrics.len(), 1, "a fresh demo session");
+    let aside: Vec<_> = std::fs::read_dir(dir.join("demo"))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("snapshot.bin.corrupt-"))
+        .collect();
+    assert_eq!(aside.len(), 1, "the corrupt snapshot is kept aside");
+    assert_eq!(std::fs::read(dir.join("demo").join(&aside[0]))?, raw);
+    let (code, metrics) = http(
+        &s.addr,
+        "GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+    )?;
+    assert_eq!(code, 200);
+    assert!(
+        metrics.contains("twill_state_quarantined_total 2"),
+        "the snapshot and its journal counted"
+    );
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

@@ -55,29 +55,52 @@ impl SessionHandle {
         ctx: Arc<ServerCtx>,
         setup: Vec<(pb::ClientMessage, Command)>,
     ) -> std::io::Result<Arc<SessionHandle>> {
-        let (tx, rx) = channel();
+        let (mut tx, mut rx) = channel();
         let clients = Arc::new(AtomicU32::new(0));
         let mut session = Session::new(name, rx, ctx.clone());
         let mut restored = false;
         let (mut viewer, mut editor) = (viewer_token, editor_token);
         if let Some(root) = &ctx.config.state_dir {
-            let store = Store::open(root, name)?;
-            if let Some((snap, records)) = store.load()? {
-                viewer = viewer.or_else(|| Some(snap.viewer_token.clone()));
-                editor = editor.or_else(|| Some(snap.editor_token.clone()));
-                let n = records.len();
-                session
-                    .restore(snap, records)
-                    .map_err(std::io::Error::other)?;
-                tracing::info!(
+            let mut store = Store::open(root, name)?;
+            let loaded = store.load()?;
+            set_aside_logged(name, &ctx, loaded.quarantined);
+            if loaded.cut_bytes > 0 {
+                tracing::warn!(
                     session = name,
-                    tick = session.tick,
-                    replayed = n,
-                    "session restored"
+                    bytes = loaded.cut_bytes,
+                    "journal: a torn last record was cut"
                 );
-                restored = true;
+            }
+            if let Some((snap, records)) = loaded.saved {
+                let tokens = (snap.viewer_token.clone(), snap.editor_token.clone());
+                let n = records.len();
+                match session.restore(snap, records) {
+                    Ok(()) => {
+                        viewer = viewer.or(Some(tokens.0));
+                        editor = editor.or(Some(tokens.1));
+                        restored = true;
+                        tracing::info!(
+                            session = name,
+                            tick = session.tick,
+                            replayed = n,
+                            "session restored"
+                        );
+                    }
+                    Err(why) => {
+                        // It reads but does not rebuild (a fabric its backend
+                        // refuses): set aside, and the session starts anew.
+                        tracing::error!(session = name, %why, "saved session does not restore");
+                        set_aside_logged(name, &ctx, store.set_aside(&why)?);
+                        (tx, rx) = channel();
+                        session = Session::new(name, rx, ctx.clone());
+                    }
+                }
             }
             session.store = Some(store);
+            if restored && loaded.legacy_journal {
+                // Never append to an earlier build's journal.
+                session.save();
+            }
         }
         let viewer = viewer.unwrap_or_else(random_token);
         let editor = editor.unwrap_or_else(random_token);
@@ -184,5 +207,13 @@ impl SessionHandle {
         if let Some(t) = self.thread.lock().unwrap_or_else(|e| e.into_inner()).take() {
             let _ = t.join();
         }
+    }
+}
+
+/// Logs (and counts) saved files set aside because they did not read.
+fn set_aside_logged(session: &str, ctx: &ServerCtx, files: Vec<(std::path::PathBuf, String)>) {
+    for (file, why) in files {
+        tracing::error!(session, file = %file.display(), %why, "saved state set aside");
+        ctx.metrics.state_quarantined.inc();
     }
 }

@@ -6,6 +6,9 @@ use std::collections::HashMap;
 
 use twill_proto::v1 as pb;
 
+use crate::api::{ApiError, ApiResult, Command};
+use pb::ErrorCode;
+
 use super::*;
 
 impl Session {
@@ -46,55 +49,90 @@ impl Session {
                     self.announce_left(id, c);
                 }
             }
-            Inbound::Command { client, msg, cmd } => {
-                let shared = cmd.is_shared();
-                let journaled = cmd.is_journaled();
-                let tick = self.tick + 1;
-                match self.apply(client, cmd) {
-                    Ok(outcome) => {
-                        self.ctx.metrics.commands_accepted.inc();
-                        if journaled {
-                            // Journaled before the ack: what a client was told
-                            // happened survives a crash.
-                            if let Some(store) = self.store.as_mut()
-                                && let Err(e) = store.append(self.tick, client, &msg)
-                            {
-                                tracing::error!(session = %self.name, error = %e, "journal write failed");
-                            }
-                        }
-                        let ack = pb::Ack {
-                            seq: msg.seq,
-                            tick,
-                            outcome: outcome.clone(),
-                        };
-                        self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
-                        if shared {
-                            let name = self
-                                .clients
-                                .get(&client)
-                                .map_or_else(|| "server".to_owned(), |c| c.name.clone());
-                            let ev = pb::Event {
-                                client_id: client,
-                                client_name: name,
-                                tick,
-                                what: Some(pb::event::What::Command(*msg)),
-                                outcome,
-                            };
-                            self.broadcast(
-                                Some(client),
-                                encode(pb::server_message::Body::Event(ev)),
-                            );
-                        }
-                    }
-                    Err(e) => {
-                        self.ctx.metrics.commands_rejected.inc();
-                        self.send_to(
-                            client,
-                            encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
-                        );
-                    }
+            Inbound::Command { client, msg, cmd } => self.command(client, msg, cmd),
+        }
+    }
+
+    /// One command: journaled (written and synced) before it is applied,
+    /// so an ack means saved; a command whose record cannot be written is
+    /// refused and nothing of it happens.
+    fn command(&mut self, client: ClientId, msg: Box<pb::ClientMessage>, cmd: Command) {
+        let shared = cmd.is_shared();
+        let journaled = cmd.is_journaled() && self.store.is_some();
+        let tick = self.tick + 1;
+        if journaled && let Err(e) = self.journal(client, &msg) {
+            self.ctx.metrics.commands_rejected.inc();
+            self.send_to(
+                client,
+                encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
+            );
+            return;
+        }
+        match self.apply(client, cmd) {
+            Ok(outcome) => {
+                self.ctx.metrics.commands_accepted.inc();
+                let ack = pb::Ack {
+                    seq: msg.seq,
+                    tick,
+                    outcome: outcome.clone(),
+                };
+                self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
+                if shared {
+                    let name = self
+                        .clients
+                        .get(&client)
+                        .map_or_else(|| "server".to_owned(), |c| c.name.clone());
+                    let ev = pb::Event {
+                        client_id: client,
+                        client_name: name,
+                        tick,
+                        what: Some(pb::event::What::Command(*msg)),
+                        outcome,
+                    };
+                    self.broadcast(Some(client), encode(pb::server_message::Body::Event(ev)));
                 }
             }
+            Err(e) => {
+                if journaled {
+                    self.journal_refusal(client);
+                }
+                self.ctx.metrics.commands_rejected.inc();
+                self.send_to(
+                    client,
+                    encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
+                );
+            }
+        }
+    }
+
+    /// Writes a command's record ahead of applying it.
+    fn journal(&mut self, client: ClientId, msg: &pb::ClientMessage) -> ApiResult<()> {
+        let Some(store) = self.store.as_mut() else {
+            return Ok(());
+        };
+        store.append(self.tick, client, msg).map_err(|e| {
+            tracing::error!(session = %self.name, error = %e, "journal write failed: edit refused");
+            self.ctx.metrics.journal_failures.inc();
+            ApiError::new(
+                ErrorCode::Internal,
+                "",
+                format!("the edit could not be saved ({e}), so it was not applied"),
+            )
+        })
+    }
+
+    /// Marks the journaled command before as refused, so that a replay,
+    /// which might find room where the original did not (the server's
+    /// particle budget), refuses it too. If even that cannot be written,
+    /// a snapshot (which supersedes the journal) is the way out.
+    fn journal_refusal(&mut self, client: ClientId) {
+        let Some(store) = self.store.as_mut() else {
+            return;
+        };
+        if let Err(e) = store.refused(self.tick, client) {
+            tracing::error!(session = %self.name, error = %e, "journal: the refusal mark did not write; saving a snapshot");
+            self.ctx.metrics.journal_failures.inc();
+            self.save();
         }
     }
 }

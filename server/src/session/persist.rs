@@ -134,3 +134,108 @@ impl Session {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::mpsc::channel;
+
+    use twill_proto::v1 as pb;
+
+    use super::*;
+    use crate::backend::Backend;
+    use crate::config::Config;
+
+    fn session(dir: &std::path::Path) -> Session {
+        let config = Config {
+            state_dir: Some(dir.to_owned()),
+            ..Config::default()
+        };
+        let ctx = ServerCtx::with_backend(config, Backend::cpu()).unwrap();
+        // The inbox's sender is dropped: these sessions are driven by hand.
+        let (_, rx) = channel();
+        Session::new("replay", rx, ctx)
+    }
+
+    fn command(s: &mut Session, command: pb::client_message::Command) {
+        let msg = pb::ClientMessage {
+            seq: 1,
+            command: Some(command),
+        };
+        let cmd = crate::api::validate(&msg).unwrap();
+        s.handle(Inbound::Command {
+            client: SERVER_CLIENT,
+            msg: Box::new(msg),
+            cmd,
+        });
+    }
+
+    fn bits(s: &Session) -> Vec<Vec<u32>> {
+        s.fabrics
+            .values()
+            .map(|f| {
+                let p = f.solver.particles();
+                p.weft
+                    .iter()
+                    .chain(&p.warp)
+                    .flat_map(|v| v.to_array())
+                    .map(f32::to_bits)
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// A session restored from its snapshot and journal is, bit for bit,
+    /// the one that ran on: not only the same edits, the same positions.
+    #[test]
+    fn a_restored_session_has_the_positions_of_the_one_that_ran_on() {
+        let dir = std::env::temp_dir().join(format!("twill-replay-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut ran = session(&dir);
+        ran.store = Some(Store::open(&dir, "replay").unwrap());
+        ran.save();
+        use pb::client_message::Command as C;
+        for c in crate::demo::demo_commands(24) {
+            command(&mut ran, c.command.unwrap());
+        }
+        for _ in 0..20 {
+            ran.step();
+        }
+        command(&mut ran, twill_client_pin(1, 3, 12));
+        for _ in 0..7 {
+            ran.step();
+        }
+        command(
+            &mut ran,
+            C::Tear(pb::Tear {
+                fabric_id: 1,
+                how: Some(pb::tear::How::Links(pb::Links {
+                    weft: vec![5, 6, 7],
+                    warp: vec![],
+                })),
+            }),
+        );
+        for _ in 0..30 {
+            ran.step();
+        }
+        let mut restored = session(&dir);
+        let mut store = Store::open(&dir, "replay").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        assert_eq!(records.len(), 5, "three setup commands, a pin, a tear");
+        restored.restore(snap, records).unwrap();
+        while restored.tick < ran.tick {
+            restored.step();
+        }
+        assert_eq!(restored.tick, ran.tick);
+        assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn twill_client_pin(fabric: u32, s: u32, t: u32) -> pb::client_message::Command {
+        pb::client_message::Command::Pin(pb::Pin {
+            fabric_id: fabric,
+            s,
+            t,
+            ..Default::default()
+        })
+    }
+}

@@ -1,0 +1,454 @@
+//! Saved sessions: a snapshot plus a write-ahead journal of the edits since.
+//!
+//! `STATE_DIR/{session}/snapshot.bin` holds the whole session (postcard:
+//! scene, clock, tokens, and every fabric's bit-exact `FabricState`),
+//! followed by a trailer: the snapshot's generation (`u64`), a CRC-32 of
+//! everything before it (`u32`) and the tag `TWS2`. (A file without the tag
+//! is a snapshot of an earlier build: generation 0, no checksum.)
+//!
+//! `STATE_DIR/{session}/journal.bin` starts with the tag `TWJRNL02`, then
+//! one record per journaled command: its length (`u32`), a CRC-32 of its
+//! body (`u32`), and the body: the kind (`u8`: 0 an edit, 1 "the edit
+//! before was refused"), the generation of the snapshot it follows
+//! (`u64`), the session tick it was applied at (`u64`), the author's client
+//! id (`u32`) and the `twill.v1.ClientMessage` bytes; all little-endian.
+//!
+//! The rules that make an ack mean "saved":
+//! - a command's record is written and `fdatasync`ed *before* the command
+//!   is applied; if the write fails, the command is refused and nothing of
+//!   it happens (a command the session then refuses gets a second record
+//!   saying so, so a replay refuses it too whatever else has changed);
+//! - on restore, records are read up to the first one that is short or
+//!   fails its checksum, and the file is cut there before anything is
+//!   appended (a torn tail is the normal trace of a crash; anything after
+//!   a bad record is also copied aside, as `journal.bin.corrupt-…`);
+//! - only records of the snapshot's generation are replayed: a crash
+//!   between a snapshot's rename and the journal's truncation leaves
+//!   records the snapshot already holds, of the generation before;
+//! - a snapshot goes to a temporary file of its own writer, is fsynced,
+//!   renamed into place, and the directory is fsynced;
+//! - a snapshot that does not read is renamed aside
+//!   (`snapshot.bin.corrupt-…`, with its journal): the session starts
+//!   empty instead of the server not starting.
+//!
+//! The solver is deterministic, so the snapshot, stepped to each record's
+//! tick with the record applied, is the session as the clients were told it
+//! was: nothing acknowledged is lost when the process dies.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use prost::Message;
+use serde::{Deserialize, Serialize};
+use twill_proto::v1 as pb;
+use twill_sim::{Collider, Edge, FabricState, SimParams, Wind};
+
+pub const SNAPSHOT_VERSION: u32 = 1;
+
+const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
+const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
+/// Kind, generation, tick, client.
+const BODY_HEAD: usize = 1 + 8 + 8 + 4;
+const KIND_EDIT: u8 = 0;
+const KIND_REFUSED: u8 = 1;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FabricSnapshot {
+    pub id: u32,
+    pub name: String,
+    pub preset: String,
+    pub pin_edge: Option<Edge>,
+    pub state: FabricState,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SessionSnapshot {
+    pub version: u32,
+    pub name: String,
+    pub viewer_token: String,
+    pub editor_token: String,
+    pub tick: u64,
+    pub params: SimParams,
+    pub paused: bool,
+    pub steps_pending: u32,
+    pub wind: Wind,
+    pub colliders: Vec<(u32, Collider)>,
+    pub next_collider: u32,
+    pub fabrics: Vec<FabricSnapshot>,
+    pub next_fabric: u32,
+}
+
+/// One journaled edit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    pub tick: u64,
+    pub client: u32,
+    pub msg: pb::ClientMessage,
+}
+
+/// What a session's directory held.
+#[derive(Debug, Default)]
+pub struct Loaded {
+    /// The snapshot and the edits after it; `None` for a new session (or
+    /// one whose snapshot did not read and was set aside).
+    pub saved: Option<(SessionSnapshot, Vec<Record>)>,
+    /// Files renamed aside because they did not read, and why.
+    pub quarantined: Vec<(PathBuf, String)>,
+    /// Bytes cut from the journal's end (a torn last record).
+    pub cut_bytes: u64,
+    /// The journal was in an earlier build's format: the caller snapshots
+    /// at once, so that new records are never appended to it.
+    pub legacy_journal: bool,
+}
+
+/// A session's directory.
+pub struct Store {
+    dir: PathBuf,
+    journal: File,
+    /// Bytes of the journal that hold whole, checked records.
+    journal_len: u64,
+    generation: u64,
+}
+
+/// Names each writer's temporary snapshot apart from any other's.
+static TEMP_FILES: AtomicU64 = AtomicU64::new(0);
+
+impl Store {
+    fn snapshot_path(dir: &Path) -> PathBuf {
+        dir.join("snapshot.bin")
+    }
+
+    fn journal_path(dir: &Path) -> PathBuf {
+        dir.join("journal.bin")
+    }
+
+    /// Opens (creating) `root/session`.
+    pub fn open(root: &Path, session: &str) -> io::Result<Store> {
+        let dir = root.join(session);
+        std::fs::create_dir_all(&dir)?;
+        let journal = OpenOptions::new()
+            .create(true)
+            .read(true)
+            .append(true)
+            .open(Self::journal_path(&dir))?;
+        let journal_len = journal.metadata()?.len();
+        Ok(Store {
+            dir,
+            journal,
+            journal_len,
+            generation: 0,
+        })
+    }
+
+    /// Whether `root/session` holds a saved session.
+    pub fn exists(root: &Path, session: &str) -> bool {
+        Self::snapshot_path(&root.join(session)).is_file()
+    }
+
+    /// The saved snapshot and the journal after it, with the journal cut
+    /// after its last good record so that appends follow it.
+    pub fn load(&mut self) -> io::Result<Loaded> {
+        let mut loaded = Loaded::default();
+        let path = Self::snapshot_path(&self.dir);
+        if !path.is_file() {
+            return Ok(loaded);
+        }
+        let snap = match read_snapshot(&std::fs::read(&path)?) {
+            Ok((snap, generation)) => {
+                self.generation = generation;
+                snap
+            }
+            Err(why) => {
+                loaded.quarantined.push((self.quarantine(&path)?, why));
+                let journal = Self::journal_path(&self.dir);
+                loaded.quarantined.push((
+                    self.quarantine_copy(&journal)?,
+                    "its snapshot did not read".into(),
+                ));
+                self.truncate(0)?;
+                return Ok(loaded);
+            }
+        };
+        let mut raw = Vec::new();
+        self.journal.seek(SeekFrom::Start(0))?;
+        self.journal.read_to_end(&mut raw)?;
+        let records = if raw.is_empty() || raw.starts_with(JOURNAL_TAG) {
+            let read = read_journal(&raw, self.generation);
+            if read.good_len < raw.len() as u64 {
+                if let Some(why) = read.corrupt {
+                    let copy = self.quarantine_copy(&Self::journal_path(&self.dir))?;
+                    loaded.quarantined.push((copy, why));
+                }
+                loaded.cut_bytes = raw.len() as u64 - read.good_len;
+                self.truncate(read.good_len)?;
+            }
+            read.records
+        } else {
+            loaded.legacy_journal = true;
+            read_legacy_journal(&raw)
+        };
+        loaded.saved = Some((snap, records));
+        Ok(loaded)
+    }
+
+    /// Writes `msg`'s record and waits for the disk to have it; an error
+    /// means nothing was added (the command must be refused).
+    pub fn append(&mut self, tick: u64, client: u32, msg: &pb::ClientMessage) -> io::Result<()> {
+        self.write_record(KIND_EDIT, tick, client, &msg.encode_to_vec())
+    }
+
+    /// Records that the edit appended last was refused when applied.
+    pub fn refused(&mut self, tick: u64, client: u32) -> io::Result<()> {
+        self.write_record(KIND_REFUSED, tick, client, &[])
+    }
+
+    fn write_record(&mut self, kind: u8, tick: u64, client: u32, msg: &[u8]) -> io::Result<()> {
+        let mut body = Vec::with_capacity(BODY_HEAD + msg.len());
+        body.push(kind);
+        body.extend_from_slice(&self.generation.to_le_bytes());
+        body.extend_from_slice(&tick.to_le_bytes());
+        body.extend_from_slice(&client.to_le_bytes());
+        body.extend_from_slice(msg);
+        let mut rec = Vec::with_capacity(JOURNAL_TAG.len() + 8 + body.len());
+        if self.journal_len == 0 {
+            rec.extend_from_slice(JOURNAL_TAG);
+        }
+        rec.extend_from_slice(&(body.len() as u32).to_le_bytes());
+        rec.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+        rec.extend_from_slice(&body);
+        let written = self
+            .journal
+            .write_all(&rec)
+            .and_then(|()| self.journal.sync_data());
+        match written {
+            Ok(()) => {
+                self.journal_len += rec.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                // Whatever part of it reached the file goes again: the next
+                // record must follow the last whole one.
+                let _ = self.truncate(self.journal_len);
+                Err(e)
+            }
+        }
+    }
+
+    /// Writes a snapshot of the next generation (to a temporary file of
+    /// this writer, fsynced, renamed into place, the directory fsynced) and
+    /// empties the journal it supersedes.
+    pub fn snapshot(&mut self, snap: &SessionSnapshot) -> io::Result<()> {
+        let generation = self.generation + 1;
+        let mut bytes = postcard::to_allocvec(snap).map_err(|e| io::Error::other(e.to_string()))?;
+        bytes.extend_from_slice(&generation.to_le_bytes());
+        let crc = crc32fast::hash(&bytes);
+        bytes.extend_from_slice(&crc.to_le_bytes());
+        bytes.extend_from_slice(SNAPSHOT_TAG);
+        let tmp = self.dir.join(format!(
+            "snapshot.bin.tmp-{}-{}",
+            std::process::id(),
+            TEMP_FILES.fetch_add(1, Ordering::Relaxed)
+        ));
+        let written = (|| {
+            let mut f = File::create(&tmp)?;
+            f.write_all(&bytes)?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, Self::snapshot_path(&self.dir))?;
+            File::open(&self.dir)?.sync_all()
+        })();
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+        self.generation = generation;
+        fault_point("snapshot-renamed");
+        self.truncate(0)
+    }
+
+    /// Sets the snapshot and the journal aside (a session that reads but
+    /// does not restore), so the session starts anew.
+    pub fn set_aside(&mut self, why: &str) -> io::Result<Vec<(PathBuf, String)>> {
+        let mut files = Vec::new();
+        let snapshot = Self::snapshot_path(&self.dir);
+        if snapshot.is_file() {
+            files.push((self.quarantine(&snapshot)?, why.to_owned()));
+        }
+        files.push((
+            self.quarantine_copy(&Self::journal_path(&self.dir))?,
+            why.to_owned(),
+        ));
+        self.generation = 0;
+        self.truncate(0)?;
+        Ok(files)
+    }
+
+    /// Cuts the journal to `len` bytes, durably.
+    fn truncate(&mut self, len: u64) -> io::Result<()> {
+        self.journal.set_len(len)?;
+        self.journal.sync_all()?;
+        self.journal_len = len;
+        Ok(())
+    }
+
+    /// Renames `path` aside as `NAME.corrupt-SECONDS`.
+    fn quarantine(&self, path: &Path) -> io::Result<PathBuf> {
+        let aside = aside_name(path);
+        std::fs::rename(path, &aside)?;
+        Ok(aside)
+    }
+
+    /// Copies `path` aside as `NAME.corrupt-SECONDS` (the journal stays
+    /// open, to be cut).
+    fn quarantine_copy(&self, path: &Path) -> io::Result<PathBuf> {
+        let aside = aside_name(path);
+        std::fs::copy(path, &aside)?;
+        Ok(aside)
+    }
+}
+
+fn aside_name(path: &Path) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let mut name = path.as_os_str().to_owned();
+    name.push(format!(".corrupt-{secs}"));
+    PathBuf::from(name)
+}
+
+/// A snapshot file's session and generation, or why it does not read.
+fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
+    let (body, generation) = match bytes.strip_suffix(SNAPSHOT_TAG) {
+        Some(rest) if rest.len() >= 12 => {
+            let (signed, crc) = rest.split_at(rest.len() - 4);
+            let crc = u32::from_le_bytes(crc.try_into().expect("4 bytes"));
+            if crc32fast::hash(signed) != crc {
+                return Err("its checksum does not match".into());
+            }
+            let (body, generation) = signed.split_at(signed.len() - 8);
+            (
+                body,
+                u64::from_le_bytes(generation.try_into().expect("8 bytes")),
+            )
+        }
+        // An earlier build's snapshot: no trailer.
+        _ => (bytes, 0),
+    };
+    let snap: SessionSnapshot = postcard::from_bytes(body).map_err(|e| e.to_string())?;
+    if snap.version != SNAPSHOT_VERSION {
+        return Err(format!(
+            "version {} (this build reads {SNAPSHOT_VERSION})",
+            snap.version
+        ));
+    }
+    Ok((snap, generation))
+}
+
+/// What a journal held.
+struct Journal {
+    /// The edits of the generation asked for, refused ones left out.
+    records: Vec<Record>,
+    /// Bytes up to the end of the last whole, checked record.
+    good_len: u64,
+    /// Why the bytes after `good_len` are not a torn last record, if not.
+    corrupt: Option<String>,
+}
+
+fn read_journal(raw: &[u8], generation: u64) -> Journal {
+    let mut records = Vec::new();
+    let mut at = if raw.is_empty() { 0 } else { JOURNAL_TAG.len() };
+    let mut corrupt = None;
+    while at < raw.len() {
+        let Some(head) = raw.get(at..at + 8) else {
+            break;
+        };
+        let len = u32::from_le_bytes(head[..4].try_into().expect("4 bytes")) as usize;
+        let crc = u32::from_le_bytes(head[4..].try_into().expect("4 bytes"));
+        let Some(body) = raw.get(at + 8..at + 8 + len) else {
+            // Runs past the end: the write the crash interrupted.
+            break;
+        };
+        if len < BODY_HEAD || crc32fast::hash(body) != crc {
+            corrupt = Some(format!("the record at byte {at} fails its checksum"));
+            break;
+        }
+        let next = at + 8 + len;
+        let kind = body[0];
+        let record_generation = u64::from_le_bytes(body[1..9].try_into().expect("8 bytes"));
+        let tick = u64::from_le_bytes(body[9..17].try_into().expect("8 bytes"));
+        let client = u32::from_le_bytes(body[17..21].try_into().expect("4 bytes"));
+        at = next;
+        if record_generation != generation {
+            // Already in the snapshot (a crash before the journal was cut).
+            continue;
+        }
+        match kind {
+            KIND_EDIT => match pb::ClientMessage::decode(&body[BODY_HEAD..]) {
+                Ok(msg) => records.push(Record { tick, client, msg }),
+                Err(e) => {
+                    corrupt = Some(format!("the record before byte {at} does not decode: {e}"));
+                    at -= 8 + len;
+                    break;
+                }
+            },
+            KIND_REFUSED => {
+                records.pop();
+            }
+            other => {
+                corrupt = Some(format!("the record before byte {at} has kind {other}"));
+                at -= 8 + len;
+                break;
+            }
+        }
+    }
+    Journal {
+        records,
+        good_len: at.min(raw.len()) as u64,
+        corrupt,
+    }
+}
+
+/// An earlier build's journal: `u32` length, tick, client, message; no
+/// checksum. Read up to the first record that does not.
+fn read_legacy_journal(raw: &[u8]) -> Vec<Record> {
+    let mut records = Vec::new();
+    let mut at = 0usize;
+    while at + 4 <= raw.len() {
+        let len = u32::from_le_bytes(raw[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let Some(body) = raw.get(at + 4..at + 4 + len) else {
+            break;
+        };
+        if len < 12 {
+            break;
+        }
+        let tick = u64::from_le_bytes(body[..8].try_into().expect("8 bytes"));
+        let client = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes"));
+        let Ok(msg) = pb::ClientMessage::decode(&body[12..]) else {
+            break;
+        };
+        records.push(Record { tick, client, msg });
+        at += 4 + len;
+    }
+    records
+}
+
+/// Fault injection for the crash tests: with `TWILL_FAULT=NAME:N` in the
+/// environment, the process aborts (as a crash would: no destructors, no
+/// flush) the `N`th time it passes the point `NAME`.
+fn fault_point(name: &str) {
+    static PASSES: AtomicU64 = AtomicU64::new(0);
+    let Ok(spec) = std::env::var("TWILL_FAULT") else {
+        return;
+    };
+    let Some((point, nth)) = spec.split_once(':') else {
+        return;
+    };
+    if point == name && nth.parse::<u64>().ok() == Some(PASSES.fetch_add(1, Ordering::SeqCst) + 1) {
+        eprintln!("twill: TWILL_FAULT={spec}: aborting at {name}");
+        std::process::abort();
+    }
+}
+
+#[cfg(test)]
+mod tests;

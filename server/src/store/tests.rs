@@ -1,0 +1,219 @@
+//! The store's file formats and rules, on real files in a temporary
+//! directory (the crash tests through the real binary are in
+//! `server/tests/persistence.rs`).
+
+use super::*;
+
+fn root(name: &str) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("twill-store-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    root
+}
+
+fn snapshot(tick: u64) -> SessionSnapshot {
+    SessionSnapshot {
+        version: SNAPSHOT_VERSION,
+        name: "s".into(),
+        viewer_token: "v".into(),
+        editor_token: "e".into(),
+        tick,
+        params: SimParams::default(),
+        paused: false,
+        steps_pending: 0,
+        wind: Wind::default(),
+        colliders: vec![],
+        next_collider: 1,
+        fabrics: vec![],
+        next_fabric: 1,
+    }
+}
+
+fn pause(seq: u32) -> pb::ClientMessage {
+    pb::ClientMessage {
+        seq,
+        command: Some(pb::client_message::Command::Pause(pb::Pause {})),
+    }
+}
+
+fn seqs(loaded: &Loaded) -> Vec<u32> {
+    let (_, records) = loaded.saved.as_ref().expect("a saved session");
+    records.iter().map(|r| r.msg.seq).collect()
+}
+
+fn journal_bytes(root: &Path) -> Vec<u8> {
+    std::fs::read(root.join("s/journal.bin")).unwrap()
+}
+
+#[test]
+fn records_round_trip_and_a_snapshot_empties_the_journal() {
+    let root = root("round");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(7)).unwrap();
+    store.append(9, 2, &pause(3)).unwrap();
+    store.append(11, 2, &pause(4)).unwrap();
+    let mut again = Store::open(&root, "s").unwrap();
+    let loaded = again.load().unwrap();
+    let (snap, records) = loaded.saved.as_ref().unwrap();
+    assert_eq!(snap.tick, 7);
+    assert_eq!(
+        records,
+        &vec![
+            Record {
+                tick: 9,
+                client: 2,
+                msg: pause(3)
+            },
+            Record {
+                tick: 11,
+                client: 2,
+                msg: pause(4)
+            }
+        ]
+    );
+    assert_eq!((loaded.cut_bytes, loaded.quarantined.len()), (0, 0));
+    again.snapshot(&snapshot(12)).unwrap();
+    assert!(seqs(&Store::open(&root, "s").unwrap().load().unwrap()).is_empty());
+}
+
+/// Regression: a torn last record was kept and the next records appended
+/// behind it, where restore never read them (20 of 20 acked edits lost
+/// after a second crash).
+#[test]
+fn a_torn_tail_is_cut_before_anything_is_appended() {
+    let root = root("torn");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    store.append(2, 1, &pause(1)).unwrap();
+    let whole = journal_bytes(&root).len();
+    // A record the crash cut short: its length says 40, 6 bytes follow.
+    let mut f = OpenOptions::new()
+        .append(true)
+        .open(root.join("s/journal.bin"))
+        .unwrap();
+    f.write_all(&[40, 0, 0, 0, 1, 2, 3, 4, 5, 6]).unwrap();
+    drop(f);
+    let mut restarted = Store::open(&root, "s").unwrap();
+    let loaded = restarted.load().unwrap();
+    assert_eq!(seqs(&loaded), vec![1]);
+    assert_eq!(loaded.cut_bytes, 10);
+    assert!(
+        loaded.quarantined.is_empty(),
+        "a torn tail is no corruption"
+    );
+    assert_eq!(journal_bytes(&root).len(), whole);
+    restarted.append(3, 1, &pause(2)).unwrap();
+    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    assert_eq!(
+        seqs(&loaded),
+        vec![1, 2],
+        "the edit after the restart reads"
+    );
+}
+
+#[test]
+fn a_record_that_fails_its_checksum_ends_the_journal_and_is_set_aside() {
+    let root = root("crc");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    store.append(2, 1, &pause(1)).unwrap();
+    let first = journal_bytes(&root).len();
+    store.append(3, 1, &pause(2)).unwrap();
+    store.append(4, 1, &pause(3)).unwrap();
+    let mut raw = journal_bytes(&root);
+    raw[first + 12] ^= 0x40; // a bit of the second record's body
+    std::fs::write(root.join("s/journal.bin"), &raw).unwrap();
+    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    assert_eq!(seqs(&loaded), vec![1]);
+    assert_eq!(loaded.quarantined.len(), 1, "{:?}", loaded.quarantined);
+    let (aside, why) = &loaded.quarantined[0];
+    assert!(why.contains("checksum"), "{why}");
+    assert_eq!(
+        std::fs::read(aside).unwrap(),
+        raw,
+        "the whole file is kept aside"
+    );
+    assert_eq!(journal_bytes(&root).len(), first);
+}
+
+/// Regression: a crash between the snapshot's rename and the journal's
+/// truncation replayed the journal on a snapshot that already held it
+/// (fabrics, colliders and pins doubled).
+#[test]
+fn records_of_an_older_generation_are_not_replayed() {
+    let root = root("gen");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    store.append(2, 1, &pause(1)).unwrap();
+    let before = journal_bytes(&root);
+    store.snapshot(&snapshot(3)).unwrap();
+    // As if the process died after the rename, before the truncation.
+    std::fs::write(root.join("s/journal.bin"), &before).unwrap();
+    let mut restarted = Store::open(&root, "s").unwrap();
+    let loaded = restarted.load().unwrap();
+    assert_eq!(loaded.saved.as_ref().unwrap().0.tick, 3);
+    assert!(seqs(&loaded).is_empty(), "the snapshot already holds them");
+    restarted.append(4, 1, &pause(2)).unwrap();
+    assert_eq!(
+        seqs(&Store::open(&root, "s").unwrap().load().unwrap()),
+        vec![2]
+    );
+}
+
+#[test]
+fn a_refused_edit_is_not_replayed() {
+    let root = root("refused");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    store.append(2, 1, &pause(1)).unwrap();
+    store.append(2, 1, &pause(2)).unwrap();
+    store.refused(2, 1).unwrap();
+    store.append(3, 1, &pause(3)).unwrap();
+    assert_eq!(
+        seqs(&Store::open(&root, "s").unwrap().load().unwrap()),
+        vec![1, 3]
+    );
+}
+
+/// Regression: a corrupt snapshot of the demo session stopped the whole
+/// server from starting.
+#[test]
+fn a_snapshot_that_does_not_read_is_set_aside_with_its_journal() {
+    let root = root("badsnap");
+    let mut store = Store::open(&root, "s").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    store.append(2, 1, &pause(1)).unwrap();
+    let path = root.join("s/snapshot.bin");
+    let mut raw = std::fs::read(&path).unwrap();
+    raw[3] ^= 0xff;
+    std::fs::write(&path, &raw).unwrap();
+    let mut restarted = Store::open(&root, "s").unwrap();
+    let loaded = restarted.load().unwrap();
+    assert!(loaded.saved.is_none());
+    assert_eq!(loaded.quarantined.len(), 2);
+    assert!(loaded.quarantined[0].1.contains("checksum"));
+    assert_eq!(std::fs::read(&loaded.quarantined[0].0).unwrap(), raw);
+    assert!(!path.exists(), "the session starts anew");
+    assert!(journal_bytes(&root).is_empty());
+}
+
+#[test]
+fn an_earlier_builds_files_still_read() {
+    let root = root("legacy");
+    std::fs::create_dir_all(root.join("s")).unwrap();
+    std::fs::write(
+        root.join("s/snapshot.bin"),
+        postcard::to_allocvec(&snapshot(5)).unwrap(),
+    )
+    .unwrap();
+    let body = pause(9).encode_to_vec();
+    let mut rec = Vec::new();
+    rec.extend_from_slice(&((12 + body.len()) as u32).to_le_bytes());
+    rec.extend_from_slice(&6u64.to_le_bytes());
+    rec.extend_from_slice(&1u32.to_le_bytes());
+    rec.extend_from_slice(&body);
+    std::fs::write(root.join("s/journal.bin"), &rec).unwrap();
+    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    assert!(loaded.legacy_journal);
+    assert_eq!(loaded.saved.as_ref().unwrap().0.tick, 5);
+    assert_eq!(seqs(&loaded), vec![9]);
+}
