@@ -29,14 +29,19 @@ fn serve(state: &Path) -> Result<Server> {
 }
 
 fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["serve", "--addr", "127.0.0.1:0"])
+    let mut c = Command::new(env!("CARGO_BIN_EXE_twill"));
+    c.args(["serve", "--addr", "127.0.0.1:0"])
         .args(args)
         .arg("--state-dir")
         .arg(state)
-        .env("TWILL_LOG", "warn")
-        .stdout(Stdio::piped())
-        .spawn()?;
+        .env("TWILL_LOG", "warn");
+    spawn(&mut c)
+}
+
+/// Starts `command` (a `twill serve`) and waits for its first line, the
+/// address it listens on.
+fn spawn(command: &mut Command) -> Result<Server> {
+    let mut child = command.stdout(Stdio::piped()).spawn()?;
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let first = lines.next().context("no output")??;
     let addr = first
@@ -45,6 +50,19 @@ fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
         .to_owned();
     std::thread::spawn(move || for _ in lines {});
     Ok(Server { child, addr })
+}
+
+/// `twill serve` of the demo (16², tokens `ed` and `vi`) with `config`.
+fn twill(state: &Path, config: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_twill"));
+    c.args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "16"])
+        .args(["--editor-token", "ed", "--viewer-token", "vi"])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .env("TWILL_LOG", "error");
+    c
 }
 
 fn state_dir(name: &str) -> std::path::PathBuf {
@@ -296,19 +314,7 @@ fn config_file(dir: &Path, snapshot_interval_s: f32) -> Result<std::path::PathBu
 }
 
 fn serve_configured(state: &Path, config: &Path) -> Result<Server> {
-    serve_with(
-        state,
-        &[
-            "--demo-size",
-            "16",
-            "--editor-token",
-            "ed",
-            "--viewer-token",
-            "vi",
-            "--config",
-            config.to_str().context("utf-8 path")?,
-        ],
-    )
+    spawn(&mut twill(state, config))
 }
 
 /// Pins at `(s, 15)` for each `s`, each acked; their ids.
@@ -389,19 +395,12 @@ async fn a_full_disk_refuses_edits_and_loses_none_it_acked() -> Result<()> {
     // Room for the files as they are and about twenty pin records more.
     let limit = journal.max(snapshot) + 1500;
 
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"));
-    child
-        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "16"])
-        .args(["--editor-token", "ed", "--viewer-token", "vi"])
-        .arg("--config")
-        .arg(&config)
-        .arg("--state-dir")
-        .arg(&dir)
-        .env("TWILL_LOG", "error")
-        .stdout(Stdio::piped());
+    let mut command = twill(&dir, &config);
+    // Each refused edit logs an error: expected here.
+    command.stderr(Stdio::null());
     // SAFETY: setrlimit is async-signal-safe; the closure allocates nothing.
     unsafe {
-        child.pre_exec(move || {
+        command.pre_exec(move || {
             let rl = libc::rlimit {
                 rlim_cur: limit as libc::rlim_t,
                 rlim_max: limit as libc::rlim_t,
@@ -412,16 +411,7 @@ async fn a_full_disk_refuses_edits_and_loses_none_it_acked() -> Result<()> {
             Ok(())
         });
     }
-    let mut child = child.spawn()?;
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let addr = lines
-        .next()
-        .context("no output")??
-        .strip_prefix("twill listening on http://")
-        .context("first line")?
-        .to_owned();
-    std::thread::spawn(move || for _ in lines {});
-    let s = Server { child, addr };
+    let s = spawn(&mut command)?;
 
     let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "b")).await?;
     let (mut acked, mut refused) = (Vec::new(), 0);
@@ -471,26 +461,11 @@ async fn a_full_disk_refuses_edits_and_loses_none_it_acked() -> Result<()> {
 async fn a_crash_between_snapshot_and_journal_cut_doubles_nothing() -> Result<()> {
     let dir = state_dir("gen");
     let config = config_file(&dir, 1.0)?;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--demo-size", "16"])
-        .args(["--editor-token", "ed", "--viewer-token", "vi"])
-        .arg("--config")
-        .arg(&config)
-        .arg("--state-dir")
-        .arg(&dir)
-        .env("TWILL_LOG", "error")
+    let mut command = twill(&dir, &config);
+    command
         .env("TWILL_FAULT", "snapshot-renamed:2")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()?;
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let addr = lines
-        .next()
-        .context("no output")??
-        .strip_prefix("twill listening on http://")
-        .context("first line")?
-        .to_owned();
-    std::thread::spawn(move || for _ in lines {});
+        .stderr(Stdio::null());
+    let Server { mut child, addr } = spawn(&mut command)?;
     let mut c = Client::connect(&session_url(&addr, "demo", "ed", "a")).await?;
     let demo = c.welcome.fabrics[0].fabric_id;
     let pins = pin_row(&mut c, demo, 0..3).await?;
@@ -506,7 +481,17 @@ async fn a_crash_between_snapshot_and_journal_cut_doubles_nothing() -> Result<()
     }))
     .await?;
     // The snapshot within a second aborts the process after its rename.
-    let status = tokio::task::spawn_blocking(move || child.wait()).await??;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            anyhow::bail!("no snapshot aborted the process within 30 s");
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    };
     assert!(!status.success(), "the fault point aborted it: {status:?}");
 
     let s = serve_configured(&dir, &config)?;
