@@ -542,3 +542,108 @@ async fn a_corrupt_snapshot_is_set_aside_and_the_server_starts() -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// The sessions an instance runs (`GET /v1/sessions`).
+fn sessions_of(addr: &str) -> Result<String> {
+    let (_, list) = http(
+        addr,
+        &format!("GET /v1/sessions HTTP/1.0\r\nHost: {addr}\r\n\r\n"),
+    )?;
+    Ok(list.trim().to_owned())
+}
+
+/// Starts an instance with an admin token and creates session `atelier`
+/// (editor token `ed-a`) on it.
+fn instance_with_atelier(dir: &Path) -> Result<Server> {
+    let a = serve_with(dir, &["--no-demo", "--admin-token", "adm"])?;
+    let (status, body) = post_session(
+        &a.addr,
+        "adm",
+        r#"{"name":"atelier","editor_token":"ed-a"}"#,
+    )?;
+    anyhow::ensure!(status == 201, "{status}: {body}");
+    Ok(a)
+}
+
+/// Regression: two instances sharing a state directory both wrote a
+/// session, and one's acked edits vanished (30 of 30).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_instances_on_one_directory_do_not_both_run_a_session() -> Result<()> {
+    let dir = state_dir("owners");
+    let a = instance_with_atelier(&dir)?;
+    let mut c = Client::connect(&session_url(&a.addr, "atelier", "ed-a", "designer")).await?;
+    let made = c
+        .ok(Cmd::CreateFabric(pb::CreateFabric {
+            warp_count: 16,
+            weft_count: 16,
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        }))
+        .await?;
+    let id = made.outcome.context("outcome")?.fabric_id;
+    let mut pins = pin_row(&mut c, id, 0..3).await?;
+
+    let b = serve_with(&dir, &["--no-demo"])?;
+    let refused = match Client::connect(&session_url(&b.addr, "atelier", "ed-a", "intruder")).await
+    {
+        Ok(_) => anyhow::bail!("the second instance ran a session the first owns"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(refused.contains("409"), "{refused}");
+    assert_eq!(sessions_of(&b.addr)?, "[]");
+    // The owner goes on; then it dies, and the other may take over.
+    pins.extend(pin_row(&mut c, id, 3..6).await?);
+    kill(a)?;
+    let c2 = Client::connect(&session_url(&b.addr, "atelier", "ed-a", "designer")).await?;
+    let f = c2
+        .welcome
+        .fabrics
+        .iter()
+        .find(|f| f.fabric_id == id)
+        .context("the fabric moved")?;
+    for pin in &pins {
+        assert!(
+            f.pins.iter().any(|p| p.pin_id == *pin),
+            "acked pin {pin} lost in the move"
+        );
+    }
+    let lock = std::fs::read_to_string(dir.join("atelier/owner.lock"))?;
+    assert!(lock.contains("epoch 2"), "the second owner: {lock}");
+    kill(b)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Regression: a WebSocket upgrade without any token made an instance
+/// restore (and run) a saved session before the token was checked.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upgrade_without_the_token_restores_nothing() -> Result<()> {
+    let dir = state_dir("tokenless");
+    let mut a = instance_with_atelier(&dir)?;
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &a.child.id().to_string()])
+            .status()?
+            .success()
+    );
+    a.child.wait()?;
+    let b = serve_with(&dir, &["--no-demo"])?;
+    for token in ["", "wrong"] {
+        let refused = match Client::connect(&session_url(&b.addr, "atelier", token, "x")).await {
+            Ok(_) => anyhow::bail!("joined with token {token:?}"),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(refused.contains("401"), "{refused}");
+        assert_eq!(
+            sessions_of(&b.addr)?,
+            "[]",
+            "nothing restored for {token:?}"
+        );
+    }
+    let c = Client::connect(&session_url(&b.addr, "atelier", "ed-a", "designer")).await?;
+    assert_eq!(c.welcome.session, "atelier");
+    assert!(sessions_of(&b.addr)?.contains("atelier"));
+    kill(b)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

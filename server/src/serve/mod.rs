@@ -53,40 +53,52 @@ pub fn valid_session_name(name: &str) -> bool {
 }
 
 impl App {
-    /// A running session, or a saved one restored now (an instance taking
-    /// over the sessions of one that left).
-    fn session(&self, name: &str) -> Option<Arc<SessionHandle>> {
-        if let Some(s) = self
-            .sessions
+    /// The session `name` if it runs here.
+    fn running(&self, name: &str) -> Option<Arc<SessionHandle>> {
+        self.sessions
             .read()
             .unwrap_or_else(|e| e.into_inner())
             .get(name)
             .cloned()
-        {
-            return Some(s);
-        }
-        let root = self.ctx.config.state_dir.as_ref()?;
+    }
+
+    /// A saved session restored now (an instance taking over the sessions
+    /// of one that left), for a client whose token it grants. It blocks
+    /// (reading, replaying): callers run it off the async runtime.
+    fn restore(&self, name: &str) -> Restore {
+        let Some(root) = self.ctx.config.state_dir.as_ref() else {
+            return Restore::None;
+        };
         if !valid_session_name(name)
             || !crate::store::Store::exists(root, name)
             || self.ctx.shutting_down.load(Ordering::SeqCst)
         {
-            return None;
+            return Restore::None;
         }
         let mut sessions = self.sessions.write().unwrap_or_else(|e| e.into_inner());
         if let Some(s) = sessions.get(name) {
-            return Some(s.clone());
+            return Restore::Running(s.clone());
         }
         match SessionHandle::spawn(name, None, None, self.ctx.clone()) {
             Ok(s) => {
                 sessions.insert(name.to_owned(), s.clone());
-                Some(s)
+                Restore::Running(s)
             }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Restore::Owned(e.to_string()),
             Err(e) => {
                 tracing::error!(session = name, error = %e, "restoring a saved session failed");
-                None
+                Restore::None
             }
         }
     }
+}
+
+/// What [`App::restore`] found.
+enum Restore {
+    Running(Arc<SessionHandle>),
+    /// Another instance owns it (who, in words).
+    Owned(String),
+    None,
 }
 
 /// A running server.
@@ -207,18 +219,26 @@ pub async fn start(config: Config) -> Result<Running> {
             .collect::<anyhow::Result<Vec<_>>>()?;
         // The demo fabric is there from the first tick (a `serve` stream's
         // late viewer sees it from tick 1).
-        let session = SessionHandle::spawn_with(
+        match SessionHandle::spawn_with(
             DEMO_SESSION,
             ctx.config.demo.viewer_token.clone(),
             ctx.config.demo.editor_token.clone(),
             ctx.clone(),
             setup,
-        )?;
-        demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
-        app.sessions
-            .write()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(DEMO_SESSION.to_owned(), session);
+        ) {
+            Ok(session) => {
+                demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
+                app.sessions
+                    .write()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .insert(DEMO_SESSION.to_owned(), session);
+            }
+            // Instances sharing a state directory: one of them runs it.
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                tracing::warn!("no demo session here: {e}");
+            }
+            Err(e) => return Err(e.into()),
+        }
     }
     let router = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))

@@ -56,12 +56,12 @@ pub(super) async fn ws(
     headers: HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> Response {
-    let Some(s) = app.session(&session) else {
-        return refuse(
-            &app,
-            StatusCode::NOT_FOUND,
-            format!("no session {session:?}\n"),
-        );
+    let s = match app.running(&session) {
+        Some(s) => s,
+        None => match restore_for(&app, &session, q.token.clone()).await {
+            Ok(s) => s,
+            Err(refusal) => return refusal,
+        },
     };
     if !origin_allowed(&headers, &app.ctx.config.allowed_origins) {
         let origin = headers
@@ -116,4 +116,55 @@ pub(super) async fn ws(
         .on_upgrade(move |socket| {
             tracing::Instrument::instrument(connection(socket, app, s, role, name), span)
         })
+}
+
+/// A saved session that does not run here, restored for a client that
+/// holds one of its tokens: the token is checked against the session's
+/// saved tokens first (nothing is restored for a client without one), and
+/// the reading and replaying run off the async runtime.
+async fn restore_for(
+    app: &Arc<App>,
+    session: &str,
+    token: Option<String>,
+) -> Result<Arc<SessionHandle>, Response> {
+    let not_found = || {
+        refuse(
+            app,
+            StatusCode::NOT_FOUND,
+            format!("no session {session:?}\n"),
+        )
+    };
+    let Some(root) = app.ctx.config.state_dir.clone() else {
+        return Err(not_found());
+    };
+    if !valid_session_name(session) {
+        return Err(not_found());
+    }
+    let name = session.to_owned();
+    let tokens = tokio::task::spawn_blocking(move || crate::store::Store::tokens(&root, &name))
+        .await
+        .ok()
+        .and_then(|r| r.ok())
+        .flatten();
+    let Some((viewer, editor)) = tokens else {
+        return Err(not_found());
+    };
+    let granted = token.is_some_and(|t| {
+        crate::auth::tokens_match(&t, &viewer) || crate::auth::tokens_match(&t, &editor)
+    });
+    if !granted {
+        return Err(refuse(
+            app,
+            StatusCode::UNAUTHORIZED,
+            format!(
+                "a valid viewer or editor token for session {session:?} is required (?token=...)\n"
+            ),
+        ));
+    }
+    let (restorer, name) = (app.clone(), session.to_owned());
+    match tokio::task::spawn_blocking(move || restorer.restore(&name)).await {
+        Ok(Restore::Running(s)) => Ok(s),
+        Ok(Restore::Owned(who)) => Err(refuse(app, StatusCode::CONFLICT, format!("{who}\n"))),
+        _ => Err(not_found()),
+    }
 }

@@ -61,7 +61,7 @@ impl SessionHandle {
         let mut restored = false;
         let (mut viewer, mut editor) = (viewer_token, editor_token);
         if let Some(root) = &ctx.config.state_dir {
-            let mut store = Store::open(root, name)?;
+            let mut store = Store::open(root, name, &ctx.config.instance_id)?;
             let loaded = store.load()?;
             set_aside_logged(name, &ctx, loaded.quarantined);
             if loaded.cut_bytes > 0 {

@@ -191,7 +191,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("twill-replay-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let mut ran = session(&dir);
-        ran.store = Some(Store::open(&dir, "replay").unwrap());
+        ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
         ran.save();
         use pb::client_message::Command as C;
         for c in crate::demo::demo_commands(24) {
@@ -218,7 +218,8 @@ mod tests {
             ran.step();
         }
         let mut restored = session(&dir);
-        let mut store = Store::open(&dir, "replay").unwrap();
+        ran.store = None; // lets go of the session's directory
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
         let (snap, records) = store.load().unwrap().saved.unwrap();
         assert_eq!(records.len(), 5, "three setup commands, a pin, a tear");
         restored.restore(snap, records).unwrap();

@@ -31,12 +31,22 @@
 //!   (`snapshot.bin.corrupt-…`, with its journal): the session starts
 //!   empty instead of the server not starting.
 //!
+//! One instance owns a session's directory at a time: `owner.lock` is held
+//! under an exclusive `flock` for as long as the session runs (the kernel
+//! lets go when the process dies, `kill -9` included), and says who holds
+//! it and the how-many-th owner that is (its epoch). A second instance
+//! cannot open the store, so it neither restores nor writes the session.
+//! `access` holds the session's two tokens, so that an instance can check
+//! a client's token before it restores anything. Every file is 0600.
+//!
 //! The solver is deterministic, so the snapshot, stepped to each record's
 //! tick with the record applied, is the session as the clients were told it
 //! was: nothing acknowledged is lost when the process dies.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::os::fd::AsRawFd;
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -103,9 +113,13 @@ pub struct Loaded {
     pub legacy_journal: bool,
 }
 
-/// A session's directory.
+/// A session's directory, owned by this process while the value lives.
 pub struct Store {
     dir: PathBuf,
+    /// Held under `flock` (released on drop, or by the kernel on death).
+    _owner: File,
+    /// The tokens last written to `access`.
+    access: Option<(String, String)>,
     journal: File,
     /// Bytes of the journal that hold whole, checked records.
     journal_len: u64,
@@ -124,11 +138,13 @@ impl Store {
         dir.join("journal.bin")
     }
 
-    /// Opens (creating) `root/session`.
-    pub fn open(root: &Path, session: &str) -> io::Result<Store> {
+    /// Opens (creating) `root/session` and takes its ownership for
+    /// `instance`; `ErrorKind::WouldBlock` if another process owns it.
+    pub fn open(root: &Path, session: &str, instance: &str) -> io::Result<Store> {
         let dir = root.join(session);
         std::fs::create_dir_all(&dir)?;
-        let journal = OpenOptions::new()
+        let owner = take_ownership(&dir, session, instance)?;
+        let journal = private()
             .create(true)
             .read(true)
             .append(true)
@@ -136,10 +152,36 @@ impl Store {
         let journal_len = journal.metadata()?.len();
         Ok(Store {
             dir,
+            _owner: owner,
+            access: None,
             journal,
             journal_len,
             generation: 0,
         })
+    }
+
+    /// The (viewer, editor) tokens of a saved session, read without taking
+    /// it (from `access`, or from the snapshot of an earlier build);
+    /// `None` if there is none.
+    pub fn tokens(root: &Path, session: &str) -> io::Result<Option<(String, String)>> {
+        let dir = root.join(session);
+        match std::fs::read_to_string(dir.join("access")) {
+            Ok(text) => {
+                let mut lines = text.lines();
+                if let (Some(v), Some(e)) = (lines.next(), lines.next()) {
+                    return Ok(Some((v.to_owned(), e.to_owned())));
+                }
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e),
+        }
+        let path = Self::snapshot_path(&dir);
+        if !path.is_file() {
+            return Ok(None);
+        }
+        Ok(read_snapshot(&std::fs::read(&path)?)
+            .ok()
+            .map(|(s, _)| (s.viewer_token, s.editor_token)))
     }
 
     /// Whether `root/session` holds a saved session.
@@ -252,7 +294,7 @@ impl Store {
             TEMP_FILES.fetch_add(1, Ordering::Relaxed)
         ));
         let written = (|| {
-            let mut f = File::create(&tmp)?;
+            let mut f = private().write(true).create_new(true).open(&tmp)?;
             f.write_all(&bytes)?;
             f.sync_all()?;
             std::fs::rename(&tmp, Self::snapshot_path(&self.dir))?;
@@ -263,6 +305,7 @@ impl Store {
             return Err(e);
         }
         self.generation = generation;
+        self.write_access(&snap.viewer_token, &snap.editor_token)?;
         fault_point("snapshot-renamed");
         self.truncate(0)
     }
@@ -282,6 +325,26 @@ impl Store {
         self.generation = 0;
         self.truncate(0)?;
         Ok(files)
+    }
+
+    /// Writes `access` (tokens) when they changed: temporary file, fsync,
+    /// rename.
+    fn write_access(&mut self, viewer: &str, editor: &str) -> io::Result<()> {
+        let tokens = (viewer.to_owned(), editor.to_owned());
+        if self.access.as_ref() == Some(&tokens) {
+            return Ok(());
+        }
+        let tmp = self.dir.join(format!("access.tmp-{}", std::process::id()));
+        let mut f = private()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)?;
+        f.write_all(format!("{viewer}\n{editor}\n").as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, self.dir.join("access"))?;
+        self.access = Some(tokens);
+        Ok(())
     }
 
     /// Cuts the journal to `len` bytes, durably.
@@ -306,6 +369,58 @@ impl Store {
         std::fs::copy(path, &aside)?;
         Ok(aside)
     }
+}
+
+/// Options for a file only this user reads: it may hold tokens.
+fn private() -> OpenOptions {
+    let mut o = OpenOptions::new();
+    o.mode(0o600);
+    o
+}
+
+/// Takes `dir/owner.lock` under an exclusive `flock` and writes who holds
+/// it, with the epoch one past the last owner's.
+fn take_ownership(dir: &Path, session: &str, instance: &str) -> io::Result<File> {
+    let mut f = private()
+        .create(true)
+        .read(true)
+        .write(true)
+        .truncate(false)
+        .open(dir.join("owner.lock"))?;
+    // SAFETY: `f` is an open file; flock only reads its descriptor.
+    if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let err = io::Error::last_os_error();
+        if err.kind() != io::ErrorKind::WouldBlock {
+            return Err(err);
+        }
+        let mut holder = String::new();
+        let _ = f.read_to_string(&mut holder);
+        return Err(io::Error::new(
+            io::ErrorKind::WouldBlock,
+            format!(
+                "session {session} is owned by another instance ({})",
+                holder.trim()
+            ),
+        ));
+    }
+    let mut last = String::new();
+    f.read_to_string(&mut last)?;
+    let epoch = last
+        .split_whitespace()
+        .skip_while(|w| *w != "epoch")
+        .nth(1)
+        .and_then(|e| e.parse::<u64>().ok())
+        .unwrap_or(0)
+        + 1;
+    f.set_len(0)?;
+    f.seek(SeekFrom::Start(0))?;
+    writeln!(
+        f,
+        "instance {instance} pid {} epoch {epoch}",
+        std::process::id()
+    )?;
+    f.sync_all()?;
+    Ok(f)
 }
 
 fn aside_name(path: &Path) -> PathBuf {

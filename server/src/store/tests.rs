@@ -47,11 +47,12 @@ fn journal_bytes(root: &Path) -> Vec<u8> {
 #[test]
 fn records_round_trip_and_a_snapshot_empties_the_journal() {
     let root = root("round");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(7)).unwrap();
     store.append(9, 2, &pause(3)).unwrap();
     store.append(11, 2, &pause(4)).unwrap();
-    let mut again = Store::open(&root, "s").unwrap();
+    drop(store);
+    let mut again = Store::open(&root, "s", "test").unwrap();
     let loaded = again.load().unwrap();
     let (snap, records) = loaded.saved.as_ref().unwrap();
     assert_eq!(snap.tick, 7);
@@ -72,7 +73,8 @@ fn records_round_trip_and_a_snapshot_empties_the_journal() {
     );
     assert_eq!((loaded.cut_bytes, loaded.quarantined.len()), (0, 0));
     again.snapshot(&snapshot(12)).unwrap();
-    assert!(seqs(&Store::open(&root, "s").unwrap().load().unwrap()).is_empty());
+    drop(again);
+    assert!(seqs(&Store::open(&root, "s", "test").unwrap().load().unwrap()).is_empty());
 }
 
 /// Regression: a torn last record was kept and the next records appended
@@ -81,7 +83,7 @@ fn records_round_trip_and_a_snapshot_empties_the_journal() {
 #[test]
 fn a_torn_tail_is_cut_before_anything_is_appended() {
     let root = root("torn");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(1)).unwrap();
     store.append(2, 1, &pause(1)).unwrap();
     let whole = journal_bytes(&root).len();
@@ -92,7 +94,8 @@ fn a_torn_tail_is_cut_before_anything_is_appended() {
         .unwrap();
     f.write_all(&[40, 0, 0, 0, 1, 2, 3, 4, 5, 6]).unwrap();
     drop(f);
-    let mut restarted = Store::open(&root, "s").unwrap();
+    drop(store);
+    let mut restarted = Store::open(&root, "s", "test").unwrap();
     let loaded = restarted.load().unwrap();
     assert_eq!(seqs(&loaded), vec![1]);
     assert_eq!(loaded.cut_bytes, 10);
@@ -102,7 +105,8 @@ fn a_torn_tail_is_cut_before_anything_is_appended() {
     );
     assert_eq!(journal_bytes(&root).len(), whole);
     restarted.append(3, 1, &pause(2)).unwrap();
-    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    drop(restarted);
+    let loaded = Store::open(&root, "s", "test").unwrap().load().unwrap();
     assert_eq!(
         seqs(&loaded),
         vec![1, 2],
@@ -113,7 +117,7 @@ fn a_torn_tail_is_cut_before_anything_is_appended() {
 #[test]
 fn a_record_that_fails_its_checksum_ends_the_journal_and_is_set_aside() {
     let root = root("crc");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(1)).unwrap();
     store.append(2, 1, &pause(1)).unwrap();
     let first = journal_bytes(&root).len();
@@ -122,7 +126,8 @@ fn a_record_that_fails_its_checksum_ends_the_journal_and_is_set_aside() {
     let mut raw = journal_bytes(&root);
     raw[first + 12] ^= 0x40; // a bit of the second record's body
     std::fs::write(root.join("s/journal.bin"), &raw).unwrap();
-    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    drop(store);
+    let loaded = Store::open(&root, "s", "test").unwrap().load().unwrap();
     assert_eq!(seqs(&loaded), vec![1]);
     assert_eq!(loaded.quarantined.len(), 1, "{:?}", loaded.quarantined);
     let (aside, why) = &loaded.quarantined[0];
@@ -141,20 +146,22 @@ fn a_record_that_fails_its_checksum_ends_the_journal_and_is_set_aside() {
 #[test]
 fn records_of_an_older_generation_are_not_replayed() {
     let root = root("gen");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(1)).unwrap();
     store.append(2, 1, &pause(1)).unwrap();
     let before = journal_bytes(&root);
     store.snapshot(&snapshot(3)).unwrap();
     // As if the process died after the rename, before the truncation.
     std::fs::write(root.join("s/journal.bin"), &before).unwrap();
-    let mut restarted = Store::open(&root, "s").unwrap();
+    drop(store);
+    let mut restarted = Store::open(&root, "s", "test").unwrap();
     let loaded = restarted.load().unwrap();
     assert_eq!(loaded.saved.as_ref().unwrap().0.tick, 3);
     assert!(seqs(&loaded).is_empty(), "the snapshot already holds them");
     restarted.append(4, 1, &pause(2)).unwrap();
+    drop(restarted);
     assert_eq!(
-        seqs(&Store::open(&root, "s").unwrap().load().unwrap()),
+        seqs(&Store::open(&root, "s", "test").unwrap().load().unwrap()),
         vec![2]
     );
 }
@@ -162,14 +169,15 @@ fn records_of_an_older_generation_are_not_replayed() {
 #[test]
 fn a_refused_edit_is_not_replayed() {
     let root = root("refused");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(1)).unwrap();
     store.append(2, 1, &pause(1)).unwrap();
     store.append(2, 1, &pause(2)).unwrap();
     store.refused(2, 1).unwrap();
     store.append(3, 1, &pause(3)).unwrap();
+    drop(store);
     assert_eq!(
-        seqs(&Store::open(&root, "s").unwrap().load().unwrap()),
+        seqs(&Store::open(&root, "s", "test").unwrap().load().unwrap()),
         vec![1, 3]
     );
 }
@@ -179,14 +187,15 @@ fn a_refused_edit_is_not_replayed() {
 #[test]
 fn a_snapshot_that_does_not_read_is_set_aside_with_its_journal() {
     let root = root("badsnap");
-    let mut store = Store::open(&root, "s").unwrap();
+    let mut store = Store::open(&root, "s", "test").unwrap();
     store.snapshot(&snapshot(1)).unwrap();
     store.append(2, 1, &pause(1)).unwrap();
     let path = root.join("s/snapshot.bin");
     let mut raw = std::fs::read(&path).unwrap();
     raw[3] ^= 0xff;
     std::fs::write(&path, &raw).unwrap();
-    let mut restarted = Store::open(&root, "s").unwrap();
+    drop(store);
+    let mut restarted = Store::open(&root, "s", "test").unwrap();
     let loaded = restarted.load().unwrap();
     assert!(loaded.saved.is_none());
     assert_eq!(loaded.quarantined.len(), 2);
@@ -212,8 +221,41 @@ fn an_earlier_builds_files_still_read() {
     rec.extend_from_slice(&1u32.to_le_bytes());
     rec.extend_from_slice(&body);
     std::fs::write(root.join("s/journal.bin"), &rec).unwrap();
-    let loaded = Store::open(&root, "s").unwrap().load().unwrap();
+    let loaded = Store::open(&root, "s", "test").unwrap().load().unwrap();
     assert!(loaded.legacy_journal);
     assert_eq!(loaded.saved.as_ref().unwrap().0.tick, 5);
     assert_eq!(seqs(&loaded), vec![9]);
+}
+
+#[test]
+fn one_owner_at_a_time_and_the_next_has_the_next_epoch() {
+    let root = root("owner");
+    let mut store = Store::open(&root, "s", "a").unwrap();
+    store.snapshot(&snapshot(1)).unwrap();
+    let refused = match Store::open(&root, "s", "b") {
+        Err(e) => e,
+        Ok(_) => panic!("a second owner while the first holds it"),
+    };
+    assert_eq!(refused.kind(), io::ErrorKind::WouldBlock);
+    assert!(refused.to_string().contains("instance a"), "{refused}");
+    assert_eq!(
+        Store::tokens(&root, "s").unwrap(),
+        Some(("v".into(), "e".into())),
+        "the tokens read without taking the session"
+    );
+    drop(store);
+    let _b = Store::open(&root, "s", "b").unwrap();
+    let lock = std::fs::read_to_string(root.join("s/owner.lock")).unwrap();
+    assert!(
+        lock.starts_with("instance b") && lock.contains("epoch 2"),
+        "{lock}"
+    );
+    use std::os::unix::fs::PermissionsExt;
+    for name in ["snapshot.bin", "journal.bin", "access", "owner.lock"] {
+        let mode = std::fs::metadata(root.join("s").join(name))
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o077, 0, "{name} is private: {mode:o}");
+    }
 }
