@@ -1,19 +1,13 @@
 //! Tokens: how they are made and compared.
 
-use std::hash::{BuildHasher, Hasher};
-use std::time::Instant;
-
-/// A random token: 128 bits from two of std's randomly seeded hashers (each
-/// `RandomState` draws its keys from the OS), so no RNG crate is needed for
-/// the only random thing the server makes.
-pub fn random_token() -> String {
-    let mut out = String::new();
-    for _ in 0..2 {
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u128(Instant::now().elapsed().as_nanos());
-        out.push_str(&format!("{:016x}", h.finish()));
-    }
-    out
+/// A random token: 128 bits from the OS random generator (getrandom), as
+/// 32 hex digits. (std's hash seeds, used before, are not meant for
+/// secrets.)
+pub fn random_token() -> std::io::Result<String> {
+    let mut bytes = [0u8; 16];
+    getrandom::fill(&mut bytes)
+        .map_err(|e| std::io::Error::other(format!("the OS random generator: {e}")))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Whether `given` is `expected`, compared without an early exit, so the
@@ -25,4 +19,29 @@ pub fn tokens_match(given: &str, expected: &str) -> bool {
             .zip(expected.bytes())
             .fold(0u8, |acc, (x, y)| acc | (x ^ y))
             == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens_are_128_random_bits_in_hex() {
+        let tokens: std::collections::BTreeSet<String> =
+            (0..1000).map(|_| random_token().unwrap()).collect();
+        assert_eq!(tokens.len(), 1000, "no token repeats");
+        assert!(tokens.iter().all(|t| {
+            t.len() == 32
+                && t.bytes()
+                    .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+        }));
+    }
+
+    #[test]
+    fn tokens_match_only_themselves() {
+        assert!(tokens_match("abc", "abc"));
+        assert!(!tokens_match("abd", "abc"));
+        assert!(!tokens_match("ab", "abc"));
+        assert!(!tokens_match("", "abc"));
+    }
 }

@@ -102,8 +102,14 @@ impl SessionHandle {
                 session.save();
             }
         }
-        let viewer = viewer.unwrap_or_else(random_token);
-        let editor = editor.unwrap_or_else(random_token);
+        let viewer = match viewer {
+            Some(v) => v,
+            None => random_token()?,
+        };
+        let editor = match editor {
+            Some(e) => e,
+            None => random_token()?,
+        };
         session.tokens = (viewer.clone(), editor.clone());
         if !restored {
             // The journal starts from this empty session.
