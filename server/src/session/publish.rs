@@ -143,24 +143,21 @@ impl Session {
             .keyframe
             .as_ref()
             .is_none_or(|k| k.outgrown || rounds.saturating_sub(k.made_round) >= interval);
-        let delta_q = if stale {
-            None
-        } else {
-            f.keyframe.as_ref().and_then(|k| k.grid.quantize(&points))
-        };
-        let delta = match delta_q {
-            Some(q) => {
-                let data = {
-                    let k = f.keyframe.as_ref().expect("delta needs a keyframe");
-                    pool.install(|| codec::encode_delta(&q, &k.q, point_count, row, level))
-                };
-                let k = f.keyframe.as_ref().expect("delta needs a keyframe");
+        // The keyframe to code a delta against, and the points quantized in
+        // its grid (none if they left its box).
+        let base = f
+            .keyframe
+            .as_ref()
+            .filter(|_| !stale)
+            .and_then(|k| Some((k, k.grid.quantize(&points)?)));
+        let delta = match base {
+            Some((k, q)) => {
+                let data = pool.install(|| codec::encode_delta(&q, &k.q, point_count, row, level));
                 let outgrown = data.len() > k.data_len;
                 let bytes = particle_frame(f, common, pb::FrameKind::Delta, k.id, &k.grid, data);
-                f.keyframe
-                    .as_mut()
-                    .expect("delta needs a keyframe")
-                    .outgrown |= outgrown;
+                if outgrown && let Some(k) = f.keyframe.as_mut() {
+                    k.outgrown = true;
+                }
                 Some(bytes)
             }
             None => {
