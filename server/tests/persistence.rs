@@ -276,11 +276,11 @@ async fn a_created_session_moves_to_another_instance() -> Result<()> {
     assert!(a.child.wait()?.success());
 
     let mut b = serve_with(&dir, &["--no-demo"])?;
-    let (_, list) = http(
-        &b.addr,
-        &format!("GET /v1/sessions HTTP/1.0\r\nHost: {}\r\n\r\n", b.addr),
-    )?;
-    assert_eq!(list.trim(), "[]", "nothing runs until a client asks");
+    assert_eq!(
+        sessions_of(&b.addr)?,
+        "[]",
+        "nothing runs until a client asks"
+    );
     let c2 = Client::connect(&session_url(&b.addr, "atelier", "ed-a", "designer")).await?;
     let f = c2
         .welcome
