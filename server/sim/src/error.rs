@@ -26,10 +26,8 @@ pub type SpecResult<T> = std::result::Result<T, SpecError>;
 /// A malformed Weaving Information File.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum WifError {
-    #[error("WIF is not valid INI text: {0}")]
-    Syntax(String),
-    #[error("WIF section [{section}] is missing")]
-    MissingSection { section: String },
+    #[error("WIF [{section}]: {message}")]
+    Unreadable { section: String, message: String },
     #[error("WIF [{section}] {key}: {message}")]
     Bad {
         section: String,
@@ -41,6 +39,13 @@ pub enum WifError {
 }
 
 impl WifError {
+    pub(crate) fn unreadable(section: &str, message: impl Into<String>) -> WifError {
+        WifError::Unreadable {
+            section: section.to_owned(),
+            message: message.into(),
+        }
+    }
+
     pub(crate) fn bad(section: &str, key: &str, message: impl Into<String>) -> WifError {
         WifError::Bad {
             section: section.to_owned(),
@@ -70,6 +75,10 @@ pub enum CommandError {
     UnknownPin(u32),
     #[error("a cut needs at least two points")]
     CutTooShort,
+    #[error(
+        "the cut would cost over {max_work} crossing tests (a stroke folded on itself?); nothing was torn"
+    )]
+    CutTooCostly { max_work: u64 },
     #[error("state does not fit this fabric: {0}")]
     StateMismatch(String),
     #[error(transparent)]

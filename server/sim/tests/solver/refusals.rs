@@ -45,7 +45,8 @@ fn bad_commands_are_refused_with_nothing_changed() {
     assert_eq!(
         s.cut(&Cut {
             points: vec![Vec3::ZERO],
-            direction: None
+            direction: None,
+            max_work: None,
         }),
         Err(CommandError::CutTooShort)
     );

@@ -104,6 +104,7 @@ fn check_cut(points: &[(f64, f64)]) {
             .map(|&(x, y)| Vec3::new(x as f32, y as f32, 0.0))
             .collect(),
         direction: Some(Vec3::Z),
+        max_work: None,
     };
     let severed = s.cut(&cut).unwrap();
     let l = SPACING_M as f64;
@@ -197,6 +198,7 @@ fn a_torn_fabric_falls_apart_into_the_pieces_the_cut_implies() {
         .cut(&Cut {
             points: vec![Vec3::new(-0.05, y, 0.0), Vec3::new(0.2, y, 0.0)],
             direction: Some(Vec3::Z),
+            max_work: None,
         })
         .unwrap();
     assert!(
