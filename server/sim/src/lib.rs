@@ -45,7 +45,8 @@ macro_rules! simd_dispatch {
                 fn avx512($($arg: $ty),*) {
                     $imp($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx512f")
+                if $crate::simd::allows($crate::simd::Simd::Avx512)
+                    && std::arch::is_x86_feature_detected!("avx512f")
                     && std::arch::is_x86_feature_detected!("avx512vl")
                     && std::arch::is_x86_feature_detected!("avx512bw")
                     && std::arch::is_x86_feature_detected!("avx512dq")
@@ -53,7 +54,9 @@ macro_rules! simd_dispatch {
                     // SAFETY: the CPU supports these features, checked just above.
                     return unsafe { avx512($($arg),*) };
                 }
-                if std::arch::is_x86_feature_detected!("avx2") {
+                if $crate::simd::allows($crate::simd::Simd::Avx2)
+                    && std::arch::is_x86_feature_detected!("avx2")
+                {
                     // SAFETY: the CPU supports AVX2, checked just above, and
                     // `avx2` needs nothing else beyond the baseline target.
                     return unsafe { avx2($($arg),*) };
@@ -63,6 +66,8 @@ macro_rules! simd_dispatch {
         }
     };
 }
+
+pub mod simd;
 
 pub mod connectivity;
 pub mod cut;
@@ -95,4 +100,4 @@ pub use solver::{
 };
 pub use spec::{FabricSpec, Placement, StiffnessLine};
 pub use state::FabricState;
-pub use wif::parse_wif;
+pub use wif::{Drive, WifImport, WifWarning, import_wif, parse_wif};

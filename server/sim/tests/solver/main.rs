@@ -5,6 +5,7 @@
 
 mod refusals;
 mod rest;
+mod simd;
 mod state;
 mod tearing;
 mod wind;

@@ -145,10 +145,24 @@ fn crimp_survives_draping_over_a_sphere() {
             "{name}: the corners fell past the sphere's equator: {}",
             p.point(0, 0)
         );
+        // The collision pass puts each pair's midpoint a yarn diameter off
+        // the surface (its lower particle half a diameter), last in every
+        // substep: no midpoint is closer, and the middle, at rest under
+        // friction, sits exactly there (to f32 rounding at 6 cm).
+        let clearance = scene.colliders[0].thickness_m + s.spec().yarn_diameter_m;
+        let closest = (0..48)
+            .flat_map(|t| (0..48).map(move |s| (s, t)))
+            .map(|(s, t)| p.point(s, t).length() - 0.06)
+            .fold(f32::MAX, f32::min);
+        assert!(
+            closest >= clearance - 1e-6,
+            "{name}: a midpoint is {closest} m off the sphere, inside the {clearance} m clearance"
+        );
         let centre = p.point(24, 24);
         assert!(
-            (centre.length() - 0.06).abs() < 0.01,
-            "{name}: the middle rests on the sphere: {centre}"
+            (centre.length() - 0.06 - clearance).abs() < 1e-5,
+            "{name}: the middle rests {} m off the sphere, not at the {clearance} m clearance",
+            centre.length() - 0.06
         );
         let agreement = crimp_agreement(&s);
         assert!(

@@ -6,18 +6,13 @@
 //! A `CpuSolver` runs all of it around its own substeps. A `GpuSolver`
 //! keeps a `CpuSolver` as its host mirror that never steps: it runs the
 //! same start and end around the GPU's substeps, and reads what it uploads
-//! through the accessors at the end of this file, its whole seam with the
-//! CPU solver.
-
-use std::collections::BTreeMap;
+//! through the accessors in `mirror.rs`, its whole seam with the CPU
+//! solver.
 
 use super::*;
 use crate::connectivity::LinkId;
-use crate::params::SimParams;
 use crate::scene::{Scene, Wind};
-use crate::solver::lattice::{Lattice, TetherPlan};
-use crate::solver::{Model, PinId, StepReport};
-use crate::state::PinState;
+use crate::solver::StepReport;
 
 /// Ticks in a row a link must stay past its tear strain to break: 3 ticks
 /// (50 ms at 60 Hz) outlast the strain limiter's lag under a sudden gust,
@@ -160,6 +155,9 @@ impl CpuSolver {
             .iter()
             .copied()
             .filter(|c| c.validate().is_ok())
+            // The GPU's collider block holds this many; the CPU takes the
+            // same ones, so both backends see one scene.
+            .take(crate::scene::MAX_COLLIDERS)
             .collect();
         let tear = [
             self.spec.material.weft.tear_strain,
@@ -281,53 +279,4 @@ pub(in crate::solver) enum Rollback {
     TickStart,
     Checkpoint,
     Layout,
-}
-
-/// The GPU solver's view of its host mirror: what it uploads, and where
-/// the host's clock stands.
-impl CpuSolver {
-    pub(in crate::solver) fn model_kind(&self) -> Model {
-        self.model
-    }
-
-    pub(in crate::solver) fn sim_params(&self) -> &SimParams {
-        &self.params
-    }
-
-    /// The lattice: its layout, spring statics, gains and inverse masses.
-    pub(in crate::solver) fn lattice(&self) -> &Lattice {
-        &self.lattice
-    }
-
-    /// Where the particles are put when the GPU's positions are read back
-    /// (for a command that needs them, a save, an energy).
-    pub(in crate::solver) fn set_positions(&mut self, pos: Vec<f32>, prev: Vec<f32>) {
-        self.lattice.pos = pos;
-        self.lattice.prev = prev;
-    }
-
-    /// The tethers' plan and how many times it has been rebuilt (upload
-    /// it when the count moves).
-    pub(in crate::solver) fn tether_plan(&self) -> (&TetherPlan, u64) {
-        (&self.tether_plan, self.tether_plan_generation)
-    }
-
-    /// Pin ids in the order of the tethers' anchor indices.
-    pub(in crate::solver) fn tether_pins(&self) -> &[PinId] {
-        &self.tether_pins
-    }
-
-    pub(in crate::solver) fn pin_states(&self) -> &BTreeMap<PinId, PinState> {
-        &self.pins
-    }
-
-    /// Ticks run and simulated seconds, as the host counts them.
-    pub(in crate::solver) fn clock(&self) -> (u64, f64) {
-        (self.tick, self.time_s)
-    }
-
-    /// The rest layout, for a rollback past every checkpoint.
-    pub(in crate::solver) fn lay_out_again(&mut self) {
-        self.lay_out();
-    }
 }

@@ -2,6 +2,8 @@
 //! rows with rayon (in whatever rayon pool the caller runs it).
 
 mod host;
+#[cfg(feature = "gpu")]
+mod mirror;
 
 use std::collections::BTreeMap;
 
@@ -20,6 +22,7 @@ use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
 use crate::state::{FabricState, PinState, STATE_VERSION};
 
+#[cfg(feature = "gpu")]
 pub(super) use host::TickInputs;
 pub(super) use host::{Rollback, TickEnd};
 
@@ -516,10 +519,15 @@ impl Solver for CpuSolver {
 
     fn cut(&mut self, cut: &Cut) -> CommandResult<Vec<LinkId>> {
         cut.validate()?;
-        let blade = Blade::new(
+        let over = |e: crate::cut::OverBudget| CommandError::CutTooCostly {
+            max_work: e.max_work,
+        };
+        let mut blade = Blade::new(
             &cut.points,
             cut.direction.unwrap_or_else(|| self.mean_normal()),
-        );
+            cut.max_work.unwrap_or(crate::cut::MAX_CUT_WORK),
+        )
+        .map_err(over)?;
         let dims = self.dims();
         let mut severed = Vec::new();
         for dir in [LinkDir::Weft, LinkDir::Warp] {
@@ -532,7 +540,7 @@ impl Solver for CpuSolver {
                     };
                     if self.conn.get(link) {
                         let (p, q) = self.stretch_positions(link);
-                        if blade.severs(p, q) {
+                        if blade.severs(p, q).map_err(over)? {
                             severed.push(link);
                         }
                     }

@@ -22,7 +22,10 @@ pub(super) fn species_rows(buf: &mut [f32], dims: Dims) -> Vec<Vec<&mut [f32]>> 
 pub(super) fn transpose_in(rows: &[&mut [f32]], lanes: &mut Lanes, m: usize) {
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
-    if rows.len() == SWEEP_ROWS && std::arch::is_x86_feature_detected!("avx") {
+    if rows.len() == SWEEP_ROWS
+        && crate::simd::allows(crate::simd::Simd::Avx2)
+        && std::arch::is_x86_feature_detected!("avx")
+    {
         // SAFETY: the CPU has AVX, checked just above.
         done = unsafe { simd_transpose::rows_to_lanes(rows, lanes, m) };
     }
@@ -44,7 +47,10 @@ pub(super) fn transpose_in(rows: &[&mut [f32]], lanes: &mut Lanes, m: usize) {
 pub(super) fn transpose_out(rows: &mut [&mut [f32]], lanes: &Lanes, m: usize) {
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
-    if rows.len() == SWEEP_ROWS && std::arch::is_x86_feature_detected!("avx") {
+    if rows.len() == SWEEP_ROWS
+        && crate::simd::allows(crate::simd::Simd::Avx2)
+        && std::arch::is_x86_feature_detected!("avx")
+    {
         // SAFETY: the CPU has AVX, checked just above.
         done = unsafe { simd_transpose::lanes_to_rows(lanes, rows, m) };
     }
