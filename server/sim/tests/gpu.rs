@@ -205,6 +205,7 @@ fn script(s: &mut dyn Solver, dragged: PinId, tick: usize) -> (Option<Vec<LinkId
         s.cut(&Cut {
             points: vec![Vec3::new(0.03, 0.99, -0.2), Vec3::new(0.03, 0.90, -0.2)],
             direction: Some(Vec3::Z),
+            max_work: None,
         })
         .unwrap()
     });
@@ -219,10 +220,15 @@ const SCRIPT_TICKS: usize = 75;
 ///
 /// The tolerance is the CPU's own: this script is chaotic (contact, tears,
 /// turbulence), so a one-ULP change of a single coordinate on the CPU grows
-/// to centimetres by the end (measured: 3e-2 of the fabric's size). At
-/// every tick the backends must stay within 4× the largest spread so far
-/// (plus 1e-6). Tears and the cut must agree link for
-/// link while the two are still within 1e-4 (up to and including the cut).
+/// to centimetres by the end (2–5e-2 of the largest coordinate, ~1 m). The
+/// backends differ only where `sin` enters (calm ticks are bit-identical:
+/// `calm_ticks_are_bit_identical_on_llvmpipe`), by its last bits on every
+/// tick rather than one ULP once, so they may diverge somewhat faster: within
+/// 4× the largest spread so far at every tick (plus 1e-6; measured on
+/// llvmpipe: at most 3.25×, mid-run; 1.07× and 0.97× at the end). Tears and
+/// the cut must agree link for link while the two are still within 1e-4
+/// (up to and including the cut), and some must have torn in that window,
+/// so the check is not empty.
 #[test]
 fn six_hundred_substeps_with_pins_wind_colliders_and_a_cut_agree() {
     let Some(ctx) = gpu() else { return };
@@ -267,6 +273,21 @@ fn six_hundred_substeps_with_pins_wind_colliders_and_a_cut_agree() {
         eprintln!(
             "{model:?}: 600 substeps: worst relative gap {worst:.2e}; the CPU's own spread from one ULP {spread:.2e}; {torn} links torn alike"
         );
+        assert!(
+            torn > 0,
+            "{model:?}: no link tore while the backends were close"
+        );
+    }
+}
+
+/// Steady wind (no gusts or turbulence: no `sin`) and a sphere.
+fn calm() -> Scene {
+    Scene {
+        wind: Wind::steady(Vec3::new(0.0, 0.0, 0.8)),
+        colliders: vec![Collider::new(Shape::Sphere {
+            center: Vec3::new(0.05, 0.93, 0.045),
+            radius: 0.03,
+        })],
     }
 }
 
@@ -278,13 +299,7 @@ fn six_hundred_calm_substeps_agree_closely() {
     let Some(ctx) = gpu() else { return };
     for model in [Model::Pair, Model::Single] {
         let (mut cpu, mut gpu, dragged) = pair_of(&ctx, model, SimParams::default());
-        let calm = Scene {
-            wind: Wind::steady(Vec3::new(0.0, 0.0, 0.8)),
-            colliders: vec![Collider::new(Shape::Sphere {
-                center: Vec3::new(0.05, 0.93, 0.045),
-                radius: 0.03,
-            })],
-        };
+        let calm = calm();
         let mut worst = 0.0f64;
         for tick in 0..SCRIPT_TICKS {
             let target = Vec3::new(0.046, 1.0, -0.0002 * tick as f32);
@@ -295,6 +310,7 @@ fn six_hundred_calm_substeps_agree_closely() {
                 let cut = Cut {
                     points: vec![Vec3::new(0.03, 0.99, -0.2), Vec3::new(0.03, 0.95, -0.2)],
                     direction: Some(Vec3::Z),
+                    max_work: None,
                 };
                 let (a, b) = (cpu.cut(&cut).unwrap(), gpu.cut(&cut).unwrap());
                 assert!(!a.is_empty());
@@ -306,6 +322,55 @@ fn six_hundred_calm_substeps_agree_closely() {
         }
         eprintln!("{model:?}: 600 calm substeps: worst relative gap {worst:.2e}");
         assert!(worst <= 1e-4, "{model:?}: {worst:e} apart");
+    }
+}
+
+/// Where no `sin` enters (steady wind: no gusts, no turbulence), the
+/// backends compute the same operations in the same order, so on llvmpipe
+/// (no fused multiply-adds the CPU does not also make) they agree to the
+/// bit: every position of every tick, with pins, a dragged pin, a sphere
+/// and a cut. On another adapter the compiler may fuse differently and
+/// only the closeness above holds, so this is llvmpipe's test.
+#[test]
+fn calm_ticks_are_bit_identical_on_llvmpipe() {
+    let Some(ctx) = gpu() else { return };
+    if !ctx.adapter_name().contains("llvmpipe") {
+        eprintln!(
+            "skipped: bit identity is llvmpipe's ({})",
+            ctx.adapter_name()
+        );
+        return;
+    }
+    for model in [Model::Pair, Model::Single] {
+        let (mut cpu, mut gpu, dragged) = pair_of(&ctx, model, SimParams::default());
+        let calm = calm();
+        for tick in 0..120 {
+            let target = Vec3::new(0.046, 1.0, -0.0002 * tick as f32);
+            for s in [&mut cpu as &mut dyn Solver, &mut gpu] {
+                s.move_pin(dragged, target).unwrap();
+            }
+            if tick == 30 {
+                let cut = Cut::segment(Vec3::new(0.03, 0.99, -0.2), Vec3::new(0.03, 0.95, -0.2));
+                let cut = Cut {
+                    direction: Some(Vec3::Z),
+                    ..cut
+                };
+                assert_eq!(cpu.cut(&cut).unwrap(), gpu.cut(&cut).unwrap());
+            }
+            cpu.tick(&calm);
+            gpu.tick(&calm);
+            let bits = |s: &dyn Solver| -> Vec<u32> {
+                s.save().positions.iter().map(|p| p.to_bits()).collect()
+            };
+            let (c, g) = (bits(&cpu), bits(&gpu));
+            if let Some(i) = (0..c.len()).find(|&i| c[i] != g[i]) {
+                panic!(
+                    "{model:?}, tick {tick}: position component {i} differs: {} on the CPU, {} on the GPU",
+                    f32::from_bits(c[i]),
+                    f32::from_bits(g[i])
+                );
+            }
+        }
     }
 }
 

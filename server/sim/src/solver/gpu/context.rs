@@ -1,6 +1,7 @@
 //! One GPU device and its pipelines, shared by every fabric on it.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use thiserror::Error;
 
@@ -63,6 +64,8 @@ pub struct GpuContext {
     pub(super) timestamps: bool,
     pub(super) limits: wgpu::Limits,
     info: wgpu::AdapterInfo,
+    /// Set when the device is lost (a driver reset, a removed card).
+    lost: Arc<AtomicBool>,
 }
 
 impl GpuContext {
@@ -109,6 +112,10 @@ impl GpuContext {
             adapter: describe(&info),
             message: e.to_string(),
         })?;
+        let lost = Arc::new(AtomicBool::new(false));
+        let flag = lost.clone();
+        // wgpu 30 calls it for a driver's loss or `destroy`, not on drop.
+        device.set_device_lost_callback(move |_, _| flag.store(true, Ordering::SeqCst));
         let layout = layout::bind_group_layout(&device);
         let pipelines = Pipelines::new(&device, &layout);
         Ok(Arc::new(GpuContext {
@@ -119,7 +126,20 @@ impl GpuContext {
             timestamps,
             limits,
             info,
+            lost,
         }))
+    }
+
+    /// Whether the device was lost: nothing more runs on it.
+    pub fn is_lost(&self) -> bool {
+        self.lost.load(Ordering::SeqCst)
+    }
+
+    /// Destroys the device, as a driver reset would lose it (the server's
+    /// fault injection uses it to test what follows).
+    pub fn lose(&self) {
+        self.device.destroy();
+        self.lost.store(true, Ordering::SeqCst);
     }
 
     /// E.g. "NVIDIA H100 (discrete, Vulkan)".

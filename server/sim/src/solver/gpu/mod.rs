@@ -31,9 +31,13 @@ pub mod layout;
 mod buffers;
 #[cfg(feature = "gpu")]
 mod context;
+#[cfg(feature = "gpu")]
 mod encode;
+#[cfg(feature = "gpu")]
 mod readback;
+#[cfg(feature = "gpu")]
 mod solver;
+#[cfg(feature = "gpu")]
 mod upload;
 
 #[cfg(feature = "gpu")]
