@@ -112,6 +112,60 @@ fn bench_runs_the_gpu_backend_against_the_cpu_alongside() {
     );
 }
 
+/// `twill wif` prints a lenient file's drawdown and each of its warnings,
+/// writes the PNG, reads Latin-1, and refuses what has no reading by
+/// section and key with exit status 1.
+#[test]
+fn wif_prints_the_drawdown_and_warnings_and_refuses_by_section() {
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/sim/tests/data/wif");
+    let dir = std::env::temp_dir().join(format!("twill-wif-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let png = dir.join("over.png");
+    let (ok, stdout, stderr) = twill(&[
+        "wif",
+        &format!("{data}/over-counts.wif"),
+        "--png",
+        png.to_str().unwrap(),
+        "--cell",
+        "3",
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("6 ends × 6 picks, tie-up and treadling (3 warnings)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("warning: [WEAVING] Shafts: 4, but the file uses 6: read as 6"),
+        "{stdout}"
+    );
+    // A 3/3 twill: pick 1 lifts shafts 1-3, so ends 1-3 are up.
+    assert!(stdout.contains("\n###...\n.###..\n"), "{stdout}");
+    let decoded = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()))
+        .read_info()
+        .unwrap();
+    assert_eq!((decoded.info().width, decoded.info().height), (18, 18));
+
+    // The same file in Latin-1, with an accented note.
+    let mut latin = b"; tiss\xe9 par un m\xe9tier\n".to_vec();
+    latin.extend(std::fs::read(format!("{data}/over-counts.wif")).unwrap());
+    let latin_path = dir.join("latin.wif");
+    std::fs::write(&latin_path, latin).unwrap();
+    let (ok, stdout, stderr) = twill(&["wif", latin_path.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("warning: not UTF-8: read as Latin-1"),
+        "{stdout}"
+    );
+
+    let (ok, _, stderr) = twill(&["wif", &format!("{data}/no-drive.wif")]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("refused: WIF [TREADLING]: missing"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn demo_runs_for_a_simulated_second() {
     let (ok, stdout, stderr) = twill(&["demo", "--size", "16", "--seconds", "1"]);

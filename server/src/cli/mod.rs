@@ -5,10 +5,12 @@
 //! - `bench.rs`: `twill bench`, solver, tessellation and Rerun benchmarks;
 //! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
-//! - `render.rs`: `twill render`, pictures of a swatch at each scale.
+//! - `render.rs`: `twill render`, pictures of a swatch at each scale;
+//! - `wif.rs`: `twill wif`, a WIF file's drawdown and warnings.
 
 pub mod bake;
 pub mod bench;
 pub mod demo;
 pub mod export;
 pub mod render;
+pub mod wif;
