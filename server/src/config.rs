@@ -29,6 +29,46 @@ pub mod limits {
     pub const CONTROL_QUEUE: usize = 8192;
     /// Refusals in a row (rate limit, malformed) after which a client is disconnected.
     pub const MAX_REFUSALS_IN_A_ROW: u32 = 1000;
+    /// Bytes of acks, errors and events queued per client before it is
+    /// disconnected as too slow: 16 MiB holds several large edits' echoes
+    /// (a WIF is at most `MAX_MESSAGE_BYTES`) and bounds 256 slow clients
+    /// to 4 GiB at the very worst.
+    pub const CONTROL_QUEUE_BYTES: usize = 16 << 20;
+    /// Bytes of commands waiting for a session's tick (all its clients):
+    /// past it a command is refused as busy. 64 MiB is 64 full-size
+    /// messages, more than a session applies in a second.
+    pub const INBOX_BYTES: usize = 64 << 20;
+    /// Fabrics per session: a try-on scene has a garment's panels and a
+    /// few test swatches; each fabric's draft goes in every `Welcome`.
+    pub const MAX_FABRICS_PER_SESSION: u32 = 32;
+    /// Pins per fabric: both edges of the largest fabric (2 × 2048 weave
+    /// points) and then some for drags.
+    pub const MAX_PINS_PER_FABRIC: u32 = 8192;
+    /// Colliders per session: the GPU backend's collider block
+    /// (`twill_sim::scene::MAX_COLLIDERS`); both backends hold this one limit.
+    pub const MAX_COLLIDERS_PER_SESSION: u32 = twill_sim::scene::MAX_COLLIDERS as u32;
+    /// Cells of a fabric's weave repeat (ends × picks): 512 × 512 covers
+    /// jacquard-size WIF drafts; every `Welcome` carries each fabric's
+    /// repeat at a byte per cell.
+    pub const MAX_DRAFT_CELLS: u64 = 512 * 512;
+    /// Crossing tests one cut may cost (`twill_sim::cut::MAX_CUT_WORK`,
+    /// about a tick of one core); a costlier cut is refused, nothing torn.
+    pub const MAX_CUT_WORK: u64 = twill_sim::cut::MAX_CUT_WORK;
+    /// Links a session's cuts may visit per second (each cut visits every
+    /// link of its fabric, ~50 ns each on one core here: 2 M is a tenth
+    /// of a core). A cut is let through while the budget is positive and
+    /// may take it into debt, so a fabric of any size can be cut, just
+    /// not at 200 cuts a second.
+    pub const CUT_LINKS_PER_SECOND: u64 = 2_000_000;
+    /// Bytes one `.rrd` recording may grow to before it is stopped.
+    pub const MAX_RECORDING_BYTES: u64 = 1 << 30;
+    /// Open connections (HTTP and WebSocket) over the whole server.
+    pub const MAX_CONNECTIONS: u32 = 2048;
+    /// Seconds a client has to send its request headers.
+    pub const HEADER_READ_TIMEOUT_S: f32 = 10.0;
+    /// Seconds a WebSocket may stay silent (no message, no pong to our
+    /// pings, sent every third of it) before it is closed and its slot freed.
+    pub const IDLE_TIMEOUT_S: f32 = 60.0;
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,6 +83,18 @@ pub struct Limits {
     pub frame_queue: usize,
     pub control_queue: usize,
     pub max_refusals_in_a_row: u32,
+    pub control_queue_bytes: usize,
+    pub inbox_bytes: usize,
+    pub max_fabrics_per_session: u32,
+    pub max_pins_per_fabric: u32,
+    pub max_colliders_per_session: u32,
+    pub max_draft_cells: u64,
+    pub max_cut_work: u64,
+    pub cut_links_per_second: u64,
+    pub max_recording_bytes: u64,
+    pub max_connections: u32,
+    pub header_read_timeout_s: f32,
+    pub idle_timeout_s: f32,
 }
 
 impl Default for Limits {
@@ -58,7 +110,57 @@ impl Default for Limits {
             frame_queue: FRAME_QUEUE,
             control_queue: CONTROL_QUEUE,
             max_refusals_in_a_row: MAX_REFUSALS_IN_A_ROW,
+            control_queue_bytes: CONTROL_QUEUE_BYTES,
+            inbox_bytes: INBOX_BYTES,
+            max_fabrics_per_session: MAX_FABRICS_PER_SESSION,
+            max_pins_per_fabric: MAX_PINS_PER_FABRIC,
+            max_colliders_per_session: MAX_COLLIDERS_PER_SESSION,
+            max_draft_cells: MAX_DRAFT_CELLS,
+            max_cut_work: MAX_CUT_WORK,
+            cut_links_per_second: CUT_LINKS_PER_SECOND,
+            max_recording_bytes: MAX_RECORDING_BYTES,
+            max_connections: MAX_CONNECTIONS,
+            header_read_timeout_s: HEADER_READ_TIMEOUT_S,
+            idle_timeout_s: IDLE_TIMEOUT_S,
         }
+    }
+}
+
+impl Limits {
+    pub fn validate(&self) -> Result<()> {
+        if self.frame_queue == 0 || self.control_queue == 0 {
+            anyhow::bail!("limits.frame_queue and limits.control_queue must be at least 1");
+        }
+        if self.control_queue_bytes < 2 * self.max_message_bytes as usize {
+            anyhow::bail!(
+                "limits.control_queue_bytes = {} must hold two messages of limits.max_message_bytes",
+                self.control_queue_bytes
+            );
+        }
+        if self.inbox_bytes < self.max_message_bytes as usize {
+            anyhow::bail!("limits.inbox_bytes must hold one message of limits.max_message_bytes");
+        }
+        let colliders = twill_sim::scene::MAX_COLLIDERS as u32;
+        if self.max_colliders_per_session > colliders {
+            anyhow::bail!(
+                "limits.max_colliders_per_session = {} is over the {colliders} both backends hold",
+                self.max_colliders_per_session
+            );
+        }
+        if self.max_fabrics_per_session == 0 || self.max_connections == 0 {
+            anyhow::bail!(
+                "limits.max_fabrics_per_session and limits.max_connections must be at least 1"
+            );
+        }
+        for (name, s) in [
+            ("header_read_timeout_s", self.header_read_timeout_s),
+            ("idle_timeout_s", self.idle_timeout_s),
+        ] {
+            if !(s.is_finite() && (0.1..=86400.0).contains(&s)) {
+                anyhow::bail!("limits.{name} = {s} is outside 0.1..=86400 seconds");
+            }
+        }
+        Ok(())
     }
 }
 
@@ -80,6 +182,14 @@ pub struct RerunConfig {
     /// What is logged: geometry scale and colours (default panel mesh,
     /// colours by yarn, every tick).
     pub log: twill_rerun::Options,
+    /// Viewer URLs a client's `AttachRerun { connect_url }` may make the
+    /// server connect to, exactly as written (`"*"`: any). Default none: a
+    /// client cannot make the server open connections; the operator's
+    /// `--rerun connect:URL` is not affected.
+    pub allow_connect: Vec<String>,
+    /// Ports a client's `AttachRerun { serve_port }` may open on `bind`.
+    /// Default none: a client cannot open listeners.
+    pub allow_serve_ports: Vec<u16>,
 }
 
 impl Default for RerunConfig {
@@ -89,6 +199,8 @@ impl Default for RerunConfig {
             bind: "127.0.0.1".into(),
             memory_limit: "512MiB".into(),
             log: twill_rerun::Options::default(),
+            allow_connect: Vec::new(),
+            allow_serve_ports: Vec::new(),
         }
     }
 }
@@ -356,9 +468,7 @@ impl Config {
         if self.keyframe_interval_ticks == 0 {
             anyhow::bail!("keyframe_interval_ticks must be at least 1");
         }
-        if self.limits.frame_queue == 0 || self.limits.control_queue == 0 {
-            anyhow::bail!("limits.frame_queue and limits.control_queue must be at least 1");
-        }
+        self.limits.validate()?;
         if !(self.snapshot_interval_s.is_finite() && self.snapshot_interval_s >= 0.1) {
             anyhow::bail!(
                 "snapshot_interval_s = {} must be at least 0.1",

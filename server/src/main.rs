@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{bake, bench, demo, export, render};
+use cli::{bake, bench, demo, export, render, wif};
 
 #[derive(Parser)]
 #[command(
@@ -37,6 +37,9 @@ enum Command {
     Bake(bake::BakeArgs),
     /// Draw a denim swatch at the panel, yarn and fiber scales to PNG files.
     Render(render::RenderArgs),
+    /// Read a WIF file as the server would: its drawdown, how its picks
+    /// are driven, and each liberty it takes with the format.
+    Wif(wif::WifArgs),
 }
 
 fn main() -> Result<()> {
@@ -51,6 +54,7 @@ fn main() -> Result<()> {
         Command::Export(args) => export::run(args),
         Command::Render(args) => render::run(args),
         Command::Bake(args) => bake::run(args),
+        Command::Wif(args) => wif::run(args),
     }
 }
 

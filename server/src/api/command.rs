@@ -1,6 +1,7 @@
 //! [`Command`]: a client message that passed every check that needs no session state.
 
 use glam::Vec3;
+use twill_proto::v1 as pb;
 use twill_sim::{Collider, Cut, Draft, Edge, FabricSpec, Model, PinWhich, Wind};
 
 /// A pin command, checked.
@@ -22,13 +23,20 @@ pub struct CreateCmd {
     pub model: Model,
     pub spec: FabricSpec,
     pub pin_edge: Option<Edge>,
+    /// What reading its weave accepted leniently (for the Ack).
+    pub warnings: Vec<String>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum WeaveEdit {
     /// A new draft; `keep_colours`: the weave was generated (plain, twill...),
     /// so the fabric keeps its yarn colours.
-    Replace { draft: Draft, keep_colours: bool },
+    Replace {
+        draft: Draft,
+        keep_colours: bool,
+        /// What reading it accepted leniently (for the Ack).
+        warnings: Vec<String>,
+    },
     Region {
         s0: u32,
         t0: u32,
@@ -127,6 +135,18 @@ pub struct RerunAttach {
 
 impl Command {
     /// Whether a viewer may send it: only what changes its own stream.
+    /// What validating it read leniently, for its Ack.
+    pub fn warnings(&self) -> Vec<String> {
+        match self {
+            Command::CreateFabric(c) => c.warnings.clone(),
+            Command::EditWeave {
+                edit: WeaveEdit::Replace { warnings, .. },
+                ..
+            } => warnings.clone(),
+            _ => Vec::new(),
+        }
+    }
+
     pub fn viewer_may(&self) -> bool {
         matches!(
             self,
@@ -145,4 +165,14 @@ impl Command {
     pub fn is_journaled(&self) -> bool {
         self.is_shared() && !matches!(self, Command::AttachRerun(_) | Command::DetachRerun)
     }
+}
+
+/// [`Command::viewer_may`], told from the decoded message before it is
+/// validated (so a viewer's WIF is never parsed).
+pub fn viewer_may_send(msg: &pb::ClientMessage) -> bool {
+    use pb::client_message::Command as C;
+    matches!(
+        msg.command,
+        Some(C::Camera(_) | C::Subscribe(_) | C::Unsubscribe(_)) | None
+    )
 }

@@ -73,6 +73,9 @@ impl From<twill_sim::CommandError> for ApiError {
             E::OutOfRange { field, .. } => ApiError::range(field, message),
             E::UnknownPin(_) => ApiError::not_found("pin_id", message),
             E::CutTooShort => ApiError::invalid("cut.points", message),
+            E::CutTooCostly { .. } => {
+                ApiError::new(ErrorCode::LimitExceeded, "tear.cut.points", message)
+            }
             E::StateMismatch(_) => ApiError::new(ErrorCode::FailedPrecondition, "", message),
             E::Spec(s) => ApiError::invalid(s.field, s.message),
         }

@@ -61,6 +61,34 @@ pub fn draft_from_proto(d: &pb::Draft, field: &str) -> ApiResult<Draft> {
 /// A weave message as a draft; `base` gives the colours a generated weave
 /// keeps (the preset's).
 pub fn weave(w: &pb::Weave, base: &Draft, field: &str) -> ApiResult<Draft> {
+    weave_read(w, base, field).map(|(draft, _)| draft)
+}
+
+/// [`weave`], with what a lenient reading accepted (a WIF file's liberties,
+/// each `FIELD: [SECTION] key: what`).
+pub fn weave_read(w: &pb::Weave, base: &Draft, field: &str) -> ApiResult<(Draft, Vec<String>)> {
+    if known::<pb::WeaveKind>(w.kind, &format!("{field}.kind"))? == pb::WeaveKind::Wif {
+        if w.wif.len() > MAX_WIF_BYTES {
+            return Err(ApiError::new(
+                ErrorCode::TooLarge,
+                format!("{field}.wif"),
+                format!("WIF text over {MAX_WIF_BYTES} bytes"),
+            ));
+        }
+        let read = twill_sim::import_wif(&w.wif)
+            .map_err(|e| ApiError::invalid(format!("{field}.wif"), e.to_string()))?;
+        let warnings = read
+            .warnings
+            .iter()
+            .map(|x| format!("{field}.wif: {x}"))
+            .collect();
+        return Ok((read.draft, warnings));
+    }
+    generated(w, base, field).map(|d| (d, Vec::new()))
+}
+
+/// Every weave kind but WIF.
+fn generated(w: &pb::Weave, base: &Draft, field: &str) -> ApiResult<Draft> {
     let f = |k: &str| format!("{field}.{k}");
     let keep_colours = |mut d: Draft| {
         d.warp_colours = base.warp_colours.clone();
@@ -115,16 +143,7 @@ pub fn weave(w: &pb::Weave, base: &Draft, field: &str) -> ApiResult<Draft> {
                 .ok_or_else(|| ApiError::missing(f("custom")))?,
             &f("custom"),
         )?,
-        pb::WeaveKind::Wif => {
-            if w.wif.len() > MAX_WIF_BYTES {
-                return Err(ApiError::new(
-                    ErrorCode::TooLarge,
-                    f("wif"),
-                    format!("WIF text over {MAX_WIF_BYTES} bytes"),
-                ));
-            }
-            twill_sim::parse_wif(&w.wif).map_err(|e| ApiError::invalid(f("wif"), e.to_string()))?
-        }
+        pb::WeaveKind::Wif => unreachable!("weave_read reads WIF"),
         pb::WeaveKind::Ascii => keep_colours(
             Draft::from_ascii(&w.ascii).map_err(|e| ApiError::invalid(f("ascii"), e.message))?,
         ),
@@ -182,8 +201,9 @@ pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
         number(c.spacing_m, "create_fabric.spacing_m", 1e-4..=0.1)?
     };
     let mut spec = FabricSpec::panel(&preset, m, n, spacing);
+    let mut warnings = Vec::new();
     if let Some(w) = &c.weave {
-        spec.draft = weave(w, &preset.draft, "create_fabric.weave")?;
+        (spec.draft, warnings) = weave_read(w, &preset.draft, "create_fabric.weave")?;
     }
     if let Some(o) = &c.material {
         let mat = &mut spec.material;
@@ -240,5 +260,6 @@ pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
         model,
         spec,
         pin_edge: edge(c.pin_edge, "create_fabric.pin_edge")?,
+        warnings,
     })
 }

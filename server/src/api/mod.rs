@@ -26,13 +26,14 @@ use twill_proto::v1 as pb;
 
 pub use command::{
     Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach, RerunWhere, WeaveEdit,
+    viewer_may_send,
 };
 pub use convert::{
     collider_to_proto, draft_to_proto, encode, link_indices, links_from_indices, pin_which,
     vec3_to_proto, wind_to_proto,
 };
 pub use error::{ApiError, ApiResult};
-pub use fabric::{draft_from_proto, weave};
+pub use fabric::{draft_from_proto, weave, weave_read};
 pub use scene::{collider, wind};
 pub use validate::{MAX_VERTEX_BUDGET, validate};
 

@@ -140,7 +140,11 @@ fn tear(c: &pb::Tear) -> ApiResult<Command> {
             }
             Ok(Command::Cut {
                 fabric: c.fabric_id,
-                cut: Cut { points, direction },
+                cut: Cut {
+                    points,
+                    direction,
+                    max_work: None,
+                },
             })
         }
         pb::tear::How::Links(l) => Ok(Command::TearLinks {
@@ -158,10 +162,14 @@ fn edit_weave(c: &pb::EditWeave) -> ApiResult<Command> {
         .ok_or_else(|| ApiError::missing("edit_weave.edit"))?
     {
         // Colours of a replaced weave are kept by the session (it knows the old draft).
-        pb::edit_weave::Edit::Weave(w) => WeaveEdit::Replace {
-            draft: weave(w, &Draft::plain(), "edit_weave.weave")?,
-            keep_colours: !matches!(w.kind, k if k == pb::WeaveKind::Custom as i32 || k == pb::WeaveKind::Wif as i32),
-        },
+        pb::edit_weave::Edit::Weave(w) => {
+            let (draft, warnings) = weave_read(w, &Draft::plain(), "edit_weave.weave")?;
+            WeaveEdit::Replace {
+                draft,
+                keep_colours: !matches!(w.kind, k if k == pb::WeaveKind::Custom as i32 || k == pb::WeaveKind::Wif as i32),
+                warnings,
+            }
+        }
         pb::edit_weave::Edit::Region(r) => {
             if r.width == 0
                 || r.height == 0

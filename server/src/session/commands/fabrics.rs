@@ -14,6 +14,17 @@ impl Session {
     pub(super) fn create_fabric(&mut self, c: CreateCmd) -> Applied {
         let particles = particle_count(&c.spec, c.model);
         let limits = &self.ctx.config.limits;
+        if self.fabrics.len() >= limits.max_fabrics_per_session as usize {
+            return Err(ApiError::new(
+                ErrorCode::LimitExceeded,
+                "create_fabric",
+                format!(
+                    "this session has {} fabrics, the limit (limits.max_fabrics_per_session)",
+                    self.fabrics.len()
+                ),
+            ));
+        }
+        self.check_draft(&c.spec.draft, "create_fabric.weave")?;
         let in_session = self.particles();
         if in_session + particles > limits.max_particles_per_session {
             return Err(ApiError::new(
@@ -79,6 +90,9 @@ impl Session {
         })?;
         for c in self.clients.values_mut() {
             c.base.remove(&id);
+            if let Some(sub) = c.sub.as_mut() {
+                sub.except.remove(&id);
+            }
         }
         outcome(pb::Outcome {
             fabric_id: id,

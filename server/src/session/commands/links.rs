@@ -4,14 +4,18 @@ use twill_proto::v1 as pb;
 use twill_sim::{Cut, LinkId};
 
 use super::{Applied, outcome};
-use crate::api::{LinkIndices, encode, link_indices, links_from_indices};
+use crate::api::{ApiError, ApiResult, LinkIndices, encode, link_indices, links_from_indices};
 use crate::session::Session;
 
 impl Session {
     /// Cuts along a stroke: every link it crosses tears.
     pub(super) fn cut(&mut self, fabric: u32, cut: &Cut) -> Applied {
+        let max_work = self.ctx.config.limits.max_cut_work;
         let f = self.fabric(fabric, "tear.fabric_id")?;
-        let torn = f.solver.cut(cut)?;
+        let torn = f.solver.cut(&Cut {
+            max_work: Some(max_work),
+            ..cut.clone()
+        })?;
         let links = link_indices(&torn, f.m());
         self.link_edits(fabric, self.tick + 1, &torn, &[], false);
         outcome(pb::Outcome {
@@ -19,6 +23,34 @@ impl Session {
             torn: Some(links),
             ..Default::default()
         })
+    }
+
+    /// Takes a cut's cost, every link of its fabric, from the session's
+    /// budget (`limits.cut_links_per_second`, refilled continuously, up to
+    /// two seconds' worth); refused while the budget is spent.
+    pub(in crate::session) fn spend_on_cut(&mut self, fabric: u32) -> ApiResult<()> {
+        let Some(f) = self.fabrics.get(&fabric) else {
+            return Ok(()); // refused by name when applied
+        };
+        let spec = f.solver.spec();
+        let links = (2 * spec.warp_count * spec.weft_count) as f64;
+        let rate = self.ctx.config.limits.cut_links_per_second as f64;
+        let (left, since) = self.cut_budget;
+        let now = std::time::Instant::now();
+        let left = (left + (now - since).as_secs_f64() * rate).min(2.0 * rate);
+        if left <= 0.0 {
+            self.cut_budget = (left, now);
+            return Err(ApiError::new(
+                pb::ErrorCode::RateLimited,
+                "tear.cut",
+                format!(
+                    "cuts may visit {rate} links a second (limits.cut_links_per_second); this fabric has {links}: wait {:.2} s",
+                    -left / rate
+                ),
+            ));
+        }
+        self.cut_budget = (left - links, now);
+        Ok(())
     }
 
     /// Tells every client that links of `fabric` changed at `tick`.

@@ -14,7 +14,24 @@ use pb::ErrorCode;
 
 impl Session {
     pub(super) fn pin(&mut self, p: PinCmd) -> Applied {
+        let max = self.ctx.config.limits.max_pins_per_fabric as usize;
         let f = self.fabric(p.fabric, "pin.fabric_id")?;
+        let spec = f.solver.spec();
+        let adding = match p.edge {
+            Some(_) => spec.warp_count.max(spec.weft_count),
+            None => 1,
+        };
+        let pinned = f.solver.pins().len();
+        if pinned + adding > max {
+            return Err(ApiError::new(
+                ErrorCode::LimitExceeded,
+                "pin",
+                format!(
+                    "fabric {} has {pinned} pins; {adding} more would pass the limit of {max} (limits.max_pins_per_fabric)",
+                    p.fabric
+                ),
+            ));
+        }
         let ids = match p.edge {
             Some(edge) => f.solver.pin_edge(edge)?,
             None => {

@@ -28,9 +28,11 @@ impl Session {
         }
         let stream = twill_rerun::Stream::start(target.clone(), &self.name, attach.options)
             .map_err(|e| ApiError::new(ErrorCode::FailedPrecondition, field, e.to_string()))?;
-        let rerun = match &target {
-            twill_rerun::Target::Save { path } => path.display().to_string(),
-            t => t.viewer_url().unwrap_or_default(),
+        // A recording is named by its place under the state directory:
+        // clients learn nothing of the server's file system.
+        let rerun = match (&attach.target, &target) {
+            (api::RerunWhere::SaveFile(name), _) => format!("recordings/{}/{name}", self.name),
+            (_, t) => t.viewer_url().unwrap_or_default(),
         };
         tracing::info!(session = %self.name, rerun = %target, "rerun stream attached");
         self.set_rerun(Some(stream));
@@ -55,7 +57,27 @@ impl Session {
     fn rerun_target(&self, target: &api::RerunWhere) -> ApiResult<twill_rerun::Target> {
         let config = &self.ctx.config.rerun;
         Ok(match target {
-            api::RerunWhere::Connect(url) => twill_rerun::Target::Connect { url: url.clone() },
+            api::RerunWhere::Connect(url) => {
+                if !config.allow_connect.iter().any(|a| a == "*" || a == url) {
+                    return Err(ApiError::new(
+                        ErrorCode::PermissionDenied,
+                        "attach_rerun.connect_url",
+                        format!(
+                            "this server does not connect to {url:?}: it is not in rerun.allow_connect"
+                        ),
+                    ));
+                }
+                twill_rerun::Target::Connect { url: url.clone() }
+            }
+            api::RerunWhere::ServePort(port) if !config.allow_serve_ports.contains(port) => {
+                return Err(ApiError::new(
+                    ErrorCode::PermissionDenied,
+                    "attach_rerun.serve_port",
+                    format!(
+                        "this server does not open port {port}: it is not in rerun.allow_serve_ports"
+                    ),
+                ));
+            }
             api::RerunWhere::ServePort(port) => twill_rerun::Target::Serve {
                 addr: std::net::SocketAddr::new(
                     config.bind.parse().unwrap_or([127, 0, 0, 1].into()),
@@ -66,8 +88,17 @@ impl Session {
             },
             api::RerunWhere::SaveFile(name) => {
                 let dir = self.ctx.config.state_dir.as_ref().ok_or_else(|| ApiError::new(ErrorCode::FailedPrecondition, "attach_rerun.save_file", "this server keeps no files (start it with --state-dir to record .rrd files)"))?;
+                // Each session's recordings in a folder of its own.
+                let folder = dir.join("recordings").join(&self.name);
+                std::fs::create_dir_all(&folder).map_err(|e| {
+                    ApiError::new(
+                        ErrorCode::Internal,
+                        "attach_rerun.save_file",
+                        format!("the recordings folder could not be made: {e}"),
+                    )
+                })?;
                 twill_rerun::Target::Save {
-                    path: dir.join("recordings").join(name),
+                    path: folder.join(name),
                 }
             }
         })

@@ -14,6 +14,16 @@ impl Session {
     }
 
     pub(super) fn add_collider(&mut self, c: Collider) -> Applied {
+        let max = self.ctx.config.limits.max_colliders_per_session as usize;
+        if self.scene.colliders.len() >= max {
+            return Err(ApiError::new(
+                pb::ErrorCode::LimitExceeded,
+                "add_collider",
+                format!(
+                    "this session has {max} colliders, the limit (limits.max_colliders_per_session)"
+                ),
+            ));
+        }
         let id = self.next_collider;
         self.next_collider += 1;
         self.collider_ids.push(id);

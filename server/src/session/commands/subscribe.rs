@@ -57,6 +57,14 @@ impl Session {
     }
 
     pub(super) fn unsubscribe(&mut self, client: ClientId, fabrics: Vec<u32>) -> Applied {
+        // Only fabrics of the session: what a subscription keeps is bounded
+        // by the fabric count, whatever a client sends.
+        if let Some(bad) = fabrics.iter().find(|id| !self.fabrics.contains_key(id)) {
+            return Err(ApiError::not_found(
+                "unsubscribe.fabric_ids",
+                format!("no fabric {bad}"),
+            ));
+        }
         if let Some(c) = self.clients.get_mut(&client) {
             if fabrics.is_empty() {
                 c.sub = None;

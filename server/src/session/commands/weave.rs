@@ -8,6 +8,25 @@ use crate::session::Session;
 use twill_proto::v1 as pb;
 
 impl Session {
+    /// A draft within `limits.max_draft_cells` (every `Welcome` carries each
+    /// fabric's repeat, a byte a cell).
+    pub(super) fn check_draft(&self, draft: &Draft, field: &str) -> ApiResult<()> {
+        let cells = (draft.ends() * draft.picks()) as u64;
+        let max = self.ctx.config.limits.max_draft_cells;
+        if cells > max {
+            return Err(ApiError::new(
+                pb::ErrorCode::LimitExceeded,
+                field,
+                format!(
+                    "a {}×{} weave repeat has {cells} cells, over the limit of {max} (limits.max_draft_cells)",
+                    draft.ends(),
+                    draft.picks()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     pub(super) fn edit_weave(&mut self, fabric: u32, edit: WeaveEdit) -> Applied {
         let f = self.fabric(fabric, "edit_weave.fabric_id")?;
         let old = f.solver.spec().draft.clone();
@@ -15,6 +34,7 @@ impl Session {
             WeaveEdit::Replace {
                 mut draft,
                 keep_colours,
+                ..
             } => {
                 if keep_colours {
                     draft.warp_colours = old.warp_colours.clone();
@@ -30,6 +50,8 @@ impl Session {
                 warp_up,
             } => edit_region(&old, f.solver.spec(), s0, t0, width, height, &warp_up)?,
         };
+        self.check_draft(&draft, "edit_weave")?;
+        let f = self.fabric(fabric, "edit_weave.fabric_id")?;
         f.solver.set_draft(draft)?;
         f.topology += 1;
         outcome(pb::Outcome {
