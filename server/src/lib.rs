@@ -12,6 +12,7 @@ pub mod backend;
 pub mod config;
 pub mod context;
 pub mod demo;
+pub mod fault;
 pub mod geometry;
 pub mod metrics;
 pub mod priority;

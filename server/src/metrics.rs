@@ -31,6 +31,14 @@ pub struct Metrics {
     pub commands_accepted: Counter,
     pub commands_rejected: Counter,
     pub connections_refused: Counter,
+    /// Clients disconnected: too slow for their control queue, silent past
+    /// the idle timeout.
+    pub clients_too_slow: Counter,
+    pub clients_idle: Counter,
+    /// Session threads stopped by a panic or a lost GPU device.
+    pub session_failures: Counter,
+    /// Sessions that found their GPU device lost.
+    pub gpu_lost: Counter,
     /// Frames handed to Rerun streams, and those dropped because a stream's
     /// worker was still busy (a slow viewer or disk).
     pub rerun_frames: Counter,
@@ -47,6 +55,24 @@ impl Default for Metrics {
     fn default() -> Self {
         Metrics::new("twill")
     }
+}
+
+/// Buckets above 40 ms, where a tick has long overrun.
+const COARSE: [f64; 6] = [0.05, 0.1, 0.25, 0.5, 1.0, 2.5];
+
+/// Buckets of a tick's work and of the interval between ticks, seconds.
+fn tick_buckets() -> (Vec<f64>, Vec<f64>) {
+    // Half-millisecond buckets up to 40 ms, where ticks of any useful
+    // rate fall (a p50 or p99 read off doubling buckets could be off by
+    // a third of a 60 Hz tick), coarser beyond.
+    let work = [0.00025]
+        .into_iter()
+        .chain((1..80).map(|i| i as f64 * 0.0005))
+        .collect();
+    // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
+    // so a p99 within 2 ms of nominal can be read off), coarser beyond.
+    let fine = (10..80).map(|i| i as f64 * 0.0005).collect();
+    (work, fine)
 }
 
 impl Metrics {
@@ -74,16 +100,8 @@ impl Metrics {
                 instance.to_owned(),
             )]),
         );
-        // Half-millisecond buckets up to 40 ms, where ticks of any useful
-        // rate fall (a p50 or p99 read off doubling buckets could be off by
-        // a third of a 60 Hz tick), coarser beyond.
-        let coarse = [0.05, 0.1, 0.25, 0.5, 1.0, 2.5];
-        let work = [0.00025]
-            .into_iter()
-            .chain((1..80).map(|i| i as f64 * 0.0005));
-        // Half-millisecond buckets from 5 to 40 ms (a 60 Hz tick is 16.7 ms,
-        // so a p99 within 2 ms of nominal can be read off), coarser beyond.
-        let fine = (10..80).map(|i| i as f64 * 0.0005);
+        let (work, fine) = tick_buckets();
+        let coarse = COARSE;
         // Fields in the order they are registered (and exported).
         Metrics {
             rerun_frames: add(
@@ -120,13 +138,13 @@ impl Metrics {
                 &mut r,
                 "tick_duration_seconds",
                 "Wall time of a tick's work",
-                Histogram::new(work.chain(coarse)),
+                Histogram::new(work.into_iter().chain(coarse)),
             ),
             tick_interval: add_histogram(
                 &mut r,
                 "tick_interval_seconds",
                 "Wall time between consecutive tick starts",
-                Histogram::new(fine.chain(coarse)),
+                Histogram::new(fine.into_iter().chain(coarse)),
             ),
             frame_encode: add_histogram(
                 &mut r,
@@ -154,7 +172,27 @@ impl Metrics {
             connections_refused: add(
                 &mut r,
                 "connections_refused",
-                "WebSocket handshakes refused (token, origin, limits)",
+                "Connections and WebSocket handshakes refused (token, origin, limits)",
+            ),
+            clients_too_slow: add(
+                &mut r,
+                "clients_too_slow",
+                "Clients cut off: control queue full",
+            ),
+            session_failures: add(
+                &mut r,
+                "session_failures",
+                "Sessions stopped by a panic or a lost GPU",
+            ),
+            gpu_lost: add(
+                &mut r,
+                "gpu_lost",
+                "Sessions moved to the CPU: GPU device lost",
+            ),
+            clients_idle: add(
+                &mut r,
+                "clients_idle",
+                "Clients closed after the idle timeout",
             ),
             journal_failures: add(
                 &mut r,

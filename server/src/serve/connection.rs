@@ -3,7 +3,7 @@
 //! then frames).
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Result;
 use axum::extract::ws::{CloseFrame, Message, WebSocket};
@@ -11,7 +11,7 @@ use futures_util::{SinkExt, StreamExt};
 use twill_proto::v1 as pb;
 
 use crate::api::{self, ApiError};
-use crate::session::{ClientLink, Outgoing, ServerCtx, SessionHandle};
+use crate::session::{ClientLink, ControlRx, ControlTx, Outgoing, ServerCtx, SessionHandle};
 
 use pb::ErrorCode;
 
@@ -19,28 +19,6 @@ use super::*;
 
 fn error_bytes(e: &ApiError, seq: u32) -> axum::body::Bytes {
     api::encode(pb::server_message::Body::Error(e.to_proto(seq)))
-}
-
-/// A token bucket: `rate` per second, up to `burst` at once.
-struct Bucket {
-    tokens: f64,
-    rate: f64,
-    burst: f64,
-    last: Instant,
-}
-
-impl Bucket {
-    fn take(&mut self) -> bool {
-        let now = Instant::now();
-        self.tokens = (self.tokens + (now - self.last).as_secs_f64() * self.rate).min(self.burst);
-        self.last = now;
-        if self.tokens >= 1.0 {
-            self.tokens -= 1.0;
-            true
-        } else {
-            false
-        }
-    }
 }
 
 /// How the reader goes on after a message.
@@ -61,11 +39,17 @@ struct Reader {
     session: Arc<SessionHandle>,
     id: u32,
     role: pb::Role,
-    control_tx: tokio::sync::mpsc::Sender<Outgoing>,
-    bucket: Bucket,
+    control_tx: ControlTx,
+    /// This connection's, and its address's (shared across reconnects).
+    bucket: super::rate::Bucket,
+    shared: super::rate::Shared,
     /// Refused messages since the last accepted one.
     refusals: u32,
 }
+
+/// Messages larger than this are validated off the async runtime (a WIF
+/// draft or an ASCII weave is parsed there).
+const HEAVY_MESSAGE_BYTES: usize = 16 << 10;
 
 pub(super) async fn connection(
     socket: WebSocket,
@@ -73,6 +57,7 @@ pub(super) async fn connection(
     session: Arc<SessionHandle>,
     role: pb::Role,
     name: String,
+    peer: std::net::IpAddr,
 ) {
     let (mut sink, mut stream) = socket.split();
     let link = match session.join(name, role) {
@@ -95,15 +80,22 @@ pub(super) async fn connection(
         frames,
     } = link;
     let ctx = app.ctx.clone();
+    let mut killed = control.killed.clone();
     let writer = tokio::spawn(write_loop(sink, control, frames, ctx.clone()));
     let limits = &ctx.config.limits;
+    let idle = Duration::from_secs_f32(limits.idle_timeout_s);
     let mut reader = Reader {
-        bucket: Bucket {
-            tokens: limits.command_burst as f64,
-            rate: limits.commands_per_second as f64,
-            burst: limits.command_burst as f64,
-            last: Instant::now(),
-        },
+        bucket: super::rate::Bucket::new(
+            limits.commands_per_second as f64,
+            limits.command_burst as f64,
+        ),
+        shared: app.rates.bucket(
+            &session.name,
+            role,
+            peer,
+            super::rate::ADDRESS_SHARE * limits.commands_per_second as f64,
+            super::rate::ADDRESS_SHARE * limits.command_burst as f64,
+        ),
         ctx: ctx.clone(),
         session: session.clone(),
         id,
@@ -112,8 +104,26 @@ pub(super) async fn connection(
         refusals: 0,
     };
     let mut linger = false;
-    while let Some(msg) = stream.next().await {
-        match reader.on_message(msg) {
+    loop {
+        let next = tokio::select! {
+            biased;
+            // Killed (too slow): the writer closes; nothing more is read.
+            _ = killed.changed() => break,
+            next = tokio::time::timeout(idle, stream.next()) => next,
+        };
+        let msg = match next {
+            Ok(Some(msg)) => msg,
+            Ok(None) => break,
+            Err(_) => {
+                ctx.metrics.clients_idle.inc();
+                reader.control_tx.kill(format!(
+                    "idle: no message or pong for {} s (limits.idle_timeout_s)",
+                    limits.idle_timeout_s
+                ));
+                break;
+            }
+        };
+        match reader.on_message(msg).await {
             Flow::Next => {}
             Flow::Stop => break,
             Flow::StopAndLinger => {
@@ -135,9 +145,9 @@ pub(super) async fn connection(
 
 impl Reader {
     /// One WebSocket message: a binary one goes on to [`Reader::on_bytes`].
-    fn on_message(&mut self, msg: Result<Message, axum::Error>) -> Flow {
+    async fn on_message(&mut self, msg: Result<Message, axum::Error>) -> Flow {
         match msg {
-            Ok(Message::Binary(b)) => self.on_bytes(&b),
+            Ok(Message::Binary(b)) => self.on_bytes(b).await,
             Ok(Message::Text(_)) => self.refuse(
                 ApiError::new(
                     ErrorCode::Malformed,
@@ -164,9 +174,9 @@ impl Reader {
     }
 
     /// A binary message: the refusal limit, the size limit, the rate limit,
-    /// then decoding, validation and the role; what passes goes to the
-    /// session.
-    fn on_bytes(&mut self, bytes: &[u8]) -> Flow {
+    /// then decoding, the role (before any costly parsing), validation (off
+    /// the runtime for a large message) and the session's inbox.
+    async fn on_bytes(&mut self, bytes: axum::body::Bytes) -> Flow {
         let limits = &self.ctx.config.limits;
         if self.refusals >= limits.max_refusals_in_a_row {
             let reason = format!("{} refused messages in a row", self.refusals);
@@ -189,8 +199,8 @@ impl Reader {
             );
             return self.refuse(e, 0);
         }
-        if !self.bucket.take() {
-            let seq = api::decode(bytes).map(|m| m.seq).unwrap_or(0);
+        if !(self.bucket.take() && self.shared.lock().unwrap_or_else(|e| e.into_inner()).take()) {
+            let seq = api::decode(&bytes).map(|m| m.seq).unwrap_or(0);
             let e = ApiError::new(
                 ErrorCode::RateLimited,
                 "",
@@ -201,23 +211,43 @@ impl Reader {
             );
             return self.refuse(e, seq);
         }
-        let msg = match api::decode(bytes) {
+        let msg = match api::decode(&bytes) {
             Ok(m) => m,
             Err(e) => return self.refuse(e, 0),
         };
         let seq = msg.seq;
-        match api::validate(&msg) {
-            Ok(cmd) if self.role != pb::Role::Editor && !cmd.viewer_may() => {
-                let e = ApiError::new(
-                    ErrorCode::PermissionDenied,
-                    "",
-                    "this client joined with the viewer token: it may only subscribe and set its camera",
-                );
-                self.refuse(e, seq)
+        if self.role != pb::Role::Editor && !api::viewer_may_send(&msg) {
+            let e = ApiError::new(
+                ErrorCode::PermissionDenied,
+                "",
+                "this client joined with the viewer token: it may only subscribe and set its camera",
+            );
+            return self.refuse(e, seq);
+        }
+        let (msg, checked) = if bytes.len() > HEAVY_MESSAGE_BYTES {
+            match tokio::task::spawn_blocking(move || {
+                let checked = api::validate(&msg);
+                (msg, checked)
+            })
+            .await
+            {
+                Ok(done) => done,
+                Err(_) => {
+                    let e = ApiError::new(ErrorCode::Internal, "", "validation failed");
+                    return self.refuse(e, seq);
+                }
             }
-            Ok(cmd) => {
+        } else {
+            let checked = api::validate(&msg);
+            (msg, checked)
+        };
+        let cmd = match checked {
+            Ok(cmd) => cmd,
+            Err(e) => return self.refuse(e, seq),
+        };
+        match self.session.command(self.id, msg, cmd, bytes.len()) {
+            Ok(()) => {
                 self.refusals = 0;
-                self.session.command(self.id, msg, cmd);
                 Flow::Next
             }
             Err(e) => self.refuse(e, seq),
@@ -242,17 +272,35 @@ fn truncate(s: &str, max: usize) -> String {
     s.chars().take(max).collect()
 }
 
-/// The writing half: the control queue first, then frames.
+/// The writing half: the control queue first, then frames, and a ping
+/// every third of the idle timeout; a killed queue closes at once.
 async fn write_loop(
     mut sink: futures_util::stream::SplitSink<WebSocket, Message>,
-    mut control: tokio::sync::mpsc::Receiver<Outgoing>,
+    mut control: ControlRx,
     frames: Arc<crate::session::FrameQueue>,
     ctx: Arc<ServerCtx>,
 ) {
     let m = &ctx.metrics;
+    let mut killed = control.killed.clone();
+    let mut ping = tokio::time::interval(Duration::from_secs_f32(
+        ctx.config.limits.idle_timeout_s / 3.0,
+    ));
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    ping.tick().await;
     loop {
         tokio::select! {
             biased;
+            _ = killed.changed() => {
+                let reason = killed.borrow().clone().unwrap_or_default();
+                let closing = api::encode(pb::server_message::Body::Closing(pb::Closing {
+                    reason: reason.clone(),
+                }));
+                let quick = Duration::from_secs(1);
+                let _ = tokio::time::timeout(quick, sink.send(Message::Binary(closing))).await;
+                let close = Message::Close(Some(CloseFrame { code: 1008, reason: truncate(&reason, 120).into() }));
+                let _ = tokio::time::timeout(quick, sink.send(close)).await;
+                return;
+            }
             out = control.recv() => match out {
                 Some(Outgoing::Message(b)) => {
                     let n = b.len();
@@ -278,6 +326,11 @@ async fn write_loop(
                     }
                     m.frames_sent.inc();
                     m.bytes_out.inc_by(n as u64);
+                }
+            }
+            _ = ping.tick() => {
+                if !matches!(tokio::time::timeout(WRITE_TIMEOUT, sink.send(Message::Ping(Default::default()))).await, Ok(Ok(()))) {
+                    return;
                 }
             }
         }

@@ -8,10 +8,15 @@
 //! - `routes.rs`: the plain HTTP routes (health, metrics, session list and
 //!   creation, the landing page);
 //! - `ws.rs`: the WebSocket handshake (session, origin, token → role, room);
+//! - `listen.rs`: the accept loop (connection cap, header timeout, the
+//!   peer's address);
+//! - `rate.rs`: command rate limits per session, role and address;
 //! - `connection.rs`: one client's connection, its reader (size, rate
 //!   limit, decode, validate, role) and writer (control first, then frames).
 
 mod connection;
+mod listen;
+mod rate;
 mod routes;
 mod ws;
 
@@ -41,6 +46,7 @@ const WRITE_TIMEOUT: Duration = Duration::from_secs(10);
 struct App {
     ctx: Arc<ServerCtx>,
     sessions: RwLock<HashMap<String, Arc<SessionHandle>>>,
+    rates: rate::RateLimits,
 }
 
 /// Session names are path segments and directory names: 1..=64 of
@@ -53,13 +59,24 @@ pub fn valid_session_name(name: &str) -> bool {
 }
 
 impl App {
-    /// The session `name` if it runs here.
+    /// The session `name` if it runs here. One that stopped after a
+    /// failure is let go here (a saved one is restored by the caller).
     fn running(&self, name: &str) -> Option<Arc<SessionHandle>> {
-        self.sessions
+        let s = self
+            .sessions
             .read()
             .unwrap_or_else(|e| e.into_inner())
             .get(name)
-            .cloned()
+            .cloned()?;
+        if s.is_alive() {
+            return Some(s);
+        }
+        let mut sessions = self.sessions.write().unwrap_or_else(|e| e.into_inner());
+        if sessions.get(name).is_some_and(|s| !s.is_alive()) {
+            sessions.remove(name);
+            tracing::info!(session = name, "a failed session let go");
+        }
+        None
     }
 
     /// A saved session restored now (an instance taking over the sessions
@@ -207,6 +224,7 @@ pub async fn start(config: Config) -> Result<Running> {
     let app = Arc::new(App {
         ctx: ctx.clone(),
         sessions: RwLock::new(HashMap::new()),
+        rates: rate::RateLimits::default(),
     });
     let mut demo_tokens = None;
     if ctx.config.demo.enabled {
@@ -254,13 +272,7 @@ pub async fn start(config: Config) -> Result<Running> {
     };
     let router = router.with_state(app.clone());
     let (stop, stopped) = oneshot::channel::<()>();
-    let task = tokio::spawn(async move {
-        axum::serve(listener, router)
-            .with_graceful_shutdown(async move {
-                let _ = stopped.await;
-            })
-            .await
-    });
+    let task = tokio::spawn(listen::serve(listener, router, ctx.clone(), stopped));
     let base_url = ctx
         .config
         .public_url

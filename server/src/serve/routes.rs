@@ -29,6 +29,7 @@ pub(super) async fn sessions(State(app): State<Arc<App>>) -> impl IntoResponse {
         .read()
         .unwrap_or_else(|e| e.into_inner())
         .values()
+        .filter(|s| s.is_alive())
         .map(|s| {
             let path = twill_proto::ws_path(&s.name);
             let ws = match &app.ctx.config.public_url {
@@ -96,7 +97,7 @@ pub(super) async fn create_session(
             .into_response();
     }
     let mut sessions = app.sessions.write().unwrap_or_else(|e| e.into_inner());
-    if sessions.contains_key(&req.name) {
+    if sessions.get(&req.name).is_some_and(|s| s.is_alive()) {
         return (
             StatusCode::CONFLICT,
             format!("session {:?} exists\n", req.name),

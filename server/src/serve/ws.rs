@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use axum::extract::ws::WebSocketUpgrade;
-use axum::extract::{Path, Query, State};
+use axum::extract::{ConnectInfo, Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -53,6 +53,7 @@ pub(super) async fn ws(
     State(app): State<Arc<App>>,
     Path(session): Path<String>,
     Query(q): Query<WsQuery>,
+    ConnectInfo(peer): ConnectInfo<std::net::SocketAddr>,
     headers: HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> Response {
@@ -114,7 +115,7 @@ pub(super) async fn ws(
         .max_message_size(2 * max + 4096)
         .max_frame_size(2 * max + 4096)
         .on_upgrade(move |socket| {
-            tracing::Instrument::instrument(connection(socket, app, s, role, name), span)
+            tracing::Instrument::instrument(connection(socket, app, s, role, name, peer.ip()), span)
         })
 }
 
