@@ -122,7 +122,25 @@ impl Backend {
         }
     }
 
-    /// A new fabric on this backend.
+    /// Whether the GPU backend's device was lost: fabrics made from now on
+    /// are the CPU's ([`Backend::solver`]).
+    pub fn gpu_lost(&self) -> bool {
+        #[cfg(feature = "gpu")]
+        if let Some(gpu) = &self.gpu {
+            return gpu.is_lost();
+        }
+        false
+    }
+
+    /// Loses the GPU device on purpose (fault injection: `TWILL_FAULT=lose-gpu:N`).
+    pub fn lose_gpu(&self) {
+        #[cfg(feature = "gpu")]
+        if let Some(gpu) = &self.gpu {
+            gpu.lose();
+        }
+    }
+
+    /// A new fabric on this backend (on the CPU once the GPU device is lost).
     pub fn solver(
         &self,
         spec: FabricSpec,
@@ -130,7 +148,7 @@ impl Backend {
         params: SimParams,
     ) -> SpecResult<Box<dyn Solver>> {
         #[cfg(feature = "gpu")]
-        if let Some(gpu) = &self.gpu {
+        if let Some(gpu) = self.gpu.as_ref().filter(|g| !g.is_lost()) {
             return Ok(Box::new(twill_sim::GpuSolver::new(
                 Arc::clone(gpu),
                 spec,

@@ -7,7 +7,6 @@ use std::sync::Arc;
 
 use axum::body::Bytes;
 use glam::Vec3;
-use tokio::sync::mpsc;
 use twill_proto::v1 as pb;
 
 use crate::api::{self};
@@ -35,7 +34,7 @@ impl Subscription {
 pub(super) struct Client {
     pub(super) name: String,
     pub(super) role: pb::Role,
-    pub(super) control: mpsc::Sender<Outgoing>,
+    pub(super) control: ControlTx,
     pub(super) frames: Arc<FrameQueue>,
     pub(super) sub: Option<Subscription>,
     /// The keyframe id each fabric's deltas can be sent against.
@@ -103,10 +102,12 @@ impl Session {
             .collect();
         for id in dead {
             if let Some(c) = self.clients.remove(&id) {
-                // Tell it why, if the queue has room left at all.
-                let _ = c.control.try_send(Outgoing::Close(
-                    1008,
-                    "client too slow: control queue full".into(),
+                // Its queue is dropped unsent and its slot freed now.
+                self.ctx.metrics.clients_too_slow.inc();
+                c.control.kill(format!(
+                    "client too slow: its control queue passed {} messages or {} bytes",
+                    self.ctx.config.limits.control_queue,
+                    self.ctx.config.limits.control_queue_bytes
                 ));
                 self.announce_left(id, c);
             }
@@ -145,6 +146,11 @@ impl Session {
                 commands_per_second: l.commands_per_second,
                 command_burst: l.command_burst,
                 max_clients_per_session: l.max_clients_per_session,
+                max_fabrics_per_session: l.max_fabrics_per_session,
+                max_pins_per_fabric: l.max_pins_per_fabric,
+                max_colliders_per_session: l.max_colliders_per_session,
+                max_draft_cells: l.max_draft_cells,
+                idle_timeout_s: l.idle_timeout_s,
             }),
             server_version: env!("CARGO_PKG_VERSION").to_owned(),
         }

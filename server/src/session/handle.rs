@@ -1,12 +1,11 @@
 //! [`SessionHandle`]: the async side's handle on a session thread (spawn,
 //! the tokens' roles, joins and leaves, commands in).
 
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::mpsc::{Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-use tokio::sync::mpsc;
 use twill_proto::v1 as pb;
 
 use crate::api::{ApiError, ApiResult, Command};
@@ -25,6 +24,10 @@ pub struct SessionHandle {
     /// It was restored from saved state (rather than started empty).
     pub restored: bool,
     tx: Mutex<Sender<Inbound>>,
+    /// Bytes of commands on their way to the thread (the session's count).
+    inbox: Arc<AtomicUsize>,
+    /// False once the thread stopped after a failure.
+    alive: Arc<AtomicBool>,
     clients: Arc<AtomicU32>,
     next_client: AtomicU32,
     thread: Mutex<Option<JoinHandle<()>>>,
@@ -116,6 +119,7 @@ impl SessionHandle {
             session.save();
             for (msg, cmd) in setup {
                 session.handle(Inbound::Command {
+                    bytes: 0,
                     client: SERVER_CLIENT,
                     msg: Box::new(msg),
                     cmd,
@@ -123,6 +127,8 @@ impl SessionHandle {
             }
         }
         session.start_configured_rerun();
+        let inbox = session.inbox.clone();
+        let alive = session.alive.clone();
         let thread = std::thread::Builder::new()
             .name(format!("session-{name}"))
             .spawn(move || session.run())?;
@@ -133,6 +139,8 @@ impl SessionHandle {
             editor_token: editor,
             restored,
             tx: Mutex::new(tx),
+            inbox,
+            alive,
             clients,
             next_client: AtomicU32::new(1),
             thread: Mutex::new(Some(thread)),
@@ -157,6 +165,11 @@ impl SessionHandle {
         let _ = self.tx.lock().unwrap_or_else(|e| e.into_inner()).send(msg);
     }
 
+    /// Whether the session thread runs (it stops after a failure).
+    pub fn is_alive(&self) -> bool {
+        self.alive.load(Ordering::SeqCst)
+    }
+
     /// Whether a client would be refused for lack of room now.
     pub fn is_full(&self) -> bool {
         self.clients.load(Ordering::SeqCst) >= self.ctx.config.limits.max_clients_per_session
@@ -175,7 +188,7 @@ impl SessionHandle {
             ));
         }
         let id = self.next_client.fetch_add(1, Ordering::SeqCst);
-        let (control_tx, control) = mpsc::channel(limits.control_queue);
+        let (control_tx, control) = control_queue(limits.control_queue, limits.control_queue_bytes);
         let frames = Arc::new(FrameQueue::new(limits.frame_queue));
         self.ctx.metrics.clients.inc();
         self.send(Inbound::Join {
@@ -199,12 +212,34 @@ impl SessionHandle {
         self.send(Inbound::Leave { id });
     }
 
-    pub fn command(&self, client: ClientId, msg: pb::ClientMessage, cmd: Command) {
+    /// Sends a command of `bytes` on the wire to the session thread, or
+    /// refuses it while the session's inbox holds `limits.inbox_bytes`.
+    pub fn command(
+        &self,
+        client: ClientId,
+        msg: pb::ClientMessage,
+        cmd: Command,
+        bytes: usize,
+    ) -> ApiResult<()> {
+        let max = self.ctx.config.limits.inbox_bytes;
+        if self.inbox.fetch_add(bytes, Ordering::SeqCst) + bytes > max {
+            self.inbox.fetch_sub(bytes, Ordering::SeqCst);
+            return Err(ApiError::new(
+                ErrorCode::RateLimited,
+                "",
+                format!(
+                    "session {} is busy: {max} bytes of commands wait for its tick (limits.inbox_bytes); command dropped",
+                    self.name
+                ),
+            ));
+        }
         self.send(Inbound::Command {
             client,
             msg: Box::new(msg),
             cmd,
+            bytes,
         });
+        Ok(())
     }
 
     /// Waits for the session thread to finish its tick and close its clients

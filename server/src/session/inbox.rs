@@ -49,7 +49,16 @@ impl Session {
                     self.announce_left(id, c);
                 }
             }
-            Inbound::Command { client, msg, cmd } => self.command(client, msg, cmd),
+            Inbound::Command {
+                client,
+                msg,
+                cmd,
+                bytes,
+            } => {
+                self.inbox
+                    .fetch_sub(bytes, std::sync::atomic::Ordering::SeqCst);
+                self.command(client, msg, cmd)
+            }
         }
     }
 
@@ -58,8 +67,21 @@ impl Session {
     /// refused and nothing of it happens.
     fn command(&mut self, client: ClientId, msg: Box<pb::ClientMessage>, cmd: Command) {
         let shared = cmd.is_shared();
+        let warnings = cmd.warnings();
         let journaled = cmd.is_journaled() && self.store.is_some();
         let tick = self.tick + 1;
+        // Rate-limited by cost before anything is written: a replay never
+        // meets this (it applies what was accepted).
+        if let Command::Cut { fabric, .. } = &cmd
+            && let Err(e) = self.spend_on_cut(*fabric)
+        {
+            self.ctx.metrics.commands_rejected.inc();
+            self.send_to(
+                client,
+                encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
+            );
+            return;
+        }
         if journaled && let Err(e) = self.journal(client, &msg) {
             self.ctx.metrics.commands_rejected.inc();
             self.send_to(
@@ -68,13 +90,43 @@ impl Session {
             );
             return;
         }
-        match self.apply(client, cmd) {
+        let applied = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            if client != SERVER_CLIENT {
+                crate::fault::panic_at("apply");
+            }
+            self.apply(client, cmd)
+        }));
+        let applied = match applied {
+            Ok(a) => a,
+            Err(panic) => {
+                // Marked refused, so the restore replays around it; the
+                // session stops (what the panic left is not trusted).
+                if journaled {
+                    self.journal_refusal(client);
+                }
+                let e = ApiError::new(
+                    ErrorCode::Internal,
+                    "",
+                    format!(
+                        "the command failed inside the server ({}); nothing of it was kept",
+                        failure::panic_message(&*panic)
+                    ),
+                );
+                self.send_to(
+                    client,
+                    encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
+                );
+                std::panic::resume_unwind(panic);
+            }
+        };
+        match applied {
             Ok(outcome) => {
                 self.ctx.metrics.commands_accepted.inc();
                 let ack = pb::Ack {
                     seq: msg.seq,
                     tick,
                     outcome: outcome.clone(),
+                    warnings,
                 };
                 self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
                 if shared {

@@ -24,6 +24,7 @@ mod budget;
 mod clients;
 mod commands;
 mod fabric;
+mod failure;
 mod geometry_worker;
 mod handle;
 mod inbox;
@@ -47,7 +48,7 @@ use crate::store::Store;
 pub use crate::context::ServerCtx;
 pub use handle::SessionHandle;
 pub use offline::Offline;
-pub use queues::{ClientLink, FrameQueue, Inbound, Outgoing};
+pub use queues::{ClientLink, ControlRx, ControlTx, FrameQueue, Inbound, Outgoing, control_queue};
 
 use crate::api::{encode, link_indices, pin_which, vec3_to_proto};
 use budget::ParticleBudget;
@@ -91,6 +92,13 @@ struct Session {
     /// Wall time of the last tick's stepping, ms.
     step_ms: f32,
     rerun: Option<twill_rerun::Stream>,
+    /// Bytes of commands sent and not yet taken (`limits.inbox_bytes`).
+    inbox: Arc<std::sync::atomic::AtomicUsize>,
+    /// What cuts may still spend, in links (`limits.cut_links_per_second`),
+    /// as of when.
+    cut_budget: (f64, Instant),
+    /// Cleared when the session thread stops after a failure.
+    alive: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Session {
@@ -100,6 +108,10 @@ impl Session {
             ..SimParams::default()
         };
         let (geometry_tx, geometry_rx) = std::sync::mpsc::sync_channel(1);
+        let cut_budget = (
+            2.0 * ctx.config.limits.cut_links_per_second as f64,
+            Instant::now(),
+        );
         let worker_ctx = ctx.clone();
         // If the worker cannot start, geometry frames are counted as dropped.
         if let Err(e) = std::thread::Builder::new()
@@ -131,6 +143,9 @@ impl Session {
             time_s: 0.0,
             step_ms: 0.0,
             rerun: None,
+            inbox: Arc::default(),
+            cut_budget,
+            alive: Arc::new(std::sync::atomic::AtomicBool::new(true)),
         }
     }
 
@@ -175,7 +190,20 @@ impl Session {
             }
             last_start = Some(start);
 
-            self.tick_once(&mut inbox);
+            // A bug in a command or a solver (a panic) stops this session
+            // alone: its clients hear why, and a saved session comes back
+            // from its last good state on the next connection.
+            let ticked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.tick_once(&mut inbox)
+            }));
+            if let Err(panic) = ticked {
+                self.fail(&failure::panic_message(&*panic));
+                return;
+            }
+            if let Some(why) = self.device_lost() {
+                self.fail(&why);
+                return;
+            }
 
             let period = Duration::from_secs_f32(1.0 / self.params.rate_hz);
             let work = start.elapsed();
@@ -228,6 +256,7 @@ impl Session {
         // A paused session has nothing new for the recording.
         if stepped {
             self.record();
+            self.bound_recording();
         }
         self.reap();
         if self.store.is_some()

@@ -163,6 +163,7 @@ mod tests {
         };
         let cmd = crate::api::validate(&msg).unwrap();
         s.handle(Inbound::Command {
+            bytes: 0,
             client: SERVER_CLIENT,
             msg: Box::new(msg),
             cmd,

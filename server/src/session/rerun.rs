@@ -74,6 +74,27 @@ impl Session {
         }
     }
 
+    /// Ends a recording once its file passes `limits.max_recording_bytes`
+    /// (looked at once a second of ticks; the file is closed whole).
+    pub(super) fn bound_recording(&mut self) {
+        if !self
+            .tick
+            .is_multiple_of(self.params.rate_hz.max(1.0) as u64)
+        {
+            return;
+        }
+        let Some(twill_rerun::Target::Save { path }) = self.rerun.as_ref().map(|r| r.target())
+        else {
+            return;
+        };
+        let max = self.ctx.config.limits.max_recording_bytes;
+        let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        if size > max {
+            tracing::warn!(session = %self.name, file = %path.display(), size, max, "recording stopped: limits.max_recording_bytes");
+            self.set_rerun(None);
+        }
+    }
+
     /// The session as the Rerun stream logs it: owned copies.
     pub(super) fn rerun_record(&self) -> twill_rerun::TickRecord {
         let fabrics = self

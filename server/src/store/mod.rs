@@ -306,7 +306,7 @@ impl Store {
         }
         self.generation = generation;
         self.write_access(&snap.viewer_token, &snap.editor_token)?;
-        fault_point("snapshot-renamed");
+        crate::fault::abort_at("snapshot-renamed");
         self.truncate(0)
     }
 
@@ -546,23 +546,6 @@ fn read_legacy_journal(raw: &[u8]) -> Vec<Record> {
         at += 4 + len;
     }
     records
-}
-
-/// Fault injection for the crash tests: with `TWILL_FAULT=NAME:N` in the
-/// environment, the process aborts (as a crash would: no destructors, no
-/// flush) the `N`th time it passes the point `NAME`.
-fn fault_point(name: &str) {
-    static PASSES: AtomicU64 = AtomicU64::new(0);
-    let Ok(spec) = std::env::var("TWILL_FAULT") else {
-        return;
-    };
-    let Some((point, nth)) = spec.split_once(':') else {
-        return;
-    };
-    if point == name && nth.parse::<u64>().ok() == Some(PASSES.fetch_add(1, Ordering::SeqCst) + 1) {
-        eprintln!("twill: TWILL_FAULT={spec}: aborting at {name}");
-        std::process::abort();
-    }
 }
 
 #[cfg(test)]
