@@ -54,6 +54,8 @@ async function main() {
       const ack = await s.request(command);
       hooks.acks++;
       log(`✓ ${what} · tick ${ack.tick} · ${s.stats.latencyMs.toFixed(0)} ms`, "ok");
+      // What the server read leniently (a WIF file's liberties).
+      for (const w of ack.warnings) log(`  ⚠ ${w}`, "warn");
       return ack;
     } catch (e) {
       const msg = e instanceof Refused ? e.message : String(e);

@@ -6,7 +6,7 @@ import type { View, Scale } from "./view";
 
 export const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 
-export const log = (text: string, cls: "ok" | "err" | "ev" | "" = "") => {
+export const log = (text: string, cls: "ok" | "err" | "ev" | "warn" | "" = "") => {
   const li = document.createElement("li");
   li.textContent = text;
   if (cls) li.className = cls;
