@@ -647,3 +647,134 @@ async fn an_upgrade_without_the_token_restores_nothing() -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// A panic applying a command (a bug, injected by `TWILL_FAULT`) stops
+/// that session alone: the sender hears its command failed, every client
+/// gets `Closing` with the reason, and the next connection restores the
+/// session from its journal without the failed command (marked refused),
+/// its particle budget counted once. Before, the session thread died and
+/// left a session that accepted upgrades and never answered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_panicking_command_stops_its_session_which_restores() -> Result<()> {
+    let dir = state_dir("panic");
+    let config = config_file(&dir, 3600.0)?;
+    let mut command = twill(&dir, &config);
+    command.env("TWILL_FAULT", "apply:4").stderr(Stdio::null());
+    let s = spawn(&mut command)?;
+    let url = |name: &str| session_url(&s.addr, "demo", "ed", name);
+    let mut c = Client::connect(&url("a")).await?;
+    let mut watcher = Client::connect(&session_url(&s.addr, "demo", "vi", "w")).await?;
+    let demo = c.welcome.fabrics[0].fabric_id;
+    let before = c.welcome.fabrics[0].pins.len();
+    let kept = pin_row(&mut c, demo, 0..3).await?;
+    let e = c
+        .request(cmd::pin(demo, 3, 15, None))
+        .await?
+        .err()
+        .context("the panicking command was acked")?;
+    assert_eq!(e.code, pb::ErrorCode::Internal as i32, "{e:?}");
+    assert!(e.message.contains("failed inside the server"), "{e:?}");
+    let (code, reason) = c.closed().await?;
+    assert_eq!(code, 1011, "{reason}");
+    assert!(reason.contains("stopped"), "{reason}");
+    let mut told = false;
+    while let Ok(m) = watcher.next().await {
+        if let Some(Body::Closing(cl)) = m.body {
+            assert!(cl.reason.contains("restore"), "{cl:?}");
+            told = true;
+            break;
+        }
+    }
+    assert!(told, "the watcher was not told");
+
+    let mut c = Client::connect(&url("b")).await?;
+    let pins: Vec<(u32, u32)> = c.welcome.fabrics[0]
+        .pins
+        .iter()
+        .map(|p| (p.s, p.t))
+        .collect();
+    assert_eq!(pins.len(), before + kept.len(), "{pins:?}");
+    assert!(
+        !pins.contains(&(3, 15)),
+        "the failed command was kept: {pins:?}"
+    );
+    c.ok(cmd::subscribe_all(60.0)).await?;
+    c.next_frame(demo).await?;
+    let (_, metrics) = http(
+        &s.addr,
+        &format!("GET /metrics HTTP/1.0\r\nHost: {}\r\n\r\n", s.addr),
+    )?;
+    let value = |name: &str| {
+        metrics
+            .lines()
+            .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse::<f64>().ok())
+    };
+    assert_eq!(
+        value("twill_session_failures_total"),
+        Some(1.0),
+        "{metrics}"
+    );
+    // The demo's 16² pair fabric, counted once: the failed session's
+    // budget went back.
+    assert_eq!(
+        value("twill_particles"),
+        Some(2.0 * 16.0 * 16.0),
+        "{metrics}"
+    );
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// The GPU device lost mid-run (destroyed by `TWILL_FAULT=lose-gpu:N`, as
+/// a driver reset would): the session stops with `Closing` naming it, and
+/// the next connection restores it from its snapshot and journal on the
+/// CPU, the acked pins kept. Needs a Vulkan adapter (llvmpipe will do);
+/// skipped without one unless `TWILL_REQUIRE_GPU` is set.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lost_gpu_device_moves_the_session_to_the_cpu() -> Result<()> {
+    let dir = state_dir("gpu-lost");
+    let config = config_file(&dir, 3600.0)?;
+    let mut command = twill(&dir, &config);
+    command
+        .args(["--backend", "gpu"])
+        .env("TWILL_FAULT", "lose-gpu:90")
+        .stderr(Stdio::null());
+    let s = match spawn(&mut command) {
+        Ok(s) => s,
+        Err(e) if std::env::var_os("TWILL_REQUIRE_GPU").is_none() => {
+            eprintln!("skipped: no GPU backend here ({e:#})");
+            return Ok(());
+        }
+        Err(e) => return Err(e),
+    };
+    let url = |name: &str| session_url(&s.addr, "demo", "ed", name);
+    let mut c = Client::connect(&url("a")).await?;
+    let demo = c.welcome.fabrics[0].fabric_id;
+    let before = c.welcome.fabrics[0].pins.len();
+    let kept = pin_row(&mut c, demo, 0..2).await?;
+    let mut closing = None;
+    while let Ok(m) = c.next().await {
+        if let Some(Body::Closing(cl)) = m.body {
+            closing = Some(cl.reason);
+            break;
+        }
+    }
+    let reason = closing.context("no Closing after the device was lost")?;
+    assert!(reason.contains("GPU device was lost"), "{reason}");
+
+    let mut c = Client::connect(&url("b")).await?;
+    assert_eq!(c.welcome.fabrics[0].pins.len(), before + kept.len());
+    c.ok(cmd::subscribe_all(60.0)).await?;
+    let first = c.next_frame(demo).await?;
+    let later = c.frame_at(demo, first + 30).await?;
+    assert!(later >= first + 30);
+    let (_, metrics) = http(
+        &s.addr,
+        &format!("GET /metrics HTTP/1.0\r\nHost: {}\r\n\r\n", s.addr),
+    )?;
+    assert!(metrics.contains("twill_gpu_lost_total 1"), "{metrics}");
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail, ensure};
 use serde_json::Value;
-use twill_client::Command;
+use twill_client::{Client, Command};
 use twill_e2e::*;
 use twill_proto::v1 as pb;
 
@@ -281,6 +281,8 @@ async fn a_stalled_viewer_does_not_touch_the_tick() -> Result<()> {
     // 64²: the tick has room to spare on two cores, so a lower tick count
     // means the tick waited, not that the cores were busy.
     config.demo.size = 64;
+    // Clients reach only the viewers the operator lists.
+    config.rerun.allow_connect = vec![format!("rerun+http://127.0.0.1:{port}/proxy")];
     let server = start(config).await?;
     let mut editor = editor(&server, "engineer").await?;
     sleep(1.0).await;
@@ -320,23 +322,16 @@ async fn a_stalled_viewer_does_not_touch_the_tick() -> Result<()> {
     server.shutdown().await
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
-    let _serial = SERIAL.lock().await;
-    let d = temp("api");
-    let mut config = config();
-    config.state_dir = Some(d.clone());
-    let server = start(config).await?;
-    let mut editor = editor(&server, "engineer").await?;
-    let mut viewer = viewer(&server, "guest").await?;
-    let save = |name: &str| {
-        Command::AttachRerun(pb::AttachRerun {
-            target: Some(pb::attach_rerun::Target::SaveFile(name.into())),
-            color_by_strain: true,
-            ..Default::default()
-        })
-    };
-
+/// What `AttachRerun` refuses, each by field: a viewer's, bad file names,
+/// a port out of range, a bad URL, and (without the operator's
+/// allow-lists) a connect_url or serve_port not listed; a detach with no
+/// stream.
+async fn attaches_refused_by_name(
+    editor: &mut Client,
+    viewer: &mut Client,
+    save: &impl Fn(&str) -> Command,
+    port: u16,
+) -> Result<()> {
     // Viewers may not; bad names and ports are named.
     let e = viewer
         .request(save("x.rrd"))
@@ -378,23 +373,84 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
         .err()
         .context("bad url")?;
     ensure!(e.field == "attach_rerun.connect_url", "{e:?}");
+    // Without the operator's allow-list a client may neither make the
+    // server connect out nor open a listener.
+    let e = editor
+        .request(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ConnectUrl(
+                "rerun+http://127.0.0.1:9/proxy".into(),
+            )),
+            ..Default::default()
+        }))
+        .await?
+        .err()
+        .context("a connect_url off the allow-list was accepted")?;
+    ensure!(
+        e.code == pb::ErrorCode::PermissionDenied as i32
+            && e.field == "attach_rerun.connect_url"
+            && e.message.contains("rerun.allow_connect"),
+        "{e:?}"
+    );
+    let e = editor
+        .request(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::ServePort(if port == 40_000 {
+                40_001
+            } else {
+                40_000
+            })),
+            ..Default::default()
+        }))
+        .await?
+        .err()
+        .context("a serve_port off the allow-list was accepted")?;
+    ensure!(
+        e.code == pb::ErrorCode::PermissionDenied as i32
+            && e.field == "attach_rerun.serve_port"
+            && e.message.contains("rerun.allow_serve_ports"),
+        "{e:?}"
+    );
     let e = editor
         .request(Command::DetachRerun(pb::DetachRerun {}))
         .await?
         .err()
         .context("detach with no stream")?;
     ensure!(e.code == pb::ErrorCode::FailedPrecondition as i32, "{e:?}");
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
+    let _serial = SERIAL.lock().await;
+    let d = temp("api");
+    let mut config = config();
+    config.state_dir = Some(d.clone());
+    // A port the operator allows clients to serve on, but which is taken.
+    let taken = TcpListener::bind("127.0.0.1:0")?;
+    let port = taken.local_addr()?.port();
+    config.rerun.allow_serve_ports = vec![port];
+    let server = start(config).await?;
+    let mut editor = editor(&server, "engineer").await?;
+    let mut viewer = viewer(&server, "guest").await?;
+    let save = |name: &str| {
+        Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::SaveFile(name.into())),
+            color_by_strain: true,
+            ..Default::default()
+        })
+    };
+
+    attaches_refused_by_name(&mut editor, &mut viewer, &save, port).await?;
 
     let ack = editor.ok(save("inspect.rrd")).await?;
-    let path = d.join("recordings/inspect.rrd");
+    // In the session's own folder, named to the client without the
+    // server's absolute path.
+    let path = d.join("recordings/demo/inspect.rrd");
     ensure!(
-        ack.outcome.as_ref().map(|o| o.rerun.as_str()) == Some(path.to_str().unwrap()),
+        ack.outcome.as_ref().map(|o| o.rerun.as_str()) == Some("recordings/demo/inspect.rrd"),
         "{ack:?}"
     );
     // A replacement that cannot start (its port is taken) is refused, naming
     // the port, and leaves the recording running (the detach below finds it).
-    let taken = TcpListener::bind("127.0.0.1:0")?;
-    let port = taken.local_addr()?.port();
     let e = editor
         .request(Command::AttachRerun(pb::AttachRerun {
             target: Some(pb::attach_rerun::Target::ServePort(port as u32)),
@@ -431,6 +487,60 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
         last <= detached.tick,
         "nothing logged after the detach: {last} > {}",
         detached.tick
+    );
+    let out = Process::new(rerun_cli()?)
+        .args(["rrd", "verify"])
+        .arg(&path)
+        .output()?;
+    if !out.status.success() {
+        bail!("rerun rrd verify: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    server.shutdown().await
+}
+
+/// A recording stops at `limits.max_recording_bytes`: the file stops
+/// growing near the limit, stays a whole recording the CLI verifies, and
+/// the session has no stream left to detach.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recording_stops_at_its_size_limit() -> Result<()> {
+    let _serial = SERIAL.lock().await;
+    let d = temp("size");
+    let mut config = config();
+    config.state_dir = Some(d.clone());
+    config.limits.max_recording_bytes = 2 << 20;
+    let server = start(config).await?;
+    let mut editor = editor(&server, "engineer").await?;
+    editor
+        .ok(Command::AttachRerun(pb::AttachRerun {
+            target: Some(pb::attach_rerun::Target::SaveFile("big.rrd".into())),
+            ..Default::default()
+        }))
+        .await?;
+    let path = d.join("recordings/demo/big.rrd");
+    // The 16² demo with its mesh logs tens of kB a frame: past 2 MiB within
+    // seconds; the limit is looked at once a second.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while metric(&server.metrics(), "twill_rerun_streams") > 0.0 {
+        ensure!(Instant::now() < deadline, "the recording never stopped");
+        sleep(0.25).await;
+    }
+    let e = editor
+        .request(Command::DetachRerun(pb::DetachRerun {}))
+        .await?
+        .err()
+        .context("a stream was left to detach")?;
+    ensure!(e.code == pb::ErrorCode::FailedPrecondition as i32, "{e:?}");
+    let size = std::fs::metadata(&path)?.len();
+    sleep(1.5).await;
+    ensure!(
+        std::fs::metadata(&path)?.len() == size,
+        "the file grew after the stream stopped"
+    );
+    eprintln!("a 2 MiB recording limit: the file stopped at {size} bytes");
+    // Past the limit by at most a second of frames (the check's period).
+    ensure!(
+        size > 2 << 20 && size < 8 << 20,
+        "stopped at {size} bytes for a 2 MiB limit"
     );
     let out = Process::new(rerun_cli()?)
         .args(["rrd", "verify"])

@@ -19,6 +19,10 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
         .to_owned();
     let mut config = config();
     config.demo.size = 24;
+    // The watcher below reads nothing while the browser works (a minute
+    // or two on a busy machine), so it answers no pings; a client that
+    // silent is idle by the server's rule, closed after idle_timeout_s.
+    config.limits.idle_timeout_s = 900.0;
     ensure!(
         config.web_root.join("index.html").is_file(),
         "the viewer is not built: scripts/test builds it (npm run build in clients/web)"

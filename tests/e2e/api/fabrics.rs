@@ -51,6 +51,21 @@ async fn welcome_carries_the_demo_session_and_frames_decode() -> Result<()> {
     .await
 }
 
+/// How far a pinned point may read from its target in the last frame: the
+/// frame's quantization error (half a grid step per axis, the proto's
+/// bound) plus what the solver's pin holds to (1e-5 m) and f32 rounding
+/// (1e-6 m). A pin that slipped a tenth of a millimetre fails it.
+fn pin_bound(c: &twill_client::Client, fabric: u32) -> f32 {
+    let f = c.fabrics[&fabric].last_frame.as_ref().expect("a frame");
+    let (lo, hi) = (
+        f.grid_min.unwrap_or_default(),
+        f.grid_max.unwrap_or_default(),
+    );
+    let half = |a: f32, b: f32| (b - a) / 131_070.0;
+    let q = (half(lo.x, hi.x).powi(2) + half(lo.y, hi.y).powi(2) + half(lo.z, hi.z).powi(2)).sqrt();
+    q + 1e-5 + 1e-6
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pins_hold_move_and_release() -> Result<()> {
     within(90, async {
@@ -80,9 +95,10 @@ async fn pins_hold_move_and_release() -> Result<()> {
         let pin = ack.outcome.unwrap().pin_ids[0];
         c.frame_at(id, ack.tick + 30).await?;
         let p = c.fabrics[&id].point(0, M - 1).unwrap();
+        let bound = pin_bound(&c, id);
         assert!(
-            dist(p, target) < 2e-3,
-            "the pinned corner is at {p:?}, not {target:?}"
+            dist(p, target) <= bound,
+            "the pinned corner is at {p:?}, not {target:?} (bound {bound:e} m)"
         );
         let frame = c.fabrics[&id].last_frame.clone().unwrap();
         assert!(
@@ -103,9 +119,10 @@ async fn pins_hold_move_and_release() -> Result<()> {
             .await?;
         c.frame_at(id, ack.tick + 30).await?;
         let p = c.fabrics[&id].point(0, M - 1).unwrap();
+        let bound = pin_bound(&c, id);
         assert!(
-            dist(p, moved) < 2e-3,
-            "the dragged corner is at {p:?}, not {moved:?}"
+            dist(p, moved) <= bound,
+            "the dragged corner is at {p:?}, not {moved:?} (bound {bound:e} m)"
         );
 
         // Released, it falls back below the pin.
@@ -247,4 +264,103 @@ async fn cut_and_reset(config: twill_server::config::Config) -> Result<()> {
         server.shutdown().await
     })
     .await
+}
+
+/// Every weave kind through the API, each drawdown against one written out
+/// here by hand (rows are picks, `1` warp up).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_weave_kind_reaches_the_fabric() -> Result<()> {
+    within(60, async {
+        let server = start(config()).await?;
+        let mut c = editor(&server, "weaver").await?;
+        let wif = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../server/sim/tests/data/wif/over-counts.wif"
+        ))?;
+        let cases: Vec<(&str, pb::Weave, Vec<&str>)> = vec![
+            (
+                "satin, 5 shafts, move 2",
+                pb::Weave {
+                    kind: pb::WeaveKind::Satin as i32,
+                    shafts: 5,
+                    r#move: 2,
+                    ..Default::default()
+                },
+                vec!["10000", "00100", "00001", "01000", "00010"],
+            ),
+            (
+                "basket 2",
+                pb::Weave {
+                    kind: pb::WeaveKind::Basket as i32,
+                    basket_size: 2,
+                    ..Default::default()
+                },
+                vec!["0011", "0011", "1100", "1100"],
+            ),
+            (
+                "custom 3×2",
+                pb::Weave {
+                    kind: pb::WeaveKind::Custom as i32,
+                    custom: Some(pb::Draft {
+                        ends: 3,
+                        picks: 2,
+                        warp_up: vec![1, 1, 0, 0, 1, 0],
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                },
+                vec!["110", "010"],
+            ),
+            (
+                "ASCII",
+                pb::Weave {
+                    kind: pb::WeaveKind::Ascii as i32,
+                    ascii: "#..\n.#.\n..#\n".into(),
+                    ..Default::default()
+                },
+                vec!["100", "010", "001"],
+            ),
+            (
+                "WIF, a 3/3 twill on six shafts",
+                pb::Weave {
+                    kind: pb::WeaveKind::Wif as i32,
+                    wif,
+                    ..Default::default()
+                },
+                vec!["111000", "011100", "001110", "000111", "100011", "110001"],
+            ),
+        ];
+        for (what, weave, rows) in cases {
+            let ack = c
+                .ok(Command::CreateFabric(pb::CreateFabric {
+                    name: what.into(),
+                    warp_count: 12,
+                    weft_count: 12,
+                    weave: Some(weave),
+                    ..Default::default()
+                }))
+                .await?;
+            let d = ack.outcome.unwrap().fabric.unwrap().draft.unwrap();
+            let got: Vec<String> = d
+                .warp_up
+                .chunks(d.ends as usize)
+                .map(|r| r.iter().map(|&b| if b != 0 { '1' } else { '0' }).collect())
+                .collect();
+            assert_eq!(got, rows, "{what}");
+            let id = ack_fabric(&c, what);
+            c.ok(Command::RemoveFabric(pb::RemoveFabric { fabric_id: id }))
+                .await?;
+        }
+        server.shutdown().await
+    })
+    .await
+}
+
+/// The id of the fabric named `name` this client knows.
+fn ack_fabric(c: &twill_client::Client, name: &str) -> u32 {
+    c.fabrics
+        .values()
+        .find(|f| f.info.name == name)
+        .map(|f| f.info.fabric_id)
+        .expect("the new fabric")
 }

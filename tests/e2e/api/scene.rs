@@ -180,6 +180,51 @@ async fn weave_edits_replace_and_patch_the_draft(c: &mut Client, id: u32) -> Res
         (code(&e), e.field.as_str()),
         (ErrorCode::OutOfRange, "edit_weave.region")
     );
+    wif_files_are_read_leniently_and_say_so(c, id).await
+}
+
+/// A WIF file weaving programs write (more shafts, treadles and ends than
+/// it declares): accepted, the Ack listing each liberty; one with no
+/// reading refused by section.
+async fn wif_files_are_read_leniently_and_say_so(c: &mut Client, id: u32) -> Result<()> {
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../server/sim/tests/data/wif");
+    let wif = |name: &str| -> Result<Command> {
+        Ok(Command::EditWeave(pb::EditWeave {
+            fabric_id: id,
+            edit: Some(pb::edit_weave::Edit::Weave(pb::Weave {
+                kind: pb::WeaveKind::Wif as i32,
+                wif: std::fs::read_to_string(format!("{data}/{name}.wif"))?,
+                ..Default::default()
+            })),
+        }))
+    };
+    let ack = c.ok(wif("over-counts")?).await?;
+    let d = ack.outcome.unwrap().fabric.unwrap().draft.unwrap();
+    assert_eq!((d.ends, d.picks), (6, 6));
+    assert_eq!(
+        ack.warnings,
+        vec![
+            "edit_weave.weave.wif: [WEAVING] Shafts: 4, but the file uses 6: read as 6",
+            "edit_weave.weave.wif: [WEAVING] Treadles: 4, but the file uses 6: read as 6",
+            "edit_weave.weave.wif: [WARP] Threads: 4, but the file uses 6: read as 6",
+        ]
+    );
+    let plain = c
+        .ok(Command::EditWeave(pb::EditWeave {
+            fabric_id: id,
+            edit: Some(pb::edit_weave::Edit::Weave(pb::Weave {
+                kind: pb::WeaveKind::Plain as i32,
+                ..Default::default()
+            })),
+        }))
+        .await?;
+    assert!(plain.warnings.is_empty(), "{:?}", plain.warnings);
+    let e = refused(c, wif("treadling-without-tieup")?).await?;
+    assert_eq!(
+        (code(&e), e.field.as_str()),
+        (ErrorCode::InvalidArgument, "edit_weave.weave.wif")
+    );
+    assert!(e.message.contains("[TIEUP]: missing"), "{e:?}");
     Ok(())
 }
 
