@@ -13,6 +13,13 @@ use crate::material::check_range;
 /// check of a position, pin target, collider or placement uses this one.
 pub const MAX_COORDINATE_M: f32 = 1e4;
 
+/// Farthest a coordinate of a loaded state may be, m. Not the room's bound
+/// above: the solver does not hold particles inside it (a simulation blown
+/// up by too few substeps flings torn-off particles 1e9 m away, and its
+/// saved state must still load), but a tick must stay finite, and squared
+/// distances and forces overflow f32 from about 1e19 m.
+pub const MAX_STATE_COORDINATE_M: f32 = 1e15;
+
 /// How the solver steps. Shared by every fabric of a session.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimParams {

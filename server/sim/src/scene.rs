@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{CommandError, CommandResult};
 use crate::params::MAX_COORDINATE_M;
 
+/// The smallest turbulent eddy a wind may ask for, m.
+pub const MIN_EDDY_M: f32 = 1e-3;
+
 /// Most colliders in one scene; each costs a pass over every particle.
 pub const MAX_COLLIDERS: usize = 64;
 
@@ -56,6 +59,15 @@ impl Wind {
             return Err(CommandError::OutOfRange {
                 field: "wind.velocity",
                 message: "faster than 100 m/s".into(),
+            });
+        }
+        // Eddies under a millimetre: the field's `point / scale` overflows
+        // for a subnormal scale, and nothing woven is that fine.
+        let scale = self.turbulence_scale_m;
+        if scale.is_finite() && scale != 0.0 && scale.abs() < MIN_EDDY_M {
+            return Err(CommandError::OutOfRange {
+                field: "wind.turbulence_scale_m",
+                message: format!("{scale} is below {MIN_EDDY_M} m (0 for none)"),
             });
         }
         for (field, v, hi) in [

@@ -1,8 +1,10 @@
 //! The solver against what docs/model.md and the simulation-core issue
 //! require: hanging, energy, crimp, pair vs single, tearing, cuts,
 //! determinism, state round trips and bad input. One test binary; a file
-//! per concern: `rest.rs`, `tearing.rs`, `state.rs`, `refusals.rs`, `wind.rs`.
+//! per concern: `rest.rs`, `tearing.rs`, `state.rs`, `refusals.rs`, `wind.rs`,
+//! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field).
 
+mod hostile;
 mod refusals;
 mod rest;
 mod simd;

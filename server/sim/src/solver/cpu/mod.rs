@@ -17,7 +17,7 @@ use crate::cut::{Blade, Cut};
 use crate::draft::Draft;
 use crate::error::{CommandError, CommandResult, SpecResult};
 use crate::interlace::{class_of_code, code};
-use crate::params::{MAX_COORDINATE_M, SimParams};
+use crate::params::{MAX_COORDINATE_M, MAX_STATE_COORDINATE_M, SimParams};
 use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
 use crate::state::{FabricState, PinState, STATE_VERSION};
@@ -667,6 +667,26 @@ impl Solver for CpuSolver {
             return Err(CommandError::StateMismatch(
                 "position buffers do not match the spec's size".into(),
             ));
+        }
+        // Positions the tick can step: a coordinate that is not a number,
+        // or so far out that the tick overflows, would roll every tick
+        // back, a frozen fabric.
+        let steppable = |v: &f32| v.is_finite() && v.abs() < MAX_STATE_COORDINATE_M;
+        let bad = |buf: &[f32]| buf.iter().position(|v| !steppable(v));
+        if let Some(i) = bad(&state.positions).or(bad(&state.previous)) {
+            return Err(CommandError::OutOfRange {
+                field: "state.positions",
+                message: format!(
+                    "component {i} is {} (previous {}): every coordinate must be finite and within ±{MAX_STATE_COORDINATE_M} m",
+                    state.positions[i], state.previous[i]
+                ),
+            });
+        }
+        if !state.time_s.is_finite() || state.time_s < 0.0 {
+            return Err(CommandError::OutOfRange {
+                field: "state.time_s",
+                message: format!("{} is not a time", state.time_s),
+            });
         }
         if state.connectivity.size() != (dims.m, dims.n) {
             return Err(CommandError::StateMismatch(
