@@ -36,12 +36,44 @@ fn every_preset_hangs_from_two_corners_comes_to_rest_and_stays_finite() {
             "{name}: bottom at {}",
             p.point(32, 63)
         );
+        // Hung by two corners, the links at the corners carry the whole
+        // weight and the strain limiter (4 Gauss–Seidel sweeps a substep)
+        // lags there: measured 0.084–0.113 over the presets, against its
+        // 0.03 target. 0.12 bounds what it does, not what it aims at.
         assert!(
             reports.last().unwrap().max_strain.iter().all(|&e| e < 0.12),
             "{name}: strain {:?}",
             reports.last().unwrap().max_strain
         );
     }
+}
+
+/// The strain limit's own bound, where it can be held: hung from its
+/// whole top edge, every link carries a share of the weight, and the
+/// limiter's sweeps with the tethers to the pins (which hold it alone:
+/// with no sweeps the figures are the same) keep every stretch link
+/// within 1.05× the limit: measured 0.0286–0.0309 over the presets after
+/// 5 s (1.03× at worst). With both skipped, the capped springs alone
+/// stretch to 0.50–0.86.
+#[test]
+fn hung_from_an_edge_no_link_rests_past_the_strain_limit() {
+    let limit = SimParams::default().strain_limit;
+    let mut worst = 0.0f32;
+    for name in PRESET_NAMES {
+        let mut s = solver(
+            spec(name, 32, 48, Placement::hanging(Vec3::new(0.0, 1.0, 0.0))),
+            Model::Pair,
+        );
+        s.pin_edge(Edge::First).unwrap();
+        let reports = run(&mut s, &Scene::default(), 300);
+        let strain = reports.last().unwrap().max_strain;
+        eprintln!("{name}: edge-hung max strain {strain:?}");
+        worst = worst.max(strain[0].max(strain[1]));
+    }
+    assert!(
+        worst <= limit * 1.05,
+        "worst strain {worst} against the limit {limit}"
+    );
 }
 
 #[test]
