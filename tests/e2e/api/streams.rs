@@ -39,14 +39,6 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         // least 5 s; on a busy machine the session ticks slower, and the
         // socket buffers, megabytes on loopback, take longer to fill);
         // `fast` keeps up meanwhile.
-        let dropped_frames = |metrics: &str| -> Result<f64> {
-            Ok(metrics
-                .lines()
-                .find_map(|l| l.strip_prefix("twill_frames_dropped_total "))
-                .context("no twill_frames_dropped_total in the metrics")?
-                .trim()
-                .parse()?)
-        };
         let t0 = fast.next_frame(id).await?;
         let start = std::time::Instant::now();
         let mut frames = 0;
@@ -89,6 +81,99 @@ async fn a_slow_client_loses_frames_and_delays_no_one() -> Result<()> {
         let t = slow.frame_at(id, ack.tick).await?;
         assert!(t >= ack.tick);
         assert_eq!(slow.fabrics[&id].positions.len(), 2 * 96 * 96);
+        server.shutdown().await
+    })
+    .await
+}
+
+/// `twill_frames_dropped_total` in the server's metrics text.
+fn dropped_frames(metrics: &str) -> Result<f64> {
+    Ok(metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("twill_frames_dropped_total "))
+        .context("no twill_frames_dropped_total in the metrics")?
+        .trim()
+        .parse()?)
+}
+
+/// A keyframe pushed out of a slow client's full frame queue is queued
+/// again, so the client can decode the deltas that follow. Keyframes here
+/// come only when a fabric is created or reset (the interval is never
+/// reached, and fabrics at rest in calm air code deltas far smaller than
+/// their keyframes): a client that lost one has no other way back. The
+/// broken variant (the lost key's id left in the client's `base`) fails
+/// at the last step: every later delta of the reset fabric is undecodable.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_keyframe_lost_from_a_full_queue_is_sent_again() -> Result<()> {
+    within(150, async {
+        let mut config = config();
+        config.keyframe_interval_ticks = u32::MAX;
+        // `slow` reads nothing for a while, so answers no pings.
+        config.limits.idle_timeout_s = 900.0;
+        let server = start(config).await?;
+        let mut ed = editor(&server, "editor").await?;
+        ed.ok(calm()).await?;
+        // 128² hanging at rest: each reset codes a keyframe of ~100 kB,
+        // enough to fill the slow client's socket buffers in seconds.
+        let big = ed
+            .ok(Command::CreateFabric(pb::CreateFabric {
+                warp_count: 128,
+                weft_count: 128,
+                placement: Some(pb::Placement {
+                    kind: pb::PlacementKind::Hanging as i32,
+                    origin: cmd::v3(1.0, 1.5, 0.0),
+                    rotation: None,
+                }),
+                pin_edge: pb::Edge::Top as i32,
+                ..Default::default()
+            }))
+            .await?
+            .outcome
+            .context("no outcome")?
+            .fabric_id;
+        let small = ed
+            .ok(curtain())
+            .await?
+            .outcome
+            .context("no outcome")?
+            .fabric_id;
+        let mut slow = viewer(&server, "slow").await?;
+        slow.ok(Command::Subscribe(pb::Subscribe {
+            fabric_ids: vec![big, small],
+            rate_hz: 0.0,
+            ..Default::default()
+        }))
+        .await?;
+        slow.next_frame(small).await?;
+        let reset = |id| Command::Reset(pb::Reset { fabric_id: id });
+        // Fill `slow`'s socket and queue with the big fabric's keyframes.
+        let start = std::time::Instant::now();
+        while dropped_frames(&server.metrics())? == 0.0 {
+            anyhow::ensure!(
+                start.elapsed() < Duration::from_secs(60),
+                "no frame was dropped for the unread client in 60 s"
+            );
+            ed.ok(reset(big)).await?;
+            tokio::time::sleep(Duration::from_millis(30)).await;
+        }
+        // The small fabric's new keyframe goes into the full queue, and out
+        // of it within a few ticks while the queue keeps churning.
+        let small_reset = ed.ok(reset(small)).await?;
+        for _ in 0..60 {
+            ed.ok(reset(big)).await?;
+            tokio::time::sleep(Duration::from_millis(30)).await;
+        }
+        let tick = ed.ok(calm()).await?.tick;
+        // Reading again, `slow` decodes the small fabric after its reset.
+        let got = tokio::time::timeout(
+            Duration::from_secs(60),
+            slow.frame_at(small, tick.max(small_reset.tick + 1)),
+        )
+        .await
+        .context(
+            "no decodable frame of the reset fabric: its lost keyframe was not sent again",
+        )??;
+        assert!(got > small_reset.tick);
         server.shutdown().await
     })
     .await
