@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use anyhow::{Result, bail};
-use twill_client::{Body, Client, Command, cmd};
+use twill_client::{Body, Client, Command, GeometryView, cmd};
 use twill_e2e::*;
 use twill_proto::v1 as pb;
 use twill_sim::tessellate::{Options, Region, Scale, patch_vertices};
@@ -237,4 +237,122 @@ async fn the_camera_refines_near_patches(c: &mut Client, id: u32, first: u64) ->
     assert_eq!(*t.strip_offsets.last().unwrap(), t.line_vertices);
     let near = c.geometry[&id].topology_id;
     Ok(near)
+}
+
+/// The eye of a camera 1.5 m in front of (`side` = −1) or behind (+1) the
+/// 32×32 curtain, at its middle: yarns everywhere (d = 150).
+fn camera_at(side: f32) -> ([f32; 3], Command) {
+    let eye = [0.155, 1.345, 1.5 * side];
+    let camera = Command::Camera(pb::Camera {
+        eye: cmd::v3(eye[0], eye[1], eye[2]),
+        target: cmd::v3(0.155, 1.345, 0.0),
+        fov_y_rad: 0.8,
+    });
+    (eye, camera)
+}
+
+/// Reads geometry frames of `fabric` until one of a tick after `tick`.
+async fn geometry_after(c: &mut Client, fabric: u32, tick: u64) -> Result<()> {
+    for _ in 0..600 {
+        if let Some(Body::Geometry(g)) = c.next().await?.body
+            && g.fabric_id == fabric
+            && g.tick > tick
+        {
+            return Ok(());
+        }
+    }
+    bail!("no geometry frame after tick {tick} in 600 messages")
+}
+
+/// Of the triangle vertices, the share whose normal faces `eye`.
+fn facing(v: &GeometryView, eye: [f32; 3]) -> f64 {
+    let faces = v
+        .normals
+        .iter()
+        .zip(&v.positions)
+        .filter(|(n, p)| (0..3).map(|k| n[k] * (eye[k] - p[k])).sum::<f32>() > 0.0)
+        .count();
+    faces as f64 / v.normals.len() as f64
+}
+
+/// `ribbons`: each yarn sample gets 2 vertices instead of a tube's 6
+/// (`Options::default().tube_sides`), so the same yarn patches have a
+/// third of the tubes' triangle vertices; every ribbon faces the eye
+/// (its normal is the part of the view ray across the yarn), and turns
+/// when the eye goes round to the other side. Tubes, the reference, face
+/// every way: about half their normals face any eye.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ribbons_take_a_third_of_the_vertices_and_face_the_eye() -> Result<()> {
+    tokio::time::timeout(Duration::from_secs(120), async {
+        let server = start(config()).await?;
+        let mut c = editor(&server, "ribbons").await?;
+        c.ok(Command::SetWind(pb::SetWind {
+            wind: Some(pb::Wind::default()),
+        }))
+        .await?;
+        let create = pb::CreateFabric {
+            warp_count: M,
+            weft_count: M,
+            spacing_m: 0.01,
+            placement: Some(pb::Placement {
+                kind: pb::PlacementKind::Hanging as i32,
+                origin: cmd::v3(0.0, 1.5, 0.0),
+                rotation: None,
+            }),
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        };
+        let id = c
+            .ok(Command::CreateFabric(create))
+            .await?
+            .outcome
+            .unwrap()
+            .fabric_id;
+        let geometry = |ribbons: bool| {
+            Command::Subscribe(pb::Subscribe {
+                fabric_ids: vec![id],
+                rate_hz: 0.0,
+                kind: pb::StreamKind::Geometry as i32,
+                geometry: Some(pb::GeometryOptions {
+                    patch: 16,
+                    vertex_budget: 0,
+                    d_micro: 15.0,
+                    d_meso: 400.0,
+                    ribbons,
+                }),
+            })
+        };
+        let (front, camera) = camera_at(-1.0);
+        c.ok(camera).await?;
+        c.ok(geometry(false)).await?;
+        let tubes = new_topology(&mut c, id, 0).await?;
+        assert_eq!(scales(&tubes), vec![pb::Scale::Yarn as i32; 4]);
+        let tube_facing = facing(&c.geometry[&id], front);
+        assert!(
+            (0.3..0.7).contains(&tube_facing),
+            "{tube_facing} of the tubes' normals face the eye"
+        );
+
+        c.ok(geometry(true)).await?;
+        let tube_topology = c.geometry[&id].topology_id;
+        let ribbons = new_topology(&mut c, id, tube_topology).await?;
+        assert_eq!(scales(&ribbons), vec![pb::Scale::Yarn as i32; 4]);
+        assert_eq!(3 * ribbons.triangle_vertices, tubes.triangle_vertices);
+        assert_eq!(ribbons.line_vertices, 0);
+        let v = &c.geometry[&id];
+        assert_eq!(v.normals.len(), ribbons.triangle_vertices as usize);
+        assert_eq!(facing(v, front), 1.0, "ribbons facing the eye in front");
+
+        // The eye goes round behind the curtain: same patches, and every
+        // ribbon turns to the new eye.
+        let (back, camera) = camera_at(1.0);
+        let ack = c.ok(camera).await?;
+        geometry_after(&mut c, id, ack.tick).await?;
+        let v = &c.geometry[&id];
+        assert_eq!(v.normals.len(), ribbons.triangle_vertices as usize);
+        assert_eq!(facing(v, back), 1.0, "ribbons facing the eye behind");
+        assert_eq!(c.undecodable_frames, 0);
+        server.shutdown().await
+    })
+    .await?
 }
