@@ -30,9 +30,13 @@ fn rerun_cli() -> PathBuf {
 }
 
 fn bake(scenario: &str, out: &Path, extra: &[&str]) -> String {
+    bake_file(&root().join("server/scenarios").join(scenario), out, extra)
+}
+
+fn bake_file(scenario: &Path, out: &Path, extra: &[&str]) -> String {
     let run = Command::new(env!("CARGO_BIN_EXE_twill"))
         .arg("bake")
-        .arg(root().join("server/scenarios").join(scenario))
+        .arg(scenario)
         .arg("--out")
         .arg(out)
         .arg("--quiet")
@@ -42,7 +46,8 @@ fn bake(scenario: &str, out: &Path, extra: &[&str]) -> String {
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
     assert!(
         run.status.success(),
-        "twill bake {scenario} failed:\n{stdout}\n{}",
+        "twill bake {} failed:\n{stdout}\n{}",
+        scenario.display(),
         String::from_utf8_lossy(&run.stderr)
     );
     stdout
@@ -331,19 +336,7 @@ fn single_model_particles_and_a_removed_fabric_are_recorded() {
     )
     .unwrap();
     let rrd = d.join("single.rrd");
-    let run = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .arg("bake")
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&rrd)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    bake_file(&scenario, &rrd, &[]);
     verify(&rrd);
     let s = summary(&rrd);
     // The single model has one particle per weave point, on its own path.
@@ -358,4 +351,40 @@ fn single_model_particles_and_a_removed_fabric_are_recorded() {
     assert_eq!(rows, 30, "ticks 1..=30");
     assert_eq!(column(&s, "/world/fabrics/1", "Clear:is_recursive").0, 1);
     assert_eq!(column(&s, "/stats/fabrics/1", "Clear:is_recursive").0, 1);
+}
+
+/// Every `REFRESH_FRAMES` (600) frames everything is logged again, so a
+/// viewer that joins late or drops data gets the topology back: 1260
+/// ticks of a fabric that never tears log its triangle indices, yarn
+/// colours and collider at frames 1, 601 and 1201 (a count that does not
+/// come from the recorder), positions every tick.
+#[test]
+fn everything_is_logged_again_every_600_frames() {
+    let d = dir("refresh");
+    let scenario = d.join("refresh.json");
+    std::fs::write(
+        &scenario,
+        r#"{
+            "name": "refresh",
+            "seconds": 21.0,
+            "command": [
+                {"create_fabric": {"warp_count": 8, "weft_count": 8, "pin_edge": "EDGE_TOP",
+                  "placement": {"kind": "PLACEMENT_KIND_HANGING", "origin": {"y": 1.0}}}},
+                {"add_collider": {"collider": {"sphere": {"center": {"y": 0.3}, "radius": 0.1}}}}
+            ]
+        }"#,
+    )
+    .unwrap();
+    let rrd = d.join("refresh.rrd");
+    bake_file(&scenario, &rrd, &[]);
+    verify(&rrd);
+    let s = summary(&rrd);
+    let mesh = "/world/fabrics/1/mesh";
+    assert_eq!(column(&s, mesh, "Mesh3D:vertex_positions").0, 1260);
+    assert_eq!(column(&s, mesh, "Mesh3D:triangle_indices").0, 3);
+    assert_eq!(column(&s, "/world/fabrics/1/weft", "Points3D:colors").0, 3);
+    assert_eq!(
+        column(&s, "/world/colliders/1", "Ellipsoids3D:half_sizes").0,
+        3
+    );
 }

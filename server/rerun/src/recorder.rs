@@ -561,4 +561,18 @@ mod tests {
         assert_eq!(strain_colour(1.0), rerun::Color::from_rgb(230, 40, 30));
         assert_eq!(strain_colour(-1.0), strain_colour(0.0));
     }
+
+    /// Red at 10 % strain (the full scale docs/rerun.md states), not only
+    /// past it: a third of it is the green stop, half of it halfway from
+    /// green to yellow. A full scale of 1 instead fails every line here.
+    #[test]
+    fn strain_colour_reaches_red_at_ten_percent() {
+        assert_eq!(strain_colour(0.10), rerun::Color::from_rgb(230, 40, 30));
+        assert_eq!(
+            strain_colour(0.1 / 3.0),
+            rerun::Color::from_rgb(40, 200, 90)
+        );
+        assert_eq!(strain_colour(0.05), rerun::Color::from_rgb(140, 210, 65));
+        assert_ne!(strain_colour(0.099), strain_colour(0.10));
+    }
 }
