@@ -58,6 +58,75 @@ fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
     }
 }
 
+/// Substeps per second of a `size`² pair fabric timed here, on one
+/// thread, by the test's own clock and its own solver (the bench's
+/// documented setup: cotton, 4 mm, hanging from its top edge, untearable,
+/// in a gusting 2 m/s wind), independent of the bench's arithmetic.
+fn own_substeps_per_s(size: usize) -> f64 {
+    use twill_sim::*;
+    let mut spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), size, size, 4e-3)
+        .with_placement(Placement::hanging(glam::Vec3::new(0.0, 2.0, 0.0)));
+    spec.material.weft.tear_strain = f32::INFINITY;
+    spec.material.warp.tear_strain = f32::INFINITY;
+    let mut s = CpuSolver::new(spec, Model::Pair, SimParams::default()).unwrap();
+    s.pin_edge(Edge::First).unwrap();
+    let scene = Scene {
+        wind: Wind {
+            velocity: glam::Vec3::new(0.0, 0.0, 2.0),
+            gust_amplitude: 0.5,
+            gust_frequency_hz: 0.5,
+            turbulence: 0.2,
+            turbulence_scale_m: 0.3,
+        },
+        colliders: Vec::new(),
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        for _ in 0..5 {
+            s.tick(&scene);
+        }
+        let start = std::time::Instant::now();
+        let mut ticks = 0;
+        while ticks < 10 || start.elapsed().as_secs_f64() < 0.3 {
+            s.tick(&scene);
+            ticks += 1;
+        }
+        ticks as f64 * s.params().substeps as f64 / start.elapsed().as_secs_f64()
+    })
+}
+
+/// The bench's one-thread figure against the test's own timing of the
+/// same work: within 5× either way (a shared 2-core machine is noisy; a
+/// bench that counted ticks as substeps, or timed the warm-up, is 8× or
+/// more off).
+#[test]
+fn bench_figures_match_a_timing_taken_here() {
+    let (ok, stdout, stderr) = twill(&[
+        "bench",
+        "--sizes",
+        "24",
+        "--models",
+        "pair",
+        "--threads",
+        "1",
+        "--seconds",
+        "0.3",
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let row: serde_json::Value = serde_json::from_str(stdout.lines().next().unwrap()).unwrap();
+    let bench = row["substeps_per_s"].as_f64().unwrap();
+    let own = own_substeps_per_s(24);
+    let ratio = bench / own;
+    assert!(
+        (0.2..5.0).contains(&ratio),
+        "the bench says {bench:.0} substeps/s, timed here {own:.0}: {ratio:.2}×"
+    );
+}
+
 #[test]
 fn bench_refuses_what_it_cannot_run() {
     let (ok, _, stderr) = twill(&["bench", "--models", "triple", "--seconds", "0.01"]);

@@ -34,6 +34,25 @@ fn export(scale: &str, out: &std::path::Path) -> (usize, usize, usize) {
     (numbers[0], numbers[1], numbers[2])
 }
 
+/// What `twill export --size 16` must hold at `scale`, worked out here
+/// from the documented tessellation (`tessellate::Options` defaults: 4
+/// curve samples a link along a yarn, 6 sides a tube, 8 fibers a yarn of
+/// 8 samples a link) over the untorn 16×16 pair fabric, not read from the
+/// tool: (triangles, line strips, vertices).
+fn expected(scale: &str) -> (usize, usize, usize) {
+    let (m, links) = (16, 15);
+    let yarns = 2 * m; // 16 weft and 16 warp
+    match scale {
+        // A vertex per weave point, two triangles per cell.
+        "panel" => (2 * links * links, 0, m * m),
+        // Per yarn 15·4 + 1 samples of 6 vertices, 60 segments of 12 triangles.
+        "yarn" => (yarns * 60 * 12, 0, yarns * (links * 4 + 1) * 6),
+        // Per yarn 8 fiber strips of 15·8 + 1 vertices.
+        "fiber" => (0, yarns * 8, yarns * 8 * (links * 8 + 1)),
+        _ => unreachable!("{scale}"),
+    }
+}
+
 fn json_lines(cmd: &mut Command, what: &str) -> Vec<serde_json::Value> {
     let output = cmd.output().unwrap_or_else(|e| {
         panic!("{what} did not start ({e}); run scripts/test, which installs it")
@@ -61,7 +80,12 @@ fn glb_exports_pass_the_khronos_validator_at_every_scale() {
     );
     for scale in ["panel", "yarn", "fiber"] {
         let path = dir.join(format!("{scale}.glb"));
-        let (triangles, _strips, vertices) = export(scale, &path);
+        let (triangles, strips, vertices) = expected(scale);
+        assert_eq!(
+            export(scale, &path),
+            (triangles, strips, vertices),
+            "{scale}: what the tool says it wrote"
+        );
         let report = json_lines(
             Command::new("node")
                 .arg(checks_dir().join("validate.mjs"))
@@ -92,7 +116,12 @@ fn obj_exports_load_in_trimesh() {
     std::fs::create_dir_all(&dir).unwrap();
     for scale in ["panel", "yarn"] {
         let path = dir.join(format!("{scale}.obj"));
-        let (triangles, _, vertices) = export(scale, &path);
+        let (triangles, strips, vertices) = expected(scale);
+        assert_eq!(
+            export(scale, &path),
+            (triangles, strips, vertices),
+            "{scale}: what the tool says it wrote"
+        );
         let report = json_lines(
             Command::new("python3")
                 .arg(checks_dir().join("check_obj.py"))
