@@ -41,6 +41,7 @@ async def main(url: str, seconds: float, as_json: bool) -> dict:
 
     frames = keys = data_bytes = 0
     last_tick = 0
+    bound = float("nan")
     start = time.monotonic()
     while time.monotonic() - start < seconds:
         msg = await c.next()
@@ -50,6 +51,9 @@ async def main(url: str, seconds: float, as_json: bool) -> dict:
             keys += f.kind == pb.FRAME_KIND_KEY
             data_bytes += len(msg.SerializeToString())
             last_tick = f.tick
+            # The decoding error of this frame's 16-bit grid: half a step per axis.
+            lo, hi = f.grid_min, f.grid_max
+            bound = math.dist((0, 0, 0), ((hi.x - lo.x) / 131070, (hi.y - lo.y) / 131070, (hi.z - lo.z) / 131070))
     elapsed = time.monotonic() - start
     p = c.point(fid, 0, n - 1)
     pin_error = math.dist(p, (target.x, target.y, target.z))
@@ -63,6 +67,7 @@ async def main(url: str, seconds: float, as_json: bool) -> dict:
         "torn_by_cut": torn,
         "torn_known": len(c.torn[fid][0]) + len(c.torn[fid][1]),
         "pinned_corner_error_m": pin_error,
+        "grid_error_bound_m": bound,
     }
     if as_json:
         print(json.dumps(summary))

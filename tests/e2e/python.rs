@@ -43,8 +43,14 @@ async fn the_python_example_pins_tears_and_decodes_frames() -> Result<()> {
     // At 30 Hz for 2 s.
     assert!(num("frames") >= 40.0, "{summary}");
     assert!(num("keyframes") >= 1.0, "{summary}");
-    // Python decoded the corner where the pin holds it (16-bit grid error is µm).
-    assert!(num("pinned_corner_error_m") < 2e-3, "{summary}");
+    // Python decoded the corner where the pin holds it: within the last
+    // frame's grid error (half a 16-bit step per axis, µm over the demo's
+    // box) and 1e-5 m the solver may leave a pinned pair of particles
+    // (measured: none beyond the grid's).
+    assert!(
+        num("pinned_corner_error_m") < num("grid_error_bound_m") + 1e-5,
+        "{summary}"
+    );
     assert!(
         num("torn_by_cut") >= 16.0,
         "the cut crosses the 16-wide demo fabric: {summary}"
