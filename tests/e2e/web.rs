@@ -12,7 +12,7 @@ use twill_client::{Body, cmd};
 use twill_e2e::*;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Result<()> {
+async fn every_control_of_the_viewer_reaches_the_server_and_viewers_send_nothing() -> Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap()
@@ -29,8 +29,6 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
     );
     let server = start(config).await?;
     let mut watcher = editor(&server, "watcher").await?;
-    let demo = watcher.welcome.fabrics[0].fabric_id;
-    let pins_before = watcher.welcome.fabrics[0].pins.len();
 
     let shots = root.join("docs/screenshots");
     std::fs::create_dir_all(&shots)?;
@@ -57,66 +55,160 @@ async fn the_viewer_draws_pins_drags_cuts_and_keeps_viewers_read_only() -> Resul
     );
     let r: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
         .with_context(|| format!("result line in {stdout}"))?;
+    let num = |v: &serde_json::Value| v.as_u64().context("a number in the result line");
+    let fabric = num(&r["fabric"])? as u32;
     let (s, t) = (
-        r["pinned"]["s"].as_u64().unwrap() as u32,
-        r["pinned"]["t"].as_u64().unwrap() as u32,
+        num(&r["pinned"]["s"])? as u32,
+        num(&r["pinned"]["t"])? as u32,
     );
     let drag = [
         r["drag"]["x"].as_f64().unwrap() as f32,
         r["drag"]["y"].as_f64().unwrap() as f32,
         r["drag"]["z"].as_f64().unwrap() as f32,
     ];
+    // The stroke along the gap between rows `row` and `row + 1`, past both
+    // edges: every warp link there, and nothing else, torn on both pages.
+    let row = num(&r["row"])? as u32;
+    let want: Vec<u64> = (0..24).map(|s| (row * 24 + s) as u64).collect();
+    let links = |v: &serde_json::Value| -> Vec<u64> {
+        v.as_array()
+            .map_or(vec![], |a| a.iter().filter_map(|x| x.as_u64()).collect())
+    };
+    assert_eq!(links(&r["tornA"]["warp"]), want, "{}", r["tornA"]);
+    assert!(links(&r["tornA"]["weft"]).is_empty(), "{}", r["tornA"]);
+    assert_eq!(r["tornB"], r["tornA"], "both browsers knew the same tear");
 
-    the_watcher_heard_the_designer_only(&mut watcher).await?;
-    the_pin_holds_where_the_drag_left_it(&server, demo, pins_before, (s, t), drag, &r).await?;
+    let most_torn = the_watcher_heard_the_designer_only(&mut watcher, fabric).await?;
+    assert_eq!(
+        most_torn,
+        want.len(),
+        "the server tore what the pages showed"
+    );
+    the_pin_holds_where_the_drag_left_it(
+        &server,
+        fabric,
+        num(&r["pinsBefore"])? as usize,
+        (s, t),
+        drag,
+    )
+    .await?;
+    the_controls_reached_the_server(&server, fabric, &r, &root).await?;
     server.shutdown().await
 }
 
-/// The watcher heard the browser's edits as events naming it, and none from
-/// the read-only page.
-async fn the_watcher_heard_the_designer_only(watcher: &mut twill_client::Client) -> Result<()> {
+/// Every command the designer's controls send, in the order the script
+/// uses them.
+const DESIGNER_SENT: [&str; 11] = [
+    "RemoveFabric",
+    "CreateFabric",
+    "SetWind",
+    "Pause",
+    "Step",
+    "Resume",
+    "EditWeave",
+    "Tear",
+    "Reset",
+    "Pin",
+    "MovePin",
+];
+
+/// The watcher heard the browser's edits as events naming it, every
+/// control's command among them, and none from the read-only page; it
+/// also followed the tear. Returns the most links it knew torn at once.
+async fn the_watcher_heard_the_designer_only(
+    watcher: &mut twill_client::Client,
+    fabric: u32,
+) -> Result<usize> {
     let mut heard = Vec::new();
+    let mut most_torn = 0;
     while let Some(m) = watcher.next_within(Duration::from_millis(200)).await? {
+        if let Some(f) = watcher.fabrics.get(&fabric) {
+            most_torn = most_torn.max(f.torn_warp.len() + f.torn_weft.len());
+        }
         if let Some(Body::Event(e)) = m.body
             && let Some(twill_proto::v1::event::What::Command(c)) = e.what
+            && let Some(command) = c.command
         {
-            heard.push((e.client_name, c.command));
+            let name = format!("{command:?}");
+            let name = name.split('(').next().unwrap_or_default().to_owned();
+            heard.push((e.client_name, name));
         }
     }
-    assert!(
-        heard
-            .iter()
-            .any(|(n, c)| n == "designer" && matches!(c, Some(twill_client::Command::Pin(_)))),
-        "{heard:?}"
-    );
-    assert!(
-        heard
-            .iter()
-            .any(|(n, c)| n == "designer" && matches!(c, Some(twill_client::Command::Tear(_))))
-    );
+    for command in DESIGNER_SENT {
+        assert!(
+            heard.iter().any(|(n, c)| n == "designer" && c == command),
+            "no {command} from the designer: {heard:?}"
+        );
+    }
     assert!(
         heard.iter().all(|(n, _)| n != "guest"),
         "the viewer page changed nothing: {heard:?}"
+    );
+    Ok(most_torn)
+}
+
+/// What the controls set, as a client joining now sees it: the breeze of
+/// the sliders, the denim preset, the WIF's draft as the importer reads
+/// the same file, running (not paused), nothing torn after the reset.
+async fn the_controls_reached_the_server(
+    server: &twill_server::serve::Running,
+    fabric: u32,
+    r: &serde_json::Value,
+    root: &Path,
+) -> Result<()> {
+    let check = viewer(server, "controls").await?;
+    let w = &check.welcome;
+    assert!(!w.paused, "resumed");
+    let wind = w.wind.context("the wind")?;
+    let v = wind.velocity.context("the wind's velocity")?;
+    // 0.5 m/s from 90°: along +x.
+    assert!(
+        (v.x - 0.5).abs() < 1e-6 && v.y == 0.0 && v.z.abs() < 1e-6,
+        "{v:?}"
+    );
+    assert!((wind.gust_amplitude - 0.2).abs() < 1e-6, "{wind:?}");
+    let f = w
+        .fabrics
+        .iter()
+        .find(|f| f.fabric_id == fabric)
+        .context("the browser's fabric")?;
+    assert_eq!(f.preset, "denim-twill");
+    assert_eq!(w.fabrics.len(), 1, "the old fabric was removed");
+    let text = std::fs::read_to_string(root.join("server/sim/tests/data/wif/over-counts.wif"))?;
+    let wif = twill_sim::import_wif(&text)?;
+    assert!(!wif.warnings.is_empty(), "the file is read leniently");
+    let d = f.draft.as_ref().context("the draft")?;
+    assert_eq!(
+        (d.ends as usize, d.picks as usize),
+        (wif.draft.ends(), wif.draft.picks())
+    );
+    assert_eq!(
+        (r["draft"]["ends"].as_u64(), r["draft"]["picks"].as_u64()),
+        (Some(d.ends as u64), Some(d.picks as u64))
+    );
+    let torn = f.torn.clone().unwrap_or_default();
+    assert!(
+        torn.warp.is_empty() && torn.weft.is_empty(),
+        "reset: {torn:?}"
     );
     Ok(())
 }
 
 /// A fresh client: one new pin, at the clicked point, held where it was
-/// dragged; the stroke's tear, known the same to both browsers.
+/// dragged.
 async fn the_pin_holds_where_the_drag_left_it(
     server: &twill_server::serve::Running,
-    demo: u32,
+    fabric: u32,
     pins_before: usize,
     (s, t): (u32, u32),
     drag: [f32; 3],
-    r: &serde_json::Value,
 ) -> Result<()> {
     let mut check = viewer(server, "check").await?;
     let f = check
         .welcome
         .fabrics
         .iter()
-        .find(|f| f.fabric_id == demo)
+        .find(|f| f.fabric_id == fabric)
         .unwrap()
         .clone();
     assert_eq!(
@@ -134,23 +226,16 @@ async fn the_pin_holds_where_the_drag_left_it(
         dist([target.x, target.y, target.z], drag) < 1e-4,
         "the pin is where the drag left it"
     );
-    let torn = f.torn.unwrap();
-    assert!(torn.warp.len() >= 12, "the stroke tore the row: {torn:?}");
-    assert_eq!(
-        r["tornB"].as_u64(),
-        r["tornA"].as_u64(),
-        "both browsers knew the same tear"
-    );
     check.ok(cmd::subscribe_all(0.0)).await?;
     // Frames from the tick this client joined at (a late joiner's first
     // keyframe may be up to a second older).
-    check.frame_at(demo, check.welcome.tick).await?;
+    check.frame_at(fabric, check.welcome.tick).await?;
     let mut worst = 0.0f32;
     for _ in 0..30 {
-        check.next_frame(demo).await?;
+        check.next_frame(fabric).await?;
         // Pieces cut loose fall without a floor, so the frame's grid box (and
         // the quantization step) grows: compare against the frame's bound.
-        let fr = check.fabrics[&demo].last_frame.as_ref().unwrap();
+        let fr = check.fabrics[&fabric].last_frame.as_ref().unwrap();
         let v3 =
             |v: &Option<twill_proto::v1::Vec3>| v.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
         let bound = twill_proto::codec::Grid {
@@ -159,7 +244,7 @@ async fn the_pin_holds_where_the_drag_left_it(
         }
         .error_bound();
         let slack = (bound[0].powi(2) + bound[1].powi(2) + bound[2].powi(2)).sqrt();
-        worst = worst.max(dist(check.fabrics[&demo].point(s, t).unwrap(), drag) - slack);
+        worst = worst.max(dist(check.fabrics[&fabric].point(s, t).unwrap(), drag) - slack);
     }
     let metrics = server.metrics();
     let rollbacks = metrics

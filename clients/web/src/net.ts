@@ -215,6 +215,8 @@ export interface Handlers {
 export interface Stats {
   frames: number;
   bytes: number;
+  /** Messages this page has sent on the socket (every command, subscriptions and camera too). */
+  sent: number;
   lastTick: bigint;
   latencyMs: number;
 }
@@ -225,7 +227,7 @@ export class Session {
   fabrics = new Map<number, FabricState>();
   geometry = new Map<number, GeometryState>();
   clients = new Map<number, ClientInfo>();
-  stats: Stats = { frames: 0, bytes: 0, lastTick: 0n, latencyMs: NaN };
+  stats: Stats = { frames: 0, bytes: 0, sent: 0, lastTick: 0n, latencyMs: NaN };
   private seq = 0;
   private waiting = new Map<number, { resolve: (a: Ack) => void; reject: (e: Refused) => void; sent: number }>();
   private decoding = Promise.resolve();
@@ -378,6 +380,7 @@ export class Session {
     return new Promise((resolve, reject) => {
       this.waiting.set(seq, { resolve, reject, sent: performance.now() });
       this.ws.send(toBinary(ClientMessageSchema, msg));
+      this.stats.sent++;
     });
   }
 

@@ -31,6 +31,16 @@ export const hooks = {
   coverage: (): { box: number[]; share: number } | null => null,
   /** Torn links of the first fabric, as this page knows them. */
   torn: (): number => 0,
+  /** The first fabric: its id, preset, pin count and draft repeat. */
+  fabric: (): { id: number; preset: string; pins: number; ends: number; picks: number } | null => null,
+  /** Messages the page has sent on its socket. */
+  sent: (): number => 0,
+  /** Geometry frames (server LOD) the page has drawn from. */
+  geometryFrames: 0,
+  /** What the last render drew (three.js's counts). */
+  drawn: (): { calls: number; triangles: number; lines: number } => ({ calls: 0, triangles: 0, lines: 0 }),
+  /** The first fabric's torn links by index, as this page knows them. */
+  tornLinks: (): { weft: number[]; warp: number[] } => ({ weft: [], warp: [] }),
   setScale: (_s: Scale) => {},
   zoom: (_keep: number) => {},
 };

@@ -1,13 +1,30 @@
 // The test hooks that read the page: where a weave point is on screen, how
-// much of the fabric's box is drawn, how many links the page knows torn.
+// much of the fabric's box is drawn, how many links the page knows torn,
+// what the last render drew and how many messages the page sent.
 
 import * as THREE from "three";
 import { hooks, type Page } from "./page";
 
-export function installProbes({ view, firstFabric }: Page) {
+export function installProbes({ s, view, firstFabric }: Page) {
+  hooks.sent = () => s.stats.sent;
+  hooks.fabric = () => {
+    const f = firstFabric();
+    if (!f) return null;
+    const d = f.info.draft;
+    return { id: f.info.fabricId, preset: f.info.preset, pins: f.info.pins.length, ends: d?.ends ?? 0, picks: d?.picks ?? 0 };
+  };
+  hooks.drawn = () => {
+    const r = view.renderer.info.render;
+    return { calls: r.calls, triangles: r.triangles, lines: r.lines };
+  };
   hooks.torn = () => {
     const f = firstFabric();
     return f ? f.tornWeft.size + f.tornWarp.size : 0;
+  };
+  hooks.tornLinks = () => {
+    const f = firstFabric();
+    const sorted = (l: Set<number>) => [...l].sort((x, y) => x - y);
+    return f ? { weft: sorted(f.tornWeft), warp: sorted(f.tornWarp) } : { weft: [], warp: [] };
   };
   hooks.zoom = (keep) => view.zoom(keep);
   hooks.screenOf = (ps, pt) => {

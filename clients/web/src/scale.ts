@@ -8,6 +8,7 @@ import type { Scale } from "./view";
 export function installScale({ s, view }: Page) {
   s.handlers.geometry = (id, g) => {
     hooks.frames++;
+    hooks.geometryFrames++;
     view.updateGeometry(id, g);
   };
   let lastCamera = 0;
