@@ -58,18 +58,14 @@ fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
     }
 }
 
-/// Substeps per second of a `size`² pair fabric timed here, on one
-/// thread, by the test's own clock and its own solver (the bench's
-/// documented setup: cotton, 4 mm, hanging from its top edge, untearable,
-/// in a gusting 2 m/s wind), independent of the bench's arithmetic.
-fn own_substeps_per_s(size: usize) -> f64 {
+/// The bench's documented setup, built here: a `size`² cotton curtain,
+/// 4 mm, hanging from its top edge, untearable, in a gusting 2 m/s wind.
+fn bench_setup(size: usize) -> (twill_sim::FabricSpec, twill_sim::Scene) {
     use twill_sim::*;
     let mut spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), size, size, 4e-3)
         .with_placement(Placement::hanging(glam::Vec3::new(0.0, 2.0, 0.0)));
     spec.material.weft.tear_strain = f32::INFINITY;
     spec.material.warp.tear_strain = f32::INFINITY;
-    let mut s = CpuSolver::new(spec, Model::Pair, SimParams::default()).unwrap();
-    s.pin_edge(Edge::First).unwrap();
     let scene = Scene {
         wind: Wind {
             velocity: glam::Vec3::new(0.0, 0.0, 2.0),
@@ -80,28 +76,47 @@ fn own_substeps_per_s(size: usize) -> f64 {
         },
         colliders: Vec::new(),
     };
+    (spec, scene)
+}
+
+/// Substeps per second of `s` in `scene`, by the test's own clock: 5
+/// ticks of warm-up, then at least 10 ticks and 0.3 s.
+fn own_rate(s: &mut dyn twill_sim::Solver, scene: &twill_sim::Scene) -> f64 {
+    s.pin_edge(twill_sim::Edge::First).unwrap();
+    for _ in 0..5 {
+        s.tick(scene);
+    }
+    let start = std::time::Instant::now();
+    let mut ticks = 0;
+    while ticks < 10 || start.elapsed().as_secs_f64() < 0.3 {
+        s.tick(scene);
+        ticks += 1;
+    }
+    ticks as f64 * s.params().substeps as f64 / start.elapsed().as_secs_f64()
+}
+
+/// The pair model on the CPU, on `threads` threads, timed here.
+fn own_substeps_per_s(size: usize, threads: usize) -> f64 {
+    let (spec, scene) = bench_setup(size);
+    let mut s =
+        twill_sim::CpuSolver::new(spec, twill_sim::Model::Pair, Default::default()).unwrap();
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
+        .num_threads(threads)
         .build()
         .unwrap();
-    pool.install(|| {
-        for _ in 0..5 {
-            s.tick(&scene);
-        }
-        let start = std::time::Instant::now();
-        let mut ticks = 0;
-        while ticks < 10 || start.elapsed().as_secs_f64() < 0.3 {
-            s.tick(&scene);
-            ticks += 1;
-        }
-        ticks as f64 * s.params().substeps as f64 / start.elapsed().as_secs_f64()
-    })
+    pool.install(|| own_rate(&mut s, &scene))
+}
+
+/// Whether `bench` (the tool's figure) is within 5× either way of `own`
+/// (the test's timing of the same work): a shared 2-core machine is
+/// noisy, and a bench that counted ticks as substeps, or timed its
+/// warm-up, is 8× or more off.
+fn agrees(bench: f64, own: f64) -> bool {
+    (0.2..5.0).contains(&(bench / own))
 }
 
 /// The bench's one-thread figure against the test's own timing of the
-/// same work: within 5× either way (a shared 2-core machine is noisy; a
-/// bench that counted ticks as substeps, or timed the warm-up, is 8× or
-/// more off).
+/// same work.
 #[test]
 fn bench_figures_match_a_timing_taken_here() {
     let (ok, stdout, stderr) = twill(&[
@@ -119,11 +134,10 @@ fn bench_figures_match_a_timing_taken_here() {
     assert!(ok, "{stderr}");
     let row: serde_json::Value = serde_json::from_str(stdout.lines().next().unwrap()).unwrap();
     let bench = row["substeps_per_s"].as_f64().unwrap();
-    let own = own_substeps_per_s(24);
-    let ratio = bench / own;
+    let own = own_substeps_per_s(24, 1);
     assert!(
-        (0.2..5.0).contains(&ratio),
-        "the bench says {bench:.0} substeps/s, timed here {own:.0}: {ratio:.2}×"
+        agrees(bench, own),
+        "the bench says {bench:.0} substeps/s, timed here {own:.0}"
     );
 }
 
@@ -166,10 +180,33 @@ fn bench_runs_the_gpu_backend_against_the_cpu_alongside() {
         assert_eq!(gpu["backend"], "gpu");
         assert_eq!(cpu["backend"], "cpu");
         assert_eq!(gpu["model"], cpu["model"]);
+        let (g, c) = (
+            gpu["substeps_per_s"].as_f64().unwrap(),
+            cpu["substeps_per_s"].as_f64().unwrap(),
+        );
         let ratio = gpu["gpu_cpu_ratio"].as_f64().unwrap();
-        let expected =
-            gpu["substeps_per_s"].as_f64().unwrap() / cpu["substeps_per_s"].as_f64().unwrap();
-        assert!((ratio - expected).abs() <= 1e-9 * expected, "{gpu}");
+        assert!((ratio - g / c).abs() <= 1e-9 * ratio, "{gpu}");
+        if gpu["model"] != "pair" {
+            continue;
+        }
+        // Each side of the ratio against the same work timed here: the
+        // GPU solver on the same adapter, the CPU one on every core.
+        let (spec, scene) = bench_setup(16);
+        let ctx = twill_sim::GpuContext::new(twill_sim::AdapterPolicy::AllowSoftware).unwrap();
+        let mut s =
+            twill_sim::GpuSolver::new(ctx, spec, twill_sim::Model::Pair, Default::default())
+                .unwrap();
+        let own_gpu = own_rate(&mut s, &scene);
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let own_cpu = own_substeps_per_s(16, cores);
+        assert!(
+            agrees(g, own_gpu),
+            "GPU: the bench says {g:.0} substeps/s, timed here {own_gpu:.0}"
+        );
+        assert!(
+            agrees(c, own_cpu),
+            "CPU: the bench says {c:.0} substeps/s, timed here {own_cpu:.0}"
+        );
     }
     // llvmpipe has timestamp queries: GPU time per substep is reported.
     assert!(
