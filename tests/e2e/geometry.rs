@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use twill_client::{Body, Client, Command, GeometryView, cmd};
 use twill_e2e::*;
 use twill_proto::v1 as pb;
@@ -58,48 +58,52 @@ fn expected_vertices(t: &pb::Topology) -> (usize, usize) {
     (tri, lines)
 }
 
+/// Calm air, and a 32×32 curtain, 1 cm weave points, hanging from its
+/// top edge at (0, 1.5, 0) down to y ≈ 1.19. Returns its id.
+async fn calm_curtain(c: &mut Client) -> Result<u32> {
+    c.ok(Command::SetWind(pb::SetWind {
+        wind: Some(pb::Wind::default()),
+    }))
+    .await?;
+    let create = pb::CreateFabric {
+        warp_count: M,
+        weft_count: M,
+        spacing_m: 0.01,
+        placement: Some(pb::Placement {
+            kind: pb::PlacementKind::Hanging as i32,
+            origin: cmd::v3(0.0, 1.5, 0.0),
+            rotation: None,
+        }),
+        pin_edge: pb::Edge::Top as i32,
+        ..Default::default()
+    };
+    let ack = c.ok(Command::CreateFabric(create)).await?;
+    Ok(ack.outcome.context("no outcome")?.fabric_id)
+}
+
+/// A geometry subscription to `id`: 16² patches, yarns from 15 to 400.
+fn geometry(id: u32, vertex_budget: u32, ribbons: bool) -> Command {
+    Command::Subscribe(pb::Subscribe {
+        fabric_ids: vec![id],
+        rate_hz: 0.0,
+        kind: pb::StreamKind::Geometry as i32,
+        geometry: Some(pb::GeometryOptions {
+            patch: 16,
+            vertex_budget,
+            d_micro: 15.0,
+            d_meso: 400.0,
+            ribbons,
+        }),
+    })
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_camera_drives_level_of_detail_and_topology_goes_only_on_change() -> Result<()> {
     tokio::time::timeout(Duration::from_secs(120), async {
         let server = start(config()).await?;
         let mut c = editor(&server, "g").await?;
-        c.ok(Command::SetWind(pb::SetWind {
-            wind: Some(pb::Wind::default()),
-        }))
-        .await?;
-        // A 32×32 curtain, 1 cm weave points, from (0, 1.5, 0) down to y ≈ 1.19.
-        let create = pb::CreateFabric {
-            warp_count: M,
-            weft_count: M,
-            spacing_m: 0.01,
-            placement: Some(pb::Placement {
-                kind: pb::PlacementKind::Hanging as i32,
-                origin: cmd::v3(0.0, 1.5, 0.0),
-                rotation: None,
-            }),
-            pin_edge: pb::Edge::Top as i32,
-            ..Default::default()
-        };
-        let id = c
-            .ok(Command::CreateFabric(create))
-            .await?
-            .outcome
-            .unwrap()
-            .fabric_id;
-        let geometry = |budget: u32| {
-            Command::Subscribe(pb::Subscribe {
-                fabric_ids: vec![id],
-                rate_hz: 0.0,
-                kind: pb::StreamKind::Geometry as i32,
-                geometry: Some(pb::GeometryOptions {
-                    patch: 16,
-                    vertex_budget: budget,
-                    d_micro: 15.0,
-                    d_meso: 400.0,
-                    ribbons: false,
-                }),
-            })
-        };
+        let id = calm_curtain(&mut c).await?;
+        let geometry = |budget: u32| geometry(id, budget, false);
         c.ok(geometry(0)).await?;
 
         let first = panel_quads_without_a_camera(&mut c, id).await?;
@@ -286,42 +290,8 @@ async fn ribbons_take_a_third_of_the_vertices_and_face_the_eye() -> Result<()> {
     tokio::time::timeout(Duration::from_secs(120), async {
         let server = start(config()).await?;
         let mut c = editor(&server, "ribbons").await?;
-        c.ok(Command::SetWind(pb::SetWind {
-            wind: Some(pb::Wind::default()),
-        }))
-        .await?;
-        let create = pb::CreateFabric {
-            warp_count: M,
-            weft_count: M,
-            spacing_m: 0.01,
-            placement: Some(pb::Placement {
-                kind: pb::PlacementKind::Hanging as i32,
-                origin: cmd::v3(0.0, 1.5, 0.0),
-                rotation: None,
-            }),
-            pin_edge: pb::Edge::Top as i32,
-            ..Default::default()
-        };
-        let id = c
-            .ok(Command::CreateFabric(create))
-            .await?
-            .outcome
-            .unwrap()
-            .fabric_id;
-        let geometry = |ribbons: bool| {
-            Command::Subscribe(pb::Subscribe {
-                fabric_ids: vec![id],
-                rate_hz: 0.0,
-                kind: pb::StreamKind::Geometry as i32,
-                geometry: Some(pb::GeometryOptions {
-                    patch: 16,
-                    vertex_budget: 0,
-                    d_micro: 15.0,
-                    d_meso: 400.0,
-                    ribbons,
-                }),
-            })
-        };
+        let id = calm_curtain(&mut c).await?;
+        let geometry = |ribbons: bool| geometry(id, 0, ribbons);
         let (front, camera) = camera_at(-1.0);
         c.ok(camera).await?;
         c.ok(geometry(false)).await?;

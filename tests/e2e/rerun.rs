@@ -375,40 +375,34 @@ async fn attaches_refused_by_name(
     ensure!(e.field == "attach_rerun.connect_url", "{e:?}");
     // Without the operator's allow-list a client may neither make the
     // server connect out nor open a listener.
-    let e = editor
-        .request(Command::AttachRerun(pb::AttachRerun {
-            target: Some(pb::attach_rerun::Target::ConnectUrl(
-                "rerun+http://127.0.0.1:9/proxy".into(),
-            )),
-            ..Default::default()
-        }))
-        .await?
-        .err()
-        .context("a connect_url off the allow-list was accepted")?;
-    ensure!(
-        e.code == pb::ErrorCode::PermissionDenied as i32
-            && e.field == "attach_rerun.connect_url"
-            && e.message.contains("rerun.allow_connect"),
-        "{e:?}"
-    );
-    let e = editor
-        .request(Command::AttachRerun(pb::AttachRerun {
-            target: Some(pb::attach_rerun::Target::ServePort(if port == 40_000 {
-                40_001
-            } else {
-                40_000
-            })),
-            ..Default::default()
-        }))
-        .await?
-        .err()
-        .context("a serve_port off the allow-list was accepted")?;
-    ensure!(
-        e.code == pb::ErrorCode::PermissionDenied as i32
-            && e.field == "attach_rerun.serve_port"
-            && e.message.contains("rerun.allow_serve_ports"),
-        "{e:?}"
-    );
+    let other_port = if port == 40_000 { 40_001 } else { 40_000 };
+    for (target, field, allow) in [
+        (
+            pb::attach_rerun::Target::ConnectUrl("rerun+http://127.0.0.1:9/proxy".into()),
+            "attach_rerun.connect_url",
+            "rerun.allow_connect",
+        ),
+        (
+            pb::attach_rerun::Target::ServePort(other_port),
+            "attach_rerun.serve_port",
+            "rerun.allow_serve_ports",
+        ),
+    ] {
+        let e = editor
+            .request(Command::AttachRerun(pb::AttachRerun {
+                target: Some(target),
+                ..Default::default()
+            }))
+            .await?
+            .err()
+            .with_context(|| format!("{field} off the allow-list was accepted"))?;
+        ensure!(
+            e.code == pb::ErrorCode::PermissionDenied as i32
+                && e.field == field
+                && e.message.contains(allow),
+            "{e:?}"
+        );
+    }
     let e = editor
         .request(Command::DetachRerun(pb::DetachRerun {}))
         .await?
