@@ -687,7 +687,14 @@ async fn a_panicking_command_stops_its_session_which_restores() -> Result<()> {
     }
     assert!(told, "the watcher was not told");
 
-    let mut c = Client::connect(&url("b")).await?;
+    // The reconnect gets a Welcome: a join that reached the stopped
+    // session's handle once waited for one forever.
+    let mut c = tokio::time::timeout(
+        std::time::Duration::from_secs(30),
+        Client::connect(&url("b")),
+    )
+    .await
+    .context("no Welcome in 30 s: the reconnect joined the stopped session")??;
     let pins: Vec<(u32, u32)> = c.welcome.fabrics[0]
         .pins
         .iter()

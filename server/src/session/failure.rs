@@ -34,7 +34,11 @@ impl Session {
         })
     }
 
-    pub(super) fn fail(&mut self, why: &str) {
+    /// Stops the session: dead first (budget back, lock released), so a
+    /// client that hears of the failure and reconnects finds it gone and
+    /// restores it; then every client, and every join still on its way in
+    /// (`pending`, and what the channel holds), gets `Closing` and 1011.
+    pub(super) fn fail(&mut self, why: &str, pending: Vec<Inbound>) {
         tracing::error!(session = %self.name, why, "session stopped after a failure");
         self.ctx.metrics.session_failures.inc();
         let reason = if self.store.is_some() {
@@ -45,22 +49,29 @@ impl Session {
         } else {
             format!("session {} stopped: {why}; it is gone", self.name)
         };
-        let closing = encode(pb::server_message::Body::Closing(pb::Closing {
-            reason: reason.clone(),
-        }));
-        for c in self.clients.values() {
-            let _ = c.control.try_send(Outgoing::Message(closing.clone()));
-            let _ = c
-                .control
-                .try_send(Outgoing::Close(1011, reason.chars().take(120).collect()));
-        }
-        self.clients.clear();
         self.set_rerun(None);
-        // Budgets back, the ownership lock released, then dead: a restore
-        // that sees it dead finds the lock free.
         self.fabrics.clear();
         self.store = None;
         self.ctx.metrics.sessions.dec();
         self.alive.store(false, Ordering::SeqCst);
+
+        let closing = encode(pb::server_message::Body::Closing(pb::Closing {
+            reason: reason.clone(),
+        }));
+        let close = |control: &ControlTx| {
+            let _ = control.try_send(Outgoing::Message(closing.clone()));
+            let _ = control.try_send(Outgoing::Close(1011, reason.chars().take(120).collect()));
+        };
+        for c in self.clients.values() {
+            close(&c.control);
+        }
+        self.clients.clear();
+        // A join sent before `alive` went false is in `pending` or the
+        // channel now (`SessionHandle::join` checks `alive` after sending).
+        for m in pending.into_iter().chain(self.rx.try_iter()) {
+            if let Inbound::Join { control, .. } = m {
+                close(&control);
+            }
+        }
     }
 }

@@ -198,6 +198,17 @@ impl SessionHandle {
             control: control_tx.clone(),
             frames: frames.clone(),
         });
+        // The session may have stopped meanwhile: a join sent after it
+        // drained its channel would wait for a Welcome forever.
+        if !self.is_alive() {
+            self.clients.fetch_sub(1, Ordering::SeqCst);
+            self.ctx.metrics.clients.dec();
+            return Err(ApiError::new(
+                ErrorCode::FailedPrecondition,
+                "",
+                format!("session {} stopped just now; reconnect", self.name),
+            ));
+        }
         Ok(ClientLink {
             id,
             control_tx,

@@ -197,11 +197,11 @@ impl Session {
                 self.tick_once(&mut inbox)
             }));
             if let Err(panic) = ticked {
-                self.fail(&failure::panic_message(&*panic));
+                self.fail(&failure::panic_message(&*panic), std::mem::take(&mut inbox));
                 return;
             }
             if let Some(why) = self.device_lost() {
-                self.fail(&why);
+                self.fail(&why, std::mem::take(&mut inbox));
                 return;
             }
 
