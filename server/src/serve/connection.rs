@@ -41,7 +41,7 @@ struct Reader {
     role: pb::Role,
     control_tx: ControlTx,
     /// This connection's, and its address's (shared across reconnects).
-    bucket: super::rate::Bucket,
+    bucket: crate::bucket::Bucket,
     shared: super::rate::Shared,
     /// Refused messages since the last accepted one.
     refusals: u32,
@@ -85,7 +85,7 @@ pub(super) async fn connection(
     let limits = &ctx.config.limits;
     let idle = Duration::from_secs_f32(limits.idle_timeout_s);
     let mut reader = Reader {
-        bucket: super::rate::Bucket::new(
+        bucket: crate::bucket::Bucket::new(
             limits.commands_per_second as f64,
             limits.command_burst as f64,
         ),

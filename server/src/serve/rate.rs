@@ -7,44 +7,10 @@
 use std::collections::HashMap;
 use std::net::IpAddr;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use twill_proto::v1 as pb;
 
-/// A token bucket: `rate` per second, up to `burst` at once.
-pub(super) struct Bucket {
-    tokens: f64,
-    rate: f64,
-    burst: f64,
-    last: Instant,
-}
-
-impl Bucket {
-    pub(super) fn new(rate: f64, burst: f64) -> Bucket {
-        Bucket {
-            tokens: burst,
-            rate,
-            burst,
-            last: Instant::now(),
-        }
-    }
-
-    fn refill(&mut self) {
-        let now = Instant::now();
-        self.tokens = (self.tokens + (now - self.last).as_secs_f64() * self.rate).min(self.burst);
-        self.last = now;
-    }
-
-    pub(super) fn take(&mut self) -> bool {
-        self.refill();
-        if self.tokens >= 1.0 {
-            self.tokens -= 1.0;
-            true
-        } else {
-            false
-        }
-    }
-}
+use crate::bucket::Bucket;
 
 pub(super) type Shared = Arc<Mutex<Bucket>>;
 
@@ -80,11 +46,7 @@ impl RateLimits {
             // A bucket no connection holds and that has refilled is the
             // same as a new one.
             buckets.retain(|_, b| {
-                Arc::strong_count(b) > 1 || {
-                    let mut b = b.lock().unwrap_or_else(|e| e.into_inner());
-                    b.refill();
-                    b.tokens < b.burst
-                }
+                Arc::strong_count(b) > 1 || !b.lock().unwrap_or_else(|e| e.into_inner()).is_full()
             });
         }
         buckets

@@ -94,9 +94,9 @@ struct Session {
     rerun: Option<twill_rerun::Stream>,
     /// Bytes of commands sent and not yet taken (`limits.inbox_bytes`).
     inbox: Arc<std::sync::atomic::AtomicUsize>,
-    /// What cuts may still spend, in links (`limits.cut_links_per_second`),
-    /// as of when.
-    cut_budget: (f64, Instant),
+    /// What cuts may still spend, in links (`limits.cut_links_per_second`,
+    /// up to two seconds' worth).
+    cut_budget: crate::bucket::Bucket,
     /// Cleared when the session thread stops after a failure.
     alive: Arc<std::sync::atomic::AtomicBool>,
 }
@@ -108,10 +108,8 @@ impl Session {
             ..SimParams::default()
         };
         let (geometry_tx, geometry_rx) = std::sync::mpsc::sync_channel(1);
-        let cut_budget = (
-            2.0 * ctx.config.limits.cut_links_per_second as f64,
-            Instant::now(),
-        );
+        let cut_rate = ctx.config.limits.cut_links_per_second as f64;
+        let cut_budget = crate::bucket::Bucket::new(cut_rate, 2.0 * cut_rate);
         let worker_ctx = ctx.clone();
         // If the worker cannot start, geometry frames are counted as dropped.
         if let Err(e) = std::thread::Builder::new()

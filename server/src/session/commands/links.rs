@@ -26,31 +26,23 @@ impl Session {
     }
 
     /// Takes a cut's cost, every link of its fabric, from the session's
-    /// budget (`limits.cut_links_per_second`, refilled continuously, up to
-    /// two seconds' worth); refused while the budget is spent.
+    /// budget; refused while the budget is spent.
     pub(in crate::session) fn spend_on_cut(&mut self, fabric: u32) -> ApiResult<()> {
         let Some(f) = self.fabrics.get(&fabric) else {
             return Ok(()); // refused by name when applied
         };
         let spec = f.solver.spec();
         let links = (2 * spec.warp_count * spec.weft_count) as f64;
-        let rate = self.ctx.config.limits.cut_links_per_second as f64;
-        let (left, since) = self.cut_budget;
-        let now = std::time::Instant::now();
-        let left = (left + (now - since).as_secs_f64() * rate).min(2.0 * rate);
-        if left <= 0.0 {
-            self.cut_budget = (left, now);
-            return Err(ApiError::new(
+        self.cut_budget.spend(links).map_err(|wait_s| {
+            ApiError::new(
                 pb::ErrorCode::RateLimited,
                 "tear.cut",
                 format!(
-                    "cuts may visit {rate} links a second (limits.cut_links_per_second); this fabric has {links}: wait {:.2} s",
-                    -left / rate
+                    "cuts may visit {} links a second (limits.cut_links_per_second); this fabric has {links}: wait {wait_s:.2} s",
+                    self.ctx.config.limits.cut_links_per_second
                 ),
-            ));
-        }
-        self.cut_budget = (left - links, now);
-        Ok(())
+            )
+        })
     }
 
     /// Tells every client that links of `fabric` changed at `tick`.
