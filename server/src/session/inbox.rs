@@ -75,19 +75,11 @@ impl Session {
         if let Command::Cut { fabric, .. } = &cmd
             && let Err(e) = self.spend_on_cut(*fabric)
         {
-            self.ctx.metrics.commands_rejected.inc();
-            self.send_to(
-                client,
-                encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
-            );
+            self.refuse(client, msg.seq, &e);
             return;
         }
         if journaled && let Err(e) = self.journal(client, &msg) {
-            self.ctx.metrics.commands_rejected.inc();
-            self.send_to(
-                client,
-                encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
-            );
+            self.refuse(client, msg.seq, &e);
             return;
         }
         let applied = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -112,10 +104,7 @@ impl Session {
                         failure::panic_message(&*panic)
                     ),
                 );
-                self.send_to(
-                    client,
-                    encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
-                );
+                self.refuse(client, msg.seq, &e);
                 std::panic::resume_unwind(panic);
             }
         };
@@ -148,13 +137,18 @@ impl Session {
                 if journaled {
                     self.journal_refusal(client);
                 }
-                self.ctx.metrics.commands_rejected.inc();
-                self.send_to(
-                    client,
-                    encode(pb::server_message::Body::Error(e.to_proto(msg.seq))),
-                );
+                self.refuse(client, msg.seq, &e);
             }
         }
+    }
+
+    /// A command refused: counted, and the sender told why.
+    fn refuse(&mut self, client: ClientId, seq: u32, e: &ApiError) {
+        self.ctx.metrics.commands_rejected.inc();
+        self.send_to(
+            client,
+            encode(pb::server_message::Body::Error(e.to_proto(seq))),
+        );
     }
 
     /// Writes a command's record ahead of applying it.
