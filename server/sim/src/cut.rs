@@ -37,6 +37,7 @@ pub struct Cut {
     #[serde(default)]
     pub max_work: Option<u64>,
 }
+
 impl Cut {
     pub fn segment(a: Vec3, b: Vec3) -> Cut {
         Cut {
@@ -132,7 +133,8 @@ impl Blade {
             work: 0,
             max_work,
         };
-        // Count each segment's cells first: the budget bounds the grid too.
+        // Count each segment's cells first: the budget bounds the grid too,
+        // and a stroke over it is refused before any cell is visited.
         let mut placed = 0u64;
         for &(a, b) in &blade.segments {
             let (c0, c1) = blade.cells(a.min(b), a.max(b));

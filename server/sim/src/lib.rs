@@ -45,20 +45,14 @@ macro_rules! simd_dispatch {
                 fn avx512($($arg: $ty),*) {
                     $imp($($arg),*)
                 }
-                if $crate::simd::allows($crate::simd::Simd::Avx512)
-                    && std::arch::is_x86_feature_detected!("avx512f")
-                    && std::arch::is_x86_feature_detected!("avx512vl")
-                    && std::arch::is_x86_feature_detected!("avx512bw")
-                    && std::arch::is_x86_feature_detected!("avx512dq")
-                {
-                    // SAFETY: the CPU supports these features, checked just above.
+                if $crate::simd::usable($crate::simd::Simd::Avx512) {
+                    // SAFETY: the CPU supports these features (`usable`
+                    // checked them).
                     return unsafe { avx512($($arg),*) };
                 }
-                if $crate::simd::allows($crate::simd::Simd::Avx2)
-                    && std::arch::is_x86_feature_detected!("avx2")
-                {
-                    // SAFETY: the CPU supports AVX2, checked just above, and
-                    // `avx2` needs nothing else beyond the baseline target.
+                if $crate::simd::usable($crate::simd::Simd::Avx2) {
+                    // SAFETY: the CPU supports AVX2 (`usable` checked it),
+                    // and `avx2` needs nothing else beyond the baseline target.
                     return unsafe { avx2($($arg),*) };
                 }
             }

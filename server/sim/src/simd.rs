@@ -29,21 +29,39 @@ pub fn allows(build: Simd) -> bool {
     CAP.load(Ordering::Relaxed) >= build as u8
 }
 
-/// The builds this CPU has, the baseline first.
-pub fn available() -> Vec<Simd> {
-    let mut builds = vec![Simd::Baseline];
+/// Whether this CPU has `build` (the features its kernels are compiled with).
+#[inline]
+fn has(build: Simd) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            builds.push(Simd::Avx2);
-        }
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
-            builds.push(Simd::Avx512);
+        match build {
+            Simd::Baseline => true,
+            Simd::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            Simd::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+            }
         }
     }
-    builds
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        build == Simd::Baseline
+    }
+}
+
+/// Whether kernels may run `build` now: the CPU has it and the cap allows it.
+#[doc(hidden)]
+#[inline]
+pub fn usable(build: Simd) -> bool {
+    allows(build) && has(build)
+}
+
+/// The builds this CPU has, the baseline first.
+pub fn available() -> Vec<Simd> {
+    [Simd::Baseline, Simd::Avx2, Simd::Avx512]
+        .into_iter()
+        .filter(|&b| has(b))
+        .collect()
 }
