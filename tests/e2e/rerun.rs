@@ -151,6 +151,18 @@ fn rows(s: &Value, entity: &str, component: &str) -> u64 {
         .unwrap_or(0)
 }
 
+/// `rerun rrd verify` passes on the recording at `path`.
+fn verify(path: &Path) -> Result<()> {
+    let out = Process::new(rerun_cli()?)
+        .args(["rrd", "verify"])
+        .arg(path)
+        .output()?;
+    if !out.status.success() {
+        bail!("rerun rrd verify: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    Ok(())
+}
+
 fn first_tick(s: &Value, entity: &str) -> Option<u64> {
     s["entities"][entity]["ticks"][0].as_u64()
 }
@@ -482,13 +494,7 @@ async fn the_api_attaches_and_detaches_a_recording() -> Result<()> {
         "nothing logged after the detach: {last} > {}",
         detached.tick
     );
-    let out = Process::new(rerun_cli()?)
-        .args(["rrd", "verify"])
-        .arg(&path)
-        .output()?;
-    if !out.status.success() {
-        bail!("rerun rrd verify: {}", String::from_utf8_lossy(&out.stderr));
-    }
+    verify(&path)?;
     server.shutdown().await
 }
 
@@ -536,12 +542,6 @@ async fn a_recording_stops_at_its_size_limit() -> Result<()> {
         size > 2 << 20 && size < 8 << 20,
         "stopped at {size} bytes for a 2 MiB limit"
     );
-    let out = Process::new(rerun_cli()?)
-        .args(["rrd", "verify"])
-        .arg(&path)
-        .output()?;
-    if !out.status.success() {
-        bail!("rerun rrd verify: {}", String::from_utf8_lossy(&out.stderr));
-    }
+    verify(&path)?;
     server.shutdown().await
 }
