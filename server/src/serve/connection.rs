@@ -287,10 +287,18 @@ async fn write_loop(
     ));
     ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     ping.tick().await;
+    // The kill signal's sender goes when the session and the reader both
+    // have: that is not a kill, and what they queued (a `Closing` with its
+    // reason) is still to be written.
+    let mut kill_live = true;
     loop {
         tokio::select! {
             biased;
-            _ = killed.changed() => {
+            changed = killed.changed(), if kill_live => {
+                if changed.is_err() {
+                    kill_live = false;
+                    continue;
+                }
                 let reason = killed.borrow().clone().unwrap_or_default();
                 let closing = api::encode(pb::server_message::Body::Closing(pb::Closing {
                     reason: reason.clone(),
