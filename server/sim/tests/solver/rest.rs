@@ -231,12 +231,18 @@ fn a_weave_edit_moves_the_crimp_live() {
 
 #[test]
 fn pair_and_single_models_drape_alike_at_panel_scale() {
-    // The seed's claim, after 4 s of settling from two and from three pins.
-    // Bounds, as fractions of the fabric's size: the mean distance between
-    // pair midpoints and single particles under 2% (measured 1.0% and 0.6%),
-    // the largest, at the free fold between the pins, under 10% (8.7%, 5.7%).
+    // The seed's claim, after 4 s of settling from two and from three pins,
+    // each model's weave point weighing the same (the single particle twice
+    // a pair's). Bounds, as fractions of the fabric's size, on the mean
+    // distance between pair midpoints and single particles and the largest
+    // (at the free fold between the pins). Measured: two pins 0.19% / 0.61%,
+    // three 0.51% / 5.73%; with the single particle at a pair particle's
+    // mass (the old bug) two pins read 0.41% / 1.48%, over these bounds.
     let size_m = 47.0 * SPACING_M;
-    for pins in [vec![(0, 0), (47, 0)], vec![(0, 0), (47, 0), (24, 0)]] {
+    for (pins, mean_bound, max_bound) in [
+        (vec![(0, 0), (47, 0)], 0.003, 0.01),
+        (vec![(0, 0), (47, 0), (24, 0)], 0.008, 0.07),
+    ] {
         let mut points = Vec::new();
         for model in [Model::Pair, Model::Single] {
             let mut s = solver(
@@ -267,12 +273,12 @@ fn pair_and_single_models_drape_alike_at_panel_scale() {
         let mean = distances.iter().sum::<f32>() / distances.len() as f32;
         let max = distances.iter().copied().fold(0.0, f32::max);
         assert!(
-            mean < 0.02 * size_m,
+            mean < mean_bound * size_m,
             "pins {pins:?}: mean difference {:.2}% of the size",
             100.0 * mean / size_m
         );
         assert!(
-            max < 0.10 * size_m,
+            max < max_bound * size_m,
             "pins {pins:?}: largest difference {:.2}% of the size",
             100.0 * max / size_m
         );

@@ -62,7 +62,7 @@ pub struct CpuSolver {
 }
 
 /// The spring groups of a model, in the order the passes visit them.
-fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
+pub(crate) fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
     use GroupKind::*;
     // The name only documents the table.
     let g = |_name: &str, from, to, ds, dt, kind, coeff| Group {
@@ -156,7 +156,10 @@ impl CpuSolver {
             n: spec.weft_count,
             species: model.species(),
         };
-        let mut lattice = Lattice::new(dims, groups(model, &coeff), coeff.particle_mass_kg);
+        // A weave point's mass over its particles: the pair's two share it,
+        // the single model's one carries it all.
+        let particle_mass = spec.point_mass_kg() / dims.species as f32;
+        let mut lattice = Lattice::new(dims, groups(model, &coeff), particle_mass);
         lattice.slide = spec.material.interlace.slide_ratio;
         let mut solver = CpuSolver {
             model,
