@@ -51,9 +51,11 @@ pub struct InterlaceMaterial {
     pub stiffness_n_per_m: f32,
     /// Base damping β0 as a fraction of critical.
     pub damping_ratio: f32,
-    /// How much less the spring resists sliding (tangential offset) than
-    /// separation, 0..1: yarns slide over each other a little (the seed's
-    /// "slight sliding between the pair").
+    /// Stiffness against sliding (the pair's offset along the fabric) as a
+    /// fraction of the stiffness against separation (across it), 0..1: 0
+    /// lets the yarns slide freely over each other, 1 holds them as firmly
+    /// along as across. Below 1 gives the seed's "slight sliding between the
+    /// pair"; the lower, the more they slide.
     pub slide_ratio: f32,
     /// Class multipliers, loosest class first.
     pub multipliers: InterlaceMultipliers,
@@ -89,8 +91,15 @@ impl Material {
                     1e-3,
                     1e9,
                 ),
-                ("shear_rigidity_n_per_m", m.shear_rigidity_n_per_m, 0.0, 1e9),
-                ("bend_rigidity_n_m", m.bend_rigidity_n_m, 0.0, 1.0),
+                // No woven fabric is without shear or bending rigidity; the
+                // floors are far below the softest (a chiffon's ~1e-7 N·m).
+                (
+                    "shear_rigidity_n_per_m",
+                    m.shear_rigidity_n_per_m,
+                    1e-3,
+                    1e9,
+                ),
+                ("bend_rigidity_n_m", m.bend_rigidity_n_m, 1e-9, 1.0),
                 ("stretch_damping_ratio", m.stretch_damping_ratio, 0.0, 2.0),
                 ("shear_damping_ratio", m.shear_damping_ratio, 0.0, 2.0),
                 ("bend_damping_ratio", m.bend_damping_ratio, 0.0, 2.0),
@@ -98,6 +107,25 @@ impl Material {
             ];
             for (name, value, lo, hi) in fields {
                 check_range(&format!("material.{dir}.{name}"), value, lo, hi)?;
+            }
+        }
+        check_range(
+            "material.mass_per_area_kg_m2",
+            self.mass_per_area_kg_m2,
+            1e-3,
+            10.0,
+        )?;
+        for (dir, m) in [("weft", &self.weft), ("warp", &self.warp)] {
+            let c = self.bending_length_m(m);
+            if c > MAX_BENDING_LENGTH_M {
+                return Err(SpecError::field(
+                    format!("material.{dir}.bend_rigidity_n_m"),
+                    format!(
+                        "{} N·m at {} kg/m² is a bending length of {c:.2} m, over \
+                         {MAX_BENDING_LENGTH_M} m: a sheet, not a fabric",
+                        m.bend_rigidity_n_m, self.mass_per_area_kg_m2
+                    ),
+                ));
             }
         }
         check_range(
@@ -126,12 +154,6 @@ impl Material {
                 10.0,
             )?;
         }
-        check_range(
-            "material.mass_per_area_kg_m2",
-            self.mass_per_area_kg_m2,
-            1e-3,
-            10.0,
-        )?;
         check_range("material.friction", self.friction, 0.0, 10.0)?;
         check_range(
             "material.shear_compression_ratio",
@@ -142,6 +164,30 @@ impl Material {
         Ok(())
     }
 }
+
+impl Material {
+    /// Bending length `c = (B/W)^(1/3)` of one direction, m, W being the
+    /// weight per area under standard gravity (ASTM D1388): the length the
+    /// cantilever test measures, and half the overhang at which a strip's
+    /// tip chord reaches 41.5°.
+    pub fn bending_length_m(&self, dir: &DirectionalMaterial) -> f32 {
+        (dir.bend_rigidity_n_m / (self.mass_per_area_kg_m2 * STANDARD_GRAVITY)).cbrt()
+    }
+
+    /// The strain at which a strip of this direction carries `load` N per
+    /// metre of width, from the tensile stiffness (KES EMT at 500 gf/cm).
+    pub fn strain_at_load(&self, dir: &DirectionalMaterial, load_n_per_m: f32) -> f32 {
+        load_n_per_m / dir.tensile_stiffness_n_per_m
+    }
+}
+
+/// m/s², the weight per area's gravity in every standard test.
+pub const STANDARD_GRAVITY: f32 = 9.806_65;
+
+/// Longest bending length a material may have, m. The stiffest apparel and
+/// technical wovens measure a few centimetres (canvas ~4 cm); a metre
+/// means a typo in B or W.
+pub const MAX_BENDING_LENGTH_M: f32 = 1.0;
 
 /// `value` must be finite (or +∞ where `hi` is +∞) and within `lo..=hi`.
 pub(crate) fn check_range(field: &str, value: f32, lo: f32, hi: f32) -> SpecResult<()> {
@@ -250,7 +296,7 @@ pub fn preset(name: &str) -> Option<Preset> {
         // Silk charmeuse-like 8-shaft satin (move 3), ~80 g/m² (19 momme), very
         // soft and slippery: B ≈ 0.02 / 0.03 gf·cm²/cm, G ≈ 0.3 gf/(cm·deg),
         // ~6e3 N/m; long floats interlace loosely (the class multipliers do
-        // that), so more sliding is allowed.
+        // that) and slide more: the lowest slide ratio of the presets.
         "silk-satin" => {
             let mut draft = Draft::satin(8, 3).ok()?.inverted(); // warp-faced: the lustrous face
             draft.warp_colours = vec![crate::Rgb([196, 30, 58])];
@@ -260,7 +306,7 @@ pub fn preset(name: &str) -> Option<Preset> {
                 material: Material {
                     weft: direction(5.0e3, 0.3, 0.02, 0.66),
                     warp: direction(6.5e3, 0.3, 0.03, 0.60),
-                    interlace: interlace(120.0, 0.5),
+                    interlace: interlace(120.0, 0.15),
                     mass_per_area_kg_m2: 0.080,
                     friction: 0.25,
                     shear_compression_ratio: 0.15,
@@ -326,6 +372,28 @@ mod tests {
         assert_eq!(
             m.validate().unwrap_err().field,
             "material.warp.tensile_stiffness_n_per_m"
+        );
+        // Zero bending rigidity, and a B that makes a 1.5 m bending length.
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.warp.bend_rigidity_n_m = 0.0;
+        assert_eq!(
+            m.validate().unwrap_err().field,
+            "material.warp.bend_rigidity_n_m"
+        );
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.mass_per_area_kg_m2 = 0.020;
+        m.weft.bend_rigidity_n_m = 1.5f32.powi(3) * 0.020 * STANDARD_GRAVITY;
+        let err = m.validate().unwrap_err();
+        assert_eq!(err.field, "material.weft.bend_rigidity_n_m");
+        assert!(
+            err.to_string().contains("bending length of 1.50 m"),
+            "{err}"
+        );
+        let mut m = preset("cotton-plain").unwrap().material;
+        m.weft.shear_rigidity_n_per_m = 0.0;
+        assert_eq!(
+            m.validate().unwrap_err().field,
+            "material.weft.shear_rigidity_n_per_m"
         );
         // An infinite tear strain means "never tears": allowed.
         let mut m = preset("cotton-plain").unwrap().material;
