@@ -68,6 +68,7 @@ pub mod cut;
 pub mod draft;
 pub mod error;
 pub mod interlace;
+pub mod lab;
 pub mod material;
 pub mod params;
 pub mod scene;

@@ -2,7 +2,7 @@
 //! (the reference); the GPU one implements the same trait.
 
 pub(crate) mod coefficients;
-mod cpu;
+pub(crate) mod cpu;
 pub mod gpu;
 pub(crate) mod lattice;
 

@@ -5,6 +5,7 @@
 //! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field).
 
 mod hostile;
+mod lab;
 mod refusals;
 mod rest;
 mod simd;
