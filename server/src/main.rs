@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{bake, bench, demo, export, render, wif};
+use cli::{bake, bench, demo, export, lab, render, wif};
 
 #[derive(Parser)]
 #[command(
@@ -30,6 +30,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Measure solver throughput: substeps and particle updates per second.
     Bench(bench::BenchArgs),
+    /// Run the fabric lab's standard textile tests (cantilever bending,
+    /// strip tensile) on the presets: measured against each one's target.
+    Lab(lab::LabArgs),
     /// Export a fabric tessellated at one scale as .glb or .obj.
     Export(export::ExportArgs),
     /// Run a scenario file offline as fast as it can and record it for the
@@ -52,6 +55,7 @@ fn main() -> Result<()> {
         Command::Demo(args) => demo::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
+        Command::Lab(args) => lab::run(args),
         Command::Render(args) => render::run(args),
         Command::Bake(args) => bake::run(args),
         Command::Wif(args) => wif::run(args),

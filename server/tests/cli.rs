@@ -401,3 +401,88 @@ fn serve_refuses_a_bad_config_naming_the_field() {
     assert!(!ok);
     assert!(err.contains("tick_rate_hz"), "{err}");
 }
+
+#[test]
+fn lab_prints_a_json_line_per_preset_direction_and_spacing() {
+    let (ok, stdout, stderr) = twill(&[
+        "lab",
+        "--preset",
+        "silk-satin,denim-twill",
+        "--test",
+        "tensile",
+        "--spacing-mm",
+        "10",
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let rows: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
+        .collect();
+    assert_eq!(rows.len(), 2 * 2, "presets × directions:\n{stdout}");
+    let mut seen = Vec::new();
+    for row in &rows {
+        assert_eq!(row["test"], "tensile");
+        assert_eq!(row["unit"], "%");
+        assert_eq!(row["model"], "pair");
+        assert_eq!(row["backend"], "cpu");
+        assert_eq!(row["spacing_mm"], 10.0);
+        assert!(row.get("measured").is_some(), "{row}");
+        let preset = twill_sim::preset(row["preset"].as_str().unwrap()).unwrap();
+        let dir = match row["direction"].as_str().unwrap() {
+            "weft" => preset.material.weft,
+            "warp" => preset.material.warp,
+            d => panic!("direction {d}"),
+        };
+        // The target is the preset's EMT: 500 gf/cm over its tensile stiffness.
+        let target = row["target"].as_f64().unwrap();
+        let emt = 100.0 * 490.3 / dir.tensile_stiffness_n_per_m as f64;
+        assert!((target - emt).abs() < 1e-3 * emt, "{target} vs {emt}");
+        assert!(!row["curve"].as_array().unwrap().is_empty());
+        seen.push((row["preset"].clone(), row["direction"].clone()));
+    }
+    seen.dedup();
+    assert_eq!(seen.len(), 4, "{seen:?}");
+
+    // The table names the test and each preset; --plot draws each result.
+    let plots = std::env::temp_dir().join(format!("twill-lab-plots-{}", std::process::id()));
+    let (ok, table, stderr) = twill(&[
+        "lab",
+        "--preset",
+        "canvas-basket",
+        "--test",
+        "cantilever",
+        "--spacing-mm",
+        "10",
+        "--direction",
+        "warp",
+        "--plot",
+        plots.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    let svg = std::fs::read_to_string(plots.join("cantilever-canvas-basket-warp-10mm.svg"))
+        .expect("the plot");
+    assert!(svg.starts_with("<svg") && svg.contains("cantilever canvas-basket warp 10 mm"));
+    assert!(
+        svg.contains("<polyline"),
+        "the curve and the shape are drawn"
+    );
+    let _ = std::fs::remove_dir_all(&plots);
+    assert!(
+        table
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("cantilever  canvas-basket  warp"),
+        "{table}"
+    );
+
+    for (args, named) in [
+        (["lab", "--preset", "tweed"], "tweed"),
+        (["lab", "--test", "drop"], "drop"),
+        (["lab", "--spacing-mm", "0"], "--spacing-mm 0"),
+    ] {
+        let (ok, _, stderr) = twill(&args);
+        assert!(!ok && stderr.contains(named), "{args:?}: {stderr}");
+    }
+}

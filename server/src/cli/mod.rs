@@ -5,6 +5,8 @@
 //! - `bench.rs`: `twill bench`, solver, tessellation and Rerun benchmarks;
 //! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
+//! - `lab.rs`: `twill lab`, the fabric lab's standard tests per preset;
+//!   `lab_plot.rs` draws its results (`--plot`);
 //! - `render.rs`: `twill render`, pictures of a swatch at each scale;
 //! - `wif.rs`: `twill wif`, a WIF file's drawdown and warnings.
 
@@ -12,5 +14,7 @@ pub mod bake;
 pub mod bench;
 pub mod demo;
 pub mod export;
+pub mod lab;
+pub mod lab_plot;
 pub mod render;
 pub mod wif;
