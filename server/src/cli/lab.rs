@@ -12,7 +12,7 @@ pub struct LabArgs {
     /// Presets to test, comma-separated (default: all).
     #[arg(long, value_delimiter = ',')]
     pub preset: Vec<String>,
-    /// Tests to run: cantilever, tensile, tear (default: all).
+    /// Tests to run: cantilever, tensile, tear, drape (default: all).
     #[arg(long, value_delimiter = ',')]
     pub test: Vec<String>,
     /// Weave-point spacings, mm (default: 2.5,5,10).
@@ -54,7 +54,7 @@ pub fn run(args: LabArgs) -> Result<()> {
             .iter()
             .map(|t| {
                 LabTest::parse(t)
-                    .with_context(|| format!("no test {t:?} (cantilever, tensile, tear)"))
+                    .with_context(|| format!("no test {t:?} (cantilever, tensile, tear, drape)"))
             })
             .collect::<Result<_>>()?
     };
@@ -93,7 +93,14 @@ pub fn run(args: LabArgs) -> Result<()> {
     }
     for test in &tests {
         for p in &presets {
-            for &direction in &directions {
+            // A test of the whole fabric runs once, whatever --direction says.
+            let once = [directions[0]];
+            let directions = if test.directional() {
+                &directions[..]
+            } else {
+                &once[..]
+            };
+            for &direction in directions {
                 for &spacing_m in &spacings {
                     let case = Case {
                         preset: p,

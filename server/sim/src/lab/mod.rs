@@ -4,7 +4,8 @@
 //!
 //! - `cantilever.rs`: bending length (ASTM D1388 / the Shirley tester);
 //! - `tensile.rs`: strip tensile, strain at 500 gf/cm (ISO 13934-1, KES EMT);
-//! - `tear.rs`: strip tear onset, force at first break at three draw rates.
+//! - `tear.rs`: strip tear onset, force at first break at three draw rates;
+//! - `drape.rs`: the Cusick drape coefficient and its node count.
 //!
 //! A test takes a [`Case`] (preset, yarn direction, spacing, model) and a
 //! [`MakeSolver`], so the same code runs on the CPU reference and on the GPU
@@ -12,6 +13,7 @@
 //! the figure, its target, the curve behind it and the settled shape.
 
 mod cantilever;
+mod drape;
 mod tear;
 mod tensile;
 
@@ -25,6 +27,7 @@ use crate::solver::{Model, Particles, Solver};
 use crate::spec::{FabricSpec, Placement};
 
 pub use cantilever::{CANTILEVER_ANGLE_DEG, cantilever, cantilever_tip_angle};
+pub use drape::drape;
 pub use tear::{TEAR_RATES_PER_S, tear};
 pub use tensile::{EMT_LOAD_N_PER_M, tensile};
 
@@ -60,16 +63,29 @@ pub enum LabTest {
     Cantilever,
     Tensile,
     Tear,
+    Drape,
 }
 
 impl LabTest {
-    pub const ALL: [LabTest; 3] = [LabTest::Cantilever, LabTest::Tensile, LabTest::Tear];
+    pub const ALL: [LabTest; 4] = [
+        LabTest::Cantilever,
+        LabTest::Tensile,
+        LabTest::Tear,
+        LabTest::Drape,
+    ];
+
+    /// Whether the test runs once per yarn direction (the drape is of the
+    /// whole fabric).
+    pub fn directional(self) -> bool {
+        self != LabTest::Drape
+    }
 
     pub fn name(self) -> &'static str {
         match self {
             LabTest::Cantilever => "cantilever",
             LabTest::Tensile => "tensile",
             LabTest::Tear => "tear",
+            LabTest::Drape => "drape",
         }
     }
 
@@ -141,6 +157,7 @@ pub fn run(test: LabTest, case: &Case, make: &MakeSolver) -> SpecResult<LabResul
         LabTest::Cantilever => cantilever(case, make),
         LabTest::Tensile => tensile(case, make),
         LabTest::Tear => tear(case, make),
+        LabTest::Drape => drape(case, make),
     }
 }
 

@@ -177,3 +177,24 @@ fn tear_onset_by_a_strain_threshold_is_the_same_at_every_rate() {
         r.note
     );
 }
+
+/// The drape coefficient's ends: a weightless disc keeps its whole shadow
+/// (DC 1: the areas and their normalisation agree), and under gravity the
+/// ring outside the clamp covers less of it.
+#[test]
+fn a_weightless_disc_drapes_with_a_coefficient_of_one() {
+    let silk = preset("silk-satin").unwrap();
+    let weightless: &MakeSolver = &|spec, model, mut params| {
+        params.gravity = Vec3::ZERO;
+        cpu(spec, model, params)
+    };
+    let c = case(&silk, Direction::Weft, Model::Pair);
+    let flat = lab::drape(&c, weightless).unwrap();
+    assert_eq!(flat.test, "drape");
+    assert_eq!(flat.direction, "none");
+    let dc = flat.measured.unwrap();
+    assert!((dc - 1.0).abs() < 0.02, "weightless DC {dc}");
+    assert_eq!(flat.note, "0 nodes");
+    let hung = lab::drape(&c, &cpu).unwrap().measured.unwrap();
+    assert!(hung > 0.0 && hung < 0.9, "DC under gravity {hung}");
+}
