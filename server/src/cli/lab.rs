@@ -12,7 +12,7 @@ pub struct LabArgs {
     /// Presets to test, comma-separated (default: all).
     #[arg(long, value_delimiter = ',')]
     pub preset: Vec<String>,
-    /// Tests to run: cantilever, tensile, tear, drape (default: all).
+    /// Tests to run: cantilever, tensile, bias, tear, drape (default: all).
     #[arg(long, value_delimiter = ',')]
     pub test: Vec<String>,
     /// Weave-point spacings, mm (default: 2.5,5,10).
@@ -53,8 +53,9 @@ pub fn run(args: LabArgs) -> Result<()> {
         args.test
             .iter()
             .map(|t| {
-                LabTest::parse(t)
-                    .with_context(|| format!("no test {t:?} (cantilever, tensile, tear, drape)"))
+                LabTest::parse(t).with_context(|| {
+                    format!("no test {t:?} (cantilever, tensile, bias, tear, drape)")
+                })
             })
             .collect::<Result<_>>()?
     };

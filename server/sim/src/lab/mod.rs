@@ -4,6 +4,7 @@
 //!
 //! - `cantilever.rs`: bending length (ASTM D1388 / the Shirley tester);
 //! - `tensile.rs`: strip tensile, strain at 500 gf/cm (ISO 13934-1, KES EMT);
+//! - `bias.rs`: bias extension, shear rigidity G below 20°;
 //! - `tear.rs`: strip tear onset, force at first break at three draw rates;
 //! - `drape.rs`: the Cusick drape coefficient and its node count.
 //!
@@ -12,6 +13,7 @@
 //! backend, from `twill lab` and from tests. It returns a [`LabResult`]:
 //! the figure, its target, the curve behind it and the settled shape.
 
+mod bias;
 mod cantilever;
 mod drape;
 mod tear;
@@ -26,6 +28,7 @@ use crate::params::SimParams;
 use crate::solver::{Model, Particles, Solver};
 use crate::spec::{FabricSpec, Placement};
 
+pub use bias::bias;
 pub use cantilever::{CANTILEVER_ANGLE_DEG, cantilever, cantilever_tip_angle};
 pub use drape::drape;
 pub use tear::{TEAR_RATES_PER_S, tear};
@@ -62,28 +65,31 @@ impl Direction {
 pub enum LabTest {
     Cantilever,
     Tensile,
+    Bias,
     Tear,
     Drape,
 }
 
 impl LabTest {
-    pub const ALL: [LabTest; 4] = [
+    pub const ALL: [LabTest; 5] = [
         LabTest::Cantilever,
         LabTest::Tensile,
+        LabTest::Bias,
         LabTest::Tear,
         LabTest::Drape,
     ];
 
-    /// Whether the test runs once per yarn direction (the drape is of the
-    /// whole fabric).
+    /// Whether the test runs once per yarn direction (the drape and the
+    /// bias extension are of the whole fabric).
     pub fn directional(self) -> bool {
-        self != LabTest::Drape
+        !matches!(self, LabTest::Drape | LabTest::Bias)
     }
 
     pub fn name(self) -> &'static str {
         match self {
             LabTest::Cantilever => "cantilever",
             LabTest::Tensile => "tensile",
+            LabTest::Bias => "bias",
             LabTest::Tear => "tear",
             LabTest::Drape => "drape",
         }
@@ -156,6 +162,7 @@ pub fn run(test: LabTest, case: &Case, make: &MakeSolver) -> SpecResult<LabResul
     match test {
         LabTest::Cantilever => cantilever(case, make),
         LabTest::Tensile => tensile(case, make),
+        LabTest::Bias => bias(case, make),
         LabTest::Tear => tear(case, make),
         LabTest::Drape => drape(case, make),
     }

@@ -19,6 +19,7 @@ use crate::solver::coefficients::Coefficients;
 use crate::solver::cpu::groups;
 use crate::solver::lattice::GroupKind;
 use crate::solver::{Model, Particles, Pin};
+use crate::spec::FabricSpec;
 
 /// 500 gf/cm, the load KES-F reports EMT at, N per metre of width.
 pub const EMT_LOAD_N_PER_M: f32 = 490.3;
@@ -54,7 +55,10 @@ pub(crate) fn draw(
     let params = lab_params(Vec3::ZERO);
     let mut solver = make(strip.spec.clone(), case.model, params)?;
     let rest = solver.particles();
-    let section = Section::new(&strip, case.model, &Coefficients::new(&strip.spec, &params));
+    // Midway between the middle two rows.
+    let c = (strip.along - 1) / 2;
+    let x_mid = 0.5 * (strip.row_mean(&rest, c).x + strip.row_mean(&rest, c + 1).x);
+    let section = Section::across(&strip.spec, case.model, &params, &rest, x_mid, &|_, _| true);
     let pin_err = |e: crate::error::CommandError| SpecError::field("lab.pin", e.to_string());
     let mut drawn = Vec::new();
     for j in 0..strip.across {
@@ -155,11 +159,11 @@ fn crossing(curve: &[[f32; 2]], load: f32) -> Option<f32> {
     None
 }
 
-/// The links that cross the strip's middle section, between rows `c` and
-/// `c + 1`, with their spring constants in tension and in compression.
-struct Section {
+/// The links that cross a section of a fabric across world x, with their
+/// spring constants in tension and in compression.
+pub(crate) struct Section {
     links: Vec<SectionLink>,
-    /// The strip's length direction, world.
+    /// The pull direction, world.
     axis: Vec3,
 }
 
@@ -174,14 +178,20 @@ struct SectionLink {
 }
 
 impl Section {
-    fn new(strip: &Strip, model: Model, coeff: &Coefficients) -> Section {
-        let c = (strip.along - 1) / 2;
-        let (m, n) = (
-            strip.spec.warp_count as isize,
-            strip.spec.weft_count as isize,
-        );
+    /// The spring links (stretch, bend, shear) whose rest ends lie on either
+    /// side of the plane `x = x_m`, both ends among the points `keep` holds.
+    pub fn across(
+        spec: &FabricSpec,
+        model: Model,
+        params: &SimParams,
+        rest: &Particles,
+        x_m: f32,
+        keep: &dyn Fn(usize, usize) -> bool,
+    ) -> Section {
+        let coeff = Coefficients::new(spec, params);
+        let (m, n) = (spec.warp_count as isize, spec.weft_count as isize);
         let mut links = Vec::new();
-        for g in groups(model, coeff) {
+        for g in groups(model, &coeff) {
             if g.kind == GroupKind::Interlace {
                 continue;
             }
@@ -191,19 +201,18 @@ impl Section {
                     if !(0..m).contains(&s2) || !(0..n).contains(&t2) {
                         continue;
                     }
-                    // Positions along the strip of both ends.
-                    let (i1, i2) = match strip.direction {
-                        super::Direction::Weft => (s, s2),
-                        super::Direction::Warp => (t, t2),
-                    };
-                    let lo = i1.min(i2);
-                    if !(lo <= c as isize && (c as isize) < i1.max(i2)) {
+                    let (a, b) = ((s as usize, t as usize), (s2 as usize, t2 as usize));
+                    if !keep(a.0, a.1) || !keep(b.0, b.1) {
+                        continue;
+                    }
+                    let (xa, xb) = (rest.point(a.0, a.1).x, rest.point(b.0, b.1).x);
+                    if (xa < x_m) == (xb < x_m) {
                         continue;
                     }
                     links.push(SectionLink {
-                        a: (g.from, s as usize, t as usize),
-                        b: (g.to, s2 as usize, t2 as usize),
-                        sign: if i1 < i2 { 1.0 } else { -1.0 },
+                        a: (g.from, a.0, a.1),
+                        b: (g.to, b.0, b.1),
+                        sign: if xa < xb { 1.0 } else { -1.0 },
                         k: g.coeff.k,
                         k_compressed: g.coeff.k * g.coeff.compression_ratio,
                     });
@@ -216,10 +225,10 @@ impl Section {
         }
     }
 
-    /// Tension through the section along the strip, N: each link's spring
+    /// Tension through the section along the pull, N: each link's spring
     /// force (stiffness times extension from its rest length) projected on
     /// the strip's axis.
-    fn force(&self, rest: &Particles, now: &Particles) -> f32 {
+    pub fn force(&self, rest: &Particles, now: &Particles) -> f32 {
         let at = |p: &Particles, (sp, s, t): (usize, usize, usize)| {
             let i = t * p.m + s;
             if sp == 0 { p.weft[i] } else { p.warp[i] }

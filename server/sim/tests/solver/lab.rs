@@ -198,3 +198,35 @@ fn a_weightless_disc_drapes_with_a_coefficient_of_one() {
     let hung = lab::drape(&c, &cpu).unwrap().measured.unwrap();
     assert!(hung > 0.0 && hung < 0.9, "DC under gravity {hung}");
 }
+
+/// Bias extension: with yarns held near inextensible (the strain limiter at
+/// its 3 %), the sample's centre trellises as pure-shear kinematics say;
+/// the angle between its yarns is the figure the rigidity is fitted
+/// against. (The rigidity itself is not checked here: with the capped
+/// solver's soft yarns the work also stretches and kinks them; in a
+/// springs-only run with G uncapped it read 1.45× the material's G while
+/// the centre reached 23° of 30°.)
+#[test]
+fn bias_extension_shears_the_centre_as_pure_shear_kinematics() {
+    let denim = preset("denim-twill").unwrap();
+    let r = lab::bias(&case(&denim, Direction::Weft, Model::Pair), &cpu).unwrap();
+    let angles: Vec<f32> = r
+        .note
+        .split("central shear ")
+        .nth(1)
+        .unwrap()
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let (measured, kinematic) = (angles[0], angles[1]);
+    assert!(kinematic > 15.0, "{}", r.note);
+    assert!(
+        (measured / kinematic - 1.0).abs() < 0.15,
+        "centre {measured}° against {kinematic}° of pure shear"
+    );
+    assert!(r.measured.unwrap() > 0.0, "{r:?}");
+    assert_eq!(r.unit, "N/m");
+    let g = 0.5
+        * (denim.material.weft.shear_rigidity_n_per_m + denim.material.warp.shear_rigidity_n_per_m);
+    assert_eq!(r.target, Some(g));
+}
