@@ -62,7 +62,12 @@ pub fn run(args: LabArgs) -> Result<()> {
     let spacings: Vec<f32> = if args.spacing_mm.is_empty() {
         SPACINGS_M.to_vec()
     } else {
-        args.spacing_mm.iter().map(|mm| mm * 1e-3).collect()
+        // Through f64, so "5" is the f32 nearest 5 mm, as `SPACINGS_M` has it
+        // (the drape moves by a few per cent with one ulp of spacing).
+        args.spacing_mm
+            .iter()
+            .map(|&mm| (mm as f64 / 1000.0) as f32)
+            .collect()
     };
     if let Some(bad) = spacings.iter().find(|s| !(1e-3..=0.05).contains(*s)) {
         bail!("--spacing-mm {} is outside 1..=50", bad * 1e3);

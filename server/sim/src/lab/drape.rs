@@ -35,7 +35,11 @@ const NODE_RISE_M: f32 = 0.01;
 /// The drape coefficient of `case`'s preset (no yarn direction).
 pub fn drape(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
     let l = case.spacing_m;
-    let count = (SQUARE_M / l).round() as usize + 1;
+    // An even count puts the centre in the middle of a cell: every point is
+    // then at half-integer spacings from it, so none lies exactly on the
+    // 15 cm or 9 cm circle (which one ulp of spacing would tip either way,
+    // and a hanging skirt amplifies).
+    let count = 2 * (0.5 * SQUARE_M / l).round() as usize;
     let half = 0.5 * (count - 1) as f32 * l;
     let centre = Vec3::new(0.0, HEIGHT_M, 0.0);
     // Flat, face up: local x → +x, local y → −z.
