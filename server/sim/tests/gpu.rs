@@ -541,3 +541,40 @@ fn more_overloaded_links_than_the_inline_report_tear_alike() {
     );
     assert_eq!(cpu.connectivity(), gpu.connectivity());
 }
+
+/// The fabric lab through the GPU solver reads what it reads through the
+/// CPU one: the tensile curve and the cantilever's first settled angle.
+#[test]
+fn the_fabric_lab_reads_the_same_on_both_backends() {
+    let Some(gpu) = gpu() else { return };
+    let denim = preset("denim-twill").unwrap();
+    let case = lab::Case {
+        preset: &denim,
+        direction: lab::Direction::Warp,
+        spacing_m: 10e-3,
+        model: Model::Pair,
+    };
+    let cpu_make: &lab::MakeSolver = &|spec, model, params| {
+        Ok(Box::new(CpuSolver::new(spec, model, params)?) as Box<dyn Solver>)
+    };
+    let gpu_make: &lab::MakeSolver = &|spec, model, params| {
+        Ok(Box::new(GpuSolver::new(gpu.clone(), spec, model, params)?) as Box<dyn Solver>)
+    };
+    let (c, g) = (
+        lab::tensile(&case, cpu_make).unwrap(),
+        lab::tensile(&case, gpu_make).unwrap(),
+    );
+    assert_eq!((c.backend, g.backend), ("cpu", "gpu"));
+    assert_eq!(c.curve.len(), g.curve.len(), "{} / {}", c.note, g.note);
+    for (a, b) in c.curve.iter().zip(&g.curve) {
+        for i in 0..2 {
+            let scale = a[i].abs().max(1e-6);
+            assert!((a[i] - b[i]).abs() / scale < 1e-3, "cpu {a:?} gpu {b:?}");
+        }
+    }
+    let (a, b) = (
+        lab::cantilever_tip_angle(&case, cpu_make, 0.04).unwrap(),
+        lab::cantilever_tip_angle(&case, gpu_make, 0.04).unwrap(),
+    );
+    assert!((a - b).abs() < 0.05, "tip chord {a}° on the CPU, {b}° on the GPU");
+}
