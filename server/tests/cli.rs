@@ -468,12 +468,10 @@ fn lab_prints_a_json_line_per_preset_direction_and_spacing() {
         "the curve and the shape are drawn"
     );
     let _ = std::fs::remove_dir_all(&plots);
-    assert!(
-        table
-            .lines()
-            .nth(1)
-            .unwrap()
-            .starts_with("cantilever  canvas-basket  warp"),
+    let row: Vec<&str> = table.lines().nth(1).unwrap().split_whitespace().collect();
+    assert_eq!(
+        row[..4],
+        ["cantilever", "canvas-basket", "warp", "10.0mm"],
         "{table}"
     );
 

@@ -93,7 +93,7 @@ pub fn run(args: LabArgs) -> Result<()> {
     let make = solver_maker(&args.backend)?;
     if !args.json {
         println!(
-            "{:<11} {:<14} {:<5} {:>7} {:>9} {:>9} {:>6}  note",
+            "{:<11} {:<17} {:<5} {:>7} {:>9} {:>9} {:>6}  note",
             "test", "preset", "dir", "spacing", "measured", "target", "ratio"
         );
     }
@@ -138,7 +138,7 @@ fn print_row(r: &lab::LabResult) {
         })
     };
     println!(
-        "{:<11} {:<14} {:<5} {:>5.1}mm {:>9} {:>9} {:>6}  {}",
+        "{:<11} {:<17} {:<5} {:>5.1}mm {:>9} {:>9} {:>6}  {}",
         r.test,
         r.preset,
         r.direction,
