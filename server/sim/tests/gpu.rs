@@ -576,5 +576,8 @@ fn the_fabric_lab_reads_the_same_on_both_backends() {
         lab::cantilever_tip_angle(&case, cpu_make, 0.04).unwrap(),
         lab::cantilever_tip_angle(&case, gpu_make, 0.04).unwrap(),
     );
-    assert!((a - b).abs() < 0.05, "tip chord {a}° on the CPU, {b}° on the GPU");
+    assert!(
+        (a - b).abs() < 0.05,
+        "tip chord {a}° on the CPU, {b}° on the GPU"
+    );
 }
