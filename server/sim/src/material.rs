@@ -344,54 +344,58 @@ pub fn preset(name: &str) -> Option<Preset> {
                 yarn_spacing_m: [0.60e-3, 0.60e-3],
             }
         }
-        // Worsted wool suiting, 2/2 twill, ~260 g/m² (men's suit cloth,
-        // 240–280): B ≈ 0.10 / 0.12 gf·cm²/cm, G ≈ 0.6 gf/(cm·deg), EMT ≈
-        // 5 % (weft) / 4 % (warp) at 500 gf/cm, the ranges the KES-F suiting
-        // surveys report; estimated, not one fabric's measurement.
-        "wool-twill" => {
-            let mut draft = Draft::twill(2, 2, TwillDirection::Right).ok()?;
-            draft.warp_colours = vec![crate::Rgb([62, 64, 72])];
-            draft.weft_colours = vec![crate::Rgb([88, 90, 98])];
-            Preset {
-                name: "wool-twill",
-                material: Material {
-                    weft: direction(9.8e3, 0.6, 0.10, 0.60),
-                    warp: direction(1.2e4, 0.6, 0.12, 0.50),
-                    interlace: interlace(250.0, 0.3),
-                    mass_per_area_kg_m2: 0.260,
-                    friction: 0.4,
-                    shear_compression_ratio: 0.2,
-                },
-                draft,
-                yarn_diameter_m: 0.30e-3,
-                yarn_spacing_m: [0.35e-3, 0.35e-3],
-            }
-        }
-        // Polyester chiffon, plain weave of fine high-twist filament yarns,
-        // ~45 g/m², sheer and limp: B ≈ 0.008 / 0.010 gf·cm²/cm, G ≈ 0.2
-        // gf/(cm·deg), EMT ≈ 9 % / 8 %; estimated from the ranges reported
-        // for light filament sheers, not one fabric's measurement. Open
-        // sett: yarns well apart for their diameter.
-        "polyester-chiffon" => {
-            let mut draft = Draft::plain();
-            draft.warp_colours = vec![crate::Rgb([236, 214, 222])];
-            draft.weft_colours = vec![crate::Rgb([236, 214, 222])];
-            Preset {
-                name: "polyester-chiffon",
-                material: Material {
-                    weft: direction(5.4e3, 0.2, 0.008, 0.75),
-                    warp: direction(6.1e3, 0.2, 0.010, 0.66),
-                    interlace: interlace(80.0, 0.2),
-                    mass_per_area_kg_m2: 0.045,
-                    friction: 0.3,
-                    shear_compression_ratio: 0.15,
-                },
-                draft,
-                yarn_diameter_m: 0.08e-3,
-                yarn_spacing_m: [0.14e-3, 0.14e-3],
-            }
-        }
+        "wool-twill" => wool_twill()?,
+        "polyester-chiffon" => polyester_chiffon()?,
         _ => return None,
+    })
+}
+
+/// Worsted wool suiting, 2/2 twill, ~260 g/m² (men's suit cloth,
+/// 240–280): B ≈ 0.10 / 0.12 gf·cm²/cm, G ≈ 0.6 gf/(cm·deg), EMT ≈
+/// 5 % (weft) / 4 % (warp) at 500 gf/cm, the ranges the KES-F suiting
+/// surveys report; estimated, not one fabric's measurement.
+fn wool_twill() -> Option<Preset> {
+    let mut draft = Draft::twill(2, 2, TwillDirection::Right).ok()?;
+    draft.warp_colours = vec![crate::Rgb([62, 64, 72])];
+    draft.weft_colours = vec![crate::Rgb([88, 90, 98])];
+    Some(Preset {
+        name: "wool-twill",
+        material: Material {
+            weft: direction(9.8e3, 0.6, 0.10, 0.60),
+            warp: direction(1.2e4, 0.6, 0.12, 0.50),
+            interlace: interlace(250.0, 0.3),
+            mass_per_area_kg_m2: 0.260,
+            friction: 0.4,
+            shear_compression_ratio: 0.2,
+        },
+        draft,
+        yarn_diameter_m: 0.30e-3,
+        yarn_spacing_m: [0.35e-3, 0.35e-3],
+    })
+}
+
+/// Polyester chiffon, plain weave of fine high-twist filament yarns,
+/// ~45 g/m², sheer and limp: B ≈ 0.008 / 0.010 gf·cm²/cm, G ≈ 0.2
+/// gf/(cm·deg), EMT ≈ 9 % / 8 %; estimated from the ranges reported
+/// for light filament sheers, not one fabric's measurement. Open
+/// sett: yarns well apart for their diameter.
+fn polyester_chiffon() -> Option<Preset> {
+    let mut draft = Draft::plain();
+    draft.warp_colours = vec![crate::Rgb([236, 214, 222])];
+    draft.weft_colours = vec![crate::Rgb([236, 214, 222])];
+    Some(Preset {
+        name: "polyester-chiffon",
+        material: Material {
+            weft: direction(5.4e3, 0.2, 0.008, 0.75),
+            warp: direction(6.1e3, 0.2, 0.010, 0.66),
+            interlace: interlace(80.0, 0.2),
+            mass_per_area_kg_m2: 0.045,
+            friction: 0.3,
+            shear_compression_ratio: 0.15,
+        },
+        draft,
+        yarn_diameter_m: 0.08e-3,
+        yarn_spacing_m: [0.14e-3, 0.14e-3],
     })
 }
 

@@ -20,7 +20,7 @@ use super::{Case, LabResult, MakeSolver, lab_params};
 use crate::cut::Cut;
 use crate::error::{SpecError, SpecResult};
 use crate::scene::Scene;
-use crate::solver::{Particles, Pin};
+use crate::solver::{Particles, Pin, Solver};
 use crate::spec::{FabricSpec, Placement};
 
 const WIDTH_M: f32 = 0.05;
@@ -33,8 +33,27 @@ const MAX_SHEAR_DEG: f32 = 30.0;
 /// Shear angles the rigidity is fitted over, degrees.
 const FIT_DEG: std::ops::Range<f32> = 1.0..20.0;
 
-/// In-plane shear rigidity from bias extension, N/m per radian.
-pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
+/// The sample, cut and clamped, ready to draw.
+struct Sample {
+    solver: Box<dyn Solver>,
+    params: crate::params::SimParams,
+    rest: Particles,
+    /// The weave points inside the rectangle.
+    points: Vec<(usize, usize)>,
+    /// The far clamp's pins and where each started.
+    drawn: Vec<(crate::solver::PinId, Vec3)>,
+    /// The centre's yarn crossings: points within 1 cm of it with all four
+    /// neighbours in the sample.
+    near: Vec<(usize, usize)>,
+}
+
+fn command(e: crate::error::CommandError) -> SpecError {
+    SpecError::field("lab.bias", e.to_string())
+}
+
+/// A square lattice turned 45° under the 5 cm × 12 cm rectangle (with
+/// its clamps), cut to it, clamped.
+fn sample(case: &Case, make: &MakeSolver) -> SpecResult<Sample> {
     let l = case.spacing_m;
     let total = LENGTH_M + 2.0 * CLAMP_M;
     let side = (total + WIDTH_M) / std::f32::consts::SQRT_2 + 2.0 * l;
@@ -48,13 +67,12 @@ pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         rotation,
     });
     let params = lab_params(Vec3::ZERO);
-    let mut solver = make(spec.clone(), case.model, params)?;
+    let mut solver = make(spec, case.model, params)?;
     let rest = solver.particles();
     let inside = |s: usize, t: usize| {
         let p = rest.point(s, t);
         (0.0..=total).contains(&p.x) && p.z.abs() <= 0.5 * WIDTH_M
     };
-    let command = |e: crate::error::CommandError| SpecError::field("lab.bias", e.to_string());
     let (w, x1) = (0.5 * WIDTH_M, total);
     let outline = [(0.0, -w), (x1, -w), (x1, w), (0.0, w), (0.0, -w)];
     solver
@@ -80,8 +98,6 @@ pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
             ));
         }
     }
-    // The centre's yarn crossings: points within 1 cm with all four
-    // neighbours in the sample.
     let near: Vec<(usize, usize)> = points
         .iter()
         .copied()
@@ -95,6 +111,27 @@ pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
                 && inside(s, t + 1)
         })
         .collect();
+    Ok(Sample {
+        solver,
+        params,
+        rest,
+        points,
+        drawn,
+        near,
+    })
+}
+
+/// In-plane shear rigidity from bias extension, N/m per radian.
+pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
+    let l = case.spacing_m;
+    let Sample {
+        mut solver,
+        params,
+        rest,
+        points,
+        drawn,
+        near,
+    } = sample(case, make)?;
     let d_zone = LENGTH_M - WIDTH_M;
     let kinematic = |d: f32| {
         std::f32::consts::FRAC_PI_2
