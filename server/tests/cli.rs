@@ -14,6 +14,14 @@ fn twill(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// `--json` output: one object per line.
+fn json_lines(stdout: &str) -> Vec<serde_json::Value> {
+    stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
+        .collect()
+}
+
 #[test]
 fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
     let (ok, stdout, stderr) = twill(&[
@@ -29,10 +37,7 @@ fn bench_json_prints_one_object_per_measurement_with_the_documented_fields() {
         "--json",
     ]);
     assert!(ok, "{stderr}");
-    let rows: Vec<serde_json::Value> = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
-        .collect();
+    let rows = json_lines(&stdout);
     assert_eq!(rows.len(), 2 * 2 * 2, "sizes × threads × models:\n{stdout}");
     for row in &rows {
         for field in [
@@ -415,10 +420,7 @@ fn lab_prints_a_json_line_per_preset_direction_and_spacing() {
         "--json",
     ]);
     assert!(ok, "{stderr}");
-    let rows: Vec<serde_json::Value> = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON object per line"))
-        .collect();
+    let rows = json_lines(&stdout);
     assert_eq!(rows.len(), 2 * 2, "presets × directions:\n{stdout}");
     let mut seen = Vec::new();
     for row in &rows {
