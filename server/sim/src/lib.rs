@@ -71,6 +71,7 @@ pub mod interlace;
 pub mod lab;
 pub mod material;
 pub mod params;
+pub mod pattern;
 pub mod scene;
 pub mod solver;
 pub mod spec;
