@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{bake, bench, demo, export, lab, render, wif};
+use cli::{bake, bench, demo, export, lab, pattern, render, wif};
 
 #[derive(Parser)]
 #[command(
@@ -40,6 +40,9 @@ enum Command {
     Bake(bake::BakeArgs),
     /// Draw a denim swatch at the panel, yarn and fiber scales to PNG files.
     Render(render::RenderArgs),
+    /// Read a sewing pattern (GarmentCode JSON) as the server would: its
+    /// panels, their areas and placements, its stitches.
+    Pattern(pattern::PatternArgs),
     /// Read a WIF file as the server would: its drawdown, how its picks
     /// are driven, and each liberty it takes with the format.
     Wif(wif::WifArgs),
@@ -59,6 +62,7 @@ fn main() -> Result<()> {
         Command::Render(args) => render::run(args),
         Command::Bake(args) => bake::run(args),
         Command::Wif(args) => wif::run(args),
+        Command::Pattern(args) => pattern::run(args),
     }
 }
 

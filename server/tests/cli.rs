@@ -486,3 +486,31 @@ fn lab_prints_a_json_line_per_preset_direction_and_spacing() {
         assert!(!ok && stderr.contains(named), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn pattern_prints_panels_and_stitches_and_refuses_by_field() {
+    let skirt = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/sim/tests/data/patterns/skirt.json"
+    );
+    let (ok, stdout, stderr) = twill(&["pattern", skirt, "--json"]);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["units_in_meter"], 100.0);
+    let panels = v["panels"].as_array().unwrap();
+    assert_eq!(panels.len(), 2);
+    assert_eq!(panels[0]["name"], "front");
+    let area = panels[0]["area_m2"].as_f64().unwrap();
+    assert!((area - 0.267333).abs() < 1e-4, "{area}");
+    assert_eq!(v["stitches"][1]["right_wrong"], true);
+    assert_eq!(v["stitches"][0]["a"], "front[1]");
+
+    let bad = std::env::temp_dir().join(format!("twill-bad-pattern-{}.json", std::process::id()));
+    let text = std::fs::read_to_string(skirt)
+        .unwrap()
+        .replacen("\"edge\": 3", "\"edge\": 7", 1);
+    std::fs::write(&bad, text).unwrap();
+    let (ok, _, stderr) = twill(&["pattern", bad.to_str().unwrap()]);
+    let _ = std::fs::remove_file(&bad);
+    assert!(!ok && stderr.contains("stitches[0][1].edge"), "{stderr}");
+}

@@ -7,6 +7,7 @@
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
 //! - `lab.rs`: `twill lab`, the fabric lab's standard tests per preset;
 //!   `lab_plot.rs` draws its results (`--plot`);
+//! - `pattern.rs`: `twill pattern`, a sewing pattern's panels and stitches;
 //! - `render.rs`: `twill render`, pictures of a swatch at each scale;
 //! - `wif.rs`: `twill wif`, a WIF file's drawdown and warnings.
 
@@ -16,5 +17,6 @@ pub mod demo;
 pub mod export;
 pub mod lab;
 pub mod lab_plot;
+pub mod pattern;
 pub mod render;
 pub mod wif;
