@@ -266,9 +266,14 @@ try {
   const b = await open(process.env.TWILL_EDITOR, "bob");
   assert.equal(await hook(a, () => window.twill.role), "editor");
 
-  // The fabric is drawn: most of its screen box is not background.
-  await a.waitForTimeout(500);
-  const cov = await hook(a, () => window.twill.coverage());
+  // The fabric is drawn: most of its screen box is not background. Polled
+  // (up to 10 s): under load llvmpipe can be a frame or two behind the
+  // positions the box is taken from, while the curtain swings.
+  let cov = null;
+  for (let i = 0; i < 20 && !(cov && cov.share > 0.3); i++) {
+    await a.waitForTimeout(500);
+    cov = await hook(a, () => window.twill.coverage());
+  }
   assert.ok(cov && cov.share > 0.3, `fabric coverage ${JSON.stringify(cov)}`);
   await a.screenshot({ path: path.join(shots, "viewer-panel.png") });
 
