@@ -66,16 +66,8 @@ async fn calm_curtain(c: &mut Client) -> Result<u32> {
     }))
     .await?;
     let create = pb::CreateFabric {
-        warp_count: M,
-        weft_count: M,
         spacing_m: 0.01,
-        placement: Some(pb::Placement {
-            kind: pb::PlacementKind::Hanging as i32,
-            origin: cmd::v3(0.0, 1.5, 0.0),
-            rotation: None,
-        }),
-        pin_edge: pb::Edge::Top as i32,
-        ..Default::default()
+        ..cmd::hanging(M, [0.0, 1.5, 0.0])
     };
     let ack = c.ok(Command::CreateFabric(create)).await?;
     Ok(ack.outcome.context("no outcome")?.fabric_id)

@@ -423,6 +423,22 @@ pub mod cmd {
         Some(pb::Vec3 { x, y, z })
     }
 
+    /// An `m × m` fabric hanging with its top edge pinned, its top-left
+    /// corner at `origin`; other fields by struct update.
+    pub fn hanging(m: u32, origin: [f32; 3]) -> pb::CreateFabric {
+        pb::CreateFabric {
+            warp_count: m,
+            weft_count: m,
+            placement: Some(pb::Placement {
+                kind: pb::PlacementKind::Hanging as i32,
+                origin: v3(origin[0], origin[1], origin[2]),
+                rotation: None,
+            }),
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        }
+    }
+
     pub fn subscribe_all(rate_hz: f32) -> Command {
         Command::Subscribe(pb::Subscribe {
             fabric_ids: vec![],

@@ -33,17 +33,9 @@ const M: u32 = 24;
 fn curtain() -> Command {
     Command::CreateFabric(pb::CreateFabric {
         name: "curtain".into(),
-        warp_count: M,
-        weft_count: M,
         preset: "cotton-plain".into(),
         spacing_m: 0.01,
-        placement: Some(pb::Placement {
-            kind: pb::PlacementKind::Hanging as i32,
-            origin: cmd::v3(0.0, 1.5, 0.0),
-            rotation: None,
-        }),
-        pin_edge: pb::Edge::Top as i32,
-        ..Default::default()
+        ..cmd::hanging(M, [0.0, 1.5, 0.0])
     })
 }
 

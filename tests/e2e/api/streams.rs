@@ -116,17 +116,7 @@ async fn a_keyframe_lost_from_a_full_queue_is_sent_again() -> Result<()> {
         // 128² hanging at rest: each reset codes a keyframe of ~100 kB,
         // enough to fill the slow client's socket buffers in seconds.
         let big = ed
-            .ok(Command::CreateFabric(pb::CreateFabric {
-                warp_count: 128,
-                weft_count: 128,
-                placement: Some(pb::Placement {
-                    kind: pb::PlacementKind::Hanging as i32,
-                    origin: cmd::v3(1.0, 1.5, 0.0),
-                    rotation: None,
-                }),
-                pin_edge: pb::Edge::Top as i32,
-                ..Default::default()
-            }))
+            .ok(Command::CreateFabric(cmd::hanging(128, [1.0, 1.5, 0.0])))
             .await?
             .outcome
             .context("no outcome")?
