@@ -3,12 +3,33 @@
 //! stiffness of those springs; a weightless strip never bends over the edge;
 //! a heavier overhang bends further; the JSON fields are there.
 
-use twill_sim::lab::{self, Case, Direction, LabTest, MakeSolver};
+use twill_sim::lab::{self, Case, Direction, LabTest};
 
 use super::*;
 
 fn cpu(spec: FabricSpec, model: Model, params: SimParams) -> SpecResult<Box<dyn Solver>> {
     Ok(Box::new(CpuSolver::new(spec, model, params)?))
+}
+
+/// The CPU solver with the strain limiter out of reach: the springs carry
+/// everything.
+fn springs_only(
+    spec: FabricSpec,
+    model: Model,
+    mut params: SimParams,
+) -> SpecResult<Box<dyn Solver>> {
+    params.strain_limit = 10.0;
+    cpu(spec, model, params)
+}
+
+/// The CPU solver without gravity.
+fn weightless(
+    spec: FabricSpec,
+    model: Model,
+    mut params: SimParams,
+) -> SpecResult<Box<dyn Solver>> {
+    params.gravity = Vec3::ZERO;
+    cpu(spec, model, params)
 }
 
 fn case(preset: &Preset, direction: Direction, model: Model) -> Case<'_> {
@@ -44,16 +65,12 @@ fn slope(curve: &[[f32; 2]], from: f32, to: f32) -> f32 {
 #[test]
 fn tensile_reads_the_stiffness_of_a_strip_held_by_its_springs() {
     let cotton = preset("cotton-plain").unwrap();
-    let springs_only: &MakeSolver = &|spec, model, mut params| {
-        params.strain_limit = 10.0;
-        cpu(spec, model, params)
-    };
     for (model, direction) in [
         (Model::Pair, Direction::Weft),
         (Model::Single, Direction::Warp),
     ] {
         let c = case(&cotton, direction, model);
-        let r = lab::tensile(&c, springs_only).unwrap();
+        let r = lab::tensile(&c, &springs_only).unwrap();
         assert!(r.note.contains("not reached"), "{}", r.note);
         let spec = FabricSpec::panel(&cotton, 8, 8, c.spacing_m);
         let report = spec.stiffness_report(&lab_params());
@@ -88,11 +105,7 @@ fn lab_params() -> SimParams {
 #[test]
 fn a_weightless_strip_never_bends_over_the_edge() {
     let canvas = preset("canvas-basket").unwrap();
-    let weightless: &MakeSolver = &|spec, model, mut params| {
-        params.gravity = Vec3::ZERO;
-        cpu(spec, model, params)
-    };
-    let r = lab::cantilever(&case(&canvas, Direction::Weft, Model::Pair), weightless).unwrap();
+    let r = lab::cantilever(&case(&canvas, Direction::Weft, Model::Pair), &weightless).unwrap();
     assert_eq!(r.measured, None);
     assert!(r.note.contains("reached only"), "{}", r.note);
     // Every overhang up to 15 cm, the strip straight and level.
@@ -156,11 +169,7 @@ fn a_result_has_the_fields_and_the_preset_target() {
 fn tear_onset_by_a_strain_threshold_is_the_same_at_every_rate() {
     let mut cotton = preset("cotton-plain").unwrap();
     cotton.material.weft.tear_strain = 0.05;
-    let springs_only: &MakeSolver = &|spec, model, mut params| {
-        params.strain_limit = 10.0;
-        cpu(spec, model, params)
-    };
-    let r = lab::tear(&case(&cotton, Direction::Weft, Model::Pair), springs_only).unwrap();
+    let r = lab::tear(&case(&cotton, Direction::Weft, Model::Pair), &springs_only).unwrap();
     assert_eq!(r.curve.len(), 3, "{}", r.note);
     let mean = r.measured.unwrap();
     for c in &r.curve {
@@ -168,7 +177,7 @@ fn tear_onset_by_a_strain_threshold_is_the_same_at_every_rate() {
     }
     cotton.material.weft.tear_strain = f32::INFINITY;
     cotton.material.warp.tear_strain = f32::INFINITY;
-    let r = lab::tear(&case(&cotton, Direction::Weft, Model::Pair), springs_only).unwrap();
+    let r = lab::tear(&case(&cotton, Direction::Weft, Model::Pair), &springs_only).unwrap();
     assert_eq!(r.measured, None);
     assert!(
         r.note
@@ -184,12 +193,8 @@ fn tear_onset_by_a_strain_threshold_is_the_same_at_every_rate() {
 #[test]
 fn a_weightless_disc_drapes_with_a_coefficient_of_one() {
     let silk = preset("silk-satin").unwrap();
-    let weightless: &MakeSolver = &|spec, model, mut params| {
-        params.gravity = Vec3::ZERO;
-        cpu(spec, model, params)
-    };
     let c = case(&silk, Direction::Weft, Model::Pair);
-    let flat = lab::drape(&c, weightless).unwrap();
+    let flat = lab::drape(&c, &weightless).unwrap();
     assert_eq!(flat.test, "drape");
     assert_eq!(flat.direction, "none");
     let dc = flat.measured.unwrap();
