@@ -87,7 +87,7 @@ pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
 pub use material::{
     DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset,
 };
-pub use params::{MAX_COORDINATE_M, SimParams};
+pub use params::{MAX_COORDINATE_M, Method, SimParams};
 pub use scene::{Collider, Scene, Shape, Wind};
 #[cfg(feature = "gpu")]
 pub use solver::{AdapterPolicy, GpuContext, GpuError, GpuSolver};

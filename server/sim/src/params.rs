@@ -63,6 +63,40 @@ pub struct SimParams {
     pub cap_shear: f32,
     pub cap_bend: f32,
     pub cap_interlace: f32,
+    /// How stretch, shear and bending are integrated. Default
+    /// [`Method::Capped`] (the only one the GPU backend runs yet).
+    pub method: Method,
+    /// Constraint iterations per substep of [`Method::Faithful`]. Default 2.
+    pub iterations: u32,
+}
+
+/// How the solver integrates the fabric's stiff groups.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    /// Explicit springs, each stiffness capped to what one substep holds
+    /// (`k = min(real, cap·m/τ²)`), tension held by the strain limiter.
+    #[default]
+    Capped,
+    /// The material's real stiffness, uncapped, as compliant constraints
+    /// (XPBD, Macklin et al. 2016/2019): each yarn's stretch solved
+    /// directly along the yarn, bending as hinges and shear as cell
+    /// diagonals on the weave points (see `solver/lattice/faithful.rs`).
+    Faithful,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Capped => "capped",
+            Method::Faithful => "faithful",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Method> {
+        [Method::Capped, Method::Faithful]
+            .into_iter()
+            .find(|m| m.name() == name)
+    }
 }
 
 impl Default for SimParams {
@@ -82,6 +116,8 @@ impl Default for SimParams {
             cap_shear: 0.05,
             cap_bend: 0.1,
             cap_interlace: 0.3,
+            method: Method::Capped,
+            iterations: 2,
         }
     }
 }
@@ -91,6 +127,21 @@ impl Default for SimParams {
 pub const MAX_SUBSTEPS: u32 = 64;
 
 impl SimParams {
+    /// The defaults with the faithful solver: 16 substeps of 2 iterations
+    /// (τ = 1/960 s; the lab's cantilever and bias figures stop moving by
+    /// 32 at 5 mm, see docs/lab.md), and the strain limit raised to 0.3, a
+    /// safety net above every preset's strain at 500 gf/cm, so it is idle in
+    /// normal loads.
+    pub fn faithful() -> SimParams {
+        SimParams {
+            method: Method::Faithful,
+            substeps: 16,
+            iterations: 2,
+            strain_limit: 0.3,
+            ..SimParams::default()
+        }
+    }
+
     /// The substep τ, seconds.
     pub fn substep_s(&self) -> f32 {
         1.0 / (self.rate_hz * self.substeps as f32)
@@ -141,6 +192,9 @@ impl SimParams {
         check_range("params.cap_shear", self.cap_shear, 0.0, 1.0)?;
         check_range("params.cap_bend", self.cap_bend, 0.0, 1.0)?;
         check_range("params.cap_interlace", self.cap_interlace, 0.0, 1.0)?;
+        if self.iterations == 0 || self.iterations > 64 {
+            return Err(SpecError::field("params.iterations", "must be 1..=64"));
+        }
         Ok(())
     }
 }

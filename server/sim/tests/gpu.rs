@@ -553,6 +553,7 @@ fn the_fabric_lab_reads_the_same_on_both_backends() {
         direction: lab::Direction::Warp,
         spacing_m: 10e-3,
         model: Model::Pair,
+        method: twill_sim::Method::Capped,
     };
     let cpu_make: &lab::MakeSolver = &|spec, model, params| {
         Ok(Box::new(CpuSolver::new(spec, model, params)?) as Box<dyn Solver>)
@@ -580,4 +581,24 @@ fn the_fabric_lab_reads_the_same_on_both_backends() {
         (a - b).abs() < 0.05,
         "tip chord {a}° on the CPU, {b}° on the GPU"
     );
+}
+
+/// The WGSL passes are the capped solver's: the GPU backend refuses the
+/// faithful method by name, at creation and on new parameters, and the
+/// fabric goes on as it was.
+#[test]
+fn the_gpu_backend_refuses_the_faithful_method_by_name() {
+    let Some(gpu) = gpu() else { return };
+    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 8, 8, 0.01);
+    let err = GpuSolver::new(gpu.clone(), spec.clone(), Model::Pair, SimParams::faithful())
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("params.method"), "{err}");
+    assert!(err.to_string().contains("CPU backend only"), "{err}");
+    let mut solver = GpuSolver::new(gpu, spec, Model::Pair, SimParams::default()).unwrap();
+    let err = solver.set_params(SimParams::faithful()).unwrap_err();
+    assert!(err.to_string().contains("faithful"), "{err}");
+    assert_eq!(solver.params().method, twill_sim::Method::Capped);
+    solver.tick(&Scene::default());
+    assert!(solver.particles().is_finite());
 }

@@ -66,7 +66,7 @@ fn sample(case: &Case, make: &MakeSolver) -> SpecResult<Sample> {
         translation: centre - rotation * Vec3::new(half, half, 0.0),
         rotation,
     });
-    let params = lab_params(Vec3::ZERO);
+    let params = lab_params(case, Vec3::ZERO);
     let mut solver = make(spec, case.model, params)?;
     let rest = solver.particles();
     let inside = |s: usize, t: usize| {
@@ -204,6 +204,7 @@ pub fn bias(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         unit: "N/m",
         model: case.model.name(),
         backend: solver.backend(),
+        method: solver.params().method.name(),
         note,
         curve_axes: ["central shear angle (°)", "shear force per length (N/m)"],
         curve,

@@ -61,7 +61,7 @@ fn settle(
     let probe = Strip::new(case, LENGTH_M, WIDTH_M, Vec3::ZERO);
     let start = Vec3::new(overhang_m - probe.length_m(), rest_y, 0.0);
     let strip = Strip::new(case, LENGTH_M, WIDTH_M, start);
-    let params = lab_params(Vec3::new(0.0, -9.81, 0.0));
+    let params = lab_params(case, Vec3::new(0.0, -9.81, 0.0));
     let mut solver = make(strip.spec.clone(), case.model, params)?;
     for i in 0..strip.along {
         if start.x + i as f32 * strip.spacing_m > -RULER_BACK_M {
@@ -144,6 +144,7 @@ pub fn cantilever(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         unit: "cm",
         model: case.model.name(),
         backend,
+        method: case.method.name(),
         note,
         curve_axes: ["overhang (m)", "tip chord angle (°)"],
         curve,

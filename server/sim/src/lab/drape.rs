@@ -45,7 +45,7 @@ pub fn drape(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
     // Flat, face up: local x → +x, local y → −z.
     let spec = FabricSpec::panel(case.preset, count, count, l)
         .with_placement(Placement::flat(Vec3::new(-half, HEIGHT_M, half)));
-    let params = lab_params(Vec3::new(0.0, -9.81, 0.0));
+    let params = lab_params(case, Vec3::new(0.0, -9.81, 0.0));
     let mut solver = make(spec, case.model, params)?;
     let rest = solver.particles();
     let radius = |p: Vec3| Vec3::new(p.x - centre.x, 0.0, p.z - centre.z).length();
@@ -113,6 +113,7 @@ pub fn drape(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         unit: "1",
         model: case.model.name(),
         backend: solver.backend(),
+        method: solver.params().method.name(),
         note: format!("{nodes} nodes"),
         curve_axes: ["angle (rad)", "shadow radius (m)"],
         curve: outline

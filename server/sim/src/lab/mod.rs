@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::error::SpecResult;
 use crate::material::{DirectionalMaterial, Preset};
-use crate::params::SimParams;
+use crate::params::{Method, SimParams};
 use crate::solver::{Model, Particles, Solver};
 use crate::spec::{FabricSpec, Placement};
 
@@ -111,6 +111,8 @@ pub struct Case<'a> {
     pub direction: Direction,
     pub spacing_m: f32,
     pub model: Model,
+    /// The solver method the strip runs on.
+    pub method: Method,
 }
 
 impl Case<'_> {
@@ -139,6 +141,8 @@ pub struct LabResult {
     pub unit: &'static str,
     pub model: &'static str,
     pub backend: &'static str,
+    /// `capped` or `faithful`.
+    pub method: &'static str,
     /// What limited or qualified the measurement; empty when nothing did.
     pub note: String,
     /// Names of the curve's two axes, with units.
@@ -243,13 +247,17 @@ impl Strip {
     }
 }
 
-/// The lab's solver parameters: the defaults with more velocity damping, so
-/// a strip settles in a second or two (a static figure does not depend on
-/// how it got there).
-pub(crate) fn lab_params(gravity: Vec3) -> SimParams {
+/// The lab's solver parameters: the case's method's defaults with more
+/// velocity damping, so a strip settles in a second or two (a static
+/// figure does not depend on how it got there).
+pub(crate) fn lab_params(case: &Case, gravity: Vec3) -> SimParams {
+    let base = match case.method {
+        Method::Capped => SimParams::default(),
+        Method::Faithful => SimParams::faithful(),
+    };
     SimParams {
         gravity,
         damping: 0.02,
-        ..SimParams::default()
+        ..base
     }
 }

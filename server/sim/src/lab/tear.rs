@@ -74,6 +74,7 @@ pub fn tear(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         unit: "N/cm",
         model: case.model.name(),
         backend: d.backend,
+        method: d.params.method.name(),
         note,
         curve_axes: ["draw rate (1/s)", "force per width at first break (N/cm)"],
         curve,

@@ -52,7 +52,7 @@ pub(crate) fn draw(
     stop_strain: f32,
 ) -> SpecResult<Draw> {
     let strip = Strip::new(case, LENGTH_M, WIDTH_M, Vec3::ZERO);
-    let params = lab_params(Vec3::ZERO);
+    let params = lab_params(case, Vec3::ZERO);
     let mut solver = make(strip.spec.clone(), case.model, params)?;
     let rest = solver.particles();
     // Midway between the middle two rows.
@@ -139,6 +139,7 @@ pub fn tensile(case: &Case, make: &MakeSolver) -> SpecResult<LabResult> {
         unit: "%",
         model: case.model.name(),
         backend: d.backend,
+        method: d.params.method.name(),
         note: note.trim_end_matches("; ").to_owned(),
         curve_axes: ["strain", "force per width (N/m)"],
         curve: d.curve,
@@ -192,7 +193,10 @@ impl Section {
         let (m, n) = (spec.warp_count as isize, spec.weft_count as isize);
         let mut links = Vec::new();
         for g in groups(model, &coeff) {
-            if g.kind == GroupKind::Interlace {
+            // The faithful solver bends by hinges, which carry no tension
+            // along a flat strip.
+            if g.kind == GroupKind::Interlace || (g.solved && matches!(g.kind, GroupKind::Bend(_)))
+            {
                 continue;
             }
             for t in 0..n {

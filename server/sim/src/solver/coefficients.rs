@@ -6,7 +6,7 @@
 //! single particle (mass `2m`) feels what a pair feels together; that is what
 //! makes them drape alike at the panel scale.
 
-use crate::params::SimParams;
+use crate::params::{Method, SimParams};
 use crate::spec::{FabricSpec, StiffnessLine};
 
 /// One spring group's stiffness and damping.
@@ -53,6 +53,24 @@ pub struct Coefficients {
     pub interlace: SpringCoeff,
     /// Mass of one particle of a pair, kg.
     pub particle_mass_kg: f32,
+    /// Stretch, bend and shear are constraints at their real stiffness
+    /// ([`Method::Faithful`]); their `k` is then uncapped.
+    pub faithful: bool,
+    /// Hinge stiffness of a weave point along the weft / warp, N/m, for the
+    /// faithful solver's bending (see [`hinge_k`]).
+    pub hinge_k: [f32; 2],
+    /// Shear stiffness of one cell per unit shear, N·m, for the faithful
+    /// solver (`G·A`, G the mean of both directions' rigidity).
+    pub cell_k: f32,
+}
+
+/// The stiffness of a bending hinge `C = |p_i − (p_{i−1} + p_{i+1})/2|`
+/// over segments of length `l` of a strip of width `w` with bending rigidity
+/// `b` per width: for a small turn θ, `C ≈ l·θ/2`, and matching the beam's
+/// `½·(b·w/l)·θ²` gives `k = 4·b·w/l³`. Refining halves `l` and the energy
+/// per length stays the beam's, so the bending converges with spacing.
+pub fn hinge_k(b: f32, w: f32, l: f32) -> f32 {
+    4.0 * b * w / (l * l * l)
 }
 
 impl Coefficients {
@@ -60,7 +78,16 @@ impl Coefficients {
         let tau = params.substep_s();
         let m = 0.5 * spec.point_mass_kg();
         let mu = 0.5 * m; // reduced mass of two particles of mass m
-        let cap = |c: f32| c * m / (tau * tau);
+        let faithful = params.method == Method::Faithful;
+        // The faithful solver's constraints take the real stiffness (the
+        // interlace stays an explicit, capped spring in both).
+        let cap = |c: f32| {
+            if faithful {
+                f32::INFINITY
+            } else {
+                c * m / (tau * tau)
+            }
+        };
         let (ls, lt) = (spec.warp_spacing_m, spec.weft_spacing_m);
         let mat = &spec.material;
         // Stretch: a strip of width lt (one weft yarn's share) and length ls.
@@ -123,12 +150,21 @@ impl Coefficients {
             ),
             interlace: SpringCoeff::new(
                 mat.interlace.stiffness_n_per_m,
-                cap(params.cap_interlace),
+                params.cap_interlace * m / (tau * tau),
                 mat.interlace.damping_ratio,
                 mu,
                 1.0,
             ),
             particle_mass_kg: m,
+            faithful,
+            hinge_k: [
+                hinge_k(mat.weft.bend_rigidity_n_m, lt, ls),
+                hinge_k(mat.warp.bend_rigidity_n_m, ls, lt),
+            ],
+            cell_k: 0.5
+                * (mat.weft.shear_rigidity_n_per_m + mat.warp.shear_rigidity_n_per_m)
+                * ls
+                * lt,
         }
     }
 

@@ -38,6 +38,7 @@ fn case(preset: &Preset, direction: Direction, model: Model) -> Case<'_> {
         direction,
         spacing_m: 10e-3,
         model,
+        method: twill_sim::Method::Capped,
     }
 }
 

@@ -2,8 +2,11 @@
 //! require: hanging, energy, crimp, pair vs single, tearing, cuts,
 //! determinism, state round trips and bad input. One test binary; a file
 //! per concern: `rest.rs`, `tearing.rs`, `state.rs`, `refusals.rs`, `wind.rs`,
-//! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field).
+//! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field),
+//! `lab.rs` (the fabric lab's machinery), `faithful.rs` (the faithful
+//! solver against the presets' measured properties).
 
+mod faithful;
 mod hostile;
 mod lab;
 mod refusals;

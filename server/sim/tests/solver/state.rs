@@ -5,20 +5,26 @@ use twill_sim::*;
 
 use super::*;
 
-fn scripted_run(model: Model, threads: usize) -> FabricState {
-    scripted_run_reloading(model, threads, false)
+/// Both solver methods, for the tests that hold for each.
+fn methods() -> [SimParams; 2] {
+    [SimParams::default(), SimParams::faithful()]
 }
 
 /// The scripted run; with `reload`, the solver saves and reloads itself
 /// after every command, so nothing it derives from its state (tether plan,
 /// transposed link data, gains) survives from before the command.
-fn scripted_run_reloading(model: Model, threads: usize, reload: bool) -> FabricState {
+fn scripted_run_reloading(
+    model: Model,
+    threads: usize,
+    reload: bool,
+    params: SimParams,
+) -> FabricState {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
-        let mut s = solver(
+        let mut s = CpuSolver::new(
             spec(
                 "denim-twill",
                 // Over the lattice's serial threshold (1024 points), so the
@@ -28,7 +34,9 @@ fn scripted_run_reloading(model: Model, threads: usize, reload: bool) -> FabricS
                 Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
             ),
             model,
-        );
+            params,
+        )
+        .unwrap();
         let corner = s.pin(Pin::at(0, 0)).unwrap();
         s.pin(Pin::at(39, 0)).unwrap();
         let scene = Scene {
@@ -79,25 +87,26 @@ fn state_derived_inside_the_solver_follows_every_command() {
     // A run that reloads itself after each command (so it derives
     // everything afresh) and one that keeps going must agree bit for bit:
     // no cache survives a cut, a moved pin or a new pin.
-    for model in [Model::Pair, Model::Single] {
-        let kept = scripted_run_reloading(model, 2, false);
-        let reloaded = scripted_run_reloading(model, 2, true);
-        assert_eq!(
-            bits(&kept.positions),
-            bits(&reloaded.positions),
-            "{model:?}"
-        );
-        assert_eq!(kept.connectivity, reloaded.connectivity, "{model:?}");
+    for (model, params) in [Model::Pair, Model::Single]
+        .into_iter()
+        .flat_map(|m| methods().map(|p| (m, p)))
+    {
+        let kept = scripted_run_reloading(model, 2, false, params);
+        let reloaded = scripted_run_reloading(model, 2, true, params);
+        let what = format!("{model:?} {}", params.method.name());
+        assert_eq!(bits(&kept.positions), bits(&reloaded.positions), "{what}");
+        assert_eq!(kept.connectivity, reloaded.connectivity, "{what}");
     }
 }
 
 #[test]
 fn the_same_commands_give_bit_identical_states_on_any_thread_count() {
-    for model in [Model::Pair, Model::Single] {
-        let a = scripted_run(model, 1);
-        let b = scripted_run(model, 1);
-        let c = scripted_run(model, 2);
-        let d = scripted_run(model, 2);
+    for (model, params) in [Model::Pair, Model::Single]
+        .into_iter()
+        .flat_map(|m| methods().map(|p| (m, p)))
+    {
+        let run = |threads| scripted_run_reloading(model, threads, false, params);
+        let (a, b, c, d) = (run(1), run(1), run(2), run(2));
         assert!(a.positions.iter().all(|x| x.is_finite()));
         assert_eq!(
             bits(&a.positions),
@@ -115,7 +124,7 @@ fn the_same_commands_give_bit_identical_states_on_any_thread_count() {
             "{model:?}: 1 and 2 threads differ"
         );
         // Four threads split the pair model's warp sweep into two runs.
-        let e = scripted_run(model, 4);
+        let e = run(4);
         assert_eq!(
             bits(&a.positions),
             bits(&e.positions),
@@ -128,7 +137,12 @@ fn the_same_commands_give_bit_identical_states_on_any_thread_count() {
 
 #[test]
 fn state_round_trips_bit_exactly_through_serde() {
-    let state = scripted_run(Model::Pair, 2);
+    for params in methods() {
+        round_trip(scripted_run_reloading(Model::Pair, 2, false, params));
+    }
+}
+
+fn round_trip(state: FabricState) {
     let binary: FabricState = postcard::from_bytes(&postcard::to_stdvec(&state).unwrap()).unwrap();
     let text: FabricState = serde_json::from_str(&serde_json::to_string(&state).unwrap()).unwrap();
     for restored in [binary, text] {

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use glam::Vec3;
 
 use super::coefficients::Coefficients;
-use super::lattice::{Dims, Group, GroupKind, Lattice, StepCtx, TetherPlan};
+use super::lattice::{Dims, Faithful, Group, GroupKind, Lattice, StepCtx, TetherPlan};
 use super::{Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
 use crate::connectivity::{Connectivity, LinkDir, LinkId, Tethers};
 use crate::cut::{Blade, Cut};
@@ -72,6 +72,7 @@ pub(crate) fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
         dt,
         kind,
         coeff,
+        solved: k.faithful && kind != Interlace,
     };
     match model {
         Model::Pair => vec![
@@ -128,6 +129,15 @@ pub(crate) fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
     }
 }
 
+/// The faithful projection's constants, where the parameters ask for it.
+fn faithful(coeff: &Coefficients, params: &SimParams) -> Option<Faithful> {
+    coeff.faithful.then_some(Faithful {
+        hinge_k: coeff.hinge_k,
+        cell_k: coeff.cell_k,
+        iterations: params.iterations,
+    })
+}
+
 /// Rest position of particle `sp` of `(s,t)` in the fabric's own frame: the
 /// pair straddles the midplane by the crimp height, the weft on top (+z)
 /// where the draft says `W = 0`.
@@ -161,6 +171,8 @@ impl CpuSolver {
         let particle_mass = spec.point_mass_kg() / dims.species as f32;
         let mut lattice = Lattice::new(dims, groups(model, &coeff), particle_mass);
         lattice.slide = spec.material.interlace.slide_ratio;
+        lattice.rest_spacing = [spec.warp_spacing_m, spec.weft_spacing_m];
+        lattice.faithful = faithful(&coeff, &params);
         let mut solver = CpuSolver {
             model,
             conn: Connectivity::new(dims.m, dims.n),
@@ -371,7 +383,9 @@ impl Solver for CpuSolver {
             .zip(groups(self.model, &coeff))
         {
             g.coeff = fresh.coeff;
+            g.solved = fresh.solved;
         }
+        self.lattice.faithful = faithful(&coeff, &params);
         Ok(())
     }
 
@@ -392,6 +406,7 @@ impl Solver for CpuSolver {
 
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
+            self.lattice.project_faithful(ctx.tau, ctx.gravity);
             if self.params.strain_limit.is_finite() {
                 self.lattice.limit_strain(
                     ctx.strain_limit,

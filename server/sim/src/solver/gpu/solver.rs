@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use crate::connectivity::{Connectivity, LinkId, TETHERS_PER_POINT};
 use crate::cut::Cut;
 use crate::draft::Draft;
-use crate::error::{CommandResult, SpecError, SpecResult};
+use crate::error::{CommandError, CommandResult, SpecError, SpecResult};
 use crate::params::SimParams;
 use crate::scene::Scene;
 use crate::solver::cpu::{Rollback, TickEnd};
@@ -56,6 +56,7 @@ impl GpuSolver {
         model: Model,
         params: SimParams,
     ) -> SpecResult<GpuSolver> {
+        refuse_faithful(&params).map_err(|e| SpecError::field("params.method", e))?;
         let host = CpuSolver::new(spec, model, params)?;
         let dims = host.lattice().dims;
         let (m, n, species) = (dims.m, dims.n, dims.species);
@@ -167,6 +168,10 @@ impl Solver for GpuSolver {
     }
 
     fn set_params(&mut self, params: SimParams) -> CommandResult<()> {
+        refuse_faithful(&params).map_err(|message| CommandError::OutOfRange {
+            field: "params.method",
+            message,
+        })?;
         self.host.set_params(params)
     }
 
@@ -379,5 +384,17 @@ impl GpuSolver {
                 }
             }
         }
+    }
+}
+
+/// The WGSL passes are the capped solver's; the faithful one runs on the
+/// CPU backend only, until its projection has shaders of its own.
+fn refuse_faithful(params: &SimParams) -> Result<(), String> {
+    match params.method {
+        crate::params::Method::Capped => Ok(()),
+        m => Err(format!(
+            "the {} solver runs on the CPU backend only (the GPU backend has the capped one)",
+            m.name()
+        )),
     }
 }

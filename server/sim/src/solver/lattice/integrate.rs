@@ -189,7 +189,7 @@ impl LinkInputs<'_> {
         let m = dims.m;
         let inv_tau = 1.0 / self.ctx.tau;
         for (g, group) in self.groups.iter().enumerate() {
-            if !group.has_row(t, dims.n) || group.dt < min_dt {
+            if group.solved || !group.has_row(t, dims.n) || group.dt < min_dt {
                 continue;
             }
             let st = &self.stat[t * self.stat_row + g * 2 * m..][..2 * m];
@@ -304,7 +304,7 @@ pub(super) fn integrate_row(
         ax.fill(weight.x);
         ay.fill(weight.y);
         az.fill(weight.z);
-        for (g, group) in inp.groups.iter().enumerate() {
+        for (g, group) in inp.groups.iter().enumerate().filter(|(_, g)| !g.solved) {
             let (s0, s1) = group.s_range(m);
             if group.from == sp && group.has_row(t, dims.n) {
                 let f = &link_rows(t)[g * 3 * m..];

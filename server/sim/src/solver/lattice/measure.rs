@@ -90,8 +90,14 @@ impl Lattice {
         let m = dims.m;
         let normals_now = self.interlace_normal_field(&self.pos);
         let normals_then = self.interlace_normal_field(&self.prev);
-        let mut total = 0.0f64;
+        // The faithful solver's bend and shear are hinges and diagonals on
+        // the weave points, summed by `faithful_energy`; its stretch links
+        // are springs of the real `k` like any other.
+        let mut total = self.faithful_energy();
         for (g, group) in self.groups.iter().enumerate() {
+            if group.solved && !matches!(group.kind, GroupKind::Stretch(_)) {
+                continue;
+            }
             for t in 0..dims.n {
                 if !group.has_row(t, dims.n) {
                     continue;

@@ -28,6 +28,7 @@
 //! `simd.rs` holds the slice arithmetic they share.
 
 mod collide;
+mod faithful;
 mod integrate;
 mod interlace;
 mod measure;
@@ -54,6 +55,8 @@ use strain::*;
 use transpose::*;
 use wind::*;
 
+pub(crate) use faithful::Faithful;
+use faithful::FaithfulScratch;
 pub(crate) use tethers::TetherPlan;
 pub(crate) use wind::WIND_GRID;
 
@@ -111,6 +114,9 @@ pub(crate) struct Group {
     pub dt: usize,
     pub kind: GroupKind,
     pub coeff: SpringCoeff,
+    /// Solved as constraints by the faithful solver, not as forces: the
+    /// force pass skips the group.
+    pub solved: bool,
 }
 
 impl Group {
@@ -200,6 +206,11 @@ pub(crate) struct Lattice {
     /// Whether the passes run on the calling thread alone (see
     /// [`SERIAL_BELOW_POINTS`]).
     serial: bool,
+    /// Rest distance between weave points along `s` and along `t`, m.
+    pub rest_spacing: [f32; 2],
+    /// The faithful solver's constants; `None` for the capped one.
+    pub faithful: Option<Faithful>,
+    faithful_scratch: FaithfulScratch,
 }
 
 /// What one row contributes to a substep's measurements.
@@ -231,6 +242,9 @@ impl Lattice {
             statics_version: 0,
             weft_statics: WeftStaticsCache::default(),
             serial: dims.m * dims.n < SERIAL_BELOW_POINTS,
+            rest_spacing: [0.0; 2],
+            faithful: None,
+            faithful_scratch: FaithfulScratch::default(),
         }
     }
 

@@ -1,0 +1,68 @@
+//! The faithful solver (`Method::Faithful`) against the presets' own
+//! measured properties, through the fabric lab: the figures the capped
+//! solver misses by orders of magnitude (docs/lab.md), held here within
+//! bounds a little wider than measured.
+
+use twill_sim::lab::{self, Case, Direction, LabTest};
+
+use super::*;
+
+fn cpu(spec: FabricSpec, model: Model, params: SimParams) -> SpecResult<Box<dyn Solver>> {
+    Ok(Box::new(CpuSolver::new(spec, model, params)?))
+}
+
+fn case(preset: &Preset, direction: Direction, spacing_m: f32) -> Case<'_> {
+    Case {
+        preset,
+        direction,
+        spacing_m,
+        model: Model::Pair,
+        method: Method::Faithful,
+    }
+}
+
+fn ratio(test: LabTest, c: &Case) -> f32 {
+    let r = lab::run(test, c, &cpu).unwrap();
+    assert_eq!(r.method, "faithful");
+    r.ratio().unwrap_or_else(|| {
+        panic!(
+            "{} {} {}: no figure ({})",
+            r.test, r.preset, r.direction, r.note
+        )
+    })
+}
+
+/// Strain at 500 gf/cm within 6 % of each preset's EMT in both yarn
+/// directions (0.99–1.06 measured at 10 mm; the capped solver's springs
+/// carry 3e-5–3.5e-3 N/cm there and never reach the load).
+#[test]
+fn the_strip_tensile_test_reads_each_presets_emt() {
+    for name in ["cotton-plain", "denim-twill", "silk-satin", "canvas-basket"] {
+        let p = preset(name).unwrap();
+        for dir in Direction::BOTH {
+            let x = ratio(LabTest::Tensile, &case(&p, dir, 10e-3));
+            assert!((0.94..=1.06).contains(&x), "{name} {}: {x}", dir.name());
+        }
+    }
+}
+
+/// Bending lengths in the order of the presets' own `(B/W)^(1/3)` and
+/// within 35 % of it at 5 mm (0.75–0.79 measured; 0.87 at 2.5 mm: the
+/// shortfall shrinks with refinement). The capped solver's strips fold
+/// past 41.5° at two weave points of overhang at every spacing.
+#[test]
+fn cantilever_lengths_follow_the_presets_bending_lengths() {
+    let names = ["cotton-plain", "denim-twill", "canvas-basket"];
+    let mut measured = Vec::new();
+    for name in names {
+        let p = preset(name).unwrap();
+        let r = lab::run(LabTest::Cantilever, &case(&p, Direction::Warp, 5e-3), &cpu).unwrap();
+        let x = r.ratio().unwrap_or_else(|| panic!("{name}: {}", r.note));
+        assert!((0.65..=1.1).contains(&x), "{name}: {x}");
+        measured.push((r.measured.unwrap(), r.target.unwrap()));
+    }
+    for pair in measured.windows(2) {
+        assert!(pair[0].1 < pair[1].1, "targets ordered: {measured:?}");
+        assert!(pair[0].0 < pair[1].0, "lengths ordered as targets: {measured:?}");
+    }
+}
