@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Edge, FabricState, SimParams, Wind};
 
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 
 const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
 const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
@@ -450,7 +450,15 @@ fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
         // An earlier build's snapshot: no trailer.
         _ => (bytes, 0),
     };
-    let snap: SessionSnapshot = postcard::from_bytes(body).map_err(|e| e.to_string())?;
+    // The version leads the body; an earlier format is read by its mirror.
+    let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(|e| e.to_string())?;
+    let snap: SessionSnapshot = if version == v1::VERSION {
+        postcard::from_bytes::<v1::Session>(body)
+            .map_err(|e| e.to_string())?
+            .into()
+    } else {
+        postcard::from_bytes(body).map_err(|e| e.to_string())?
+    };
     if snap.version != SNAPSHOT_VERSION {
         return Err(format!(
             "version {} (this build reads {SNAPSHOT_VERSION})",
@@ -550,3 +558,4 @@ fn read_legacy_journal(raw: &[u8]) -> Vec<Record> {
 
 #[cfg(test)]
 mod tests;
+mod v1;

@@ -259,3 +259,66 @@ fn one_owner_at_a_time_and_the_next_has_the_next_epoch() {
         assert_eq!(mode & 0o077, 0, "{name} is private: {mode:o}");
     }
 }
+
+/// A snapshot written by a build before the faithful solver (format 1: no
+/// `method` or `iterations` in the parameters) still restores, on the
+/// capped solver, with its fabric's state bit for bit. The old body is
+/// written here field by field as postcard lays a struct out (a tuple of
+/// the same fields in the same order encodes the same bytes).
+#[test]
+fn a_version_1_snapshot_restores_on_the_capped_solver() {
+    use twill_sim::{CpuSolver, FabricSpec, Model, Solver, preset};
+    let cotton = preset("cotton-plain").unwrap();
+    let mut solver = CpuSolver::new(
+        FabricSpec::panel(&cotton, 6, 5, 0.01),
+        Model::Pair,
+        SimParams::default(),
+    )
+    .unwrap();
+    solver.tick(&twill_sim::Scene::default());
+    let st = solver.save();
+    let p = SimParams::default();
+    let old_params = (
+        (p.rate_hz, p.substeps, p.gravity, p.damping, p.strain_limit),
+        (
+            p.strain_iterations,
+            p.strain_relaxation,
+            p.air_density_kg_m3,
+        ),
+        (
+            p.drag_coefficient,
+            p.lift_coefficient,
+            p.cap_stretch,
+            p.cap_shear,
+        ),
+        (p.cap_bend, p.cap_interlace),
+    );
+    let old_state = (
+        (1u32, st.model, &st.spec, old_params, st.tick, st.time_s),
+        (&st.positions, &st.previous, &st.connectivity, &st.pins),
+        (st.next_pin_id, &st.overloaded),
+    );
+    let fabric = (3u32, "curtain", "cotton-plain", None::<Edge>, old_state);
+    let session = (
+        (1u32, "s", "v", "e", 42u64, old_params, false, 0u32),
+        (Wind::default(), Vec::<(u32, Collider)>::new(), 1u32),
+        (vec![fabric], 4u32),
+    );
+    let mut bytes = postcard::to_allocvec(&session).unwrap();
+    bytes.extend_from_slice(&5u64.to_le_bytes());
+    let crc = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    bytes.extend_from_slice(SNAPSHOT_TAG);
+    let (snap, generation) = read_snapshot(&bytes).unwrap();
+    assert_eq!(
+        (snap.version, snap.tick, generation),
+        (SNAPSHOT_VERSION, 42, 5)
+    );
+    assert_eq!(snap.params, SimParams::default());
+    let f = &snap.fabrics[0];
+    assert_eq!((f.id, f.name.as_str(), snap.next_fabric), (3, "curtain", 4));
+    assert_eq!(f.state, st, "the fabric's state, converted");
+    let mut again = CpuSolver::new(st.spec.clone(), Model::Pair, SimParams::default()).unwrap();
+    again.load(&f.state).unwrap();
+    assert_eq!(again.save(), st);
+}
