@@ -45,11 +45,19 @@ pub struct BenchArgs {
     /// particles and the panel mesh), in ms and bytes, against one tick.
     #[arg(long)]
     pub rerun: bool,
+    /// Solver method: capped (the default), or faithful, which prints each
+    /// fabric on the faithful solver beside the capped one (same fabric,
+    /// same run), in ticks per second: the two take different substeps.
+    #[arg(long, default_value = "capped")]
+    pub method: String,
 }
 
 #[derive(Serialize)]
 struct Row {
     model: &'static str,
+    /// `capped` or `faithful`.
+    method: &'static str,
+    ticks_per_s: f64,
     backend: &'static str,
     size: usize,
     threads: usize,
@@ -73,7 +81,11 @@ struct Row {
 /// its top edge, in a 2 m/s gusty wind. Tearing is off so every run steps
 /// the same whole fabric (a tear changes the work per tick).
 pub fn bench_solver(model: Model, size: usize) -> Result<CpuSolver> {
-    let mut solver = CpuSolver::new(bench_spec(size)?, model, SimParams::default())?;
+    bench_solver_with(model, size, SimParams::default())
+}
+
+fn bench_solver_with(model: Model, size: usize, params: SimParams) -> Result<CpuSolver> {
+    let mut solver = CpuSolver::new(bench_spec(size)?, model, params)?;
     solver.pin_edge(Edge::First)?;
     Ok(solver)
 }
@@ -123,10 +135,20 @@ pub fn bench_scene() -> Scene {
 }
 
 fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Row> {
+    measure_with(model, size, threads, seconds, SimParams::default())
+}
+
+fn measure_with(
+    model: Model,
+    size: usize,
+    threads: usize,
+    seconds: f64,
+    params: SimParams,
+) -> Result<Row> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let mut solver = bench_solver(model, size)?;
+    let mut solver = bench_solver_with(model, size, params)?;
     let particles = model.species() * size * size;
     let substeps = solver.params().substeps as f64;
     pool.install(|| {
@@ -141,6 +163,8 @@ fn measure(model: Model, size: usize, threads: usize, seconds: f64) -> Result<Ro
         let substeps_per_s = ticks as f64 * substeps / elapsed;
         Ok(Row {
             model: model.name(),
+            method: params.method.name(),
+            ticks_per_s: ticks as f64 / elapsed,
             backend: "cpu",
             size,
             threads,
@@ -171,6 +195,8 @@ fn measure_gpu(
     let substeps_per_s = ticks as f64 * substeps / elapsed;
     Ok(Row {
         model: model.name(),
+        method: "capped",
+        ticks_per_s: ticks as f64 / elapsed,
         backend: "gpu",
         size,
         threads: rayon::current_num_threads(),
@@ -501,6 +527,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.rerun {
         return run_rerun(&args);
     }
+    let faithful = match args.method.as_str() {
+        "capped" => false,
+        "faithful" => true,
+        m => bail!("no method {m:?} (capped, faithful)"),
+    };
     let models: Vec<Model> = args
         .models
         .iter()
@@ -526,8 +557,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut threads = args
         .threads
+        .clone()
         .unwrap_or_else(|| if all > 1 { vec![1, all] } else { vec![1] });
     threads.dedup();
+    if faithful {
+        return run_faithful(&args, &models, &threads);
+    }
     if !args.json {
         println!(
             "twill bench: cpu backend, {all} cores, cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing, 60 Hz × 8 substeps"
@@ -572,6 +607,55 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "{:>6} {:>5}² {:>7} {:>14.3}   (pair/single substeps/s, same run)",
                     "ratio", size, t, ratio
                 );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `--method faithful`: each fabric on the faithful solver (its own
+/// substeps), the capped one beside it, in ticks per second.
+fn run_faithful(args: &BenchArgs, models: &[Model], threads: &[usize]) -> Result<()> {
+    let f = SimParams::faithful();
+    if !args.json {
+        println!(
+            "twill bench --method faithful: cpu backend, cotton curtain hung by its top edge in 2 m/s gusty wind, no tearing; faithful 60 Hz × {} substeps × {} iterations against capped 60 Hz × {} substeps",
+            f.substeps,
+            f.iterations,
+            SimParams::default().substeps
+        );
+        println!(
+            "{:>6} {:>6} {:>7} {:>9} {:>8} {:>9} {:>17}",
+            "model", "size", "threads", "method", "ticks/s", "tick ms", "faithful/capped"
+        );
+    }
+    for &size in &args.sizes {
+        for &t in threads {
+            for &model in models {
+                let capped = measure(model, size, t, args.seconds)?;
+                let mut fast = measure_with(model, size, t, args.seconds, f)?;
+                let ratio = fast.ticks_per_s / capped.ticks_per_s;
+                fast.pair_single_ratio = None;
+                for (row, r) in [(&fast, Some(ratio)), (&capped, None)] {
+                    if args.json {
+                        let mut v = serde_json::to_value(row)?;
+                        if let Some(r) = r {
+                            v["faithful_capped_ratio"] = r.into();
+                        }
+                        println!("{v}");
+                    } else {
+                        println!(
+                            "{:>6} {:>5}² {:>7} {:>9} {:>8.1} {:>9.2} {:>17}",
+                            row.model,
+                            row.size,
+                            row.threads,
+                            row.method,
+                            row.ticks_per_s,
+                            row.tick_ms,
+                            r.map_or("-".into(), |r| format!("{r:.3}"))
+                        );
+                    }
+                }
             }
         }
     }

@@ -24,6 +24,10 @@ pub struct LabArgs {
     /// Particle model: pair or single.
     #[arg(long, default_value = "pair")]
     pub model: String,
+    /// Solver method: capped (explicit springs, the default) or faithful
+    /// (the material's real stiffness as constraints; CPU only).
+    #[arg(long, default_value = "capped")]
+    pub method: String,
     /// Backend: cpu, or gpu (any Vulkan adapter, software included).
     #[arg(long, default_value = "cpu")]
     pub backend: String,
@@ -90,6 +94,8 @@ pub fn run(args: LabArgs) -> Result<()> {
         "single" => Model::Single,
         m => bail!("no model {m:?} (pair, single)"),
     };
+    let method = twill_sim::Method::parse(&args.method)
+        .with_context(|| format!("no method {:?} (capped, faithful)", args.method))?;
     let make = solver_maker(&args.backend)?;
     if !args.json {
         println!(
@@ -113,6 +119,7 @@ pub fn run(args: LabArgs) -> Result<()> {
                         direction,
                         spacing_m,
                         model,
+                        method,
                     };
                     let r = lab::run(*test, &case, &*make)?;
                     if let Some(dir) = &args.plot {
