@@ -66,3 +66,21 @@ fn cantilever_lengths_follow_the_presets_bending_lengths() {
         assert!(pair[0].0 < pair[1].0, "lengths ordered as targets: {measured:?}");
     }
 }
+
+/// Cusick drape coefficients in the order the textiles drape (silk satin <
+/// cotton shirting < denim < canvas), spread at least 0.25 across them
+/// (0.213 / 0.392 / 0.548 / 0.758 measured at 10 mm; the capped solver
+/// reads 0.11–0.14 there, a spread of 0.03, and out of order at 5 mm).
+#[test]
+fn cusick_drape_orders_the_presets_as_the_textiles() {
+    let dc: Vec<f32> = ["silk-satin", "cotton-plain", "denim-twill", "canvas-basket"]
+        .iter()
+        .map(|name| {
+            let p = preset(name).unwrap();
+            let r = lab::run(LabTest::Drape, &case(&p, Direction::Weft, 10e-3), &cpu).unwrap();
+            r.measured.unwrap_or_else(|| panic!("{name}: {}", r.note))
+        })
+        .collect();
+    assert!(dc.windows(2).all(|w| w[0] < w[1]), "{dc:?}");
+    assert!(dc[3] - dc[0] >= 0.25, "{dc:?}");
+}
