@@ -130,14 +130,15 @@ impl SimParams {
     /// The defaults with the faithful solver: 16 substeps of 2 iterations
     /// (τ = 1/960 s; the lab's cantilever and bias figures stop moving by
     /// 32 at 5 mm, see docs/lab.md), and the strain limit raised to 0.3, a
-    /// safety net above every preset's strain at 500 gf/cm, so it is idle in
-    /// normal loads.
+    /// safety net above every preset's strain at 500 gf/cm (with one sweep),
+    /// so it is idle in normal loads.
     pub fn faithful() -> SimParams {
         SimParams {
             method: Method::Faithful,
             substeps: 16,
             iterations: 2,
             strain_limit: 0.3,
+            strain_iterations: 1,
             ..SimParams::default()
         }
     }

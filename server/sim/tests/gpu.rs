@@ -590,9 +590,14 @@ fn the_fabric_lab_reads_the_same_on_both_backends() {
 fn the_gpu_backend_refuses_the_faithful_method_by_name() {
     let Some(gpu) = gpu() else { return };
     let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 8, 8, 0.01);
-    let err = GpuSolver::new(gpu.clone(), spec.clone(), Model::Pair, SimParams::faithful())
-        .err()
-        .expect("refused");
+    let err = GpuSolver::new(
+        gpu.clone(),
+        spec.clone(),
+        Model::Pair,
+        SimParams::faithful(),
+    )
+    .err()
+    .expect("refused");
     assert!(err.to_string().contains("params.method"), "{err}");
     assert!(err.to_string().contains("CPU backend only"), "{err}");
     let mut solver = GpuSolver::new(gpu, spec, Model::Pair, SimParams::default()).unwrap();

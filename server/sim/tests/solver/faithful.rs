@@ -63,7 +63,10 @@ fn cantilever_lengths_follow_the_presets_bending_lengths() {
     }
     for pair in measured.windows(2) {
         assert!(pair[0].1 < pair[1].1, "targets ordered: {measured:?}");
-        assert!(pair[0].0 < pair[1].0, "lengths ordered as targets: {measured:?}");
+        assert!(
+            pair[0].0 < pair[1].0,
+            "lengths ordered as targets: {measured:?}"
+        );
     }
 }
 

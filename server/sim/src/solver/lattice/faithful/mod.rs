@@ -282,44 +282,58 @@ impl Lattice {
     fn augment_masses(&self, f: &mut FaithfulScratch, alpha: [f32; 2]) {
         let d = self.dims;
         let (m, n) = (d.m, d.n);
-        f.w_aug.clone_from(&self.inv_mass);
-        let mut extra = vec![0.0f32; self.inv_mass.len()];
         let warp_sp = self.warp_species();
-        for t in 0..n {
-            for s in 0..m {
-                let i = t * m + s;
-                let mut add =
-                    |sp: usize, (s2, t2): (usize, usize), rest: f32, gain: f32, a: f32| {
-                        if gain == 0.0 {
-                            return;
+        let g = |sp: usize, (s, t): (usize, usize), (s2, t2): (usize, usize), rest: f32, a: f32| {
+            let len = (self.position(&self.pos, s2, t2, sp) - self.position(&self.pos, s, t, sp))
+                .length();
+            (len - rest).abs() / (a * rest.max(1e-9))
+        };
+        // Per link, row by row in parallel: the weft link from (s,t) and the
+        // warp link from (s,t) down to (s,t+1).
+        let mut links = vec![[0.0f32; 2]; m * n];
+        links
+            .par_chunks_mut(m)
+            .enumerate()
+            .with_min_len(self.min_len())
+            .for_each(|(t, row)| {
+                for (s, l) in row.iter_mut().enumerate() {
+                    let (i, j) = (t * m + s, s * n + t);
+                    if s + 1 < m && f.weft_gain[i] > 0.0 {
+                        l[0] = g(0, (s, t), (s + 1, t), f.weft_rest[i], alpha[0]);
+                    }
+                    if t + 1 < n && f.warp_gain[j] > 0.0 {
+                        l[1] = g(warp_sp, (s, t), (s, t + 1), f.warp_rest[j], alpha[1]);
+                    }
+                }
+            });
+        f.w_aug.clone_from(&self.inv_mass);
+        let min_len = self.min_len();
+        f.w_aug
+            .par_chunks_mut(d.species * m)
+            .enumerate()
+            .with_min_len(min_len)
+            .for_each(|(t, row)| {
+                for s in 0..m {
+                    let at = |s: usize, t: usize| links[t * m + s];
+                    // Weft links ending and starting here (weft species);
+                    // warp ones above and below (the warp species).
+                    let weft = at(s, t)[0] + if s > 0 { at(s - 1, t)[0] } else { 0.0 };
+                    let warp = at(s, t)[1] + if t > 0 { at(s, t - 1)[1] } else { 0.0 };
+                    for sp in 0..d.species {
+                        let extra = if d.species == 1 {
+                            weft + warp
+                        } else if sp == 0 {
+                            weft
+                        } else {
+                            warp
+                        };
+                        let w = &mut row[sp * m + s];
+                        if *w > 0.0 {
+                            *w = 1.0 / (1.0 / *w).max(extra);
                         }
-                        let len = (self.position(&self.pos, s2, t2, sp)
-                            - self.position(&self.pos, s, t, sp))
-                        .length();
-                        let g = (len - rest).abs() / (a * rest.max(1e-9));
-                        extra[d.scalar(s, t, sp)] += g;
-                        extra[d.scalar(s2, t2, sp)] += g;
-                    };
-                if s + 1 < m {
-                    add(0, (s + 1, t), f.weft_rest[i], f.weft_gain[i], alpha[0]);
+                    }
                 }
-                if t + 1 < n {
-                    let j = s * n + t;
-                    add(
-                        warp_sp,
-                        (s, t + 1),
-                        f.warp_rest[j],
-                        f.warp_gain[j],
-                        alpha[1],
-                    );
-                }
-            }
-        }
-        for (w, g) in f.w_aug.iter_mut().zip(extra) {
-            if *w > 0.0 {
-                *w = 1.0 / (1.0 / *w).max(g);
-            }
-        }
+            });
     }
 
     /// The force pass moved each free particle by `τ²·g` for its weight;
