@@ -465,3 +465,37 @@ fn transpose_into<T: Copy + Default>(src: &[T], cols: usize, rows: usize, dst: &
         }
     }
 }
+
+/// Where a row of [`solve_tridiagonal`]'s scratch keeps its diagonal, its
+/// coupling to the next row, its right-hand side (the solution on return)
+/// and, from `sweep`, two floats for the forward sweep.
+struct Slots {
+    diag: usize,
+    off: usize,
+    rhs: usize,
+    sweep: usize,
+}
+
+/// The Thomas algorithm on `rows` rows of `stride` floats each: forward
+/// elimination (`c'ᵢ = eᵢ/den`, `b'ᵢ = (rᵢ − eᵢ₋₁·b'ᵢ₋₁)/den`), then back
+/// substitution into the right-hand side slots. For the symmetric positive
+/// definite systems of the yarns and the cell rows it needs no pivoting.
+fn solve_tridiagonal(sc: &mut [f32], stride: usize, rows: usize, at: Slots) {
+    let (mut c_prev, mut b_prev, mut e_prev) = (0.0f32, 0.0f32, 0.0f32);
+    for i in 0..rows {
+        let o = i * stride;
+        let den = sc[o + at.diag] - e_prev * c_prev;
+        let c = sc[o + at.off] / den;
+        let b = (sc[o + at.rhs] - e_prev * b_prev) / den;
+        sc[o + at.sweep] = c;
+        sc[o + at.sweep + 1] = b;
+        (c_prev, b_prev, e_prev) = (c, b, sc[o + at.off]);
+    }
+    let mut next = 0.0f32;
+    for i in (0..rows).rev() {
+        let o = i * stride;
+        let x = sc[o + at.sweep + 1] - sc[o + at.sweep] * next;
+        sc[o + at.rhs] = x;
+        next = x;
+    }
+}

@@ -99,23 +99,17 @@ impl CellRows {
             let (_, b, _, d) = corners(s);
             sc[o + 7] = -w[b] * g2.dot(h1) - w[d] * g1.dot(h2);
         }
-        let (mut c_prev, mut r_prev, mut e_prev) = (0.0f32, 0.0f32, 0.0f32);
-        for s in 0..cells {
-            let o = s * F;
-            let den = sc[o + 6] - e_prev * c_prev;
-            let c = sc[o + 7] / den;
-            let r = (sc[o + 8] - e_prev * r_prev) / den;
-            sc[o + 9] = c;
-            sc[o + 10] = r;
-            (c_prev, r_prev, e_prev) = (c, r, sc[o + 7]);
-        }
-        let mut next = 0.0f32;
-        for s in (0..cells).rev() {
-            let o = s * F;
-            let dl = sc[o + 10] - sc[o + 9] * next;
-            sc[o + 8] = dl;
-            next = dl;
-        }
+        solve_tridiagonal(
+            sc,
+            F,
+            cells,
+            Slots {
+                diag: 6,
+                off: 7,
+                rhs: 8,
+                sweep: 9,
+            },
+        );
         for s in 0..cells {
             let o = s * F;
             let dl = sc[o + 8];

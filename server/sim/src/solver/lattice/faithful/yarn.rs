@@ -150,25 +150,18 @@ fn solve_yarn(
             0.0
         };
     }
-    // Forward sweep: c'ᵢ = eᵢ/den, b'ᵢ = (rᵢ − eᵢ₋₁·b'ᵢ₋₁)/den.
-    let (mut c_prev, mut b_prev, mut e_prev) = (0.0f32, 0.0f32, 0.0f32);
-    for i in 0..links {
-        let o = i * F;
-        let den = sc[o + 4] - e_prev * c_prev;
-        let c = sc[o + 5] / den;
-        let b = (sc[o + 3] - e_prev * b_prev) / den;
-        sc[o + 6] = c;
-        sc[o + 7] = b;
-        (c_prev, b_prev, e_prev) = (c, b, sc[o + 5]);
-    }
-    // Back substitution into slot 3 (Δλ), then the moves.
-    let mut next = 0.0f32;
-    for i in (0..links).rev() {
-        let o = i * F;
-        let dl = sc[o + 7] - sc[o + 6] * next;
-        sc[o + 3] = dl;
-        next = dl;
-    }
+    // Δλ into slot 3, then the moves.
+    solve_tridiagonal(
+        sc,
+        F,
+        links,
+        Slots {
+            diag: 4,
+            off: 5,
+            rhs: 3,
+            sweep: 6,
+        },
+    );
     for (i, lam) in lam.iter_mut().enumerate().take(links) {
         let o = i * F;
         let dl = sc[o + 3];
