@@ -147,8 +147,13 @@ impl Backend {
         model: Model,
         params: SimParams,
     ) -> SpecResult<Box<dyn Solver>> {
+        // The WGSL passes are the capped solver's; the faithful one is CPU only.
         #[cfg(feature = "gpu")]
-        if let Some(gpu) = self.gpu.as_ref().filter(|g| !g.is_lost()) {
+        if let Some(gpu) = self
+            .gpu
+            .as_ref()
+            .filter(|g| !g.is_lost() && params.method == twill_sim::Method::Capped)
+        {
             return Ok(Box::new(twill_sim::GpuSolver::new(
                 Arc::clone(gpu),
                 spec,

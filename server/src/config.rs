@@ -278,6 +278,16 @@ pub struct Config {
     /// the start-up log and `twill_tick_realtime`; for a dedicated server)
     /// or `normal`. Default `normal`.
     pub tick_priority: crate::priority::TickPriority,
+    /// Solver method of new sessions: `capped` (explicit springs, the
+    /// default) or `faithful` (each material's real stiffness, as
+    /// constraints; `SimParams::faithful()`). The faithful solver runs on
+    /// the CPU whatever `backend` says: the GPU backend has the capped one
+    /// only.
+    pub solver: twill_sim::Method,
+}
+
+fn parse_method(name: &str) -> Result<twill_sim::Method, String> {
+    twill_sim::Method::parse(name).ok_or_else(|| format!("{name:?}: expected capped or faithful"))
 }
 
 /// The host name (`/etc/hostname`, `$HOSTNAME`), or "twill".
@@ -314,6 +324,7 @@ impl Default for Config {
             rerun: RerunConfig::default(),
             backend: crate::backend::BackendKind::Auto,
             tick_priority: crate::priority::TickPriority::Normal,
+            solver: twill_sim::Method::Capped,
         }
     }
 }
@@ -336,6 +347,9 @@ pub struct ServeArgs {
     /// Session tick rate, Hz [default 60].
     #[arg(long, env = "TWILL_TICK_RATE")]
     pub tick_rate: Option<f32>,
+    /// Solver method of new sessions: capped or faithful [default capped].
+    #[arg(long, env = "TWILL_SOLVER", value_parser = parse_method)]
+    pub solver: Option<twill_sim::Method>,
     /// Extra allowed browser origins, comma separated.
     #[arg(long, env = "TWILL_ALLOWED_ORIGINS", value_delimiter = ',')]
     pub allowed_origin: Vec<String>,
@@ -409,6 +423,9 @@ impl ServeArgs {
         }
         if let Some(r) = self.tick_rate {
             config.tick_rate_hz = r;
+        }
+        if let Some(m) = self.solver {
+            config.solver = m;
         }
         config.allowed_origins.extend(
             self.allowed_origin
@@ -504,6 +521,28 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_solver_method_from_the_file_or_the_flag() {
+        let dir = std::env::temp_dir().join(format!("twill-config-m-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("twill.toml");
+        std::fs::write(&path, "solver = \"faithful\"\n").unwrap();
+        let from_file = ServeArgs {
+            config: Some(path.clone()),
+            ..Default::default()
+        };
+        assert_eq!(
+            from_file.resolve().unwrap().solver,
+            twill_sim::Method::Faithful
+        );
+        assert_eq!(Config::default().solver, twill_sim::Method::Capped);
+        assert!(parse_method("faithful").is_ok());
+        let err = parse_method("implicit").unwrap_err();
+        assert!(err.contains("capped or faithful"), "{err}");
+        std::fs::write(&path, "solver = \"implicit\"\n").unwrap();
+        assert!(from_file.resolve().is_err());
+    }
 
     #[test]
     fn file_then_flags() {

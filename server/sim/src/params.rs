@@ -72,6 +72,7 @@ pub struct SimParams {
 
 /// How the solver integrates the fabric's stiff groups.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Method {
     /// Explicit springs, each stiffness capped to what one substep holds
     /// (`k = min(real, cap·m/τ²)`), tension held by the strain limiter.
