@@ -79,8 +79,7 @@ impl Coefficients {
         let m = 0.5 * spec.point_mass_kg();
         let mu = 0.5 * m; // reduced mass of two particles of mass m
         let faithful = params.method == Method::Faithful;
-        // The faithful solver's constraints take the real stiffness (the
-        // interlace stays an explicit, capped spring in both).
+        // The faithful solver's constraints take the real stiffness.
         let cap = |c: f32| {
             if faithful {
                 f32::INFINITY
@@ -150,7 +149,7 @@ impl Coefficients {
             ),
             interlace: SpringCoeff::new(
                 mat.interlace.stiffness_n_per_m,
-                params.cap_interlace * m / (tau * tau),
+                cap(params.cap_interlace),
                 mat.interlace.damping_ratio,
                 mu,
                 1.0,

@@ -87,3 +87,49 @@ fn cusick_drape_orders_the_presets_as_the_textiles() {
     assert!(dc.windows(2).all(|w| w[0] < w[1]), "{dc:?}");
     assert!(dc[3] - dc[0] >= 0.25, "{dc:?}");
 }
+
+/// The seed's claim on the faithful solver too: hung by two and by three
+/// pins for 4 s, the pair model's midpoints and the single model's
+/// particles (each weave point weighing the same) end where each other
+/// are, as fractions of the fabric's size. Measured: two pins 1.09 % mean,
+/// 4.72 % at most (the free fold; the capped solver 0.19 / 0.61 %), three
+/// 0.29 / 0.77 % (capped 0.51 / 5.73 %). With the interlace still a capped
+/// spring two pins read 4.96 / 19.5 %: the warp columns slid down the weft.
+#[test]
+fn pair_and_single_models_drape_alike_on_the_faithful_solver() {
+    let size_m = 47.0 * SPACING_M;
+    for (pins, mean_bound, max_bound) in [
+        (vec![(0, 0), (47, 0)], 0.015, 0.06),
+        (vec![(0, 0), (47, 0), (24, 0)], 0.005, 0.015),
+    ] {
+        let mut points = Vec::new();
+        for model in [Model::Pair, Model::Single] {
+            let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 48, 48, SPACING_M)
+                .with_placement(Placement::hanging(Vec3::new(0.0, 1.0, 0.0)));
+            let mut s = CpuSolver::new(spec, model, SimParams::faithful()).unwrap();
+            for &(ps, pt) in &pins {
+                s.pin(Pin::at(ps, pt)).unwrap();
+            }
+            run(&mut s, &Scene::default(), 240);
+            let p = s.particles();
+            points.push(
+                (0..48 * 48)
+                    .map(|i| p.point(i % 48, i / 48))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let d: Vec<f32> = points[0]
+            .iter()
+            .zip(&points[1])
+            .map(|(a, b)| a.distance(*b) / size_m)
+            .collect();
+        let mean = d.iter().sum::<f32>() / d.len() as f32;
+        let max = d.iter().fold(0.0f32, |a, &b| a.max(b));
+        eprintln!("{} pins: mean {mean:.4}, max {max:.4}", pins.len());
+        assert!(
+            mean < mean_bound && max < max_bound,
+            "{} pins: mean {mean}, max {max}",
+            pins.len()
+        );
+    }
+}

@@ -72,7 +72,7 @@ pub(crate) fn groups(model: Model, k: &Coefficients) -> Vec<Group> {
         dt,
         kind,
         coeff,
-        solved: k.faithful && kind != Interlace,
+        solved: k.faithful,
     };
     match model {
         Model::Pair => vec![

@@ -92,10 +92,10 @@ impl Lattice {
         let normals_then = self.interlace_normal_field(&self.prev);
         // The faithful solver's bend and shear are hinges and diagonals on
         // the weave points, summed by `faithful_energy`; its stretch links
-        // are springs of the real `k` like any other.
+        // and interlaces are springs of the real `k` like any other.
         let mut total = self.faithful_energy();
         for (g, group) in self.groups.iter().enumerate() {
-            if group.solved && !matches!(group.kind, GroupKind::Stretch(_)) {
+            if group.solved && matches!(group.kind, GroupKind::Bend(_) | GroupKind::Shear) {
                 continue;
             }
             for t in 0..dims.n {

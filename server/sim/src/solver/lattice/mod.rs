@@ -264,7 +264,7 @@ impl Lattice {
         }
     }
 
-    fn static_row_len(&self) -> usize {
+    pub(crate) fn static_row_len(&self) -> usize {
         self.groups.len() * 2 * self.dims.m
     }
 

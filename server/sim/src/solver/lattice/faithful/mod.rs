@@ -35,8 +35,8 @@
 //!
 //! In the pair model the weave point is the pair's midpoint, with the
 //! pair's mass; a hinge or a cell moves both particles alike, so the crimp
-//! (the interlace spring's business) is left as it was. The interlace
-//! stays an explicit force in the force pass.
+//! is left as it was; the interlace, the pair's own link, is a constraint
+//! per pair at its real stiffness (`interlace.rs`).
 //!
 //! Every pass writes disjoint rows (or columns) per task, in a fixed
 //! order, so the result is the same bits for any thread count; nothing is
@@ -44,6 +44,7 @@
 //! exactly.
 
 mod hinge;
+mod interlace;
 mod shear;
 mod yarn;
 
@@ -95,6 +96,8 @@ pub(crate) struct FaithfulScratch {
     lam_hinge: [Vec<Vec3>; 2],
     lam_cell: Vec<f32>,
     lam_yarn: [Vec<f32>; 2],
+    /// The interlace's: along (x, y, z) and across (w), per pair.
+    lam_interlace: Vec<glam::Vec4>,
 }
 
 impl FaithfulScratch {
@@ -108,6 +111,8 @@ impl FaithfulScratch {
             lam.clear();
             lam.resize(points, 0.0);
         }
+        self.lam_interlace.clear();
+        self.lam_interlace.resize(points, glam::Vec4::ZERO);
     }
 }
 
@@ -220,6 +225,9 @@ impl Lattice {
                 .map_or(f32::INFINITY, |g| self.groups[g].coeff.k)
         };
         let (k_weft, k_warp) = (stretch_k(LinkDir::Weft), stretch_k(LinkDir::Warp));
+        let k_interlace = self
+            .group_of(GroupKind::Interlace)
+            .map_or(f32::INFINITY, |g| self.groups[g].coeff.k);
         let min_len = self.min_len();
         self.augment_masses(&mut f, [inv_tau2 / k_weft, inv_tau2 / k_warp]);
         self.reweigh_gravity(&f, tau * tau * gravity);
@@ -262,6 +270,7 @@ impl Lattice {
             self.points_to_next(&f);
             self.weft_yarns(&mut f, inv_tau2 / k_weft);
             self.warp_yarns(&mut f, inv_tau2 / k_warp);
+            self.interlace_constraints(&mut f, inv_tau2 / k_interlace, self.slide);
         }
         self.faithful_scratch = f;
     }
