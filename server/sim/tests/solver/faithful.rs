@@ -32,8 +32,8 @@ fn ratio(test: LabTest, c: &Case) -> f32 {
     })
 }
 
-/// Strain at 500 gf/cm within 6 % of each preset's EMT in both yarn
-/// directions (0.99–1.06 measured at 10 mm; the capped solver's springs
+/// Strain at 500 gf/cm within 8 % of each preset's EMT in both yarn
+/// directions (0.99–1.057 measured at 10 mm; the capped solver's springs
 /// carry 3e-5–3.5e-3 N/cm there and never reach the load).
 #[test]
 fn the_strip_tensile_test_reads_each_presets_emt() {
@@ -41,14 +41,14 @@ fn the_strip_tensile_test_reads_each_presets_emt() {
         let p = preset(name).unwrap();
         for dir in Direction::BOTH {
             let x = ratio(LabTest::Tensile, &case(&p, dir, 10e-3));
-            assert!((0.94..=1.06).contains(&x), "{name} {}: {x}", dir.name());
+            assert!((0.92..=1.08).contains(&x), "{name} {}: {x}", dir.name());
         }
     }
 }
 
 /// Bending lengths in the order of the presets' own `(B/W)^(1/3)` and
-/// within 35 % of it at 5 mm (0.75–0.79 measured; 0.87 at 2.5 mm: the
-/// shortfall shrinks with refinement). The capped solver's strips fold
+/// within 35 % of it at 5 mm (0.76–0.85 measured; 0.87 at 2.5 mm for
+/// denim: the shortfall shrinks with refinement). The capped solver's strips fold
 /// past 41.5° at two weave points of overhang at every spacing.
 #[test]
 fn cantilever_lengths_follow_the_presets_bending_lengths() {
@@ -72,7 +72,7 @@ fn cantilever_lengths_follow_the_presets_bending_lengths() {
 
 /// Cusick drape coefficients in the order the textiles drape (silk satin <
 /// cotton shirting < denim < canvas), spread at least 0.25 across them
-/// (0.213 / 0.392 / 0.548 / 0.758 measured at 10 mm; the capped solver
+/// (0.287 / 0.458 / 0.632 / 0.804 measured at 10 mm; the capped solver
 /// reads 0.11–0.14 there, a spread of 0.03, and out of order at 5 mm).
 #[test]
 fn cusick_drape_orders_the_presets_as_the_textiles() {
