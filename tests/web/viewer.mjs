@@ -136,12 +136,21 @@ async function cutThenReset(a, b, fabric) {
   // Cut: a stroke along the gap between two rows in the middle.
   await a.check("#tool-cut");
   const row = Math.floor(size / 2) - 1;
-  const stroke = [];
-  for (let s = 0; s < size; s++) {
-    const p = await hook(a, ([s, t]) => window.twill.screenOf(s, t), [s, row]);
-    const q = await hook(a, ([s, t]) => window.twill.screenOf(s, t), [s, row + 1]);
-    stroke.push({ x: (p.x + q.x) / 2, y: (p.y + q.y) / 2 });
-  }
+  // The curtain holds still while the stroke is read and drawn: running, it
+  // moved under the stroke between the reading and the server's cut (a
+  // fresh-clone run once cut one link of the row below instead).
+  await acked(a, () => a.click("#pause"));
+  await a.waitForTimeout(300);
+  const stroke = await hook(
+    a,
+    ([row, size]) =>
+      Array.from({ length: size }, (_, s) => {
+        const p = window.twill.screenOf(s, row);
+        const q = window.twill.screenOf(s, row + 1);
+        return { x: (p.x + q.x) / 2, y: (p.y + q.y) / 2 };
+      }),
+    [row, size],
+  );
   const first = stroke[0];
   const last = stroke[stroke.length - 1];
   const acks2 = await acks(a);
@@ -151,6 +160,7 @@ async function cutThenReset(a, b, fabric) {
   await a.mouse.move(last.x + 25, last.y, { steps: 2 });
   await a.mouse.up();
   await waitFor(a, (n) => window.twill.acks > n, acks2);
+  await acked(a, () => a.click("#resume"));
   await waitFor(a, () => window.twill.torn() > 0);
   await waitFor(b, () => window.twill.torn() > 0);
   await waitFor(b, () => window.twill.events.includes("designer:tear"));
