@@ -144,6 +144,15 @@ impl SimParams {
         }
     }
 
+    /// The defaults of `method`: [`SimParams::default`] or
+    /// [`SimParams::faithful`].
+    pub fn for_method(method: Method) -> SimParams {
+        match method {
+            Method::Capped => SimParams::default(),
+            Method::Faithful => SimParams::faithful(),
+        }
+    }
+
     /// The substep τ, seconds.
     pub fn substep_s(&self) -> f32 {
         1.0 / (self.rate_hz * self.substeps as f32)

@@ -633,9 +633,8 @@ fn run_faithful(args: &BenchArgs, models: &[Model], threads: &[usize]) -> Result
         for &t in threads {
             for &model in models {
                 let capped = measure(model, size, t, args.seconds)?;
-                let mut fast = measure_with(model, size, t, args.seconds, f)?;
+                let fast = measure_with(model, size, t, args.seconds, f)?;
                 let ratio = fast.ticks_per_s / capped.ticks_per_s;
-                fast.pair_single_ratio = None;
                 for (row, r) in [(&fast, Some(ratio)), (&capped, None)] {
                     if args.json {
                         let mut v = serde_json::to_value(row)?;

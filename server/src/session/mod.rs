@@ -103,13 +103,9 @@ struct Session {
 
 impl Session {
     fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
-        let base = match ctx.config.solver {
-            twill_sim::Method::Capped => SimParams::default(),
-            twill_sim::Method::Faithful => SimParams::faithful(),
-        };
         let params = SimParams {
             rate_hz: ctx.config.tick_rate_hz,
-            ..base
+            ..SimParams::for_method(ctx.config.solver)
         };
         let (geometry_tx, geometry_rx) = std::sync::mpsc::sync_channel(1);
         let cut_rate = ctx.config.limits.cut_links_per_second as f64;

@@ -251,13 +251,9 @@ impl Strip {
 /// velocity damping, so a strip settles in a second or two (a static
 /// figure does not depend on how it got there).
 pub(crate) fn lab_params(case: &Case, gravity: Vec3) -> SimParams {
-    let base = match case.method {
-        Method::Capped => SimParams::default(),
-        Method::Faithful => SimParams::faithful(),
-    };
     SimParams {
         gravity,
         damping: 0.02,
-        ..base
+        ..SimParams::for_method(case.method)
     }
 }

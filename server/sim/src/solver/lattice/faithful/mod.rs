@@ -91,6 +91,9 @@ pub(crate) struct FaithfulScratch {
     /// Inverse masses augmented by the yarns' geometric stiffness, in
     /// `inv_mass`'s layout (see [`Lattice::augment_masses`]).
     w_aug: Vec<f32>,
+    /// Per weave point, the geometric-stiffness mass of its weft link and
+    /// of its warp link down (kept to spare an allocation per substep).
+    link_mass: Vec<[f32; 2]>,
     /// Accumulated λ of the substep: hinges (weft row-major, warp
     /// column-major), cells, weft and warp yarns.
     lam_hinge: [Vec<Vec3>; 2],
@@ -299,7 +302,17 @@ impl Lattice {
         };
         // Per link, row by row in parallel: the weft link from (s,t) and the
         // warp link from (s,t) down to (s,t+1).
-        let mut links = vec![[0.0f32; 2]; m * n];
+        let FaithfulScratch {
+            link_mass: links,
+            w_aug,
+            weft_gain,
+            weft_rest,
+            warp_gain,
+            warp_rest,
+            ..
+        } = f;
+        links.clear();
+        links.resize(m * n, [0.0; 2]);
         links
             .par_chunks_mut(m)
             .enumerate()
@@ -307,17 +320,18 @@ impl Lattice {
             .for_each(|(t, row)| {
                 for (s, l) in row.iter_mut().enumerate() {
                     let (i, j) = (t * m + s, s * n + t);
-                    if s + 1 < m && f.weft_gain[i] > 0.0 {
-                        l[0] = g(0, (s, t), (s + 1, t), f.weft_rest[i], alpha[0]);
+                    if s + 1 < m && weft_gain[i] > 0.0 {
+                        l[0] = g(0, (s, t), (s + 1, t), weft_rest[i], alpha[0]);
                     }
-                    if t + 1 < n && f.warp_gain[j] > 0.0 {
-                        l[1] = g(warp_sp, (s, t), (s, t + 1), f.warp_rest[j], alpha[1]);
+                    if t + 1 < n && warp_gain[j] > 0.0 {
+                        l[1] = g(warp_sp, (s, t), (s, t + 1), warp_rest[j], alpha[1]);
                     }
                 }
             });
-        f.w_aug.clone_from(&self.inv_mass);
+        w_aug.clone_from(&self.inv_mass);
+        let links = &*links;
         let min_len = self.min_len();
-        f.w_aug
+        w_aug
             .par_chunks_mut(d.species * m)
             .enumerate()
             .with_min_len(min_len)

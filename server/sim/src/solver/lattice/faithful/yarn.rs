@@ -110,13 +110,12 @@ fn solve_yarn(
     const F: usize = 8;
     scratch.resize(links * F, 0.0);
     let sc = scratch.as_mut_slice();
-    let wt = w;
     let link = |x: &[f32], y: &[f32], z: &[f32], i: usize| {
         Vec3::new(x[i + 1] - x[i], y[i + 1] - y[i], z[i + 1] - z[i])
     };
     let live = |i: usize, len: f32| gain[i] > 0.0 && len > 1e-12 && w[i] + w[i + 1] > 0.0;
     let shift = |x: &mut [f32], y: &mut [f32], z: &mut [f32], i: usize, v: Vec3| {
-        let (a, b) = (-wt[i] * v, wt[i + 1] * v);
+        let (a, b) = (-w[i] * v, w[i + 1] * v);
         x[i] += a.x;
         y[i] += a.y;
         z[i] += a.z;
@@ -139,13 +138,13 @@ fn solve_yarn(
     for i in 0..links {
         let o = i * F;
         let live = sc[o..o + 3] != [0.0; 3];
-        sc[o + 4] = if live { wt[i] + wt[i + 1] + alpha } else { 1.0 };
+        sc[o + 4] = if live { w[i] + w[i + 1] + alpha } else { 1.0 };
         sc[o + 5] = if i + 1 < links {
             let (a, b) = (
                 Vec3::from_slice(&sc[o..o + 3]),
                 Vec3::from_slice(&sc[o + F..o + F + 3]),
             );
-            -wt[i + 1] * a.dot(b)
+            -w[i + 1] * a.dot(b)
         } else {
             0.0
         };
