@@ -97,34 +97,11 @@ fn cusick_drape_orders_the_presets_as_the_textiles() {
 /// spring two pins read 4.96 / 19.5 %: the warp columns slid down the weft.
 #[test]
 fn pair_and_single_models_drape_alike_on_the_faithful_solver() {
-    let size_m = 47.0 * SPACING_M;
     for (pins, mean_bound, max_bound) in [
         (vec![(0, 0), (47, 0)], 0.015, 0.06),
         (vec![(0, 0), (47, 0), (24, 0)], 0.005, 0.015),
     ] {
-        let mut points = Vec::new();
-        for model in [Model::Pair, Model::Single] {
-            let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 48, 48, SPACING_M)
-                .with_placement(Placement::hanging(Vec3::new(0.0, 1.0, 0.0)));
-            let mut s = CpuSolver::new(spec, model, SimParams::faithful()).unwrap();
-            for &(ps, pt) in &pins {
-                s.pin(Pin::at(ps, pt)).unwrap();
-            }
-            run(&mut s, &Scene::default(), 240);
-            let p = s.particles();
-            points.push(
-                (0..48 * 48)
-                    .map(|i| p.point(i % 48, i / 48))
-                    .collect::<Vec<_>>(),
-            );
-        }
-        let d: Vec<f32> = points[0]
-            .iter()
-            .zip(&points[1])
-            .map(|(a, b)| a.distance(*b) / size_m)
-            .collect();
-        let mean = d.iter().sum::<f32>() / d.len() as f32;
-        let max = d.iter().fold(0.0f32, |a, &b| a.max(b));
+        let (mean, max) = pair_single_gap(SimParams::faithful(), &pins);
         eprintln!("{} pins: mean {mean:.4}, max {max:.4}", pins.len());
         assert!(
             mean < mean_bound && max < max_bound,

@@ -39,3 +39,35 @@ fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
         .map(|(p, q)| p.distance(*q))
         .fold(0.0, f32::max)
 }
+
+/// A 48² cotton panel hung by `pins` for 4 s on each model: the mean and
+/// largest distance between the pair midpoints and the single particles,
+/// as fractions of the panel's size (the seed's "drape alike" claim).
+fn pair_single_gap(params: SimParams, pins: &[(usize, usize)]) -> (f32, f32) {
+    let points: Vec<Vec<Vec3>> = [Model::Pair, Model::Single]
+        .into_iter()
+        .map(|model| {
+            let spec = spec(
+                "cotton-plain",
+                48,
+                48,
+                Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
+            );
+            let mut s = CpuSolver::new(spec, model, params).unwrap();
+            for &(ps, pt) in pins {
+                s.pin(Pin::at(ps, pt)).unwrap();
+            }
+            run(&mut s, &Scene::default(), 240);
+            let p = s.particles();
+            (0..48 * 48).map(|i| p.point(i % 48, i / 48)).collect()
+        })
+        .collect();
+    let size_m = 47.0 * SPACING_M;
+    let d: Vec<f32> = points[0]
+        .iter()
+        .zip(&points[1])
+        .map(|(a, b)| a.distance(*b) / size_m)
+        .collect();
+    let mean = d.iter().sum::<f32>() / d.len() as f32;
+    (mean, d.iter().copied().fold(0.0, f32::max))
+}

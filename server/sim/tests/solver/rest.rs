@@ -238,49 +238,20 @@ fn pair_and_single_models_drape_alike_at_panel_scale() {
     // (at the free fold between the pins). Measured: two pins 0.19% / 0.61%,
     // three 0.51% / 5.73%; with the single particle at a pair particle's
     // mass (the old bug) two pins read 0.41% / 1.48%, over these bounds.
-    let size_m = 47.0 * SPACING_M;
     for (pins, mean_bound, max_bound) in [
         (vec![(0, 0), (47, 0)], 0.003, 0.01),
         (vec![(0, 0), (47, 0), (24, 0)], 0.008, 0.07),
     ] {
-        let mut points = Vec::new();
-        for model in [Model::Pair, Model::Single] {
-            let mut s = solver(
-                spec(
-                    "cotton-plain",
-                    48,
-                    48,
-                    Placement::hanging(Vec3::new(0.0, 1.0, 0.0)),
-                ),
-                model,
-            );
-            for &(ps, pt) in &pins {
-                s.pin(Pin::at(ps, pt)).unwrap();
-            }
-            run(&mut s, &Scene::default(), 240);
-            let p = s.particles();
-            points.push(
-                (0..48 * 48)
-                    .map(|i| p.point(i % 48, i / 48))
-                    .collect::<Vec<_>>(),
-            );
-        }
-        let distances: Vec<f32> = points[0]
-            .iter()
-            .zip(&points[1])
-            .map(|(a, b)| a.distance(*b))
-            .collect();
-        let mean = distances.iter().sum::<f32>() / distances.len() as f32;
-        let max = distances.iter().copied().fold(0.0, f32::max);
+        let (mean, max) = pair_single_gap(SimParams::default(), &pins);
         assert!(
-            mean < mean_bound * size_m,
+            mean < mean_bound,
             "pins {pins:?}: mean difference {:.2}% of the size",
-            100.0 * mean / size_m
+            100.0 * mean
         );
         assert!(
-            max < max_bound * size_m,
+            max < max_bound,
             "pins {pins:?}: largest difference {:.2}% of the size",
-            100.0 * max / size_m
+            100.0 * max
         );
     }
 }
