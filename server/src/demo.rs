@@ -25,6 +25,7 @@ pub fn demo_fabric(backend: &Backend, size: usize) -> Result<(Box<dyn Solver>, S
     let scene = Scene {
         wind: Wind::demo_breeze(),
         colliders: Vec::new(),
+        motions: Vec::new(),
     };
     Ok((solver, scene))
 }

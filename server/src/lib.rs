@@ -9,6 +9,7 @@
 pub mod api;
 pub mod auth;
 pub mod backend;
+pub mod body;
 pub mod bucket;
 pub mod config;
 pub mod context;

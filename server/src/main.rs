@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{bake, bench, demo, export, lab, pattern, render, wif};
+use cli::{bake, bench, body, demo, export, lab, pattern, render, wif};
 
 #[derive(Parser)]
 #[command(
@@ -46,6 +46,9 @@ enum Command {
     /// Read a WIF file as the server would: its drawdown, how its picks
     /// are driven, and each liberty it takes with the format.
     Wif(wif::WifArgs),
+    /// Read a body mesh (GLB/OBJ) as the server would, repair it and build
+    /// its collider; or write twill's own mannequin.
+    Body(body::BodyArgs),
 }
 
 fn main() -> Result<()> {
@@ -63,6 +66,7 @@ fn main() -> Result<()> {
         Command::Bake(args) => bake::run(args),
         Command::Wif(args) => wif::run(args),
         Command::Pattern(args) => pattern::run(args),
+        Command::Body(args) => body::run(args),
     }
 }
 

@@ -80,6 +80,7 @@ fn bench_setup(size: usize) -> (twill_sim::FabricSpec, twill_sim::Scene) {
             turbulence_scale_m: 0.3,
         },
         colliders: Vec::new(),
+        motions: Vec::new(),
     };
     (spec, scene)
 }

@@ -94,7 +94,7 @@ async fn acknowledged_edits_survive_kill_9() -> Result<()> {
         friction: 0.3,
     };
     c.ok(Cmd::AddCollider(pb::AddCollider {
-        collider: Some(sphere),
+        collider: Some(sphere.clone()),
     }))
     .await?;
     let y = 1.4875;

@@ -40,7 +40,7 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         let ack = c.ok(create.command.clone().unwrap()).await?;
         let id = ack.outcome.unwrap().fabric_id;
         let created_at = ack.tick - 1;
-        c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere) })).await?;
+        c.ok(Command::AddCollider(pb::AddCollider { collider: Some(sphere.clone()) })).await?;
         let Command::Tear(mut tear) = cut.clone() else { unreachable!() };
         tear.fabric_id = id;
         let torn = c.ok(Command::Tear(tear.clone())).await?.outcome.unwrap().torn.unwrap();
@@ -50,7 +50,7 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         let api::Command::CreateFabric(spec) = api::validate(&create)? else { unreachable!() };
         let mut local = CpuSolver::new(spec.spec, spec.model, SimParams::default())?;
         // The session's colliders in its order: the demo's floor, then the sphere.
-        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&twill_server::demo::floor(), "f")?, api::collider(&sphere, "c")?] };
+        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&twill_server::demo::floor(), "f")?, api::collider(&sphere, "c")?], motions: Vec::new() };
         let api::Command::Cut { cut, .. } = api::validate(&pb::ClientMessage { seq: 0, command: Some(Command::Tear(tear)) })? else { unreachable!() };
         assert_eq!(local.cut(&cut)?.len(), 16);
         let rest = local.particles().point(0, 0);

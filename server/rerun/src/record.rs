@@ -20,7 +20,7 @@ pub struct TickRecord {
 }
 
 /// A collider with its session id.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ColliderRecord {
     pub id: u32,
     pub collider: Collider,

@@ -138,14 +138,18 @@ impl Recorder {
         }
 
         // Colliders: logged when added or moved, cleared when removed.
-        let now: BTreeMap<u32, Collider> =
-            frame.colliders.iter().map(|c| (c.id, c.collider)).collect();
+        let now: BTreeMap<u32, Collider> = frame
+            .colliders
+            .iter()
+            .map(|c| (c.id, c.collider.clone()))
+            .collect();
         for id in self.colliders.keys().filter(|id| !now.contains_key(id)) {
             rec.log(format!("world/colliders/{id}"), &rerun::Clear::recursive())?;
         }
         for (id, c) in &now {
-            if self.colliders.get(id) != Some(c) {
-                log_collider(rec, *id, c)?;
+            let before = self.colliders.get(id);
+            if before != Some(c) {
+                log_collider(rec, *id, c, before)?;
             }
         }
         self.colliders = now;
@@ -504,10 +508,63 @@ fn log_stats(rec: &RecordingStream, f: &FabricRecord, torn: usize) -> RecordingS
     Ok(())
 }
 
-fn log_collider(rec: &RecordingStream, id: u32, c: &Collider) -> RecordingStreamResult<()> {
+/// Logs collider `id` as `c` now is, `before` as it was last logged.
+fn log_collider(
+    rec: &RecordingStream,
+    id: u32,
+    c: &Collider,
+    before: Option<&Collider>,
+) -> RecordingStreamResult<()> {
     let path = format!("world/colliders/{id}");
     let colour = [rerun::Color::from_unmultiplied_rgba(200, 200, 210, 160)];
-    match c.shape {
+    let body_before = match before.map(|b| &b.shape) {
+        Some(Shape::Mesh { body, .. }) => Some(body),
+        _ => None,
+    };
+    if let Some(body) = body_before
+        && !matches!(&c.shape, Shape::Mesh { body: now, .. } if now == body)
+    {
+        // Another shape now: the body's mesh and pose go first.
+        rec.log(path.clone(), &rerun::Clear::recursive())?;
+    }
+    match &c.shape {
+        // A body: its mesh once, shaded with vertex normals; its pose as
+        // the entity's transform whenever it moves.
+        Shape::Mesh {
+            body,
+            translation,
+            rotation,
+        } => {
+            if body_before.is_none_or(|b| b != body) {
+                let mesh = body.mesh();
+                rec.log(
+                    path.clone(),
+                    &rerun::Mesh3D::new(mesh.positions.iter().map(|p| p.to_array()))
+                        .with_triangle_indices(mesh.triangles.iter().copied())
+                        .with_vertex_normals(mesh.vertex_normals().iter().map(|n| n.to_array()))
+                        .with_albedo_factor(rerun::Rgba32::from_rgb(205, 190, 175)),
+                )?;
+            }
+            rec.log(
+                path,
+                &rerun::Transform3D::from_translation_rotation(
+                    translation.to_array(),
+                    rerun::Quaternion::from_xyzw(rotation.to_array()),
+                ),
+            )
+        }
+        _ => log_primitive(rec, path, c, colour),
+    }
+}
+
+/// The analytic shapes, one archetype each.
+fn log_primitive(
+    rec: &RecordingStream,
+    path: String,
+    c: &Collider,
+    colour: [rerun::Color; 1],
+) -> RecordingStreamResult<()> {
+    match c.shape.clone() {
         Shape::Sphere { center, radius } => rec.log(
             path,
             &rerun::Ellipsoids3D::from_centers_and_radii([center.to_array()], [radius])
@@ -548,6 +605,7 @@ fn log_collider(rec: &RecordingStream, id: u32, c: &Collider) -> RecordingStream
                 .with_colors([rerun::Color::from_unmultiplied_rgba(120, 120, 130, 120)]),
             )
         }
+        Shape::Mesh { .. } => Ok(()),
     }
 }
 

@@ -18,6 +18,7 @@ fn main() {
     let scene = Scene {
         wind: Wind::demo_breeze(),
         colliders: Vec::new(),
+        motions: Vec::new(),
     };
     for it in iterations {
         let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), size, size, 5e-3)
@@ -76,6 +77,7 @@ fn drop(height: f32) {
     let scene = Scene {
         wind: Wind::default(),
         colliders: vec![sphere, floor],
+        motions: Vec::new(),
     };
     let mut peak = [0.0f32; 2];
     for _ in 0..180 {

@@ -63,6 +63,7 @@ macro_rules! simd_dispatch {
 
 pub mod simd;
 
+pub mod body;
 pub mod connectivity;
 pub mod cut;
 pub mod draft;
@@ -79,6 +80,7 @@ pub mod state;
 pub mod tessellate;
 pub mod wif;
 
+pub use body::{Body, BodyError, BodyMesh};
 pub use connectivity::{Connectivity, LinkDir, LinkId, Tethers};
 pub use cut::Cut;
 pub use draft::{Draft, Rgb, TwillDirection};
@@ -88,7 +90,7 @@ pub use material::{
     DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset,
 };
 pub use params::{MAX_COORDINATE_M, Method, SimParams};
-pub use scene::{Collider, Scene, Shape, Wind};
+pub use scene::{Collider, Motion, Scene, Shape, Wind};
 #[cfg(feature = "gpu")]
 pub use solver::{AdapterPolicy, GpuContext, GpuError, GpuSolver};
 pub use solver::{

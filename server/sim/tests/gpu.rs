@@ -57,6 +57,7 @@ fn scene() -> Scene {
     Scene {
         wind,
         colliders: vec![sphere, tilted],
+        motions: Vec::new(),
     }
 }
 
@@ -288,6 +289,7 @@ fn calm() -> Scene {
             center: Vec3::new(0.05, 0.93, 0.045),
             radius: 0.03,
         })],
+        motions: Vec::new(),
     }
 }
 
@@ -433,6 +435,7 @@ fn non_finite_state_on_the_gpu_is_detected_and_restored() {
             ..Wind::default()
         },
         colliders: vec![],
+        motions: Vec::new(),
     };
     for _ in 0..10 {
         s.tick(&gusty);

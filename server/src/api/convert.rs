@@ -1,7 +1,7 @@
 //! Conversions from the simulation's types to the wire's, in one place.
 
 use axum::body::Bytes;
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use prost::Message;
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Draft, LinkDir, LinkId, PinWhich, Shape, Wind};
@@ -37,7 +37,15 @@ pub fn draft_to_proto(d: &Draft) -> pb::Draft {
 pub fn collider_to_proto(c: &Collider) -> pb::Collider {
     use pb::collider::Shape as S;
     let v = |v: Vec3| Some(vec3_to_proto(v));
-    let shape = match c.shape {
+    let q = |q: Quat| {
+        Some(pb::Quat {
+            x: q.x,
+            y: q.y,
+            z: q.z,
+            w: q.w,
+        })
+    };
+    let shape = match c.shape.clone() {
         Shape::Plane { point, normal } => S::Plane(pb::Plane {
             point: v(point),
             normal: v(normal),
@@ -58,12 +66,16 @@ pub fn collider_to_proto(c: &Collider) -> pb::Collider {
         } => S::Box(pb::Box {
             center: v(center),
             half_extents: v(half_extents),
-            rotation: Some(pb::Quat {
-                x: rotation.x,
-                y: rotation.y,
-                z: rotation.z,
-                w: rotation.w,
-            }),
+            rotation: q(rotation),
+        }),
+        Shape::Mesh {
+            body,
+            translation,
+            rotation,
+        } => S::Mesh(pb::BodyPlacement {
+            body: body.name.clone(),
+            translation: v(translation),
+            rotation: q(rotation),
         }),
     };
     pb::Collider {

@@ -68,6 +68,15 @@ pub fn collider(c: &pb::Collider, field: &str) -> ApiResult<Collider> {
                 rotation: quat(&b.rotation, &f("box.rotation"))?,
             }
         }
+        S::Mesh(m) => {
+            return Err(ApiError::invalid(
+                f("mesh"),
+                format!(
+                    "body {:?}: a session's bodies are its own (demo, scenario); clients cannot upload or place one yet",
+                    m.body
+                ),
+            ));
+        }
     };
     let collider = Collider {
         shape,

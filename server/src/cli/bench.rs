@@ -131,6 +131,7 @@ pub fn bench_scene() -> Scene {
             turbulence_scale_m: 0.3,
         },
         colliders: Vec::new(),
+        motions: Vec::new(),
     }
 }
 

@@ -3,6 +3,7 @@
 //!
 //! - `bake.rs`: `twill bake`, a scenario run offline and recorded to `.rrd`;
 //! - `bench.rs`: `twill bench`, solver, tessellation and Rerun benchmarks;
+//! - `body.rs`: `twill body`, a body file read and built as a collider;
 //! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
 //! - `lab.rs`: `twill lab`, the fabric lab's standard tests per preset;
@@ -13,6 +14,7 @@
 
 pub mod bake;
 pub mod bench;
+pub mod body;
 pub mod demo;
 pub mod export;
 pub mod lab;

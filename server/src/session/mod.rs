@@ -41,7 +41,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
 use twill_proto::v1 as pb;
-use twill_sim::{Scene, SimParams};
+use twill_sim::{Motion, Scene, Shape, SimParams};
 
 use crate::store::Store;
 
@@ -83,6 +83,10 @@ struct Session {
     steps_pending: u32,
     scene: Scene,
     collider_ids: Vec<u32>,
+    /// Colliders moved since the last tick, by id: the shape each had when
+    /// that tick ended. The next tick moves them from there
+    /// (`scene.motions`), so friction carries what rests on them.
+    moved_from: BTreeMap<u32, Shape>,
     next_collider: u32,
     fabrics: BTreeMap<u32, SessionFabric>,
     next_fabric: u32,
@@ -134,6 +138,7 @@ impl Session {
             steps_pending: 0,
             scene: Scene::default(),
             collider_ids: Vec::new(),
+            moved_from: BTreeMap::new(),
             next_collider: 1,
             fabrics: BTreeMap::new(),
             next_fabric: 1,
@@ -150,6 +155,8 @@ impl Session {
     /// Steps, unless paused with no steps pending; whether it stepped.
     fn advance(&mut self) -> bool {
         if self.paused && self.steps_pending == 0 {
+            // No time passes: a collider moved meanwhile jumps.
+            self.moved_from.clear();
             return false;
         }
         self.steps_pending = self.steps_pending.saturating_sub(1);
@@ -274,6 +281,16 @@ impl Session {
         self.time_s += self.params.tick_s() as f64;
         let t_step = Instant::now();
         let mut edits = Vec::new();
+        self.scene.motions = self
+            .collider_ids
+            .iter()
+            .zip(&self.scene.colliders)
+            .map(|(id, c)| {
+                let from = self.moved_from.get(id)?;
+                Motion::between(from, &c.shape)
+            })
+            .collect();
+        self.moved_from.clear();
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();
             let scene = &self.scene;
@@ -293,6 +310,7 @@ impl Session {
                 edits.push((f.id, report.torn, false));
             }
         }
+        self.scene.motions.clear();
         self.step_ms = t_step.elapsed().as_secs_f32() * 1e3;
         for (id, torn, reset) in edits {
             // Stamped with the tick that tore them.

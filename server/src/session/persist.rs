@@ -26,7 +26,7 @@ impl Session {
                 .collider_ids
                 .iter()
                 .copied()
-                .zip(self.scene.colliders.iter().copied())
+                .zip(self.scene.colliders.iter().cloned())
                 .collect(),
             next_collider: self.next_collider,
             fabrics: self
@@ -41,6 +41,7 @@ impl Session {
                 })
                 .collect(),
             next_fabric: self.next_fabric,
+            moved_from: self.moved_from.clone().into_iter().collect(),
         }
     }
 
@@ -77,7 +78,8 @@ impl Session {
         self.steps_pending = snap.steps_pending;
         self.scene.wind = snap.wind;
         self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
-        self.scene.colliders = snap.colliders.iter().map(|c| c.1).collect();
+        self.scene.colliders = snap.colliders.iter().map(|c| c.1.clone()).collect();
+        self.moved_from = snap.moved_from.into_iter().collect();
         self.next_collider = snap.next_collider;
         self.next_fabric = snap.next_fabric;
         self.time_s = snap

@@ -119,7 +119,10 @@ impl Session {
                 .collider_ids
                 .iter()
                 .zip(&self.scene.colliders)
-                .map(|(&id, &collider)| twill_rerun::ColliderRecord { id, collider })
+                .map(|(&id, collider)| twill_rerun::ColliderRecord {
+                    id,
+                    collider: collider.clone(),
+                })
                 .collect(),
             fabrics,
             tick_ms: self.step_ms,

@@ -53,9 +53,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use prost::Message;
 use serde::{Deserialize, Serialize};
 use twill_proto::v1 as pb;
-use twill_sim::{Collider, Edge, FabricState, SimParams, Wind};
+use twill_sim::{Collider, Edge, FabricState, Shape, SimParams, Wind};
 
-pub const SNAPSHOT_VERSION: u32 = 2;
+pub const SNAPSHOT_VERSION: u32 = 3;
 
 const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
 const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
@@ -88,6 +88,9 @@ pub struct SessionSnapshot {
     pub next_collider: u32,
     pub fabrics: Vec<FabricSnapshot>,
     pub next_fabric: u32,
+    /// Colliders moved since the last tick: the shape each had when it
+    /// ended (format 3 on).
+    pub moved_from: Vec<(u32, Shape)>,
 }
 
 /// One journaled edit.
@@ -456,6 +459,10 @@ fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
         postcard::from_bytes::<v1::Session>(body)
             .map_err(|e| e.to_string())?
             .into()
+    } else if version == v2::VERSION {
+        postcard::from_bytes::<v2::Session>(body)
+            .map_err(|e| e.to_string())?
+            .into()
     } else {
         postcard::from_bytes(body).map_err(|e| e.to_string())?
     };
@@ -559,3 +566,4 @@ fn read_legacy_journal(raw: &[u8]) -> Vec<Record> {
 #[cfg(test)]
 mod tests;
 mod v1;
+mod v2;

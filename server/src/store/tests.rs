@@ -12,6 +12,7 @@ fn root(name: &str) -> PathBuf {
 
 fn snapshot(tick: u64) -> SessionSnapshot {
     SessionSnapshot {
+        moved_from: Vec::new(),
         version: SNAPSHOT_VERSION,
         name: "s".into(),
         viewer_token: "v".into(),
@@ -321,4 +322,42 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
     let mut again = CpuSolver::new(st.spec.clone(), Model::Pair, SimParams::default()).unwrap();
     again.load(&f.state).unwrap();
     assert_eq!(again.save(), st);
+}
+
+#[test]
+fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
+    // Format 2 is format 3 without the trailing `moved_from` (an empty
+    // list is one zero byte in postcard).
+    let mut snap = snapshot(42);
+    snap.version = 2;
+    snap.colliders = vec![(
+        7,
+        Collider::new(twill_sim::Shape::Sphere {
+            center: glam::Vec3::Y,
+            radius: 0.2,
+        }),
+    )];
+    let mut bytes = postcard::to_allocvec(&snap).unwrap();
+    assert_eq!(bytes.pop(), Some(0));
+    bytes.extend_from_slice(&5u64.to_le_bytes());
+    let crc = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    bytes.extend_from_slice(SNAPSHOT_TAG);
+    let (read, generation) = read_snapshot(&bytes).unwrap();
+    assert_eq!(
+        (read.version, read.tick, generation),
+        (SNAPSHOT_VERSION, 42, 5)
+    );
+    assert_eq!(read.colliders, snap.colliders);
+    assert!(read.moved_from.is_empty());
+    // And format 3 reads its own, motion included.
+    let mut now = snapshot(43);
+    now.moved_from = vec![(7, snap.colliders[0].1.shape.clone())];
+    let mut bytes = postcard::to_allocvec(&now).unwrap();
+    bytes.extend_from_slice(&6u64.to_le_bytes());
+    let crc = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    bytes.extend_from_slice(SNAPSHOT_TAG);
+    let (read, _) = read_snapshot(&bytes).unwrap();
+    assert_eq!(read.moved_from, now.moved_from);
 }

@@ -140,6 +140,7 @@ impl From<Session> for SessionSnapshot {
                 })
                 .collect(),
             next_fabric: s.next_fabric,
+            moved_from: Vec::new(),
         }
     }
 }

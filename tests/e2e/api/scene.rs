@@ -81,7 +81,7 @@ async fn colliders_are_added_moved_and_removed(c: &mut Client, id: u32) -> Resul
             .colliders
             .iter()
             .filter(|s| s.collider_id == cid)
-            .map(|s| s.collider)
+            .map(|s| s.collider.clone())
             .collect::<Vec<_>>()
     };
     assert_eq!(mine(c), vec![Some(sphere(0.1))]);

@@ -4,8 +4,10 @@
 //! per concern: `rest.rs`, `tearing.rs`, `state.rs`, `refusals.rs`, `wind.rs`,
 //! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field),
 //! `lab.rs` (the fabric lab's machinery), `faithful.rs` (the faithful
-//! solver against the presets' measured properties).
+//! solver against the presets' measured properties), `bodies.rs` (mesh
+//! colliders and moving ones).
 
+mod bodies;
 mod faithful;
 mod hostile;
 mod lab;

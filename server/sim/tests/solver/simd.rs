@@ -29,6 +29,7 @@ fn run(model: Model) -> Vec<u32> {
             center: Vec3::new(0.08, 0.93, 0.04),
             radius: 0.03,
         })],
+        motions: Vec::new(),
     };
     for tick in 0..60 {
         if tick == 20 {

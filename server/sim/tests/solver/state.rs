@@ -52,6 +52,7 @@ fn scripted_run_reloading(
                 b: Vec3::new(0.2, 0.93, 0.03),
                 radius: 0.02,
             })],
+            motions: Vec::new(),
         };
         for tick in 0..90 {
             if tick == 30 {
@@ -181,6 +182,7 @@ fn a_fabric_that_goes_non_finite_is_restored_and_reported() {
             ..Wind::default()
         },
         colliders: vec![],
+        motions: Vec::new(),
     };
     run(&mut s, &gusty, 10);
     let wild = SimParams {

@@ -113,6 +113,7 @@ fn a_sheet_dropped_from_80_cm_onto_a_sphere_does_not_tear() {
         &Scene {
             wind: Wind::default(),
             colliders: vec![sphere, floor],
+            motions: Vec::new(),
         },
         180,
     );
@@ -132,5 +133,6 @@ fn demo_breeze() -> Scene {
     Scene {
         wind: Wind::demo_breeze(),
         colliders: vec![],
+        motions: Vec::new(),
     }
 }

@@ -36,7 +36,9 @@ impl Session {
 
     pub(super) fn move_collider(&mut self, id: u32, c: Collider) -> Applied {
         let i = self.collider_index(id, "move_collider.collider_id")?;
-        self.scene.colliders[i] = c;
+        let before = std::mem::replace(&mut self.scene.colliders[i], c);
+        // Moved twice before a tick: it moves from where the last tick left it.
+        self.moved_from.entry(id).or_insert(before.shape);
         Ok(None)
     }
 
@@ -44,6 +46,7 @@ impl Session {
         let i = self.collider_index(id, "remove_collider.collider_id")?;
         self.collider_ids.remove(i);
         self.scene.colliders.remove(i);
+        self.moved_from.remove(&id);
         Ok(None)
     }
 

@@ -150,15 +150,19 @@ impl CpuSolver {
         } else {
             Wind::default()
         };
-        let colliders: Vec<_> = scene
+        let (colliders, motions): (Vec<_>, Vec<_>) = scene
             .colliders
             .iter()
-            .copied()
-            .filter(|c| c.validate().is_ok())
+            .enumerate()
+            .map(|(i, c)| {
+                let motion = scene.motions.get(i).copied().flatten();
+                (c.clone(), motion.filter(|m| m.validate().is_ok()))
+            })
+            .filter(|(c, _)| c.validate().is_ok())
             // The GPU's collider block holds this many; the CPU takes the
             // same ones, so both backends see one scene.
             .take(crate::scene::MAX_COLLIDERS)
-            .collect();
+            .unzip();
         let tear = [
             self.spec.material.weft.tear_strain,
             self.spec.material.warp.tear_strain,
@@ -172,6 +176,7 @@ impl CpuSolver {
         TickInputs {
             wind,
             colliders,
+            motions,
             substeps: self.params.substeps,
             tau: self.params.substep_s(),
             tear: if tearing { tear } else { [f32::INFINITY; 2] },
@@ -259,12 +264,27 @@ impl CpuSolver {
 pub(in crate::solver) struct TickInputs {
     pub wind: Wind,
     pub colliders: Vec<crate::scene::Collider>,
+    /// How each of `colliders` moves during the tick.
+    pub motions: Vec<Option<crate::scene::Motion>>,
     pub substeps: u32,
     pub tau: f32,
     /// Tear strains, infinite where that direction does not tear.
     pub tear: [f32; 2],
     pub clearance: f32,
     pub friction: f32,
+}
+
+impl TickInputs {
+    /// The colliders where they stand at `fraction` of the tick (the end
+    /// of a substep).
+    pub fn placed(&self, fraction: f32) -> Vec<crate::scene::Placed<'_>> {
+        let step = 1.0 / self.substeps.max(1) as f32;
+        self.colliders
+            .iter()
+            .zip(&self.motions)
+            .map(|(c, &m)| crate::scene::Placed::new(c, m, fraction, step))
+            .collect()
+    }
 }
 
 /// How a tick ended.

@@ -418,8 +418,9 @@ impl Solver for CpuSolver {
                 // sudden load (a gust on a hanging curtain).
                 self.apply_tethers(fraction);
             }
+            let placed = inputs.placed(fraction);
             self.lattice
-                .collide(&inputs.colliders, inputs.clearance, inputs.friction);
+                .collide(&placed, inputs.clearance, inputs.friction);
             // Strain is checked for tearing once a tick, on the state the tick
             // ends in: a link breaks when the strain limiter could not hold it
             // within its tear strain by the end of the tick.

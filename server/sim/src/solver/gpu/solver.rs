@@ -184,7 +184,19 @@ impl Solver for GpuSolver {
     /// - the host's shared end: tears, the clock, checkpoint or rollback.
     fn tick(&mut self, scene: &Scene) -> StepReport {
         self.forget_reads();
-        let inputs = self.host.tick_inputs(scene);
+        let mut inputs = self.host.tick_inputs(scene);
+        // Not on the GPU yet: body meshes (their distance grids) and collider
+        // motion within a tick. A mesh collider is left out (the server
+        // refuses one on a GPU session); a moving collider jumps at the
+        // tick's start, as every collider did before motion.
+        let keep: Vec<bool> = inputs
+            .colliders
+            .iter()
+            .map(|c| !matches!(c.shape, crate::scene::Shape::Mesh { .. }))
+            .collect();
+        let mut k = keep.iter();
+        inputs.colliders.retain(|_| *k.next().unwrap_or(&true));
+        inputs.motions.clear();
         let has_pins = self.upload_tick(&inputs);
         let submitted = self.submit_tick(&inputs, has_pins);
         let read = self.read_report(&submitted);

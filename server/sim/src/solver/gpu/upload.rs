@@ -249,17 +249,19 @@ impl GpuSolver {
         };
         for (slot, c) in block.items.iter_mut().zip(&inputs.colliders) {
             let v4 = |v: Vec3| [v.x, v.y, v.z, 0.0];
-            let (kind, radius, a, b, rotation) = match c.shape {
-                Shape::Plane { point, normal } => (0.0, 0.0, point, normal, [0.0, 0.0, 0.0, 1.0]),
-                Shape::Sphere { center, radius } => {
+            let (kind, radius, a, b, rotation) = match &c.shape {
+                &Shape::Plane { point, normal } => (0.0, 0.0, point, normal, [0.0, 0.0, 0.0, 1.0]),
+                &Shape::Sphere { center, radius } => {
                     (1.0, radius, center, Vec3::ZERO, [0.0, 0.0, 0.0, 1.0])
                 }
-                Shape::Capsule { a, b, radius } => (2.0, radius, a, b, [0.0, 0.0, 0.0, 1.0]),
+                &Shape::Capsule { a, b, radius } => (2.0, radius, a, b, [0.0, 0.0, 0.0, 1.0]),
                 Shape::Box {
                     center,
                     half_extents,
                     rotation,
-                } => (3.0, 0.0, center, half_extents, rotation.to_array()),
+                } => (3.0, 0.0, *center, *half_extents, rotation.to_array()),
+                // Left out by the GPU tick (`GpuSolver::tick`).
+                Shape::Mesh { .. } => continue,
             };
             *slot = GpuCollider {
                 head: [kind, c.thickness_m, c.friction, radius],

@@ -10,7 +10,8 @@ impl Lattice {
     /// the displacement of this substep. A pair moves as one: the midpoint is
     /// kept `gap` clear and both particles get its correction, so contact
     /// never squeezes the crimp out of a pair or slides one yarn off the other.
-    pub fn collide(&mut self, colliders: &[Collider], gap: f32, friction: f32) {
+    /// Friction acts on the motion relative to the collider's surface.
+    pub fn collide(&mut self, colliders: &[Placed], gap: f32, friction: f32) {
         if colliders.is_empty() {
             return;
         }
@@ -42,15 +43,17 @@ impl Lattice {
                     mid /= species as f32;
                     before /= species as f32;
                     let start = mid;
-                    for col in colliders {
-                        let (d, normal) = col.distance(mid);
+                    for placed in colliders {
+                        let col = placed.collider;
+                        let (d, normal) = placed.distance(mid);
                         let clearance = col.thickness_m + gap;
                         if d < clearance {
                             let depth = clearance - d;
                             mid += normal * depth;
-                            // Coulomb friction on the tangential part of this substep's motion.
+                            // Coulomb friction on the tangential part of this
+                            // substep's motion relative to the surface.
                             let mu = (friction * col.friction).sqrt();
-                            let motion = mid - before;
+                            let motion = mid - before - placed.surface_shift(mid);
                             let tangential = motion - normal * motion.dot(normal);
                             let tl = tangential.length();
                             if tl > 0.0 {
@@ -85,7 +88,7 @@ pub(super) fn row_may_touch(
     row: &[f32],
     m: usize,
     species: usize,
-    colliders: &[Collider],
+    colliders: &[Placed],
     gap: f32,
 ) -> bool {
     let mut bounds = [0.0f32; 6];
@@ -100,10 +103,10 @@ pub(super) fn row_may_touch(
     let center = 0.5 * (lo + hi);
     // A little over the half diagonal and the clearance, for rounding.
     let reach = 0.5 * (hi - lo).length() * (1.0 + 1e-4) + 1e-5;
-    colliders.iter().any(|col| {
-        let (d, _) = col.distance(center);
+    colliders.iter().any(|placed| {
+        let d = placed.bound_distance(center);
         // A distance that is NaN may touch: only a sure miss skips the row.
-        d.is_nan() || d <= col.thickness_m + gap + reach
+        d.is_nan() || d <= placed.collider.thickness_m + gap + reach
     })
 }
 

@@ -46,7 +46,7 @@ use glam::Vec3;
 use super::coefficients::SpringCoeff;
 
 use crate::connectivity::{Connectivity, LinkDir};
-use crate::scene::{Collider, Wind};
+use crate::scene::{Placed, Wind};
 
 // The passes' items, for one another (each file `use super::*`).
 use interlace::*;

@@ -1,7 +1,16 @@
-//! What surrounds the fabrics of a session: wind and colliders.
+//! What surrounds the fabrics of a session: wind and colliders, and how
+//! the colliders move during a tick.
+
+mod motion;
+
+use std::sync::Arc;
 
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
+
+pub use motion::{Motion, Placed};
+
+use crate::body::Body;
 
 use crate::error::{CommandError, CommandResult};
 use crate::params::MAX_COORDINATE_M;
@@ -114,7 +123,7 @@ impl Wind {
 }
 
 /// The shape of a collider, world frame.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Shape {
     /// The half-space behind a plane through `point` with outward `normal`.
     Plane {
@@ -137,10 +146,17 @@ pub enum Shape {
         half_extents: Vec3,
         rotation: Quat,
     },
+    /// A body's closed mesh, placed by a rigid transform (body frame to
+    /// world: rotate, then translate).
+    Mesh {
+        body: Arc<Body>,
+        translation: Vec3,
+        rotation: Quat,
+    },
 }
 
 /// A rigid obstacle the fabric cannot enter.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Collider {
     pub shape: Shape,
     /// Extra clearance kept between the surface and a particle, m (on top of
@@ -161,21 +177,22 @@ impl Collider {
 
     pub fn validate(&self) -> CommandResult<()> {
         let finite = |v: Vec3| v.is_finite() && v.abs().max_element() < MAX_COORDINATE_M;
-        let ok = match self.shape {
-            Shape::Plane { point, normal } => {
+        let unit = |q: Quat| q.is_finite() && (q.length() - 1.0).abs() < 1e-3;
+        let ok = match &self.shape {
+            &Shape::Plane { point, normal } => {
                 finite(point) && finite(normal) && normal.length() > 1e-6
             }
-            Shape::Sphere { center, radius } => {
+            &Shape::Sphere { center, radius } => {
                 finite(center) && radius.is_finite() && radius > 0.0 && radius < MAX_COORDINATE_M
             }
-            Shape::Capsule { a, b, radius } => {
+            &Shape::Capsule { a, b, radius } => {
                 finite(a)
                     && finite(b)
                     && radius.is_finite()
                     && radius > 0.0
                     && radius < MAX_COORDINATE_M
             }
-            Shape::Box {
+            &Shape::Box {
                 center,
                 half_extents,
                 rotation,
@@ -183,9 +200,13 @@ impl Collider {
                 finite(center)
                     && finite(half_extents)
                     && half_extents.min_element() > 0.0
-                    && rotation.is_finite()
-                    && (rotation.length() - 1.0).abs() < 1e-3
+                    && unit(rotation)
             }
+            Shape::Mesh {
+                translation,
+                rotation,
+                ..
+            } => finite(*translation) && unit(*rotation),
         };
         if !ok {
             return Err(CommandError::OutOfRange {
@@ -213,24 +234,24 @@ impl Collider {
     /// outward unit normal there.
     #[inline]
     pub fn distance(&self, p: Vec3) -> (f32, Vec3) {
-        match self.shape {
-            Shape::Plane { point, normal } => {
+        match &self.shape {
+            &Shape::Plane { point, normal } => {
                 let n = normal.normalize();
                 ((p - point).dot(n), n)
             }
-            Shape::Sphere { center, radius } => {
+            &Shape::Sphere { center, radius } => {
                 let d = p - center;
                 let len = d.length();
                 (len - radius, if len > 1e-12 { d / len } else { Vec3::Y })
             }
-            Shape::Capsule { a, b, radius } => {
+            &Shape::Capsule { a, b, radius } => {
                 let ab = b - a;
                 let h = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
                 let d = p - (a + ab * h);
                 let len = d.length();
                 (len - radius, if len > 1e-12 { d / len } else { Vec3::Y })
             }
-            Shape::Box {
+            &Shape::Box {
                 center,
                 half_extents,
                 rotation,
@@ -254,6 +275,35 @@ impl Collider {
                     (q.max_element(), rotation * axis)
                 }
             }
+            Shape::Mesh {
+                body,
+                translation,
+                rotation,
+            } => {
+                let (d, n) = body.distance(rotation.inverse() * (p - *translation));
+                (d, *rotation * n)
+            }
+        }
+    }
+
+    /// A lower bound on [`Collider::distance`] that changes by at most the
+    /// distance `p` moves (what row culling needs): the distance itself
+    /// for the analytic shapes, the distance to the mesh's bounding box for
+    /// a body (the grid's interpolated distance is not 1-Lipschitz).
+    #[inline]
+    pub fn bound_distance(&self, p: Vec3) -> f32 {
+        match &self.shape {
+            Shape::Mesh {
+                body,
+                translation,
+                rotation,
+            } => {
+                let (lo, hi) = body.bounds();
+                let local = rotation.inverse() * (p - *translation);
+                let q = (local - 0.5 * (lo + hi)).abs() - 0.5 * (hi - lo);
+                q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+            }
+            _ => self.distance(p).0,
         }
     }
 }
@@ -262,7 +312,12 @@ impl Collider {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Scene {
     pub wind: Wind,
+    /// Each collider as it stands when the tick ends.
     pub colliders: Vec<Collider>,
+    /// How `colliders[i]` moves during the tick, where it does (missing or
+    /// `None`: it stands still; a collider that changed shape jumps).
+    #[serde(default)]
+    pub motions: Vec<Option<Motion>>,
 }
 
 impl Scene {
@@ -274,6 +329,16 @@ impl Scene {
                 message: format!("at most {MAX_COLLIDERS}"),
             });
         }
+        if self.motions.len() > self.colliders.len() {
+            return Err(CommandError::OutOfRange {
+                field: "motions",
+                message: "one per collider at most".into(),
+            });
+        }
+        self.motions
+            .iter()
+            .flatten()
+            .try_for_each(Motion::validate)?;
         self.colliders.iter().try_for_each(Collider::validate)
     }
 }
@@ -283,7 +348,7 @@ mod tests {
     use super::*;
 
     fn check(shape: Shape, p: Vec3, distance: f32, normal: Vec3) {
-        let (d, n) = Collider::new(shape).distance(p);
+        let (d, n) = Collider::new(shape.clone()).distance(p);
         assert!(
             (d - distance).abs() < 1e-5,
             "{shape:?} at {p}: distance {d}, expected {distance}"
@@ -339,7 +404,7 @@ mod tests {
             half_extents: Vec3::new(1.0, 2.0, 3.0),
             rotation: Quat::IDENTITY,
         };
-        check(boxed, Vec3::new(0.0, 2.5, 0.0), 0.5, Vec3::Y);
+        check(boxed.clone(), Vec3::new(0.0, 2.5, 0.0), 0.5, Vec3::Y);
         check(boxed, Vec3::new(0.9, 0.0, 0.0), -0.1, Vec3::X);
         let turned = Shape::Box {
             center: Vec3::ZERO,

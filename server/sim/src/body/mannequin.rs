@@ -1,0 +1,132 @@
+//! twill's own mannequin: a neutral human body, ~1.70 m, feet on y = 0,
+//! facing +z, arms slightly away from the sides (an A pose). Written here,
+//! not taken from a body model, so it ships under the project's licence.
+//! The body is a smooth union of capsules and ellipsoids (a signed
+//! distance function), meshed by naive surface nets (fast-surface-nets)
+//! and repaired into a closed mesh like any uploaded body.
+
+use fast_surface_nets::ndshape::{RuntimeShape, Shape};
+use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
+use glam::Vec3;
+
+use super::mesh::{BodyMesh, BodyResult};
+
+/// The mannequin's height, m.
+pub const HEIGHT_M: f32 = 1.70;
+
+/// One primitive of the body, in metres.
+#[derive(Clone, Copy, Debug)]
+enum Part {
+    /// A segment swept by a radius that runs linearly from `ra` to `rb`.
+    Limb { a: Vec3, b: Vec3, ra: f32, rb: f32 },
+    /// An axis-aligned ellipsoid.
+    Blob { centre: Vec3, radii: Vec3 },
+}
+
+impl Part {
+    fn distance(&self, p: Vec3) -> f32 {
+        match *self {
+            Part::Limb { a, b, ra, rb } => {
+                let ab = b - a;
+                let h = ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+                (p - (a + ab * h)).length() - (ra + (rb - ra) * h)
+            }
+            Part::Blob { centre, radii } => {
+                // The ellipsoid bound of Quílez: exact on the axes, a close
+                // under-estimate between them, smooth everywhere.
+                let q = (p - centre) / radii;
+                let k0 = q.length();
+                let k1 = ((p - centre) / (radii * radii)).length();
+                if k1 > 0.0 {
+                    k0 * (k0 - 1.0) / k1
+                } else {
+                    -radii.min_element()
+                }
+            }
+        }
+    }
+}
+
+/// The parts: head, neck, torso (chest, waist, hips), shoulders, arms,
+/// hands, legs and feet, mirrored in x.
+fn parts() -> Vec<Part> {
+    let limb = |a: [f32; 3], b: [f32; 3], ra: f32, rb: f32| Part::Limb {
+        a: Vec3::from_array(a),
+        b: Vec3::from_array(b),
+        ra,
+        rb,
+    };
+    let blob = |c: [f32; 3], r: [f32; 3]| Part::Blob {
+        centre: Vec3::from_array(c),
+        radii: Vec3::from_array(r),
+    };
+    let mut parts = vec![
+        blob([0.0, 1.585, 0.005], [0.075, 0.105, 0.09]), // head
+        blob([0.0, 1.56, 0.085], [0.014, 0.022, 0.02]),  // nose (faces +z)
+        limb([0.0, 1.43, -0.005], [0.0, 1.52, 0.0], 0.055, 0.05), // neck
+        blob([0.0, 1.28, 0.0], [0.165, 0.16, 0.105]),    // chest
+        blob([0.0, 1.06, 0.0], [0.135, 0.14, 0.095]),    // waist
+        blob([0.0, 0.93, -0.005], [0.17, 0.12, 0.11]),   // hips
+        limb([-0.16, 1.385, -0.01], [0.16, 1.385, -0.01], 0.06, 0.06), // shoulder line
+    ];
+    for side in [-1.0f32, 1.0] {
+        let x = |v: f32| v * side;
+        parts.extend([
+            limb([x(0.19), 1.37, -0.01], [x(0.25), 1.11, -0.01], 0.048, 0.04), // upper arm
+            limb([x(0.25), 1.11, -0.01], [x(0.29), 0.86, 0.02], 0.038, 0.03),  // forearm
+            blob([x(0.30), 0.79, 0.025], [0.022, 0.07, 0.045]),                // hand
+            limb([x(0.09), 0.90, 0.0], [x(0.10), 0.49, 0.0], 0.085, 0.055),    // thigh
+            limb([x(0.10), 0.49, 0.0], [x(0.10), 0.09, -0.01], 0.052, 0.037),  // shin
+            limb([x(0.10), 0.038, -0.04], [x(0.11), 0.032, 0.15], 0.038, 0.03), // foot
+        ]);
+    }
+    parts
+}
+
+/// Polynomial smooth minimum (Quílez), blending over `k` metres.
+fn smooth_min(a: f32, b: f32, k: f32) -> f32 {
+    let h = (0.5 + 0.5 * (b - a) / k).clamp(0.0, 1.0);
+    b + (a - b) * h - k * h * (1.0 - h)
+}
+
+/// The body's signed distance at `p`, m (negative inside).
+pub fn distance(p: Vec3) -> f32 {
+    distance_of(&parts(), p)
+}
+
+fn distance_of(parts: &[Part], p: Vec3) -> f32 {
+    parts
+        .iter()
+        .map(|part| part.distance(p))
+        .reduce(|a, b| smooth_min(a, b, 0.025))
+        .unwrap_or(f32::INFINITY)
+}
+
+/// The mannequin meshed at `cell_m` (8 mm gives ~70k triangles).
+pub fn mesh(cell_m: f32) -> BodyResult<BodyMesh> {
+    let parts = parts();
+    let lo = Vec3::new(-0.45, -0.02, -0.2);
+    let hi = Vec3::new(0.45, HEIGHT_M + 0.05, 0.25);
+    let n = ((hi - lo) / cell_m).ceil().as_uvec3() + glam::UVec3::ONE;
+    let shape = RuntimeShape::<u32, 3>::new([n.x, n.y, n.z]);
+    let mut sdf = vec![0.0f32; shape.usize()];
+    for (i, v) in sdf.iter_mut().enumerate() {
+        let [x, y, z] = shape.delinearize(i as u32);
+        let p = lo + Vec3::new(x as f32, y as f32, z as f32) * cell_m;
+        // The floor at y = 0 flattens the soles.
+        *v = distance_of(&parts, p).max(-p.y);
+    }
+    let mut out = SurfaceNetsBuffer::default();
+    surface_nets(&sdf, &shape, [0; 3], [n.x - 1, n.y - 1, n.z - 1], &mut out);
+    let positions = out
+        .positions
+        .iter()
+        .map(|&p| lo + Vec3::from_array(p) * cell_m)
+        .collect();
+    let triangles = out
+        .indices
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    BodyMesh::new(positions, triangles).map(|(mesh, _)| mesh)
+}

@@ -1,0 +1,149 @@
+//! `twill body`: read a body file (GLB/glTF or OBJ) as the server would,
+//! repair it, build its collider (BVH and distance grid) and print what
+//! that cost; or write twill's own mannequin (`--mannequin --out F`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use twill_sim::body::{Body, BodyMesh, DEFAULT_CELL_M, mannequin};
+use twill_sim::tessellate::{Geometry, TriangleMesh};
+
+#[derive(Args)]
+pub struct BodyArgs {
+    /// The body file (.glb, .gltf with its buffers in a GLB, or .obj), metres, y up.
+    #[arg(required_unless_present = "mannequin")]
+    pub file: Option<PathBuf>,
+    /// Take twill's own mannequin instead of a file.
+    #[arg(long, conflicts_with = "file")]
+    pub mannequin: bool,
+    /// The mannequin's meshing cell, m (8 mm: ~68k triangles).
+    #[arg(long, default_value_t = 8e-3)]
+    pub mannequin_cell_m: f32,
+    /// The distance grid's cell, m.
+    #[arg(long, default_value_t = DEFAULT_CELL_M)]
+    pub cell_m: f32,
+    /// Write the (repaired) body as .glb or .obj.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// One JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: BodyArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let (mesh, warnings, source) = if args.mannequin {
+        let mesh = mannequin::mesh(args.mannequin_cell_m)?;
+        (mesh, Vec::new(), "mannequin".to_owned())
+    } else {
+        let path = args.file.as_ref().expect("clap requires a file");
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let (mesh, repairs, format) =
+            twill_server::body::read_body(&bytes).with_context(|| format!("{}", path.display()))?;
+        (
+            mesh,
+            repairs.warnings(),
+            format!("{} ({})", path.display(), format.name()),
+        )
+    };
+    let read_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let body = Body::new("body", mesh, args.cell_m)?;
+    let build_s = t1.elapsed().as_secs_f64();
+    let mesh = body.mesh();
+    let (lo, hi) = mesh.bounds();
+    let field = body.field();
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "source": source,
+                "vertices": mesh.positions.len(),
+                "triangles": mesh.triangles.len(),
+                "volume_m3": mesh.volume(),
+                "bounds_m": [lo.to_array(), hi.to_array()],
+                "warnings": warnings,
+                "cell_m": field.cell,
+                "grid": field.dims.to_array(),
+                "exact_samples": field.exact_samples,
+                "bytes": body.bytes(),
+                "read_s": read_s,
+                "build_s": build_s,
+            })
+        );
+    } else {
+        println!(
+            "{source}: {} vertices, {} triangles, {:.4} m³",
+            mesh.positions.len(),
+            mesh.triangles.len(),
+            mesh.volume()
+        );
+        println!("  bounds {lo:.3} .. {hi:.3} m");
+        for w in &warnings {
+            println!("  repaired: {w}");
+        }
+        println!(
+            "  distance grid {}×{}×{} at {:.1} mm ({} exact samples), {:.1} MiB in all; read {read_s:.2} s, built {build_s:.2} s",
+            field.dims.x,
+            field.dims.y,
+            field.dims.z,
+            field.cell * 1e3,
+            field.exact_samples,
+            body.bytes() as f64 / (1 << 20) as f64
+        );
+    }
+    if let Some(out) = &args.out {
+        write(mesh, out)?;
+    }
+    Ok(())
+}
+
+/// `mesh` as a .glb (the exporter's writer: normals, a skin tone) or .obj.
+fn write(mesh: &BodyMesh, out: &std::path::Path) -> Result<()> {
+    let bytes = match out.extension().and_then(|e| e.to_str()) {
+        Some("glb") => super::export::glb(&geometry(mesh))?,
+        Some("obj") => super::export::obj(&geometry(mesh)).into_bytes(),
+        _ => bail!("{}: write .glb or .obj", out.display()),
+    };
+    std::fs::write(out, bytes).with_context(|| format!("writing {}", out.display()))
+}
+
+fn geometry(mesh: &BodyMesh) -> Geometry {
+    let n = mesh.positions.len();
+    Geometry {
+        triangles: TriangleMesh {
+            positions: mesh.positions.iter().map(|p| p.to_array()).collect(),
+            normals: mesh.vertex_normals().iter().map(|v| v.to_array()).collect(),
+            colors: vec![[205, 190, 175, 255]; n],
+            uvs: vec![[0.0, 0.0]; n],
+            indices: mesh.triangles.iter().flatten().copied().collect(),
+        },
+        lines: Default::default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mannequin_round_trips_through_glb_and_obj() {
+        let mesh = mannequin::mesh(12e-3).unwrap();
+        for ext in ["glb", "obj"] {
+            let path =
+                std::env::temp_dir().join(format!("twill-mannequin-{}.{ext}", std::process::id()));
+            write(&mesh, &path).unwrap();
+            let (back, repairs, _) =
+                twill_server::body::read_body(&std::fs::read(&path).unwrap()).unwrap();
+            std::fs::remove_file(&path).ok();
+            assert_eq!(back.triangles.len(), mesh.triangles.len(), "{ext}");
+            assert_eq!(repairs, Default::default(), "{ext}");
+            assert!(
+                (back.volume() - mesh.volume()).abs() < 1e-6 * mesh.volume(),
+                "{ext}"
+            );
+        }
+    }
+}
