@@ -545,3 +545,52 @@ async fn a_recording_stops_at_its_size_limit() -> Result<()> {
     verify(&path)?;
     server.shutdown().await
 }
+
+/// A body collider in a recording: its mesh logged once (shaded, with
+/// normals), its pose as the entity's transform each time it moves, and
+/// nothing while it stands still; read back by the Rerun SDK.
+#[test]
+fn a_body_is_recorded_as_a_mesh_once_and_a_pose_per_move() -> Result<()> {
+    use std::sync::Arc;
+    use twill_sim::body::{Body, mannequin};
+    let body = Arc::new(Body::new("mannequin", mannequin::mesh(20e-3)?, 10e-3)?);
+    let triangles = body.mesh().triangles.len() as u64;
+    let at = |x: f32| twill_rerun::ColliderRecord {
+        id: 4,
+        collider: twill_sim::Collider::new(twill_sim::Shape::Mesh {
+            body: body.clone(),
+            translation: glam::Vec3::new(x, 0.0, 0.0),
+            rotation: glam::Quat::IDENTITY,
+        }),
+    };
+    let rrd = temp("body").join("body.rrd");
+    let stream = twill_rerun::Stream::start(
+        twill_rerun::Target::Save { path: rrd.clone() },
+        "bodies",
+        twill_rerun::Options::default(),
+    )?;
+    for (tick, x) in [(1, 0.0), (2, 0.1), (3, 0.1), (4, 0.25)] {
+        stream.send(twill_rerun::TickRecord {
+            tick,
+            time_s: tick as f64 / 60.0,
+            wind: Default::default(),
+            colliders: vec![at(x)],
+            fabrics: vec![],
+            tick_ms: 0.0,
+            substeps: 8,
+        });
+    }
+    stream.finish();
+    verify(&rrd)?;
+    let s = summary(&rrd)?;
+    let e = "/world/colliders/4";
+    assert_eq!(rows(&s, e, "Mesh3D:vertex_positions"), 1, "{s}");
+    assert_eq!(rows(&s, e, "Mesh3D:vertex_normals"), 1, "{s}");
+    assert_eq!(
+        s["entities"][e]["columns"]["Mesh3D:triangle_indices"]["max"].as_u64(),
+        Some(triangles)
+    );
+    // Moved at ticks 1, 2 and 4; still at 3.
+    assert_eq!(rows(&s, e, "Transform3D:translation"), 3, "{s}");
+    Ok(())
+}

@@ -50,6 +50,11 @@ pub struct BenchArgs {
     /// same run), in ticks per second: the two take different substeps.
     #[arg(long, default_value = "capped")]
     pub method: String,
+    /// Measure contact instead: a square draped on the mannequin (read
+    /// from its GLB), ticks/s beside the same fabric with no body, and the
+    /// body's upload-to-first-tick time.
+    #[arg(long)]
+    pub contact: bool,
 }
 
 #[derive(Serialize)]
@@ -561,6 +566,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| if all > 1 { vec![1, all] } else { vec![1] });
     threads.dedup();
+    if args.contact {
+        return super::bench_contact::run(&args, &threads);
+    }
     if faithful {
         return run_faithful(&args, &models, &threads);
     }

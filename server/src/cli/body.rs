@@ -100,6 +100,11 @@ pub fn run(args: BodyArgs) -> Result<()> {
     Ok(())
 }
 
+/// twill's mannequin meshed at `cell_m`, as GLB bytes.
+pub fn mannequin_glb(cell_m: f32) -> Result<Vec<u8>> {
+    super::export::glb(&geometry(&mannequin::mesh(cell_m)?))
+}
+
 /// `mesh` as a .glb (the exporter's writer: normals, a skin tone) or .obj.
 fn write(mesh: &BodyMesh, out: &std::path::Path) -> Result<()> {
     let bytes = match out.extension().and_then(|e| e.to_str()) {

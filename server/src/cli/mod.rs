@@ -3,6 +3,7 @@
 //!
 //! - `bake.rs`: `twill bake`, a scenario run offline and recorded to `.rrd`;
 //! - `bench.rs`: `twill bench`, solver, tessellation and Rerun benchmarks;
+//!   `bench_contact.rs` its contact rows (`--contact`);
 //! - `body.rs`: `twill body`, a body file read and built as a collider;
 //! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
@@ -14,6 +15,7 @@
 
 pub mod bake;
 pub mod bench;
+pub mod bench_contact;
 pub mod body;
 pub mod demo;
 pub mod export;

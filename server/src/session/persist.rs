@@ -234,6 +234,87 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A collider moved just before a snapshot moves during the tick after
+    /// it in the restored session too: its tick-start shape is saved. (A
+    /// running session snapshots after its tick, when nothing is in motion;
+    /// this is the case it saves all the same. The sweep pushes the curtain
+    /// the breeze billows.)
+    #[test]
+    fn a_collider_in_motion_at_the_snapshot_moves_alike_after_restore() {
+        let dir = std::env::temp_dir().join(format!("twill-motion-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut ran = session(&dir);
+        ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
+        ran.save();
+        use pb::client_message::Command as C;
+        for c in crate::demo::demo_commands(24) {
+            command(&mut ran, c.command.unwrap());
+        }
+        for _ in 0..10 {
+            ran.step();
+        }
+        let sphere = |z: f32| pb::Collider {
+            shape: Some(pb::collider::Shape::Sphere(pb::Sphere {
+                center: Some(pb::Vec3 { x: 0.0, y: 1.44, z }),
+                radius: 0.04,
+            })),
+            thickness_m: 1e-3,
+            friction: 0.8,
+        };
+        command(
+            &mut ran,
+            C::AddCollider(pb::AddCollider {
+                collider: Some(sphere(0.1)),
+            }),
+        );
+        let id = *ran.collider_ids.last().unwrap();
+        // Swept through the curtain, 1 cm a tick; saved once mid-sweep,
+        // between a move and its tick.
+        let mut closest = f32::INFINITY;
+        for k in 1..=15 {
+            command(
+                &mut ran,
+                C::MoveCollider(pb::MoveCollider {
+                    collider_id: id,
+                    collider: Some(sphere(0.1 - 0.01 * k as f32)),
+                }),
+            );
+            if k == 9 {
+                ran.save();
+                assert!(!ran.moved_from.is_empty());
+            }
+            ran.step();
+            // How close the curtain came to the sphere's surface.
+            let centre = glam::Vec3::new(0.0, 1.44, 0.1 - 0.01 * k as f32);
+            let p = ran.fabrics.values().next().unwrap().solver.particles();
+            let gap = p
+                .weft
+                .iter()
+                .map(|q| q.distance(centre) - 0.04)
+                .fold(f32::INFINITY, f32::min);
+            closest = closest.min(gap);
+        }
+        for _ in 0..10 {
+            ran.step();
+        }
+        // It pushed the billowing curtain (in contact, not passing by).
+        assert!(
+            closest < 3e-3,
+            "the sphere never touched the curtain: {closest} m"
+        );
+        let mut restored = session(&dir);
+        ran.store = None;
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        assert_eq!(snap.moved_from.len(), 1, "the sphere's tick-start shape");
+        restored.restore(snap, records).unwrap();
+        while restored.tick < ran.tick {
+            restored.step();
+        }
+        assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     fn twill_client_pin(fabric: u32, s: u32, t: u32) -> pb::client_message::Command {
         pb::client_message::Command::Pin(pb::Pin {
             fabric_id: fabric,

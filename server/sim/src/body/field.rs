@@ -4,6 +4,13 @@
 //! from the grid's border, everywhere else. The solver reads it by
 //! trilinear interpolation (distance and its gradient), a few loads per
 //! particle instead of a BVH walk.
+//!
+//! Stored sparse, in bricks of 4³ cells: only bricks the band reaches keep
+//! samples (5³, their far faces shared with the next brick, so a lookup
+//! reads one brick's 500 bytes); the rest are one flag, out or in. A dense
+//! grid (28 MiB for the mannequin at 4 mm) made every lookup of a draped
+//! fabric miss the cache four times: a 64² square on the mannequin ticked
+//! at 0.07× the speed it had with no body.
 
 use std::collections::VecDeque;
 
@@ -31,11 +38,26 @@ pub struct DistanceField {
     pub dims: UVec3,
     /// Half-width of the band of exact samples, m; samples past it hold ±band.
     pub band: f32,
-    /// x fastest, then y, then z.
-    pub values: Vec<f32>,
+    /// Bricks along x, y, z.
+    pub bricks: UVec3,
+    /// Per brick (x fastest): its slot in `samples`, or [`FAR_OUT`] /
+    /// [`FAR_IN`] for a brick the band does not reach.
+    pub brick_slots: Vec<u32>,
+    /// [`BRICK_SAMPLES`] per stored brick, x fastest within it.
+    pub samples: Vec<f32>,
     /// How many samples were computed exactly (the band).
     pub exact_samples: usize,
 }
+
+/// Cells along a brick's edge.
+pub const BRICK: u32 = 4;
+/// Samples along a stored brick's edge, and in all.
+const BRICK_EDGE: usize = BRICK as usize + 1;
+pub const BRICK_SAMPLES: usize = BRICK_EDGE * BRICK_EDGE * BRICK_EDGE;
+/// A brick wholly outside the band, outside the body.
+pub const FAR_OUT: u32 = u32::MAX;
+/// A brick wholly outside the band, inside the body.
+pub const FAR_IN: u32 = u32::MAX - 1;
 
 /// The coarsest cell, m, at which `mesh` fits the sample budget, or
 /// `wanted` where that is finer.
@@ -142,12 +164,15 @@ impl DistanceField {
         for (&i, &d) in band_samples.iter().zip(&exact_values) {
             values[i] = d;
         }
+        let (bricks, brick_slots, samples) = pack(&values, dims, band);
         Ok(DistanceField {
             origin,
             cell,
             dims,
             band,
-            values,
+            bricks,
+            brick_slots,
+            samples,
             exact_samples: band_samples.len(),
         })
     }
@@ -164,10 +189,23 @@ impl DistanceField {
         let i = g.floor();
         let f = g - i;
         let i = i.as_uvec3();
-        let (dx, dy) = (1usize, self.dims.x as usize);
-        let dz = dy * self.dims.y as usize;
-        let base = (i.z as usize) * dz + (i.y as usize) * dy + i.x as usize;
-        let v = |o: usize| self.values[base + o];
+        let b = i / BRICK;
+        let slot = self.brick_slots[((b.z * self.bricks.y + b.y) * self.bricks.x + b.x) as usize];
+        if slot >= FAR_IN {
+            let d = if slot == FAR_OUT {
+                self.band
+            } else {
+                -self.band
+            };
+            return Some((d, Vec3::ZERO));
+        }
+        let l = i - b * BRICK;
+        let (dx, dy, dz) = (1usize, BRICK_EDGE, BRICK_EDGE * BRICK_EDGE);
+        let base = slot as usize * BRICK_SAMPLES
+            + (l.z as usize) * dz
+            + (l.y as usize) * dy
+            + l.x as usize;
+        let v = |o: usize| self.samples[base + o];
         let (c000, c100, c010, c110) = (v(0), v(dx), v(dy), v(dx + dy));
         let (c001, c101, c011, c111) = (v(dz), v(dx + dz), v(dy + dz), v(dx + dy + dz));
         let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
@@ -188,10 +226,49 @@ impl DistanceField {
         Some((d, Vec3::new(gx, gy, gz) / self.cell))
     }
 
-    /// Bytes held by the samples.
+    /// Bytes held by the samples and the brick table.
     pub fn bytes(&self) -> usize {
-        self.values.len() * std::mem::size_of::<f32>()
+        (self.samples.len() + self.brick_slots.len()) * std::mem::size_of::<f32>()
     }
+}
+
+/// The dense `values` (`dims` samples, x fastest) as bricks: those with a
+/// sample inside the band stored whole, the rest flagged out or in.
+fn pack(values: &[f32], dims: UVec3, band: f32) -> (UVec3, Vec<u32>, Vec<f32>) {
+    let cells = dims - UVec3::ONE;
+    let bricks = (cells + UVec3::splat(BRICK - 1)) / BRICK;
+    let mut slots = Vec::with_capacity((bricks.x * bricks.y * bricks.z) as usize);
+    let mut samples = Vec::new();
+    let at = |x: u32, y: u32, z: u32| {
+        // Past the grid's last sample (a partial brick): the last sample.
+        let (x, y, z) = (x.min(dims.x - 1), y.min(dims.y - 1), z.min(dims.z - 1));
+        values[((z * dims.y + y) * dims.x + x) as usize]
+    };
+    let mut brick = [0.0f32; BRICK_SAMPLES];
+    for bz in 0..bricks.z {
+        for by in 0..bricks.y {
+            for bx in 0..bricks.x {
+                let mut k = 0;
+                for z in 0..BRICK_EDGE as u32 {
+                    for y in 0..BRICK_EDGE as u32 {
+                        for x in 0..BRICK_EDGE as u32 {
+                            brick[k] = at(bx * BRICK + x, by * BRICK + y, bz * BRICK + z);
+                            k += 1;
+                        }
+                    }
+                }
+                if brick.iter().all(|&d| d == band) {
+                    slots.push(FAR_OUT);
+                } else if brick.iter().all(|&d| d == -band) {
+                    slots.push(FAR_IN);
+                } else {
+                    slots.push((samples.len() / BRICK_SAMPLES) as u32);
+                    samples.extend_from_slice(&brick);
+                }
+            }
+        }
+    }
+    (bricks, slots, samples)
 }
 
 /// The exact signed distance from `p` to the mesh and the outward unit

@@ -34,6 +34,8 @@ pub struct Body {
     /// Whether the grid is coarser than asked: then points near the
     /// surface are projected exactly instead of read from the grid.
     coarse: bool,
+    /// The mesh's bounds (row culling asks for them every substep).
+    bounds: (Vec3, Vec3),
 }
 
 impl Body {
@@ -54,6 +56,7 @@ impl Body {
             .map_err(|e| BodyError::Field(e.to_string()))?;
         let cell = field::cell_for(&mesh, cell_m);
         let field = DistanceField::build(&mesh, &exact, cell)?;
+        let bounds = mesh.bounds();
         Ok(Body {
             name: name.into(),
             mesh,
@@ -61,6 +64,7 @@ impl Body {
             field,
             wanted_cell: cell_m,
             coarse: cell > cell_m,
+            bounds,
         })
     }
 
@@ -73,22 +77,30 @@ impl Body {
     }
 
     /// Signed distance from `p` (body frame) to the surface, negative
-    /// inside, and the outward unit normal there: from the grid where it
-    /// holds (within the band, a non-zero gradient), exact elsewhere. Far
-    /// outside the grid, a lower bound on the distance.
+    /// inside, and the outward unit normal there, exact to within the
+    /// grid's interpolation up to `reach` outside: from the grid where it
+    /// holds (within the band, a non-zero gradient), exact elsewhere. Past
+    /// `reach` and the band, a lower bound on the distance.
     #[inline]
-    pub fn distance(&self, p: Vec3) -> (f32, Vec3) {
+    pub fn distance(&self, p: Vec3, reach: f32) -> (f32, Vec3) {
         let f = &self.field;
         match f.sample(p) {
             Some((d, g)) => {
-                let near = self.coarse && d.abs() < 2.0 * f.cell;
                 let len = g.length();
-                if near || d < -(f.band - f.cell) || len < 1e-3 {
+                if d > f.band - f.cell && reach < f.band - f.cell {
+                    // Past the band outside: the distance is at least this,
+                    // and no contact reaches so far (clearances are ~mm).
+                    (d, if len > 1e-3 { g / len } else { Vec3::Y })
+                } else if d < -(f.band - f.cell)
+                    || len < 1e-3
+                    || (self.coarse && d.abs() < 2.0 * f.cell)
+                {
                     field::signed_distance(&self.exact, p)
                 } else {
                     (d, g / len)
                 }
             }
+            None if reach >= f.band => field::signed_distance(&self.exact, p),
             None => {
                 // Outside the grid: at least the band (the grid pads the
                 // mesh by more), pointing away from the grid's centre.
@@ -106,7 +118,7 @@ impl Body {
 
     /// The mesh's axis-aligned bounds in the body frame.
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        self.mesh.bounds()
+        self.bounds
     }
 
     /// Bytes held: grid samples, mesh and the BVH's share (estimated at a

@@ -79,7 +79,7 @@ fn the_grid_agrees_with_exact_projection_near_a_sphere() {
         );
         let off = ((i % 17) as f32 / 16.0 - 0.5) * 0.016;
         let p = dir * (0.2 + off);
-        let (d, n) = body.distance(p);
+        let (d, n) = body.distance(p, 0.0);
         let (e, m) = body.exact_distance(p);
         worst = worst.max((d - e).abs());
         worst_normal = worst_normal.max((n - m).length());
@@ -88,9 +88,9 @@ fn the_grid_agrees_with_exact_projection_near_a_sphere() {
     assert!(worst < 2e-4, "grid vs exact distance: {worst} m");
     assert!(worst_normal < 0.05, "grid vs exact normal: {worst_normal}");
     // Deep inside, far outside: the sign holds.
-    assert!(body.distance(Vec3::ZERO).0 < -0.15);
-    assert!(body.distance(Vec3::new(0.0, 0.5, 0.0)).0 > 0.0);
-    assert!(body.distance(Vec3::new(3.0, 0.0, 0.0)).0 > 0.0);
+    assert!(body.distance(Vec3::ZERO, 0.0).0 < -0.15);
+    assert!(body.distance(Vec3::new(0.0, 0.5, 0.0), 0.0).0 > 0.0);
+    assert!(body.distance(Vec3::new(3.0, 0.0, 0.0), 0.0).0 > 0.0);
 }
 
 #[test]
@@ -99,7 +99,8 @@ fn a_body_round_trips_through_serde_bit_for_bit() {
     let json = serde_json::to_string(&body).unwrap();
     let back: Body = serde_json::from_str(&json).unwrap();
     assert_eq!(back, body);
-    assert_eq!(back.field().values, body.field().values);
+    assert_eq!(back.field().samples, body.field().samples);
+    assert_eq!(back.field().brick_slots, body.field().brick_slots);
 }
 
 #[test]
@@ -126,12 +127,12 @@ fn the_mannequin_is_closed_upright_and_facing_plus_z() {
         started.elapsed() - meshed
     );
     // Inside the chest, outside in front of it, on the shoulder.
-    assert!(body.distance(Vec3::new(0.0, 1.28, 0.0)).0 < -0.05);
+    assert!(body.distance(Vec3::new(0.0, 1.28, 0.0), 0.0).0 < -0.05);
     // In front of it: past the band, where the grid holds the band's width
     // (a lower bound); exactly, the chest's depth away.
     let front = Vec3::new(0.0, 1.28, 0.3);
-    assert!(body.distance(front).0 >= body.field().band * 0.999);
+    assert!(body.distance(front, 0.0).0 >= body.field().band * 0.999);
     assert!((body.exact_distance(front).0 - 0.195).abs() < 0.01);
-    let (top, n) = body.distance(Vec3::new(0.16, 1.50, -0.01));
+    let (top, n) = body.distance(Vec3::new(0.16, 1.50, -0.01), 0.0);
     assert!(top > 0.0 && n.y > 0.5, "above the shoulder: {top} {n}");
 }

@@ -234,6 +234,13 @@ impl Collider {
     /// outward unit normal there.
     #[inline]
     pub fn distance(&self, p: Vec3) -> (f32, Vec3) {
+        self.distance_within(p, self.thickness_m + 5e-3)
+    }
+
+    /// [`Collider::distance`], exact out to `reach` (a body's grid is
+    /// exact near its surface; past that it holds a lower bound).
+    #[inline]
+    pub fn distance_within(&self, p: Vec3, reach: f32) -> (f32, Vec3) {
         match &self.shape {
             &Shape::Plane { point, normal } => {
                 let n = normal.normalize();
@@ -280,7 +287,7 @@ impl Collider {
                 translation,
                 rotation,
             } => {
-                let (d, n) = body.distance(rotation.inverse() * (p - *translation));
+                let (d, n) = body.distance(rotation.inverse() * (p - *translation), reach);
                 (d, *rotation * n)
             }
         }

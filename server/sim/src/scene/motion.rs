@@ -154,15 +154,15 @@ impl<'a> Placed<'a> {
     }
 
     /// Signed distance and outward normal at `p`, the collider where it
-    /// stands now.
+    /// stands now, exact out to `reach` (see [`Collider::distance_within`]).
     #[inline]
-    pub fn distance(&self, p: Vec3) -> (f32, Vec3) {
+    pub fn distance(&self, p: Vec3, reach: f32) -> (f32, Vec3) {
         match &self.frame {
-            None => self.collider.distance(p),
+            None => self.collider.distance_within(p, reach),
             Some(f) => {
                 let (d, n) = self
                     .collider
-                    .distance(f.to_end * (p - f.centre) + f.end_centre);
+                    .distance_within(f.to_end * (p - f.centre) + f.end_centre, reach);
                 (d, f.from_end * n)
             }
         }
@@ -204,14 +204,14 @@ mod tests {
         let end = Collider::new(at(1.0));
         // Half way through the tick the box is centred at x = 0.5.
         let half = Placed::new(&end, Some(motion), 0.5, 0.25);
-        let (d, n) = half.distance(Vec3::new(0.5, 0.75, 0.0));
+        let (d, n) = half.distance(Vec3::new(0.5, 0.75, 0.0), 1.0);
         assert!((d - 0.25).abs() < 1e-6 && (n - Vec3::Y).length() < 1e-6);
         // A quarter of the shift per substep of a quarter tick.
         let s = half.surface_shift(Vec3::new(0.5, 0.5, 0.0));
         assert!((s - Vec3::new(0.25, 0.0, 0.0)).length() < 1e-6, "{s}");
         // At the end it is where its shape says.
         let done = Placed::new(&end, Some(motion), 1.0, 0.25);
-        assert!((done.distance(Vec3::new(1.0, 0.75, 0.0)).0 - 0.25).abs() < 1e-6);
+        assert!((done.distance(Vec3::new(1.0, 0.75, 0.0), 1.0).0 - 0.25).abs() < 1e-6);
         assert!(Motion::between(&at(1.0), &at(1.0)).is_none());
     }
 
@@ -231,7 +231,7 @@ mod tests {
         // Half way: the tip points at angle 0.1 (within the 5 mm the
         // centre's straight path cuts from its arc).
         let tip = Vec3::new(0.1f32.cos(), 0.1f32.sin(), 0.0) * 2.0;
-        let (d, _) = placed.distance(tip + Vec3::new(0.0, 0.0, 0.1));
+        let (d, _) = placed.distance(tip + Vec3::new(0.0, 0.0, 0.1), 1.0);
         assert!(d.abs() < 5e-4, "{d}");
         // The surface there moved about r·Δθ = (2 − ~0)·0.1 along +y-ish.
         let s = placed.surface_shift(tip);

@@ -45,8 +45,8 @@ impl Lattice {
                     let start = mid;
                     for placed in colliders {
                         let col = placed.collider;
-                        let (d, normal) = placed.distance(mid);
                         let clearance = col.thickness_m + gap;
+                        let (d, normal) = placed.distance(mid, clearance);
                         if d < clearance {
                             let depth = clearance - d;
                             mid += normal * depth;

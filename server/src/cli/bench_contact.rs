@@ -1,0 +1,145 @@
+//! `twill bench --contact`: a square draped on twill's mannequin (its GLB
+//! read back as an upload would be), ticks per second with the body as a
+//! collider beside the same fabric in the same state with no collider,
+//! measured alternately in one run; and the body's upload-to-first-tick
+//! time (read, repair, BVH and distance grid, one tick).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use glam::{Quat, Vec3};
+use serde::Serialize;
+use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
+use twill_sim::{
+    Collider, CpuSolver, FabricSpec, Model, Placement, Scene, Shape, SimParams, Solver, preset,
+};
+
+use super::bench::BenchArgs;
+
+#[derive(Serialize)]
+struct Row {
+    body_triangles: usize,
+    /// Contact between particles (self and fabric on fabric): not built yet.
+    self_contact: bool,
+    method: &'static str,
+    size: usize,
+    threads: usize,
+    ticks_per_s: f64,
+    /// The same fabric in the same state with no collider, measured alongside.
+    no_body_ticks_per_s: f64,
+    ratio: f64,
+    /// Body bytes in, to the first tick stepped with it: read, repaired,
+    /// BVH, distance grid, one tick.
+    upload_to_first_tick_s: f64,
+}
+
+pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
+    let (params, method) = match args.method.as_str() {
+        "capped" => (SimParams::default(), "capped"),
+        "faithful" => (SimParams::faithful(), "faithful"),
+        m => bail!("no method {m:?} (capped, faithful)"),
+    };
+    // The mannequin as the GLB a client would upload.
+    let glb = super::body::mannequin_glb(8e-3)?;
+    if !args.json {
+        println!(
+            "twill bench --contact: a cotton square dropped over the mannequin ({} KiB GLB), settled 0.5 s, {method} solver; ticks/s with the body vs none",
+            glb.len() >> 10
+        );
+        println!(
+            "{:>6} {:>7} {:>10} {:>10} {:>10} {:>7} {:>14}",
+            "size", "threads", "triangles", "body t/s", "none t/s", "ratio", "upload→tick s"
+        );
+    }
+    for &size in &args.sizes {
+        for &t in threads {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
+            let row = pool.install(|| measure(&glb, size, t, params, method, args.seconds))?;
+            if args.json {
+                println!("{}", serde_json::to_string(&row)?);
+            } else {
+                println!(
+                    "{:>5}² {:>7} {:>10} {:>10.1} {:>10.1} {:>7.2} {:>14.2}",
+                    row.size,
+                    row.threads,
+                    row.body_triangles,
+                    row.ticks_per_s,
+                    row.no_body_ticks_per_s,
+                    row.ratio,
+                    row.upload_to_first_tick_s
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn measure(
+    glb: &[u8],
+    size: usize,
+    threads: usize,
+    params: SimParams,
+    method: &'static str,
+    seconds: f64,
+) -> Result<Row> {
+    let extent = 1.2;
+    let spacing = extent / (size - 1) as f32;
+    let corner = Vec3::new(-extent / 2.0, mannequin::HEIGHT_M + 0.05, extent / 2.0);
+    let spec = FabricSpec::panel(
+        &preset("cotton-plain").expect("preset"),
+        size,
+        size,
+        spacing,
+    )
+    .with_placement(Placement::flat(corner));
+    let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
+
+    let t0 = Instant::now();
+    let (mesh, _, _) = twill_server::body::read_body(glb)?;
+    let triangles = mesh.triangles.len();
+    let body = Arc::new(Body::new("mannequin", mesh, DEFAULT_CELL_M)?);
+    let with_body = Scene {
+        colliders: vec![Collider::new(Shape::Mesh {
+            body,
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+        })],
+        ..Scene::default()
+    };
+    solver.tick(&with_body);
+    let upload_to_first_tick_s = t0.elapsed().as_secs_f64();
+
+    // Settled onto the head and shoulders, then both scenes from the same
+    // state, in alternating slices so both see the same machine.
+    for _ in 0..(0.5 * params.rate_hz) as usize {
+        solver.tick(&with_body);
+    }
+    let state = solver.save();
+    let none = Scene::default();
+    let (mut body_s, mut none_s, mut ticks) = (0.0, 0.0, 0u64);
+    let start = Instant::now();
+    while ticks < 10 || start.elapsed().as_secs_f64() < 2.0 * seconds {
+        for (scene, total) in [(&with_body, &mut body_s), (&none, &mut none_s)] {
+            solver.load(&state)?;
+            let t = Instant::now();
+            for _ in 0..5 {
+                solver.tick(scene);
+            }
+            *total += t.elapsed().as_secs_f64();
+        }
+        ticks += 5;
+    }
+    let (with, without) = (ticks as f64 / body_s, ticks as f64 / none_s);
+    Ok(Row {
+        body_triangles: triangles,
+        self_contact: false,
+        method,
+        size,
+        threads,
+        ticks_per_s: with,
+        no_body_ticks_per_s: without,
+        ratio: with / without,
+        upload_to_first_tick_s,
+    })
+}
