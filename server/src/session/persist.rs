@@ -187,19 +187,29 @@ mod tests {
             .collect()
     }
 
-    /// A session restored from its snapshot and journal is, bit for bit,
-    /// the one that ran on: not only the same edits, the same positions.
-    #[test]
-    fn a_restored_session_has_the_positions_of_the_one_that_ran_on() {
-        let dir = std::env::temp_dir().join(format!("twill-replay-{}", std::process::id()));
+    /// A saved session in a fresh directory (named `name`) holding the
+    /// 24² demo, stepped `ticks` times.
+    fn saved_demo(name: &str, ticks: usize) -> (std::path::PathBuf, Session) {
+        let dir = std::env::temp_dir().join(format!("twill-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let mut ran = session(&dir);
         ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
         ran.save();
-        use pb::client_message::Command as C;
         for c in crate::demo::demo_commands(24) {
             command(&mut ran, c.command.unwrap());
         }
+        for _ in 0..ticks {
+            ran.step();
+        }
+        (dir, ran)
+    }
+
+    /// A session restored from its snapshot and journal is, bit for bit,
+    /// the one that ran on: not only the same edits, the same positions.
+    #[test]
+    fn a_restored_session_has_the_positions_of_the_one_that_ran_on() {
+        let (dir, mut ran) = saved_demo("replay", 0);
+        use pb::client_message::Command as C;
         for _ in 0..20 {
             ran.step();
         }
@@ -241,18 +251,8 @@ mod tests {
     /// the breeze billows.)
     #[test]
     fn a_collider_in_motion_at_the_snapshot_moves_alike_after_restore() {
-        let dir = std::env::temp_dir().join(format!("twill-motion-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut ran = session(&dir);
-        ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
-        ran.save();
+        let (dir, mut ran) = saved_demo("motion", 10);
         use pb::client_message::Command as C;
-        for c in crate::demo::demo_commands(24) {
-            command(&mut ran, c.command.unwrap());
-        }
-        for _ in 0..10 {
-            ran.step();
-        }
         let sphere = |z: f32| pb::Collider {
             shape: Some(pb::collider::Shape::Sphere(pb::Sphere {
                 center: Some(pb::Vec3 { x: 0.0, y: 1.44, z }),

@@ -305,11 +305,7 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
         (Wind::default(), Vec::<(u32, Collider)>::new(), 1u32),
         (vec![fabric], 4u32),
     );
-    let mut bytes = postcard::to_allocvec(&session).unwrap();
-    bytes.extend_from_slice(&5u64.to_le_bytes());
-    let crc = crc32fast::hash(&bytes);
-    bytes.extend_from_slice(&crc.to_le_bytes());
-    bytes.extend_from_slice(SNAPSHOT_TAG);
+    let bytes = signed(postcard::to_allocvec(&session).unwrap(), 5);
     let (snap, generation) = read_snapshot(&bytes).unwrap();
     assert_eq!(
         (snap.version, snap.tick, generation),
@@ -339,10 +335,7 @@ fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
     )];
     let mut bytes = postcard::to_allocvec(&snap).unwrap();
     assert_eq!(bytes.pop(), Some(0));
-    bytes.extend_from_slice(&5u64.to_le_bytes());
-    let crc = crc32fast::hash(&bytes);
-    bytes.extend_from_slice(&crc.to_le_bytes());
-    bytes.extend_from_slice(SNAPSHOT_TAG);
+    let bytes = signed(bytes, 5);
     let (read, generation) = read_snapshot(&bytes).unwrap();
     assert_eq!(
         (read.version, read.tick, generation),
@@ -353,11 +346,16 @@ fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
     // And format 3 reads its own, motion included.
     let mut now = snapshot(43);
     now.moved_from = vec![(7, snap.colliders[0].1.shape.clone())];
-    let mut bytes = postcard::to_allocvec(&now).unwrap();
-    bytes.extend_from_slice(&6u64.to_le_bytes());
+    let bytes = signed(postcard::to_allocvec(&now).unwrap(), 6);
+    let (read, _) = read_snapshot(&bytes).unwrap();
+    assert_eq!(read.moved_from, now.moved_from);
+}
+
+/// A snapshot body as the store writes it: generation, checksum, tag.
+fn signed(mut bytes: Vec<u8>, generation: u64) -> Vec<u8> {
+    bytes.extend_from_slice(&generation.to_le_bytes());
     let crc = crc32fast::hash(&bytes);
     bytes.extend_from_slice(&crc.to_le_bytes());
     bytes.extend_from_slice(SNAPSHOT_TAG);
-    let (read, _) = read_snapshot(&bytes).unwrap();
-    assert_eq!(read.moved_from, now.moved_from);
+    bytes
 }
