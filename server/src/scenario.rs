@@ -16,7 +16,7 @@
 //! add_collider = { collider = { sphere = { center = { y = 0.5 }, radius = 0.15 }, friction = 0.5 } }
 //! ```
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
@@ -38,9 +38,34 @@ pub struct Scenario {
     /// Ticks per simulated second (default 60).
     #[serde(default = "default_rate")]
     pub tick_rate_hz: f32,
+    /// The solver: `capped` (the default) or `faithful`.
+    #[serde(default)]
+    pub solver: twill_sim::Method,
+    /// Bodies the commands may place as colliders by name
+    /// (`add_collider = { collider = { mesh = { body = "NAME" } } }`).
+    #[serde(default, rename = "body")]
+    pub bodies: Vec<BodySource>,
     /// In order of `at_s`; commands at the same time in file order.
     #[serde(default, rename = "command")]
     pub commands: Vec<Timed>,
+    /// The folder body paths are relative to (the scenario file's).
+    #[serde(skip)]
+    pub base: PathBuf,
+}
+
+/// A body of a scenario: a mesh file (glb, gltf or obj, metres, y up;
+/// relative to the scenario file) or twill's mannequin.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodySource {
+    pub name: String,
+    #[serde(default)]
+    pub path: Option<PathBuf>,
+    #[serde(default)]
+    pub mannequin: bool,
+    /// The distance grid's cell, m (default 4 mm).
+    #[serde(default)]
+    pub cell_m: Option<f32>,
 }
 
 fn default_rate() -> f32 {
@@ -87,10 +112,43 @@ impl Scenario {
             }
             _ => bail!("{}: a scenario is a .toml or .json file", path.display()),
         };
+        let mut scenario = scenario;
+        scenario.base = path.parent().map(Path::to_owned).unwrap_or_default();
         scenario
             .validate()
             .with_context(|| format!("in {}", path.display()))?;
         Ok(scenario)
+    }
+
+    /// Reads and builds each of the scenario's bodies.
+    pub fn load_bodies(&self) -> Result<Vec<twill_sim::Body>> {
+        use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
+        self.bodies
+            .iter()
+            .map(|b| {
+                let mesh = match (&b.path, b.mannequin) {
+                    (None, true) => mannequin::mesh(8e-3)?,
+                    (Some(p), false) => {
+                        let path = self.base.join(p);
+                        let bytes = std::fs::read(&path).with_context(|| {
+                            format!("body {:?}: reading {}", b.name, path.display())
+                        })?;
+                        crate::body::read_body(&bytes)
+                            .with_context(|| format!("body {:?}: {}", b.name, path.display()))?
+                            .0
+                    }
+                    _ => bail!(
+                        "body {:?}: give a path or mannequin = true, not both",
+                        b.name
+                    ),
+                };
+                Ok(Body::new(
+                    &b.name,
+                    mesh,
+                    b.cell_m.unwrap_or(DEFAULT_CELL_M),
+                )?)
+            })
+            .collect()
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -108,8 +166,14 @@ impl Scenario {
                     self.seconds
                 );
             }
-            api::validate(&c.message)
+            let cmd = api::validate(&c.message)
                 .map_err(|e| anyhow::anyhow!("command[{i}] (at {} s): {e}", c.at_s))?;
+            if let api::Command::AddCollider(api::ColliderSpec::Body { name, .. })
+            | api::Command::MoveCollider(_, api::ColliderSpec::Body { name, .. }) = &cmd
+                && !self.bodies.iter().any(|b| &b.name == name)
+            {
+                bail!("command[{i}] (at {} s): no [[body]] named {name:?}", c.at_s);
+            }
         }
         Ok(())
     }

@@ -165,21 +165,28 @@ fn export_refuses_unknown_formats_and_scenarios() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scenario.toml"));
 }
 
-#[test]
-fn a_scenario_exports_every_fabric_at_its_end() {
-    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/tie.toml");
-    let path = std::env::temp_dir().join(format!("twill-tie-{}.glb", std::process::id()));
+/// `twill export server/scenarios/NAME --scale panel --out PATH`, which
+/// must succeed: its standard output.
+fn export_scenario(name: &str, path: &std::path::Path) -> String {
+    let scenario = format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
     let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["export", scenario, "--scale", "panel", "--out"])
-        .arg(&path)
+        .args(["export", &scenario, "--scale", "panel", "--out"])
+        .arg(path)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         out.status.success(),
         "{stdout}{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    stdout
+}
+
+#[test]
+fn a_scenario_exports_every_fabric_at_its_end() {
+    let path = std::env::temp_dir().join(format!("twill-tie-{}.glb", std::process::id()));
+    let stdout = export_scenario("tie.toml", &path);
     // Both blades, whole: 2·17·79 + 2·9·69 triangles, 18·80 + 10·70 vertices.
     assert!(
         stdout.contains("3928 triangles") && stdout.contains("2140 vertices"),
@@ -187,4 +194,37 @@ fn a_scenario_exports_every_fabric_at_its_end() {
     );
     assert_eq!(&std::fs::read(&path).unwrap()[..4], b"glTF");
     std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn a_try_on_scenario_exports_the_body_as_its_own_node() {
+    let dir = std::env::temp_dir().join(format!("twill-tryon-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("tryon.glb");
+    let stdout = export_scenario("tryon.toml", &path);
+    assert!(stdout.contains("1 bodies"), "{stdout}");
+    // The Khronos validator reads it whole.
+    let report = Command::new("node")
+        .arg(checks_dir().join("validate.mjs"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        report.status.success(),
+        "{}",
+        String::from_utf8_lossy(&report.stdout)
+    );
+    // Two named nodes: the fabric and the mannequin, the mannequin's mesh
+    // the one `twill body --mannequin` builds.
+    let glb = gltf::Gltf::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let names: Vec<_> = glb
+        .nodes()
+        .map(|n| n.name().unwrap_or("").to_owned())
+        .collect();
+    assert_eq!(names, ["fabrics", "mannequin"]);
+    let body = glb.nodes().nth(1).unwrap().mesh().unwrap();
+    let tris = body.primitives().next().unwrap().indices().unwrap().count() / 3;
+    let mannequin = twill_sim::body::mannequin::mesh(8e-3).unwrap();
+    assert_eq!(tris, mannequin.triangles.len());
+    std::fs::remove_dir_all(&dir).ok();
 }

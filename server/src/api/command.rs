@@ -1,8 +1,23 @@
 //! [`Command`]: a client message that passed every check that needs no session state.
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Cut, Draft, Edge, FabricSpec, Model, PinWhich, Wind};
+
+/// A collider as a command names it: a shape, or one of the session's
+/// bodies by name, placed (resolved against the session's bodies when
+/// the command is applied).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ColliderSpec {
+    Shape(Collider),
+    Body {
+        name: String,
+        translation: Vec3,
+        rotation: Quat,
+        thickness_m: f32,
+        friction: f32,
+    },
+}
 
 /// A pin command, checked.
 #[derive(Clone, Debug, PartialEq)]
@@ -93,8 +108,8 @@ pub enum Command {
         fabric: u32,
         edit: WeaveEdit,
     },
-    AddCollider(Collider),
-    MoveCollider(u32, Collider),
+    AddCollider(ColliderSpec),
+    MoveCollider(u32, ColliderSpec),
     RemoveCollider(u32),
     Reset(Option<u32>),
     Pause,

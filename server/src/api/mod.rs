@@ -25,8 +25,8 @@ use prost::Message;
 use twill_proto::v1 as pb;
 
 pub use command::{
-    Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach, RerunWhere, WeaveEdit,
-    viewer_may_send,
+    ColliderSpec, Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach, RerunWhere,
+    WeaveEdit, viewer_may_send,
 };
 pub use convert::{
     collider_to_proto, draft_to_proto, encode, link_indices, links_from_indices, pin_which,
@@ -34,7 +34,7 @@ pub use convert::{
 };
 pub use error::{ApiError, ApiResult};
 pub use fabric::{draft_from_proto, weave, weave_read};
-pub use scene::{collider, wind};
+pub use scene::{collider, collider_spec, wind};
 pub use validate::{MAX_VERTEX_BUDGET, validate};
 
 use fabric::create;

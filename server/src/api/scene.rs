@@ -26,6 +26,35 @@ pub fn wind(w: &pb::Wind, field: &str) -> ApiResult<Wind> {
     Ok(wind)
 }
 
+/// A collider as a command gives it: a shape, checked, or a body by name,
+/// its placement checked (the name is resolved by the session).
+pub fn collider_spec(c: &pb::Collider, field: &str) -> ApiResult<ColliderSpec> {
+    use pb::collider::Shape as S;
+    let Some(S::Mesh(m)) = &c.shape else {
+        return collider(c, field).map(ColliderSpec::Shape);
+    };
+    let f = |k: &str| format!("{field}.{k}");
+    if m.body.is_empty() || m.body.len() > 64 {
+        return Err(ApiError::invalid(
+            f("mesh.body"),
+            "a body's name is 1..=64 bytes",
+        ));
+    }
+    Ok(ColliderSpec::Body {
+        name: m.body.clone(),
+        // Unset: where the body file put it.
+        translation: match &m.translation {
+            Some(v) => point(v, &f("mesh.translation"))?,
+            None => Vec3::ZERO,
+        },
+        rotation: quat(&m.rotation, &f("mesh.rotation"))?,
+        thickness_m: number(c.thickness_m, &f("thickness_m"), 0.0..=1.0)?,
+        friction: number(c.friction, &f("friction"), 0.0..=5.0)?,
+    })
+}
+
+/// A collider of an analytic shape (a body needs the session: see
+/// [`collider_spec`]).
 pub fn collider(c: &pb::Collider, field: &str) -> ApiResult<Collider> {
     use pb::collider::Shape as S;
     let f = |k: &str| format!("{field}.{k}");
@@ -71,10 +100,7 @@ pub fn collider(c: &pb::Collider, field: &str) -> ApiResult<Collider> {
         S::Mesh(m) => {
             return Err(ApiError::invalid(
                 f("mesh"),
-                format!(
-                    "body {:?}: a session's bodies are its own (demo, scenario); clients cannot upload or place one yet",
-                    m.body
-                ),
+                format!("body {:?}: a body is placed through a session", m.body),
             ));
         }
     };

@@ -259,7 +259,7 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
             links: links(c.links.as_ref(), "mend.links")?,
         },
         Pb::EditWeave(c) => edit_weave(c)?,
-        Pb::AddCollider(c) => Command::AddCollider(collider(
+        Pb::AddCollider(c) => Command::AddCollider(collider_spec(
             c.collider
                 .as_ref()
                 .ok_or_else(|| ApiError::missing("add_collider.collider"))?,
@@ -267,7 +267,7 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
         )?),
         Pb::MoveCollider(c) => Command::MoveCollider(
             c.collider_id,
-            collider(
+            collider_spec(
                 c.collider
                     .as_ref()
                     .ok_or_else(|| ApiError::missing("move_collider.collider"))?,

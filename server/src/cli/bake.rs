@@ -65,9 +65,13 @@ pub fn run_scenario(
 ) -> Result<Offline> {
     let config = Config {
         tick_rate_hz: scenario.tick_rate_hz,
+        solver: scenario.solver,
         ..Config::default()
     };
     let mut offline = Offline::new(&scenario.name, config)?;
+    for body in scenario.load_bodies()? {
+        offline.add_body(body).map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     if let Some(stream) = rerun {
         offline.attach_rerun(stream);
     }

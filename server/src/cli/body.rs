@@ -115,7 +115,8 @@ fn write(mesh: &BodyMesh, out: &std::path::Path) -> Result<()> {
     std::fs::write(out, bytes).with_context(|| format!("writing {}", out.display()))
 }
 
-fn geometry(mesh: &BodyMesh) -> Geometry {
+/// `mesh` as the exporter's triangle geometry: normals, a skin tone.
+pub fn geometry(mesh: &BodyMesh) -> Geometry {
     let n = mesh.positions.len();
     Geometry {
         triangles: TriangleMesh {

@@ -57,10 +57,21 @@ pub struct ExportArgs {
 
 pub fn run(args: ExportArgs) -> Result<()> {
     format_of(&args.out)?;
+    let mut bodies = Vec::new();
     let geometry = match &args.scenario {
         Some(path) => {
             let scenario = twill_server::scenario::Scenario::load(path)?;
             let offline = crate::cli::bake::run_scenario(&scenario, None, |_| {})?;
+            bodies = offline
+                .bodies()
+                .into_iter()
+                .map(|(body, translation, rotation)| Placed {
+                    name: body.name.clone(),
+                    geometry: crate::cli::body::geometry(body.mesh()),
+                    translation,
+                    rotation,
+                })
+                .collect();
             crate::cli::bake::geometry(&offline, args.scale.into())
         }
         None => {
@@ -71,15 +82,31 @@ pub fn run(args: ExportArgs) -> Result<()> {
             geometry_of(&*solver, args.scale.into())
         }
     };
-    write(&geometry, &args.out)?;
+    let bytes = match format_of(&args.out)? {
+        Format::Glb => glb_with(&geometry, &bodies)?,
+        Format::Obj if !bodies.is_empty() => {
+            bail!("bodies are exported to .glb only (as their own nodes)")
+        }
+        Format::Obj => obj(&geometry).into_bytes(),
+    };
+    std::fs::write(&args.out, bytes).with_context(|| format!("writing {}", args.out.display()))?;
     println!(
-        "wrote {}: {} triangles, {} line strips, {} vertices",
+        "wrote {}: {} triangles, {} line strips, {} vertices; {} bodies",
         args.out.display(),
         geometry.triangles.indices.len() / 3,
         geometry.lines.strip_count(),
-        geometry.vertex_count()
+        geometry.vertex_count(),
+        bodies.len()
     );
     Ok(())
+}
+
+/// A mesh exported as its own named node, placed (a scenario's bodies).
+pub struct Placed {
+    pub name: String,
+    pub geometry: Geometry,
+    pub translation: Vec3,
+    pub rotation: glam::Quat,
 }
 
 fn step(solver: &mut dyn Solver, scene: &Scene, ticks: usize) {
@@ -144,6 +171,7 @@ impl Bin {
             self.bytes.push(0);
         }
         root.push(json::buffer::View {
+            name: None,
             buffer: json::Index::new(0),
             byte_length: USize64::from(std::mem::size_of_val(data)),
             byte_offset: Some(USize64::from(offset)),
@@ -165,6 +193,7 @@ fn accessor(
     bounds: Option<([f32; 3], [f32; 3])>,
 ) -> json::Index<json::Accessor> {
     root.push(json::Accessor {
+        name: None,
         buffer_view: Some(view),
         byte_offset: Some(USize64(0)),
         count: USize64::from(count),
@@ -212,6 +241,11 @@ fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
 /// (positions, normals, colours, UVs) and a line primitive (fibers as
 /// segment pairs), whichever are not empty.
 pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
+    glb_with(geometry, &[])
+}
+
+/// [`glb`], with each of `placed` as a further named node of its own mesh.
+pub fn glb_with(geometry: &Geometry, placed: &[Placed]) -> Result<Vec<u8>> {
     let mut root = json::Root::default();
     let mut bin = Bin { bytes: Vec::new() };
     let mut primitives = Vec::new();
@@ -224,26 +258,50 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
     if primitives.is_empty() {
         bail!("nothing to export: the geometry is empty");
     }
+    let others: Vec<_> = placed
+        .iter()
+        .map(|p| triangle_primitive(&mut root, &mut bin, &p.geometry.triangles))
+        .collect();
     root.push(json::Buffer {
+        name: None,
         byte_length: USize64::from(bin.bytes.len()),
         extensions: Default::default(),
         extras: Default::default(),
         uri: None,
     });
     let mesh = root.push(json::Mesh {
+        name: None,
         extensions: Default::default(),
         extras: Default::default(),
         primitives,
         weights: None,
     });
-    let node = root.push(json::Node {
+    let mut nodes = vec![root.push(json::Node {
         mesh: Some(mesh),
+        name: Some("fabrics".into()),
         ..Default::default()
-    });
+    })];
+    for (p, primitive) in placed.iter().zip(others) {
+        let mesh = root.push(json::Mesh {
+            name: None,
+            extensions: Default::default(),
+            extras: Default::default(),
+            primitives: vec![primitive],
+            weights: None,
+        });
+        nodes.push(root.push(json::Node {
+            mesh: Some(mesh),
+            name: Some(p.name.clone()),
+            translation: Some(p.translation.to_array()),
+            rotation: Some(json::scene::UnitQuaternion(p.rotation.to_array())),
+            ..Default::default()
+        }));
+    }
     let scene = root.push(json::Scene {
+        name: None,
         extensions: Default::default(),
         extras: Default::default(),
-        nodes: vec![node],
+        nodes,
     });
     root.scene = Some(scene);
     root.asset.generator = Some(format!("twill {}", env!("CARGO_PKG_VERSION")));

@@ -87,6 +87,8 @@ struct Session {
     /// that tick ended. The next tick moves them from there
     /// (`scene.motions`), so friction carries what rests on them.
     moved_from: BTreeMap<u32, Shape>,
+    /// Bodies colliders may name (`ColliderSpec::Body`), by name.
+    bodies: BTreeMap<String, Arc<twill_sim::Body>>,
     next_collider: u32,
     fabrics: BTreeMap<u32, SessionFabric>,
     next_fabric: u32,
@@ -139,6 +141,7 @@ impl Session {
             scene: Scene::default(),
             collider_ids: Vec::new(),
             moved_from: BTreeMap::new(),
+            bodies: BTreeMap::new(),
             next_collider: 1,
             fabrics: BTreeMap::new(),
             next_fabric: 1,

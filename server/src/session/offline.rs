@@ -51,6 +51,28 @@ impl Offline {
         }
     }
 
+    /// A body the commands may place by name.
+    pub fn add_body(&mut self, body: twill_sim::Body) -> ApiResult<()> {
+        self.session.add_body(body)
+    }
+
+    /// The mesh colliders standing now: body name, mesh, placement.
+    pub fn bodies(&self) -> Vec<(Arc<twill_sim::Body>, glam::Vec3, glam::Quat)> {
+        self.session
+            .scene
+            .colliders
+            .iter()
+            .filter_map(|c| match &c.shape {
+                twill_sim::Shape::Mesh {
+                    body,
+                    translation,
+                    rotation,
+                } => Some((body.clone(), *translation, *rotation)),
+                _ => None,
+            })
+            .collect()
+    }
+
     pub fn attach_rerun(&mut self, stream: twill_rerun::Stream) {
         self.session.set_rerun(Some(stream));
     }

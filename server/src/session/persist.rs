@@ -42,6 +42,7 @@ impl Session {
                 .collect(),
             next_fabric: self.next_fabric,
             moved_from: self.moved_from.clone().into_iter().collect(),
+            bodies: self.bodies.values().cloned().collect(),
         }
     }
 
@@ -80,6 +81,11 @@ impl Session {
         self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
         self.scene.colliders = snap.colliders.iter().map(|c| c.1.clone()).collect();
         self.moved_from = snap.moved_from.into_iter().collect();
+        self.bodies = snap
+            .bodies
+            .into_iter()
+            .map(|b| (b.name.clone(), b))
+            .collect();
         self.next_collider = snap.next_collider;
         self.next_fabric = snap.next_fabric;
         self.time_s = snap
@@ -308,6 +314,69 @@ mod tests {
         let (snap, records) = store.load().unwrap().saved.unwrap();
         assert_eq!(snap.moved_from.len(), 1, "the sphere's tick-start shape");
         restored.restore(snap, records).unwrap();
+        while restored.tick < ran.tick {
+            restored.step();
+        }
+        assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A body is placed by name, an unknown name refused with the ones the
+    /// session has; the body and its collider survive a save and restore.
+    #[test]
+    fn bodies_are_placed_by_name_and_saved_with_the_session() {
+        let (dir, mut ran) = saved_demo("bodies", 0);
+        let place = |name: &str| {
+            let msg = pb::ClientMessage {
+                seq: 1,
+                command: Some(pb::client_message::Command::AddCollider(pb::AddCollider {
+                    collider: Some(pb::Collider {
+                        shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                            body: name.into(),
+                            translation: Some(pb::Vec3 {
+                                x: 0.0,
+                                y: 0.0,
+                                z: -1.0,
+                            }),
+                            rotation: None,
+                        })),
+                        thickness_m: 1e-3,
+                        friction: 0.5,
+                    }),
+                })),
+            };
+            crate::api::validate(&msg).unwrap()
+        };
+        let err = ran.apply(SERVER_CLIENT, place("mannequin")).unwrap_err();
+        assert_eq!(err.field, "add_collider.collider.mesh.body");
+        assert!(
+            err.message.contains("no body \"mannequin\""),
+            "{}",
+            err.message
+        );
+        let mesh = twill_sim::body::mannequin::mesh(20e-3).unwrap();
+        ran.add_body(twill_sim::Body::new("mannequin", mesh, 10e-3).unwrap())
+            .unwrap();
+        ran.apply(SERVER_CLIENT, place("mannequin")).unwrap();
+        // In use: not replaced under its collider.
+        let again = twill_sim::Body::new(
+            "mannequin",
+            twill_sim::body::mannequin::mesh(12e-3).unwrap(),
+            10e-3,
+        )
+        .unwrap();
+        assert!(ran.add_body(again).is_err());
+        ran.save();
+        for _ in 0..5 {
+            ran.step();
+        }
+        let mut restored = session(&dir);
+        ran.store = None;
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        restored.restore(snap, records).unwrap();
+        assert_eq!(restored.bodies.keys().collect::<Vec<_>>(), ["mannequin"]);
+        assert_eq!(restored.scene.colliders, ran.scene.colliders);
         while restored.tick < ran.tick {
             restored.step();
         }

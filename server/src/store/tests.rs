@@ -13,6 +13,7 @@ fn root(name: &str) -> PathBuf {
 fn snapshot(tick: u64) -> SessionSnapshot {
     SessionSnapshot {
         moved_from: Vec::new(),
+        bodies: Vec::new(),
         version: SNAPSHOT_VERSION,
         name: "s".into(),
         viewer_token: "v".into(),

@@ -141,6 +141,7 @@ impl From<Session> for SessionSnapshot {
                 .collect(),
             next_fabric: s.next_fabric,
             moved_from: Vec::new(),
+            bodies: Vec::new(),
         }
     }
 }

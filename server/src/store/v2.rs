@@ -46,6 +46,7 @@ impl From<Session> for SessionSnapshot {
             fabrics: s.fabrics,
             next_fabric: s.next_fabric,
             moved_from: Vec::new(),
+            bodies: Vec::new(),
         }
     }
 }

@@ -1,9 +1,11 @@
 //! The scene the fabrics share: wind and colliders.
 
-use twill_sim::{Collider, Wind};
+use std::sync::Arc;
+
+use twill_sim::{Body, Collider, Shape, Wind};
 
 use super::{Applied, outcome};
-use crate::api::{ApiError, ApiResult};
+use crate::api::{ApiError, ApiResult, ColliderSpec};
 use crate::session::Session;
 use twill_proto::v1 as pb;
 
@@ -13,7 +15,60 @@ impl Session {
         Ok(None)
     }
 
-    pub(super) fn add_collider(&mut self, c: Collider) -> Applied {
+    /// A collider of `spec`, its body (if it names one) looked up among
+    /// the session's; `field` names it in a refusal.
+    fn resolve(&self, spec: ColliderSpec, field: &str) -> ApiResult<Collider> {
+        match spec {
+            ColliderSpec::Shape(c) => Ok(c),
+            ColliderSpec::Body {
+                name,
+                translation,
+                rotation,
+                thickness_m,
+                friction,
+            } => {
+                let body = self.bodies.get(&name).ok_or_else(|| {
+                    let known: Vec<&str> = self.bodies.keys().map(String::as_str).collect();
+                    ApiError::not_found(
+                        format!("{field}.mesh.body"),
+                        format!("no body {name:?} in this session (it has: {known:?})"),
+                    )
+                })?;
+                let c = Collider {
+                    shape: Shape::Mesh {
+                        body: body.clone(),
+                        translation,
+                        rotation,
+                    },
+                    thickness_m,
+                    friction,
+                };
+                c.validate()?;
+                Ok(c)
+            }
+        }
+    }
+
+    /// Adds `body` to the session's bodies (replacing one of its name that
+    /// no collider uses).
+    pub(crate) fn add_body(&mut self, body: Body) -> ApiResult<()> {
+        let in_use = self
+            .scene
+            .colliders
+            .iter()
+            .any(|c| matches!(&c.shape, Shape::Mesh { body: b, .. } if b.name == body.name));
+        if in_use {
+            return Err(ApiError::invalid(
+                "body",
+                format!("body {:?} is a collider now; remove it first", body.name),
+            ));
+        }
+        self.bodies.insert(body.name.clone(), Arc::new(body));
+        Ok(())
+    }
+
+    pub(super) fn add_collider(&mut self, spec: ColliderSpec) -> Applied {
+        let c = self.resolve(spec, "add_collider.collider")?;
         let max = self.ctx.config.limits.max_colliders_per_session as usize;
         if self.scene.colliders.len() >= max {
             return Err(ApiError::new(
@@ -34,8 +89,9 @@ impl Session {
         })
     }
 
-    pub(super) fn move_collider(&mut self, id: u32, c: Collider) -> Applied {
+    pub(super) fn move_collider(&mut self, id: u32, spec: ColliderSpec) -> Applied {
         let i = self.collider_index(id, "move_collider.collider_id")?;
+        let c = self.resolve(spec, "move_collider.collider")?;
         let before = std::mem::replace(&mut self.scene.colliders[i], c);
         // Moved twice before a tick: it moves from where the last tick left it.
         self.moved_from.entry(id).or_insert(before.shape);
