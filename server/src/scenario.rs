@@ -127,7 +127,7 @@ impl Scenario {
             .iter()
             .map(|b| {
                 let mesh = match (&b.path, b.mannequin) {
-                    (None, true) => mannequin::mesh(8e-3)?,
+                    (None, true) => mannequin::mesh(mannequin::CELL_M)?,
                     (Some(p), false) => {
                         let path = self.base.join(p);
                         let bytes = std::fs::read(&path).with_context(|| {

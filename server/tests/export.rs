@@ -224,7 +224,7 @@ fn a_try_on_scenario_exports_the_body_as_its_own_node() {
     assert_eq!(names, ["fabrics", "mannequin"]);
     let body = glb.nodes().nth(1).unwrap().mesh().unwrap();
     let tris = body.primitives().next().unwrap().indices().unwrap().count() / 3;
-    let mannequin = twill_sim::body::mannequin::mesh(8e-3).unwrap();
+    let mannequin = twill_sim::body::mannequin::mesh(twill_sim::body::mannequin::CELL_M).unwrap();
     assert_eq!(tris, mannequin.triangles.len());
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -41,7 +41,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
         m => bail!("no method {m:?} (capped, faithful)"),
     };
     // The mannequin as the GLB a client would upload.
-    let glb = super::body::mannequin_glb(8e-3)?;
+    let glb = super::body::mannequin_glb(mannequin::CELL_M)?;
     if !args.json {
         println!(
             "twill bench --contact: a cotton square dropped over the mannequin ({} KiB GLB), settled 0.5 s, {method} solver; ticks/s with the body vs none",

@@ -19,7 +19,7 @@ pub struct BodyArgs {
     #[arg(long, conflicts_with = "file")]
     pub mannequin: bool,
     /// The mannequin's meshing cell, m (8 mm: ~68k triangles).
-    #[arg(long, default_value_t = 8e-3)]
+    #[arg(long, default_value_t = mannequin::CELL_M)]
     pub mannequin_cell_m: f32,
     /// The distance grid's cell, m.
     #[arg(long, default_value_t = DEFAULT_CELL_M)]

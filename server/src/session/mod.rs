@@ -284,16 +284,15 @@ impl Session {
         self.time_s += self.params.tick_s() as f64;
         let t_step = Instant::now();
         let mut edits = Vec::new();
-        self.scene.motions = self
-            .collider_ids
-            .iter()
-            .zip(&self.scene.colliders)
-            .map(|(id, c)| {
-                let from = self.moved_from.get(id)?;
-                Motion::between(from, &c.shape)
-            })
-            .collect();
-        self.moved_from.clear();
+        if !self.moved_from.is_empty() {
+            self.scene.motions = self
+                .collider_ids
+                .iter()
+                .zip(&self.scene.colliders)
+                .map(|(id, c)| Motion::between(self.moved_from.get(id)?, &c.shape))
+                .collect();
+            self.moved_from.clear();
+        }
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();
             let scene = &self.scene;

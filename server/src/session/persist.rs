@@ -9,6 +9,11 @@ use crate::store::{FabricSnapshot, Record, SNAPSHOT_VERSION, SessionSnapshot};
 
 use super::*;
 
+/// Whether collider `c` is placed body `b`.
+fn uses(c: &twill_sim::Collider, b: &std::sync::Arc<twill_sim::Body>) -> bool {
+    matches!(&c.shape, twill_sim::Shape::Mesh { body, .. } if std::sync::Arc::ptr_eq(body, b))
+}
+
 impl Session {
     /// The whole session as a snapshot.
     pub(super) fn snapshot(&self) -> SessionSnapshot {
@@ -42,7 +47,14 @@ impl Session {
                 .collect(),
             next_fabric: self.next_fabric,
             moved_from: self.moved_from.clone().into_iter().collect(),
-            bodies: self.bodies.values().cloned().collect(),
+            // A collider's body is saved with the collider; only the others
+            // here (each saved once, its grid rebuilt once on restore).
+            bodies: self
+                .bodies
+                .values()
+                .filter(|b| !self.scene.colliders.iter().any(|c| uses(c, b)))
+                .cloned()
+                .collect(),
         }
     }
 
@@ -81,9 +93,14 @@ impl Session {
         self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
         self.scene.colliders = snap.colliders.iter().map(|c| c.1.clone()).collect();
         self.moved_from = snap.moved_from.into_iter().collect();
+        let placed = self.scene.colliders.iter().filter_map(|c| match &c.shape {
+            twill_sim::Shape::Mesh { body, .. } => Some(body.clone()),
+            _ => None,
+        });
         self.bodies = snap
             .bodies
             .into_iter()
+            .chain(placed)
             .map(|b| (b.name.clone(), b))
             .collect();
         self.next_collider = snap.next_collider;

@@ -91,8 +91,9 @@ pub struct SessionSnapshot {
     /// Colliders moved since the last tick: the shape each had when it
     /// ended (format 3 on).
     pub moved_from: Vec<(u32, Shape)>,
-    /// The bodies colliders may name (format 3 on); each rebuilds its
-    /// distance grid on load.
+    /// The bodies colliders may name that none stands as now (those are
+    /// saved with their colliders), format 3 on; each rebuilds its distance
+    /// grid on load.
     pub bodies: Vec<std::sync::Arc<twill_sim::Body>>,
 }
 

@@ -14,6 +14,9 @@ use super::mesh::{BodyMesh, BodyResult};
 /// The mannequin's height, m.
 pub const HEIGHT_M: f32 = 1.70;
 
+/// The meshing cell the mannequin is built at (~68.5k triangles).
+pub const CELL_M: f32 = 8e-3;
+
 /// One primitive of the body, in metres.
 #[derive(Clone, Copy, Debug)]
 enum Part {

@@ -135,6 +135,12 @@ impl PartialEq for Body {
     }
 }
 
+/// A body's positions are finite (checked), so equality is reflexive. Being
+/// `Eq` also lets `Arc<Body> == Arc<Body>` answer by pointer first, without
+/// comparing meshes: the Rerun recorder compares each collider with the
+/// one it last logged, every frame.
+impl Eq for Body {}
+
 impl fmt::Debug for Body {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Body")

@@ -12,7 +12,14 @@ use twill_sim::*;
 fn mannequin_body() -> Arc<Body> {
     static BODY: OnceLock<Arc<Body>> = OnceLock::new();
     BODY.get_or_init(|| {
-        Arc::new(Body::new("mannequin", mannequin::mesh(8e-3).unwrap(), DEFAULT_CELL_M).unwrap())
+        Arc::new(
+            Body::new(
+                "mannequin",
+                mannequin::mesh(mannequin::CELL_M).unwrap(),
+                DEFAULT_CELL_M,
+            )
+            .unwrap(),
+        )
     })
     .clone()
 }

@@ -189,14 +189,10 @@ impl Solver for GpuSolver {
         // motion within a tick. A mesh collider is left out (the server
         // refuses one on a GPU session); a moving collider jumps at the
         // tick's start, as every collider did before motion.
-        let keep: Vec<bool> = inputs
-            .colliders
-            .iter()
-            .map(|c| !matches!(c.shape, crate::scene::Shape::Mesh { .. }))
-            .collect();
-        let mut k = keep.iter();
-        inputs.colliders.retain(|_| *k.next().unwrap_or(&true));
         inputs.motions.clear();
+        inputs
+            .colliders
+            .retain(|c| !matches!(c.shape, crate::scene::Shape::Mesh { .. }));
         let has_pins = self.upload_tick(&inputs);
         let submitted = self.submit_tick(&inputs, has_pins);
         let read = self.read_report(&submitted);
