@@ -140,19 +140,22 @@ impl Backend {
         }
     }
 
-    /// A new fabric on this backend (on the CPU once the GPU device is lost).
+    /// A new fabric on this backend (on the CPU once the GPU device is
+    /// lost, and in a scene that places a body: the WGSL passes do not
+    /// collide with bodies yet).
     pub fn solver(
         &self,
         spec: FabricSpec,
         model: Model,
         params: SimParams,
+        with_bodies: bool,
     ) -> SpecResult<Box<dyn Solver>> {
         // The WGSL passes are the capped solver's; the faithful one is CPU only.
         #[cfg(feature = "gpu")]
         if let Some(gpu) = self
             .gpu
             .as_ref()
-            .filter(|g| !g.is_lost() && params.method == twill_sim::Method::Capped)
+            .filter(|g| !g.is_lost() && params.method == twill_sim::Method::Capped && !with_bodies)
         {
             return Ok(Box::new(twill_sim::GpuSolver::new(
                 Arc::clone(gpu),

@@ -69,6 +69,12 @@ pub mod limits {
     /// Seconds a WebSocket may stay silent (no message, no pong to our
     /// pings, sent every third of it) before it is closed and its slot freed.
     pub const IDLE_TIMEOUT_S: f32 = 60.0;
+    /// Largest body file a client uploads (`PUT …/bodies/{name}`), bytes:
+    /// a 70k-triangle GLB is ~1.3 MB, a 500k-triangle scan as GLB ~10 MB.
+    pub const MAX_BODY_BYTES: u32 = 16 << 20;
+    /// Bodies per session: each holds its mesh and a distance grid of at
+    /// most 16 M samples (~18 MiB for the mannequin at 4 mm).
+    pub const MAX_BODIES_PER_SESSION: u32 = 8;
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -95,6 +101,8 @@ pub struct Limits {
     pub max_connections: u32,
     pub header_read_timeout_s: f32,
     pub idle_timeout_s: f32,
+    pub max_body_bytes: u32,
+    pub max_bodies_per_session: u32,
 }
 
 impl Default for Limits {
@@ -122,6 +130,8 @@ impl Default for Limits {
             max_connections: MAX_CONNECTIONS,
             header_read_timeout_s: HEADER_READ_TIMEOUT_S,
             idle_timeout_s: IDLE_TIMEOUT_S,
+            max_body_bytes: MAX_BODY_BYTES,
+            max_bodies_per_session: MAX_BODIES_PER_SESSION,
         }
     }
 }
@@ -139,6 +149,13 @@ impl Limits {
         }
         if self.inbox_bytes < self.max_message_bytes as usize {
             anyhow::bail!("limits.inbox_bytes must hold one message of limits.max_message_bytes");
+        }
+        let most = (crate::body::MAX_BODY_FILE_BYTES as u64).min(self.inbox_bytes as u64);
+        if u64::from(self.max_body_bytes) > most {
+            anyhow::bail!(
+                "limits.max_body_bytes = {} is over {most} (limits.inbox_bytes, and the body reader's limit)",
+                self.max_body_bytes
+            );
         }
         let colliders = twill_sim::scene::MAX_COLLIDERS as u32;
         if self.max_colliders_per_session > colliders {

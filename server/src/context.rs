@@ -22,7 +22,14 @@ pub struct ServerCtx {
     pub backend: Backend,
     /// The threads every session's solver runs its parallel passes on.
     pub tick_pool: TickPool,
+    /// Bodies being read and gridded now, over the server (uploads take
+    /// one of [`BODY_BUILDS`] permits or are refused as busy: a body's
+    /// grid costs a core for seconds).
+    pub body_builds: Arc<tokio::sync::Semaphore>,
 }
+
+/// Bodies read and gridded at once, over the server.
+pub const BODY_BUILDS: usize = 2;
 
 impl ServerCtx {
     /// With the backend `config.backend` asks for (an error: `gpu` without
@@ -44,6 +51,7 @@ impl ServerCtx {
             metrics,
             config,
             particles: AtomicU64::new(0),
+            body_builds: Arc::new(tokio::sync::Semaphore::new(BODY_BUILDS)),
             shutting_down: AtomicBool::new(false),
             rerun_streams: AtomicU32::new(0),
             backend,

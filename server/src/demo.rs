@@ -19,7 +19,7 @@ pub fn demo_fabric(backend: &Backend, size: usize) -> Result<(Box<dyn Solver>, S
     let cotton = preset("cotton-plain").ok_or_else(|| anyhow::anyhow!("cotton preset missing"))?;
     let spec = FabricSpec::panel(&cotton, size, size, 5e-3)
         .with_placement(Placement::hanging(Vec3::new(-0.16, 1.5, 0.0)));
-    let mut solver = backend.solver(spec, Model::Pair, SimParams::default())?;
+    let mut solver = backend.solver(spec, Model::Pair, SimParams::default(), false)?;
     // Hung along its top edge, like a curtain on a rod.
     solver.pin_edge(Edge::First)?;
     let scene = Scene {

@@ -16,6 +16,7 @@ pub mod context;
 pub mod demo;
 pub mod fault;
 pub mod geometry;
+pub mod gltf_out;
 pub mod metrics;
 pub mod priority;
 pub mod scenario;

@@ -1,56 +1,16 @@
 //! Saved sessions, through the real binary: an edit that was acked survives
 //! `kill -9`, and SIGTERM drains (saves, then closes clients with a reason).
 
-use std::io::{BufRead, BufReader};
+mod support;
+
+use support::*;
+
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result};
 use twill_client::{Body, Client, Command as Cmd, cmd, session_url};
 use twill_proto::v1 as pb;
-
-struct Server {
-    child: Child,
-    addr: String,
-}
-
-fn serve(state: &Path) -> Result<Server> {
-    serve_with(
-        state,
-        &[
-            "--demo-size",
-            "16",
-            "--editor-token",
-            "ed",
-            "--viewer-token",
-            "vi",
-        ],
-    )
-}
-
-fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_twill"));
-    c.args(["serve", "--addr", "127.0.0.1:0"])
-        .args(args)
-        .arg("--state-dir")
-        .arg(state)
-        .env("TWILL_LOG", "warn");
-    spawn(&mut c)
-}
-
-/// Starts `command` (a `twill serve`) and waits for its first line, the
-/// address it listens on.
-fn spawn(command: &mut Command) -> Result<Server> {
-    let mut child = command.stdout(Stdio::piped()).spawn()?;
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let first = lines.next().context("no output")??;
-    let addr = first
-        .strip_prefix("twill listening on http://")
-        .context("first line")?
-        .to_owned();
-    std::thread::spawn(move || for _ in lines {});
-    Ok(Server { child, addr })
-}
 
 /// `twill serve` of the demo (16², tokens `ed` and `vi`) with `config`.
 fn twill(state: &Path, config: &Path) -> Command {
@@ -63,12 +23,6 @@ fn twill(state: &Path, config: &Path) -> Command {
         .arg(state)
         .env("TWILL_LOG", "error");
     c
-}
-
-fn state_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("twill-persist-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -205,21 +159,6 @@ async fn sigterm_saves_the_session_and_closes_clients_with_a_reason() -> Result<
     Ok(())
 }
 
-fn http(addr: &str, request: &str) -> Result<(u16, String)> {
-    use std::io::{Read, Write};
-    let mut s = std::net::TcpStream::connect(addr)?;
-    s.write_all(request.as_bytes())?;
-    let mut out = String::new();
-    s.read_to_string(&mut out)?;
-    let status = out.split_whitespace().nth(1).context("status")?.parse()?;
-    Ok((
-        status,
-        out.split_once("\r\n\r\n")
-            .map(|(_, b)| b.to_owned())
-            .unwrap_or_default(),
-    ))
-}
-
 fn post_session(addr: &str, admin: &str, body: &str) -> Result<(u16, String)> {
     http(
         addr,
@@ -332,12 +271,6 @@ async fn pins_after_restart(addr: &str) -> Result<Vec<(u32, u32, u32)>> {
     let c = Client::connect(&session_url(addr, "demo", "ed", "check")).await?;
     let f = &c.welcome.fabrics[0];
     Ok(f.pins.iter().map(|p| (p.pin_id, p.s, p.t)).collect())
-}
-
-fn kill(mut s: Server) -> Result<()> {
-    s.child.kill()?;
-    s.child.wait()?;
-    Ok(())
 }
 
 /// Regression: the restart kept a torn record at the journal's end and

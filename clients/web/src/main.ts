@@ -31,6 +31,7 @@ async function main() {
     return;
   }
   const view = new View($("view") as HTMLCanvasElement);
+  view.bodyUrl = (body) => `/v1/sessions/${encodeURIComponent(sessionName)}/bodies/${encodeURIComponent(body)}?token=${encodeURIComponent(token)}`;
   const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/v1/sessions/${encodeURIComponent(sessionName)}/ws?token=${encodeURIComponent(token)}&name=${encodeURIComponent(name)}`;
   let s: Session;
   try {

@@ -43,6 +43,8 @@ export const hooks = {
   tornLinks: (): { weft: number[]; warp: number[] } => ({ weft: [], warp: [] }),
   setScale: (_s: Scale) => {},
   zoom: (_keep: number) => {},
+  /** The bodies drawn now (colliders placing them, their meshes loaded). */
+  bodies: (): { name: string; triangles: number }[] => [],
 };
 
 /** The joined session as the page's parts use it. */

@@ -30,8 +30,12 @@ export function installPanels(page: Page) {
   s.handlers.event = (e: Event) => {
     const who = e.clientName || `client ${e.clientId}`;
     let what = "";
-    if (e.what.case === "command") what = e.what.value.command.case ?? "command";
-    else if (e.what.case === "joined") what = "joined";
+    if (e.what.case === "command") {
+      const c = e.what.value.command;
+      what = c.case ?? "command";
+      // A body uploaded again under its name: its mesh is fetched anew.
+      if (c.case === "addBody") view.forgetBody(c.value.name);
+    } else if (e.what.case === "joined") what = "joined";
     else if (e.what.case === "left") what = "left";
     hooks.events.push(`${who}:${what}`);
     log(`${who}: ${what}`, "ev");

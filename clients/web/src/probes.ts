@@ -27,6 +27,7 @@ export function installProbes({ s, view, firstFabric }: Page) {
     return f ? { weft: sorted(f.tornWeft), warp: sorted(f.tornWarp) } : { weft: [], warp: [] };
   };
   hooks.zoom = (keep) => view.zoom(keep);
+  hooks.bodies = () => view.drawnBodies();
   hooks.screenOf = (ps, pt) => {
     const f = firstFabric();
     if (!f?.positions) return null;

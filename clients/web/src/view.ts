@@ -1,10 +1,12 @@
 // The 3D view: three.js scene, camera, and the fabric drawn from particle
 // states — a lit panel mesh through the pair midpoints (panel scale) or a
 // line per yarn through its particles (yarn scale) — with torn links,
-// pins, colliders and a ground grid.
+// pins, colliders (bodies as shaded meshes, fetched once as GLB from the
+// server) and a ground grid.
 
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import type { ColliderState, Draft } from "./net";
 import { FabricState, GeometryState } from "./net";
 
@@ -210,6 +212,11 @@ export class View {
   private pins = new THREE.Group();
   private colliders = new THREE.Group();
   private colliderKey = "";
+  /** Body meshes by name, each fetched once (`GET …/bodies/{name}`). */
+  private bodies = new Map<string, Promise<THREE.BufferGeometry | null>>();
+  private bodyMaterial = new THREE.MeshStandardMaterial({ color: 0xcdbeaf, roughness: 0.75, metalness: 0 });
+  /** Where body `name`'s GLB is; null: bodies are not drawn. */
+  bodyUrl: ((name: string) => string) | null = null;
   scale: Scale = "panel";
   private framed = false;
 
@@ -314,6 +321,17 @@ export class View {
         mesh = new THREE.Mesh(new THREE.CapsuleGeometry(sh.value.radius, a.distanceTo(b), 8, 16), mat);
         mesh.position.copy(a).add(b).multiplyScalar(0.5);
         mesh.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
+      } else if (sh.case === "mesh") {
+        const placed = new THREE.Group();
+        const t = sh.value.translation;
+        const r = sh.value.rotation;
+        placed.position.set(t?.x ?? 0, t?.y ?? 0, t?.z ?? 0);
+        if (r) placed.quaternion.set(r.x, r.y, r.z, r.w);
+        placed.name = `body-${sh.value.body}`;
+        void this.body(sh.value.body).then((g) => {
+          if (g) placed.add(new THREE.Mesh(g, this.bodyMaterial));
+        });
+        mesh = placed;
       } else if (sh.case === "plane") {
         const n = new THREE.Vector3(sh.value.normal?.x, sh.value.normal?.y, sh.value.normal?.z).normalize();
         mesh = new THREE.Mesh(new THREE.PlaneGeometry(3, 3), new THREE.MeshStandardMaterial({ color: 0x7aa2d6, transparent: true, opacity: 0.2, side: THREE.DoubleSide }));
@@ -322,6 +340,44 @@ export class View {
       }
       if (mesh) this.colliders.add(mesh);
     }
+  }
+
+  /** Body `name`'s mesh, fetched on first use; null if it does not load. */
+  private body(name: string): Promise<THREE.BufferGeometry | null> {
+    let got = this.bodies.get(name);
+    if (!got) {
+      const url = this.bodyUrl?.(name);
+      got = url
+        ? new GLTFLoader().loadAsync(url).then((gltf) => {
+            let g: THREE.BufferGeometry | null = null;
+            gltf.scene.traverse((o) => {
+              if (!g && o instanceof THREE.Mesh) g = o.geometry as THREE.BufferGeometry;
+            });
+            return g;
+          }, () => null)
+        : Promise.resolve(null);
+      this.bodies.set(name, got);
+    }
+    return got;
+  }
+
+  /** Body `name` changed (uploaded again): fetched anew when next drawn. */
+  forgetBody(name: string) {
+    this.bodies.delete(name);
+    this.colliderKey = "";
+  }
+
+  /** The bodies drawn now: name and triangles. */
+  drawnBodies(): { name: string; triangles: number }[] {
+    const out: { name: string; triangles: number }[] = [];
+    for (const c of this.colliders.children) {
+      const m = c.children[0];
+      if (c.name.startsWith("body-") && m instanceof THREE.Mesh) {
+        const g = m.geometry as THREE.BufferGeometry;
+        out.push({ name: c.name.slice(5), triangles: (g.index?.count ?? 0) / 3 });
+      }
+    }
+    return out;
   }
 
   /** Moves the camera toward its target, keeping `keep` of the distance. */

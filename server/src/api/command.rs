@@ -131,6 +131,16 @@ pub enum Command {
     },
     AttachRerun(RerunAttach),
     DetachRerun,
+    AddBody(BodyUpload),
+    RemoveBody(String),
+}
+
+/// A body file read, repaired and gridded (see `api/body.rs`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyUpload {
+    pub body: std::sync::Arc<twill_sim::Body>,
+    /// The repairs made, for the Ack.
+    pub warnings: Vec<String>,
 }
 
 /// Where `AttachRerun` sends the stream, as the client named it (the session
@@ -158,6 +168,7 @@ impl Command {
                 edit: WeaveEdit::Replace { warnings, .. },
                 ..
             } => warnings.clone(),
+            Command::AddBody(b) => b.warnings.clone(),
             _ => Vec::new(),
         }
     }

@@ -8,9 +8,11 @@
 //! - `error.rs`: [`ApiError`], naming the field of every refusal;
 //! - `command.rs`: [`Command`] and its parts;
 //! - `validate.rs`: [`validate`], one message to one command;
-//! - `fields.rs`, `fabric.rs`, `scene.rs`: the readers it uses;
+//! - `fields.rs`, `fabric.rs`, `scene.rs`, `body.rs`: the readers it uses
+//!   (`body.rs` reads and grids an uploaded body: the one costly check);
 //! - `convert.rs`: simulation → wire.
 
+mod body;
 mod command;
 mod convert;
 mod error;
@@ -24,9 +26,10 @@ mod validate;
 use prost::Message;
 use twill_proto::v1 as pb;
 
+pub use body::{BODY_CELL_RANGE, body_info, body_name, without_body_data};
 pub use command::{
-    ColliderSpec, Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach, RerunWhere,
-    WeaveEdit, viewer_may_send,
+    BodyUpload, ColliderSpec, Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach,
+    RerunWhere, WeaveEdit, viewer_may_send,
 };
 pub use convert::{
     collider_to_proto, draft_to_proto, encode, link_indices, links_from_indices, pin_which,

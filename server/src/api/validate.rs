@@ -301,6 +301,8 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
         },
         Pb::AttachRerun(c) => Command::AttachRerun(attach_rerun(c)?),
         Pb::DetachRerun(_) => Command::DetachRerun,
+        Pb::AddBody(c) => super::body::add_body(c)?,
+        Pb::RemoveBody(c) => super::body::remove_body(c)?,
     })
 }
 

@@ -8,7 +8,6 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use twill_sim::body::{Body, BodyMesh, DEFAULT_CELL_M, mannequin};
-use twill_sim::tessellate::{Geometry, TriangleMesh};
 
 #[derive(Args)]
 pub struct BodyArgs {
@@ -102,32 +101,19 @@ pub fn run(args: BodyArgs) -> Result<()> {
 
 /// twill's mannequin meshed at `cell_m`, as GLB bytes.
 pub fn mannequin_glb(cell_m: f32) -> Result<Vec<u8>> {
-    super::export::glb(&geometry(&mannequin::mesh(cell_m)?))
+    twill_server::gltf_out::body_glb(&mannequin::mesh(cell_m)?)
 }
 
 /// `mesh` as a .glb (the exporter's writer: normals, a skin tone) or .obj.
 fn write(mesh: &BodyMesh, out: &std::path::Path) -> Result<()> {
     let bytes = match out.extension().and_then(|e| e.to_str()) {
-        Some("glb") => super::export::glb(&geometry(mesh))?,
-        Some("obj") => super::export::obj(&geometry(mesh)).into_bytes(),
+        Some("glb") => twill_server::gltf_out::body_glb(mesh)?,
+        Some("obj") => {
+            super::export::obj(&twill_server::gltf_out::body_geometry(mesh)).into_bytes()
+        }
         _ => bail!("{}: write .glb or .obj", out.display()),
     };
     std::fs::write(out, bytes).with_context(|| format!("writing {}", out.display()))
-}
-
-/// `mesh` as the exporter's triangle geometry: normals, a skin tone.
-pub fn geometry(mesh: &BodyMesh) -> Geometry {
-    let n = mesh.positions.len();
-    Geometry {
-        triangles: TriangleMesh {
-            positions: mesh.positions.iter().map(|p| p.to_array()).collect(),
-            normals: mesh.vertex_normals().iter().map(|v| v.to_array()).collect(),
-            colors: vec![[205, 190, 175, 255]; n],
-            uvs: vec![[0.0, 0.0]; n],
-            indices: mesh.triangles.iter().flatten().copied().collect(),
-        },
-        lines: Default::default(),
-    }
 }
 
 #[cfg(test)]

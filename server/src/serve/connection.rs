@@ -224,9 +224,30 @@ impl Reader {
             );
             return self.refuse(e, seq);
         }
-        let (msg, checked) = if bytes.len() > HEAVY_MESSAGE_BYTES {
+        // A body is read and gridded under one of the server's permits
+        // (seconds of a core, whatever the message's size).
+        let permit = if matches!(msg.command, Some(pb::client_message::Command::AddBody(_))) {
+            match self.ctx.body_builds.clone().try_acquire_owned() {
+                Ok(p) => Some(p),
+                Err(_) => {
+                    let e = ApiError::new(
+                        ErrorCode::RateLimited,
+                        "add_body",
+                        format!(
+                            "{} bodies are being read on this server now; send it again shortly",
+                            crate::context::BODY_BUILDS
+                        ),
+                    );
+                    return self.refuse(e, seq);
+                }
+            }
+        } else {
+            None
+        };
+        let (msg, checked) = if bytes.len() > HEAVY_MESSAGE_BYTES || permit.is_some() {
             match tokio::task::spawn_blocking(move || {
                 let checked = api::validate(&msg);
+                drop(permit);
                 (msg, checked)
             })
             .await

@@ -2,11 +2,13 @@
 //!
 //! Routes: `GET /healthz`, `GET /metrics` (Prometheus text), `GET /v1/sessions`
 //! (JSON: names and client counts), `GET /v1/sessions/{session}/ws` (the API;
-//! see `proto/twill/v1/twill.proto` for the handshake) and `GET /` (the
-//! browser viewer's landing page).
+//! see `proto/twill/v1/twill.proto` for the handshake), `PUT` and `GET
+//! /v1/sessions/{session}/bodies/{name}` (a body file up, its mesh down as
+//! GLB) and `GET /` (the browser viewer's landing page).
 //!
 //! - `routes.rs`: the plain HTTP routes (health, metrics, session list and
 //!   creation, the landing page);
+//! - `bodies.rs`: body uploads and downloads;
 //! - `ws.rs`: the WebSocket handshake (session, origin, token → role, room);
 //! - `listen.rs`: the accept loop (connection cap, header timeout, the
 //!   peer's address);
@@ -14,6 +16,7 @@
 //! - `connection.rs`: one client's connection, its reader (size, rate
 //!   limit, decode, validate, role) and writer (control first, then frames).
 
+mod bodies;
 mod connection;
 mod listen;
 mod rate;
@@ -262,7 +265,14 @@ pub async fn start(config: Config) -> Result<Running> {
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics))
         .route("/v1/sessions", get(sessions).post(create_session))
-        .route("/v1/sessions/{session}/ws", get(ws));
+        .route("/v1/sessions/{session}/ws", get(ws))
+        .route(
+            "/v1/sessions/{session}/bodies/{name}",
+            get(bodies::get_body)
+                .put(bodies::put_body)
+                // The handler reads the body up to `limits.max_body_bytes`.
+                .layer(axum::extract::DefaultBodyLimit::disable()),
+        );
     let web_root = &ctx.config.web_root;
     let router = if web_root.join("index.html").is_file() {
         router.fallback_service(tower_http::services::ServeDir::new(web_root))

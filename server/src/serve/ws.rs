@@ -123,7 +123,7 @@ pub(super) async fn ws(
 /// holds one of its tokens: the token is checked against the session's
 /// saved tokens first (nothing is restored for a client without one), and
 /// the reading and replaying run off the async runtime.
-async fn restore_for(
+pub(super) async fn restore_for(
     app: &Arc<App>,
     session: &str,
     token: Option<String>,

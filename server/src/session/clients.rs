@@ -151,8 +151,11 @@ impl Session {
                 max_colliders_per_session: l.max_colliders_per_session,
                 max_draft_cells: l.max_draft_cells,
                 idle_timeout_s: l.idle_timeout_s,
+                max_body_bytes: l.max_body_bytes,
+                max_bodies_per_session: l.max_bodies_per_session,
             }),
             server_version: env!("CARGO_PKG_VERSION").to_owned(),
+            bodies: self.bodies.values().map(|b| api::body_info(b)).collect(),
         }
     }
 

@@ -31,6 +31,7 @@ pub struct SessionHandle {
     clients: Arc<AtomicU32>,
     next_client: AtomicU32,
     thread: Mutex<Option<JoinHandle<()>>>,
+    bodies: SharedBodies,
     ctx: Arc<ServerCtx>,
 }
 
@@ -123,12 +124,14 @@ impl SessionHandle {
                     client: SERVER_CLIENT,
                     msg: Box::new(msg),
                     cmd,
+                    reply: None,
                 });
             }
         }
         session.start_configured_rerun();
         let inbox = session.inbox.clone();
         let alive = session.alive.clone();
+        let bodies = session.bodies_out.clone();
         let thread = std::thread::Builder::new()
             .name(format!("session-{name}"))
             .spawn(move || session.run())?;
@@ -144,8 +147,15 @@ impl SessionHandle {
             clients,
             next_client: AtomicU32::new(1),
             thread: Mutex::new(Some(thread)),
+            bodies,
             ctx,
         }))
+    }
+
+    /// Body `name` as the session holds it now.
+    pub fn body(&self, name: &str) -> Option<Arc<twill_sim::Body>> {
+        let bodies = self.bodies.lock().unwrap_or_else(|e| e.into_inner());
+        bodies.get(name).cloned()
     }
 
     /// The role a token grants in this session.
@@ -232,6 +242,31 @@ impl SessionHandle {
         cmd: Command,
         bytes: usize,
     ) -> ApiResult<()> {
+        self.command_to(client, msg, cmd, bytes, None)
+    }
+
+    /// [`SessionHandle::command`] from no joined client (an HTTP request):
+    /// its Ack or Error comes back on the receiver.
+    pub fn command_replying(
+        &self,
+        msg: pb::ClientMessage,
+        cmd: Command,
+        bytes: usize,
+    ) -> ApiResult<tokio::sync::oneshot::Receiver<pb::server_message::Body>> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let client = self.next_client.fetch_add(1, Ordering::SeqCst);
+        self.command_to(client, msg, cmd, bytes, Some(tx))?;
+        Ok(rx)
+    }
+
+    fn command_to(
+        &self,
+        client: ClientId,
+        msg: pb::ClientMessage,
+        cmd: Command,
+        bytes: usize,
+        reply: Option<Reply>,
+    ) -> ApiResult<()> {
         let max = self.ctx.config.limits.inbox_bytes;
         if self.inbox.fetch_add(bytes, Ordering::SeqCst) + bytes > max {
             self.inbox.fetch_sub(bytes, Ordering::SeqCst);
@@ -249,6 +284,7 @@ impl SessionHandle {
             msg: Box::new(msg),
             cmd,
             bytes,
+            reply,
         });
         Ok(())
     }

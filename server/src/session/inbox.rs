@@ -6,10 +6,16 @@ use std::collections::HashMap;
 
 use twill_proto::v1 as pb;
 
-use crate::api::{ApiError, ApiResult, Command};
+use crate::api::{self, ApiError, ApiResult, Command};
 use pb::ErrorCode;
 
 use super::*;
+
+/// Who hears how a command went.
+struct Answer {
+    client: ClientId,
+    reply: Option<Reply>,
+}
 
 impl Session {
     pub(super) fn handle(&mut self, m: Inbound) {
@@ -54,10 +60,12 @@ impl Session {
                 msg,
                 cmd,
                 bytes,
+                reply,
             } => {
                 self.inbox
                     .fetch_sub(bytes, std::sync::atomic::Ordering::SeqCst);
-                self.command(client, msg, cmd)
+                let mut answer = Answer { client, reply };
+                self.command(&mut answer, msg, cmd)
             }
         }
     }
@@ -65,7 +73,8 @@ impl Session {
     /// One command: journaled (written and synced) before it is applied,
     /// so an ack means saved; a command whose record cannot be written is
     /// refused and nothing of it happens.
-    fn command(&mut self, client: ClientId, msg: Box<pb::ClientMessage>, cmd: Command) {
+    fn command(&mut self, to: &mut Answer, msg: Box<pb::ClientMessage>, cmd: Command) {
+        let client = to.client;
         let shared = cmd.is_shared();
         let warnings = cmd.warnings();
         let journaled = cmd.is_journaled() && self.store.is_some();
@@ -75,11 +84,11 @@ impl Session {
         if let Command::Cut { fabric, .. } = &cmd
             && let Err(e) = self.spend_on_cut(*fabric)
         {
-            self.refuse(client, msg.seq, &e);
+            self.refuse(to, msg.seq, &e);
             return;
         }
         if journaled && let Err(e) = self.journal(client, &msg) {
-            self.refuse(client, msg.seq, &e);
+            self.refuse(to, msg.seq, &e);
             return;
         }
         let applied = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -104,7 +113,7 @@ impl Session {
                         failure::panic_message(&*panic)
                     ),
                 );
-                self.refuse(client, msg.seq, &e);
+                self.refuse(to, msg.seq, &e);
                 std::panic::resume_unwind(panic);
             }
         };
@@ -117,7 +126,7 @@ impl Session {
                     outcome: outcome.clone(),
                     warnings,
                 };
-                self.send_to(client, encode(pb::server_message::Body::Ack(ack)));
+                self.answer(to, pb::server_message::Body::Ack(ack));
                 if shared {
                     let name = self
                         .clients
@@ -127,7 +136,7 @@ impl Session {
                         client_id: client,
                         client_name: name,
                         tick,
-                        what: Some(pb::event::What::Command(*msg)),
+                        what: Some(pb::event::What::Command(api::without_body_data(*msg))),
                         outcome,
                     };
                     self.broadcast(Some(client), encode(pb::server_message::Body::Event(ev)));
@@ -137,18 +146,24 @@ impl Session {
                 if journaled {
                     self.journal_refusal(client);
                 }
-                self.refuse(client, msg.seq, &e);
+                self.refuse(to, msg.seq, &e);
             }
         }
     }
 
     /// A command refused: counted, and the sender told why.
-    fn refuse(&mut self, client: ClientId, seq: u32, e: &ApiError) {
+    fn refuse(&mut self, to: &mut Answer, seq: u32, e: &ApiError) {
         self.ctx.metrics.commands_rejected.inc();
-        self.send_to(
-            client,
-            encode(pb::server_message::Body::Error(e.to_proto(seq))),
-        );
+        self.answer(to, pb::server_message::Body::Error(e.to_proto(seq)));
+    }
+
+    /// A command's Ack or Error, to its HTTP request or its client.
+    fn answer(&mut self, to: &mut Answer, body: pb::server_message::Body) {
+        match to.reply.take() {
+            // The request may have gone (its client hung up): moot.
+            Some(reply) => drop(reply.send(body)),
+            None => self.send_to(to.client, encode(body)),
+        }
     }
 
     /// Writes a command's record ahead of applying it.

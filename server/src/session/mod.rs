@@ -48,7 +48,9 @@ use crate::store::Store;
 pub use crate::context::ServerCtx;
 pub use handle::SessionHandle;
 pub use offline::Offline;
-pub use queues::{ClientLink, ControlRx, ControlTx, FrameQueue, Inbound, Outgoing, control_queue};
+pub use queues::{
+    ClientLink, ControlRx, ControlTx, FrameQueue, Inbound, Outgoing, Reply, control_queue,
+};
 
 use crate::api::{encode, link_indices, pin_which, vec3_to_proto};
 use budget::ParticleBudget;
@@ -89,6 +91,8 @@ struct Session {
     moved_from: BTreeMap<u32, Shape>,
     /// Bodies colliders may name (`ColliderSpec::Body`), by name.
     bodies: BTreeMap<String, Arc<twill_sim::Body>>,
+    /// A copy of `bodies` the HTTP side reads (`GET …/bodies/{name}`).
+    bodies_out: SharedBodies,
     next_collider: u32,
     fabrics: BTreeMap<u32, SessionFabric>,
     next_fabric: u32,
@@ -106,6 +110,9 @@ struct Session {
     /// Cleared when the session thread stops after a failure.
     alive: Arc<std::sync::atomic::AtomicBool>,
 }
+
+/// A session's bodies by name, as the HTTP side sees them.
+pub type SharedBodies = Arc<std::sync::Mutex<BTreeMap<String, Arc<twill_sim::Body>>>>;
 
 impl Session {
     fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
@@ -142,6 +149,7 @@ impl Session {
             collider_ids: Vec::new(),
             moved_from: BTreeMap::new(),
             bodies: BTreeMap::new(),
+            bodies_out: SharedBodies::default(),
             next_collider: 1,
             fabrics: BTreeMap::new(),
             next_fabric: 1,

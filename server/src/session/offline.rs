@@ -53,7 +53,7 @@ impl Offline {
 
     /// A body the commands may place by name.
     pub fn add_body(&mut self, body: twill_sim::Body) -> ApiResult<()> {
-        self.session.add_body(body)
+        self.session.add_body(Arc::new(body))
     }
 
     /// The mesh colliders standing now: body name, mesh, placement.

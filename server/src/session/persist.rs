@@ -103,6 +103,7 @@ impl Session {
             .chain(placed)
             .map(|b| (b.name.clone(), b))
             .collect();
+        self.publish_bodies();
         self.next_collider = snap.next_collider;
         self.next_fabric = snap.next_fabric;
         self.time_s = snap
@@ -111,11 +112,17 @@ impl Session {
             .map_or(snap.tick as f64 * snap.params.tick_s() as f64, |f| {
                 f.state.time_s
             });
+        let with_bodies = self.places_bodies();
         for f in snap.fabrics {
             let mut solver = self
                 .ctx
                 .backend
-                .solver(f.state.spec.clone(), f.state.model, f.state.params)
+                .solver(
+                    f.state.spec.clone(),
+                    f.state.model,
+                    f.state.params,
+                    with_bodies,
+                )
                 .map_err(|e| format!("fabric {}: {e}", f.id))?;
             solver
                 .load(&f.state)
@@ -192,6 +199,7 @@ mod tests {
             client: SERVER_CLIENT,
             msg: Box::new(msg),
             cmd,
+            reply: None,
         });
     }
 
@@ -372,8 +380,10 @@ mod tests {
             err.message
         );
         let mesh = twill_sim::body::mannequin::mesh(20e-3).unwrap();
-        ran.add_body(twill_sim::Body::new("mannequin", mesh, 10e-3).unwrap())
-            .unwrap();
+        ran.add_body(Arc::new(
+            twill_sim::Body::new("mannequin", mesh, 10e-3).unwrap(),
+        ))
+        .unwrap();
         ran.apply(SERVER_CLIENT, place("mannequin")).unwrap();
         // In use: not replaced under its collider.
         let again = twill_sim::Body::new(
@@ -382,7 +392,7 @@ mod tests {
             10e-3,
         )
         .unwrap();
-        assert!(ran.add_body(again).is_err());
+        assert!(ran.add_body(Arc::new(again)).is_err());
         ran.save();
         for _ in 0..5 {
             ran.step();

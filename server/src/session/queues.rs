@@ -185,5 +185,11 @@ pub enum Inbound {
         /// Its size on the wire, counted against `limits.inbox_bytes`
         /// until the session takes it.
         bytes: usize,
+        /// Where its Ack or Error goes, when not to a joined client (an
+        /// HTTP request's).
+        reply: Option<Reply>,
     },
 }
+
+/// The answer to one command sent over HTTP: its Ack or Error.
+pub type Reply = tokio::sync::oneshot::Sender<pb::server_message::Body>;

@@ -50,7 +50,7 @@ impl Session {
         let mut solver = self
             .ctx
             .backend
-            .solver(c.spec, c.model, self.params)
+            .solver(c.spec, c.model, self.params, self.places_bodies())
             .map_err(ApiError::from)?;
         if let Some(e) = c.pin_edge {
             solver.pin_edge(e)?;

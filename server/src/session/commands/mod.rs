@@ -2,6 +2,7 @@
 //! file per command family. Each returns the outcome the `Ack` carries, or
 //! refuses with nothing changed.
 
+mod bodies;
 mod clock;
 mod fabrics;
 mod links;
@@ -71,6 +72,8 @@ impl Session {
             Command::Unsubscribe { fabrics } => self.unsubscribe(client, fabrics),
             Command::AttachRerun(attach) => self.attach_rerun(attach),
             Command::DetachRerun => self.detach_rerun(),
+            Command::AddBody(upload) => self.upload_body(upload),
+            Command::RemoveBody(name) => self.remove_body(name),
         }
     }
 

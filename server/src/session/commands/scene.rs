@@ -1,8 +1,6 @@
 //! The scene the fabrics share: wind and colliders.
 
-use std::sync::Arc;
-
-use twill_sim::{Body, Collider, Shape, Wind};
+use twill_sim::{Collider, Shape, Wind};
 
 use super::{Applied, outcome};
 use crate::api::{ApiError, ApiResult, ColliderSpec};
@@ -49,24 +47,6 @@ impl Session {
         }
     }
 
-    /// Adds `body` to the session's bodies (replacing one of its name that
-    /// no collider uses).
-    pub(crate) fn add_body(&mut self, body: Body) -> ApiResult<()> {
-        let in_use = self
-            .scene
-            .colliders
-            .iter()
-            .any(|c| matches!(&c.shape, Shape::Mesh { body: b, .. } if b.name == body.name));
-        if in_use {
-            return Err(ApiError::invalid(
-                "body",
-                format!("body {:?} is a collider now; remove it first", body.name),
-            ));
-        }
-        self.bodies.insert(body.name.clone(), Arc::new(body));
-        Ok(())
-    }
-
     pub(super) fn add_collider(&mut self, spec: ColliderSpec) -> Applied {
         let c = self.resolve(spec, "add_collider.collider")?;
         let max = self.ctx.config.limits.max_colliders_per_session as usize;
@@ -79,6 +59,7 @@ impl Session {
                 ),
             ));
         }
+        self.bodies_to_cpu(&c)?;
         let id = self.next_collider;
         self.next_collider += 1;
         self.collider_ids.push(id);
@@ -92,6 +73,7 @@ impl Session {
     pub(super) fn move_collider(&mut self, id: u32, spec: ColliderSpec) -> Applied {
         let i = self.collider_index(id, "move_collider.collider_id")?;
         let c = self.resolve(spec, "move_collider.collider")?;
+        self.bodies_to_cpu(&c)?;
         let before = std::mem::replace(&mut self.scene.colliders[i], c);
         // Moved twice before a tick: it moves from where the last tick left it.
         self.moved_from.entry(id).or_insert(before.shape);
