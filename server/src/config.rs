@@ -233,6 +233,9 @@ pub struct DemoConfig {
     /// Tokens; unset: random ones, printed at start.
     pub viewer_token: Option<String>,
     pub editor_token: Option<String>,
+    /// A scenario file (`server/scenarios/`) the demo session runs instead
+    /// of the curtain: its bodies, and its commands at their times.
+    pub scenario: Option<PathBuf>,
 }
 
 impl Default for DemoConfig {
@@ -242,6 +245,7 @@ impl Default for DemoConfig {
             size: 64,
             viewer_token: None,
             editor_token: None,
+            scenario: None,
         }
     }
 }
@@ -373,6 +377,10 @@ pub struct ServeArgs {
     /// Weave points per side of the demo fabric [default 64].
     #[arg(long, env = "TWILL_DEMO_SIZE")]
     pub demo_size: Option<u32>,
+    /// A scenario file the demo session runs instead of the curtain (its
+    /// bodies, its commands at their times; its solver unless --solver).
+    #[arg(long, env = "TWILL_DEMO_SCENARIO")]
+    pub demo_scenario: Option<PathBuf>,
     /// Directory of the built browser viewer [default: clients/web/dist].
     #[arg(long, env = "TWILL_WEB_ROOT")]
     pub web_root: Option<PathBuf>,
@@ -452,6 +460,17 @@ impl ServeArgs {
         );
         if let Some(s) = self.demo_size {
             config.demo.size = s;
+        }
+        if self.demo_scenario.is_some() {
+            config.demo.scenario = self.demo_scenario.clone();
+        }
+        if let Some(path) = config
+            .demo
+            .scenario
+            .as_ref()
+            .filter(|_| self.solver.is_none())
+        {
+            config.solver = crate::scenario::Scenario::load(path)?.solver;
         }
         if let Some(w) = &self.web_root {
             config.web_root = w.clone();
@@ -538,6 +557,23 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_demo_scenario_brings_its_solver_unless_one_is_asked_for() {
+        let tryon = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/tryon.toml"));
+        let args = ServeArgs {
+            demo_scenario: Some(tryon),
+            ..Default::default()
+        };
+        let config = args.resolve().unwrap();
+        assert_eq!(config.solver, twill_sim::Method::Faithful);
+        assert!(config.demo.scenario.is_some());
+        let capped = ServeArgs {
+            solver: Some(twill_sim::Method::Capped),
+            ..args
+        };
+        assert_eq!(capped.resolve().unwrap().solver, twill_sim::Method::Capped);
+    }
 
     #[test]
     fn the_solver_method_from_the_file_or_the_flag() {

@@ -83,3 +83,50 @@ pub fn floor() -> pb::Collider {
         friction: 0.6,
     }
 }
+
+/// Commands the server sends a session itself: the message (journaled)
+/// and the command it validated to.
+pub type Setup = Vec<(pb::ClientMessage, crate::api::Command)>;
+
+/// A scenario as the demo session's setup: its bodies as `AddBody`
+/// commands (the repaired mesh as GLB, so a saved demo journals them),
+/// then its commands due before the first tick; and the later commands
+/// with their times, s.
+pub fn scenario_setup(path: &std::path::Path) -> Result<(Setup, Vec<(f64, Setup)>)> {
+    use crate::api::{BodyUpload, Command, validate};
+    let scenario = crate::scenario::Scenario::load(path)?;
+    let mut setup = Setup::new();
+    for body in scenario.load_bodies()? {
+        let msg = pb::ClientMessage {
+            seq: 0,
+            command: Some(pb::client_message::Command::AddBody(pb::AddBody {
+                name: body.name.clone(),
+                data: crate::gltf_out::body_glb(body.mesh())?,
+                cell_m: body.wanted_cell(),
+            })),
+        };
+        let body = std::sync::Arc::new(body);
+        let cmd = Command::AddBody(BodyUpload {
+            body,
+            warnings: Vec::new(),
+        });
+        setup.push((msg, cmd));
+    }
+    let mut later: Vec<(f64, Setup)> = Vec::new();
+    for tick in 0..scenario.ticks() {
+        let due = scenario
+            .due(tick)
+            .map(|(i, c)| {
+                let cmd = validate(&c.message)
+                    .map_err(|e| anyhow::anyhow!("{}: command[{i}]: {e}", path.display()))?;
+                Ok((c.message.clone(), cmd))
+            })
+            .collect::<Result<Setup>>()?;
+        match tick {
+            0 => setup.extend(due),
+            _ if !due.is_empty() => later.push((tick as f64 / scenario.tick_rate_hz as f64, due)),
+            _ => {}
+        }
+    }
+    Ok((setup, later))
+}

@@ -245,3 +245,30 @@ async fn bad_bodies_are_refused_by_name_and_the_session_goes_on() -> Result<()> 
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// `--demo-scenario`: the demo session runs a try-on scenario, its body
+/// added and placed before the first tick (its solver is taken from it:
+/// `config.rs`'s tests).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_demo_session_runs_a_try_on_scenario() -> Result<()> {
+    let dir = state_dir("body-demo");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/tryon.toml");
+    let s = serve_with(&dir, &["--editor-token", "ed", "--demo-scenario", scenario])?;
+    let c = Client::connect(&session_url(&s.addr, "demo", "ed", "fitter")).await?;
+    let w = &c.welcome;
+    assert_eq!(w.bodies.len(), 1, "{:?}", w.bodies);
+    assert_eq!(w.bodies[0].name, "mannequin");
+    assert_eq!(w.fabrics.len(), 1);
+    assert_eq!(w.fabrics[0].warp_count, 96);
+    assert!(
+        w.colliders.iter().any(|c| matches!(
+            &c.collider.as_ref().unwrap().shape,
+            Some(pb::collider::Shape::Mesh(m)) if m.body == "mannequin"
+        )),
+        "{:?}",
+        w.colliders
+    );
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

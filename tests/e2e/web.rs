@@ -10,6 +10,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, ensure};
 use twill_client::{Body, cmd};
 use twill_e2e::*;
+use twill_proto::v1 as pb;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_control_of_the_viewer_reaches_the_server_and_viewers_send_nothing() -> Result<()> {
@@ -32,29 +33,17 @@ async fn every_control_of_the_viewer_reaches_the_server_and_viewers_send_nothing
 
     let shots = root.join("docs/screenshots");
     std::fs::create_dir_all(&shots)?;
-    let http = format!("http://{}", server.addr);
-    let script = root.join("tests/web/viewer.mjs");
-    let out = tokio::task::spawn_blocking(move || {
-        Command::new("node")
-            .arg(&script)
-            .current_dir(script.parent().unwrap())
-            .env("TWILL_HTTP", http)
-            .env("TWILL_EDITOR", EDITOR)
-            .env("TWILL_VIEWER", VIEWER)
-            .env("TWILL_SIZE", "24")
-            .env("TWILL_SHOTS", shots)
-            .output()
-    })
-    .await?
-    .context("running node tests/web/viewer.mjs")?;
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    ensure!(
-        out.status.success(),
-        "viewer.mjs failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
-        .with_context(|| format!("result line in {stdout}"))?;
+    let r = node(
+        &root.join("tests/web/viewer.mjs"),
+        &[
+            ("TWILL_HTTP", format!("http://{}", server.addr)),
+            ("TWILL_EDITOR", EDITOR.into()),
+            ("TWILL_VIEWER", VIEWER.into()),
+            ("TWILL_SIZE", "24".into()),
+            ("TWILL_SHOTS", shots.display().to_string()),
+        ],
+    )
+    .await?;
     let num = |v: &serde_json::Value| v.as_u64().context("a number in the result line");
     let fabric = num(&r["fabric"])? as u32;
     let (s, t) = (
@@ -93,6 +82,79 @@ async fn every_control_of_the_viewer_reaches_the_server_and_viewers_send_nothing
     )
     .await?;
     the_controls_reached_the_server(&server, fabric, &r, &root).await?;
+    server.shutdown().await
+}
+
+/// Runs a browser script of `tests/web` with `env`; the JSON of its last
+/// line.
+async fn node(script: &Path, env: &[(&str, String)]) -> Result<serde_json::Value> {
+    let mut command = Command::new("node");
+    command
+        .arg(script)
+        .current_dir(script.parent().unwrap())
+        .envs(env.iter().map(|(k, v)| (k, v)));
+    let out = tokio::task::spawn_blocking(move || command.output())
+        .await?
+        .with_context(|| format!("running node {}", script.display()))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    ensure!(
+        out.status.success(),
+        "{} failed:\n{stdout}\n{}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .with_context(|| format!("result line in {stdout}"))
+}
+
+/// A body placed in the session is drawn by a viewer's page: its mesh
+/// fetched from the server as GLB, every triangle of it rendered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_placed_body_is_drawn_by_the_viewer() -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let mut config = config();
+    config.limits.idle_timeout_s = 900.0;
+    let server = start(config).await?;
+    let mut c = editor(&server, "tailor").await?;
+    let mesh = twill_sim::body::mannequin::mesh(20e-3)?;
+    let glb = twill_server::gltf_out::body_glb(&mesh)?;
+    c.ok(twill_client::Command::AddBody(pb::AddBody {
+        name: "mannequin".into(),
+        data: glb,
+        cell_m: 0.02,
+    }))
+    .await?;
+    c.ok(twill_client::Command::AddCollider(pb::AddCollider {
+        collider: Some(pb::Collider {
+            shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                body: "mannequin".into(),
+                translation: cmd::v3(0.0, 0.0, -0.6),
+                rotation: None,
+            })),
+            thickness_m: 0.0,
+            friction: 0.5,
+        }),
+    }))
+    .await?;
+    let shots = root.join("docs/screenshots");
+    std::fs::create_dir_all(&shots)?;
+    let r = node(
+        &root.join("tests/web/body.mjs"),
+        &[
+            ("TWILL_HTTP", format!("http://{}", server.addr)),
+            ("TWILL_VIEWER", VIEWER.into()),
+            ("TWILL_SHOTS", shots.display().to_string()),
+        ],
+    )
+    .await?;
+    let triangles = mesh.triangles.len() as u64;
+    assert_eq!(r["bodies"][0]["name"], "mannequin", "{r}");
+    assert_eq!(r["bodies"][0]["triangles"].as_u64(), Some(triangles), "{r}");
+    let drawn = r["drawn"]["triangles"].as_u64().unwrap_or(0);
+    assert!(
+        drawn >= triangles,
+        "rendered {drawn} triangles, the body has {triangles}: {r}"
+    );
     server.shutdown().await
 }
 

@@ -6,29 +6,17 @@
 // env: TWILL_HTTP (http://HOST:PORT), TWILL_EDITOR, TWILL_VIEWER, TWILL_SIZE
 // (demo fabric side), TWILL_SHOTS (where to write the screenshots),
 // CHROMIUM (default /usr/bin/chromium).
-import { chromium } from "playwright-core";
+import { launch, open as openPage } from "./browser.mjs";
 import assert from "node:assert/strict";
 import path from "node:path";
 
 const base = process.env.TWILL_HTTP;
 const size = Number(process.env.TWILL_SIZE ?? 24);
 const shots = process.env.TWILL_SHOTS ?? ".";
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
-  // WebGL on the CPU: no GPU on CI machines.
-  args: ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
-});
+const browser = await launch();
 const failures = [];
 
-async function open(token, name) {
-  const ctx = await browser.newContext({ viewport: { width: 1100, height: 760 } });
-  const page = await ctx.newPage();
-  page.on("pageerror", (e) => failures.push(`${name}: ${e.message}`));
-  // Generous: on a 2-core machine each open page renders WebGL in software.
-  await page.goto(`${base}/?token=${token}&name=${name}`, { timeout: 60000 });
-  await page.waitForFunction(() => window.twill && window.twill.frames > 20, null, { timeout: 60000 });
-  return page;
-}
+const open = (token, name) => openPage(browser, base, token, name, failures);
 const hook = (page, fn, arg) => page.evaluate(fn, arg);
 const waitFor = (page, fn, arg) => page.waitForFunction(fn, arg, { timeout: 15000 });
 

@@ -169,6 +169,20 @@ impl Running {
     }
 }
 
+/// A demo scenario's later commands, each at its time (wall clock from
+/// now, the session running at its rate) from the server itself.
+async fn send_later(session: Arc<SessionHandle>, later: Vec<(f64, crate::demo::Setup)>) {
+    let start = tokio::time::Instant::now();
+    for (at_s, commands) in later {
+        tokio::time::sleep_until(start + Duration::from_secs_f64(at_s)).await;
+        for (msg, cmd) in commands {
+            if let Err(e) = session.command(crate::session::SERVER_CLIENT, msg, cmd, 0) {
+                tracing::warn!(session = %session.name, error = %e, "a demo scenario command was not sent");
+            }
+        }
+    }
+}
+
 async fn wait_for_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
@@ -231,13 +245,21 @@ pub async fn start(config: Config) -> Result<Running> {
     });
     let mut demo_tokens = None;
     if ctx.config.demo.enabled {
-        let setup = crate::demo::demo_commands(ctx.config.demo.size)
-            .into_iter()
-            .map(|msg| {
-                let cmd = api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
-                Ok((msg, cmd))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
+        let (setup, later) = match &ctx.config.demo.scenario {
+            Some(path) => crate::demo::scenario_setup(path)
+                .with_context(|| format!("demo scenario {}", path.display()))?,
+            None => {
+                let setup = crate::demo::demo_commands(ctx.config.demo.size)
+                    .into_iter()
+                    .map(|msg| {
+                        let cmd =
+                            api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
+                        Ok((msg, cmd))
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                (setup, Vec::new())
+            }
+        };
         // The demo fabric is there from the first tick (a `serve` stream's
         // late viewer sees it from tick 1).
         match SessionHandle::spawn_with(
@@ -249,6 +271,9 @@ pub async fn start(config: Config) -> Result<Running> {
         ) {
             Ok(session) => {
                 demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
+                if !session.restored {
+                    tokio::spawn(send_later(session.clone(), later));
+                }
                 app.sessions
                     .write()
                     .unwrap_or_else(|e| e.into_inner())

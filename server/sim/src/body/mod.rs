@@ -68,6 +68,11 @@ impl Body {
         })
     }
 
+    /// The grid cell it was asked to build with, m.
+    pub fn wanted_cell(&self) -> f32 {
+        self.wanted_cell
+    }
+
     pub fn mesh(&self) -> &BodyMesh {
         &self.mesh
     }

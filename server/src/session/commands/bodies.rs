@@ -111,3 +111,114 @@ impl Session {
         *self.bodies_out.lock().unwrap_or_else(|e| e.into_inner()) = self.bodies.clone();
     }
 }
+
+#[cfg(all(test, feature = "gpu"))]
+mod tests {
+    use std::sync::mpsc::channel;
+
+    use glam::Vec3;
+
+    use super::*;
+    use crate::backend::{Backend, BackendKind};
+    use crate::config::Config;
+    use crate::session::{SERVER_CLIENT, ServerCtx};
+
+    fn cube() -> Body {
+        let v = (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, (i >> 1 & 1) as f32, (i >> 2 & 1) as f32))
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        let (mesh, _) = twill_sim::body::BodyMesh::new(v, t).unwrap();
+        Body::new("cube", mesh, 0.05).unwrap()
+    }
+
+    fn validated(command: pb::client_message::Command) -> crate::api::Command {
+        let msg = pb::ClientMessage {
+            seq: 1,
+            command: Some(command),
+        };
+        crate::api::validate(&msg).unwrap()
+    }
+
+    /// The WGSL passes do not collide with bodies: placing one moves the
+    /// session's GPU fabrics to the CPU with their state bit for bit, and
+    /// fabrics made after it start there.
+    #[test]
+    fn placing_a_body_moves_gpu_fabrics_to_the_cpu_bit_for_bit() {
+        let backend = match Backend::select(BackendKind::Gpu) {
+            Ok(b) => b,
+            Err(e) if std::env::var_os("TWILL_REQUIRE_GPU").is_none() => {
+                eprintln!("skipped: no GPU backend here ({e:#})");
+                return;
+            }
+            Err(e) => panic!("{e:#}"),
+        };
+        let ctx = ServerCtx::with_backend(Config::default(), backend).unwrap();
+        let (_, rx) = channel();
+        let mut s = Session::new("gpu-bodies", rx, ctx);
+        let create = || {
+            validated(pb::client_message::Command::CreateFabric(
+                small_fabric(),
+            ))
+        };
+        s.apply(SERVER_CLIENT, create()).unwrap();
+        let backend_of =
+            |s: &Session| -> Vec<&str> { s.fabrics.values().map(|f| f.solver.backend()).collect() };
+        assert_eq!(backend_of(&s), ["gpu"]);
+        for _ in 0..5 {
+            s.step();
+        }
+        let bits = |s: &Session| -> Vec<u32> {
+            let p = s.fabrics.values().next().unwrap().solver.particles();
+            (p.weft.iter().chain(&p.warp))
+                .flat_map(|v| v.to_array())
+                .map(f32::to_bits)
+                .collect()
+        };
+        let before = bits(&s);
+        s.add_body(Arc::new(cube())).unwrap();
+        let place = pb::client_message::Command::AddCollider(pb::AddCollider {
+            collider: Some(pb::Collider {
+                shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                    body: "cube".into(),
+                    translation: Some(pb::Vec3 {
+                        x: 5.0,
+                        y: 0.0,
+                        z: 0.0,
+                    }),
+                    rotation: None,
+                })),
+                thickness_m: 0.0,
+                friction: 0.5,
+            }),
+        });
+        s.apply(SERVER_CLIENT, validated(place)).unwrap();
+        assert_eq!(backend_of(&s), ["cpu"]);
+        assert_eq!(bits(&s), before);
+        s.apply(SERVER_CLIENT, create()).unwrap();
+        assert_eq!(backend_of(&s), ["cpu", "cpu"]);
+        s.step();
+    }
+
+    fn small_fabric() -> pb::CreateFabric {
+        pb::CreateFabric {
+            warp_count: 16,
+            weft_count: 16,
+            pin_edge: pb::Edge::Top as i32,
+            ..Default::default()
+        }
+    }
+}
