@@ -81,6 +81,9 @@ pub enum CommandError {
     CutTooCostly { max_work: u64 },
     #[error("state does not fit this fabric: {0}")]
     StateMismatch(String),
+    /// What this backend does not do (yet).
+    #[error("{0}")]
+    Unsupported(String),
     #[error(transparent)]
     Spec(#[from] SpecError),
 }

@@ -65,6 +65,7 @@ pub mod simd;
 
 pub mod body;
 pub mod connectivity;
+pub mod contact;
 pub mod cut;
 pub mod draft;
 pub mod error;
@@ -82,6 +83,7 @@ pub mod wif;
 
 pub use body::{Body, BodyError, BodyMesh};
 pub use connectivity::{Connectivity, LinkDir, LinkId, Tethers};
+pub use contact::{Contact, Surface};
 pub use cut::Cut;
 pub use draft::{Draft, Rgb, TwillDirection};
 pub use error::{CommandError, CommandResult, SpecError, SpecResult, WifError, WifResult};

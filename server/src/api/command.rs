@@ -38,6 +38,8 @@ pub struct CreateCmd {
     pub model: Model,
     pub spec: FabricSpec,
     pub pin_edge: Option<Edge>,
+    /// Self- and fabric-on-fabric contact, when on.
+    pub contact: Option<super::ContactSpec>,
     /// What reading its weave accepted leniently (for the Ack).
     pub warnings: Vec<String>,
 }
@@ -133,6 +135,10 @@ pub enum Command {
     DetachRerun,
     AddBody(BodyUpload),
     RemoveBody(String),
+    SetContact {
+        fabric: u32,
+        contact: Option<super::ContactSpec>,
+    },
 }
 
 /// A body file read, repaired and gridded (see `api/body.rs`).

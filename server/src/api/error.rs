@@ -76,7 +76,9 @@ impl From<twill_sim::CommandError> for ApiError {
             E::CutTooCostly { .. } => {
                 ApiError::new(ErrorCode::LimitExceeded, "tear.cut.points", message)
             }
-            E::StateMismatch(_) => ApiError::new(ErrorCode::FailedPrecondition, "", message),
+            E::StateMismatch(_) | E::Unsupported(_) => {
+                ApiError::new(ErrorCode::FailedPrecondition, "", message)
+            }
             E::Spec(s) => ApiError::invalid(s.field, s.message),
         }
     }

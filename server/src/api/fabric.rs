@@ -260,6 +260,7 @@ pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
         model,
         spec,
         pin_edge: edge(c.pin_edge, "create_fabric.pin_edge")?,
+        contact: super::contact(c.contact.as_ref(), "create_fabric.contact")?,
         warnings,
     })
 }

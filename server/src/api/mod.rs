@@ -9,11 +9,13 @@
 //! - `command.rs`: [`Command`] and its parts;
 //! - `validate.rs`: [`validate`], one message to one command;
 //! - `fields.rs`, `fabric.rs`, `scene.rs`, `body.rs`: the readers it uses
-//!   (`body.rs` reads and grids an uploaded body: the one costly check);
+//!   (`body.rs` reads and grids an uploaded body: the one costly check;
+//!   `contact.rs` reads contact settings);
 //! - `convert.rs`: simulation → wire.
 
 mod body;
 mod command;
+mod contact;
 mod convert;
 mod error;
 mod fabric;
@@ -31,6 +33,7 @@ pub use command::{
     BodyUpload, ColliderSpec, Command, CreateCmd, GeometrySub, LinkIndices, PinCmd, RerunAttach,
     RerunWhere, WeaveEdit, viewer_may_send,
 };
+pub use contact::{ContactSpec, contact, contact_to_proto};
 pub use convert::{
     collider_to_proto, draft_to_proto, encode, link_indices, links_from_indices, pin_which,
     vec3_to_proto, wind_to_proto,

@@ -303,6 +303,10 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
         Pb::DetachRerun(_) => Command::DetachRerun,
         Pb::AddBody(c) => super::body::add_body(c)?,
         Pb::RemoveBody(c) => super::body::remove_body(c)?,
+        Pb::SetContact(c) => Command::SetContact {
+            fabric: c.fabric_id,
+            contact: super::contact(c.contact.as_ref(), "set_contact.contact")?,
+        },
     })
 }
 

@@ -1,8 +1,9 @@
 //! `twill bench --contact`: a square draped on twill's mannequin (its GLB
 //! read back as an upload would be), ticks per second with the body as a
-//! collider beside the same fabric in the same state with no collider,
-//! measured alternately in one run; and the body's upload-to-first-tick
-//! time (read, repair, BVH and distance grid, one tick).
+//! collider, without and with self-contact, beside the same fabric in the
+//! same state with no collider and no contact, measured alternately in one
+//! run; and the body's upload-to-first-tick time (read, repair, BVH and
+//! distance grid, one tick).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -20,7 +21,7 @@ use super::bench::BenchArgs;
 #[derive(Serialize)]
 struct Row {
     body_triangles: usize,
-    /// Contact between particles (self and fabric on fabric): not built yet.
+    /// Self-contact on (`twill_sim::contact`, its default thickness).
     self_contact: bool,
     method: &'static str,
     size: usize,
@@ -48,27 +49,39 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             glb.len() >> 10
         );
         println!(
-            "{:>6} {:>7} {:>10} {:>10} {:>10} {:>7} {:>14}",
-            "size", "threads", "triangles", "body t/s", "none t/s", "ratio", "upload→tick s"
+            "{:>6} {:>7} {:>10} {:>5} {:>10} {:>10} {:>7} {:>14}",
+            "size",
+            "threads",
+            "triangles",
+            "self",
+            "body t/s",
+            "none t/s",
+            "ratio",
+            "upload→tick s"
         );
     }
     for &size in &args.sizes {
         for &t in threads {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
-            let row = pool.install(|| measure(&glb, size, t, params, method, args.seconds))?;
-            if args.json {
-                println!("{}", serde_json::to_string(&row)?);
-            } else {
-                println!(
-                    "{:>5}² {:>7} {:>10} {:>10.1} {:>10.1} {:>7.2} {:>14.2}",
-                    row.size,
-                    row.threads,
-                    row.body_triangles,
-                    row.ticks_per_s,
-                    row.no_body_ticks_per_s,
-                    row.ratio,
-                    row.upload_to_first_tick_s
-                );
+            for self_contact in [false, true] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
+                let row = pool.install(|| {
+                    measure(&glb, size, t, params, method, args.seconds, self_contact)
+                })?;
+                if args.json {
+                    println!("{}", serde_json::to_string(&row)?);
+                } else {
+                    println!(
+                        "{:>5}² {:>7} {:>10} {:>5} {:>10.1} {:>10.1} {:>7.2} {:>14.2}",
+                        row.size,
+                        row.threads,
+                        row.body_triangles,
+                        if row.self_contact { "on" } else { "off" },
+                        row.ticks_per_s,
+                        row.no_body_ticks_per_s,
+                        row.ratio,
+                        row.upload_to_first_tick_s
+                    );
+                }
             }
         }
     }
@@ -82,6 +95,7 @@ fn measure(
     params: SimParams,
     method: &'static str,
     seconds: f64,
+    self_contact: bool,
 ) -> Result<Row> {
     let extent = 1.2;
     let spacing = extent / (size - 1) as f32;
@@ -93,7 +107,10 @@ fn measure(
         spacing,
     )
     .with_placement(Placement::flat(corner));
+    let contact =
+        self_contact.then(|| twill_sim::Contact::for_fabric(spec.yarn_diameter_m, spacing, true));
     let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
+    solver.set_contact(contact)?;
 
     let t0 = Instant::now();
     let (mesh, _, _) = twill_server::body::read_body(glb)?;
@@ -120,7 +137,11 @@ fn measure(
     let (mut body_s, mut none_s, mut ticks) = (0.0, 0.0, 0u64);
     let start = Instant::now();
     while ticks < 10 || start.elapsed().as_secs_f64() < 2.0 * seconds {
-        for (scene, total) in [(&with_body, &mut body_s), (&none, &mut none_s)] {
+        for (scene, total, contact) in [
+            (&with_body, &mut body_s, contact),
+            (&none, &mut none_s, None),
+        ] {
+            solver.set_contact(contact)?;
             solver.load(&state)?;
             let t = Instant::now();
             for _ in 0..5 {
@@ -133,7 +154,7 @@ fn measure(
     let (with, without) = (ticks as f64 / body_s, ticks as f64 / none_s);
     Ok(Row {
         body_triangles: triangles,
-        self_contact: false,
+        self_contact,
         method,
         size,
         threads,

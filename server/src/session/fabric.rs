@@ -88,6 +88,7 @@ impl SessionFabric {
                 &self.solver.connectivity().broken(),
                 spec.warp_count,
             )),
+            contact: api::contact_to_proto(self.solver.contact()),
         }
     }
 

@@ -301,6 +301,7 @@ impl Session {
                 .collect();
             self.moved_from.clear();
         }
+        self.share_surfaces();
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();
             let scene = &self.scene;

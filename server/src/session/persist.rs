@@ -55,6 +55,9 @@ impl Session {
                 .filter(|b| !self.scene.colliders.iter().any(|c| uses(c, b)))
                 .cloned()
                 .collect(),
+            contact: (self.fabrics.values())
+                .filter_map(|f| Some((f.id, f.solver.contact()?)))
+                .collect(),
         }
     }
 
@@ -113,7 +116,9 @@ impl Session {
                 f.state.time_s
             });
         let with_bodies = self.places_bodies();
+        let contact: BTreeMap<u32, twill_sim::Contact> = snap.contact.into_iter().collect();
         for f in snap.fabrics {
+            let touches = contact.get(&f.id).copied();
             let mut solver = self
                 .ctx
                 .backend
@@ -121,11 +126,14 @@ impl Session {
                     f.state.spec.clone(),
                     f.state.model,
                     f.state.params,
-                    with_bodies,
+                    with_bodies || touches.is_some(),
                 )
                 .map_err(|e| format!("fabric {}: {e}", f.id))?;
             solver
                 .load(&f.state)
+                .map_err(|e| format!("fabric {}: {e}", f.id))?;
+            solver
+                .set_contact(touches)
                 .map_err(|e| format!("fabric {}: {e}", f.id))?;
             let budget =
                 ParticleBudget::restored(&self.ctx, particle_count(solver.spec(), solver.model()));
@@ -408,6 +416,98 @@ mod tests {
             restored.step();
         }
         assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Two fabrics with contact, one dropped on the other on the demo's
+    /// floor: it rests on top, and a restore from a save mid-fall (contact
+    /// in the snapshot, the rest replayed) gives the same bits.
+    #[test]
+    fn fabrics_in_contact_stack_and_restore_to_the_bit() {
+        use pb::client_message::Command as C;
+        let dir = std::env::temp_dir().join(format!("twill-contact-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut ran = session(&dir);
+        ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
+        ran.save();
+        command(
+            &mut ran,
+            C::AddCollider(pb::AddCollider {
+                collider: Some(crate::demo::floor()),
+            }),
+        );
+        let contact = pb::ContactSettings {
+            enabled: true,
+            self_contact: true,
+            ..Default::default()
+        };
+        for (y, n) in [(0.01, 20), (0.03, 14)] {
+            command(
+                &mut ran,
+                C::CreateFabric(pb::CreateFabric {
+                    warp_count: n,
+                    weft_count: n,
+                    spacing_m: 8e-3,
+                    placement: Some(pb::Placement {
+                        kind: pb::PlacementKind::Flat as i32,
+                        origin: Some(crate::api::vec3_to_proto(glam::Vec3::new(-0.07, y, 0.07))),
+                        rotation: None,
+                    }),
+                    contact: Some(contact),
+                    ..Default::default()
+                }),
+            );
+        }
+        assert_eq!(ran.fabrics.len(), 2);
+        let mut at_save = Vec::new();
+        let mut after_save = Vec::new();
+        for tick in 0..90 {
+            if tick == 30 {
+                ran.save();
+                at_save = bits(&ran);
+            }
+            ran.step();
+            if tick == 30 {
+                after_save = bits(&ran);
+            }
+        }
+        let lowest = |s: &Session, id: u32| {
+            let p = s.fabrics[&id].solver.particles();
+            (0..p.m * p.n)
+                .map(|i| p.point(i % p.m, i / p.m).y)
+                .fold(f32::INFINITY, f32::min)
+        };
+        let highest = |s: &Session, id: u32| {
+            let p = s.fabrics[&id].solver.particles();
+            (0..p.m * p.n)
+                .map(|i| p.point(i % p.m, i / p.m).y)
+                .fold(f32::NEG_INFINITY, f32::max)
+        };
+        let ids: Vec<u32> = ran.fabrics.keys().copied().collect();
+        let thickness = ran.fabrics[&ids[1]].solver.contact().unwrap().thickness_m;
+        assert!(
+            lowest(&ran, ids[1]) > highest(&ran, ids[0]) + 0.5 * thickness,
+            "the upper one rests on the lower: {} over {}",
+            lowest(&ran, ids[1]),
+            highest(&ran, ids[0])
+        );
+        let mut restored = session(&dir);
+        ran.store = None;
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        assert_eq!(snap.contact.len(), 2);
+        restored.restore(snap, records).unwrap();
+        assert!(bits(&restored) == at_save, "restored as saved");
+
+        restored.step();
+        assert!(bits(&restored) == after_save, "the tick after the save");
+        while restored.tick < ran.tick {
+            restored.step();
+        }
+        assert!(
+            bits(&restored) == bits(&ran),
+            "restored and ran agree to the bit"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Edge, FabricState, Shape, SimParams, Wind};
 
-pub const SNAPSHOT_VERSION: u32 = 3;
+pub const SNAPSHOT_VERSION: u32 = 4;
 
 const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
 const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
@@ -95,6 +95,8 @@ pub struct SessionSnapshot {
     /// saved with their colliders), format 3 on; each rebuilds its distance
     /// grid on load.
     pub bodies: Vec<std::sync::Arc<twill_sim::Body>>,
+    /// Each fabric's contact, where it is on (format 4 on).
+    pub contact: Vec<(u32, twill_sim::Contact)>,
 }
 
 /// One journaled edit.
@@ -467,6 +469,10 @@ fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
         postcard::from_bytes::<v2::Session>(body)
             .map_err(|e| e.to_string())?
             .into()
+    } else if version == v3::VERSION {
+        postcard::from_bytes::<v3::Session>(body)
+            .map_err(|e| e.to_string())?
+            .into()
     } else {
         postcard::from_bytes(body).map_err(|e| e.to_string())?
     };
@@ -571,3 +577,4 @@ fn read_legacy_journal(raw: &[u8]) -> Vec<Record> {
 mod tests;
 mod v1;
 mod v2;
+mod v3;

@@ -13,6 +13,7 @@ fn root(name: &str) -> PathBuf {
 fn snapshot(tick: u64) -> SessionSnapshot {
     SessionSnapshot {
         moved_from: Vec::new(),
+        contact: Vec::new(),
         bodies: Vec::new(),
         version: SNAPSHOT_VERSION,
         name: "s".into(),
@@ -323,8 +324,8 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
 
 #[test]
 fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
-    // Format 2 is format 3 without the trailing `moved_from` (an empty
-    // list is one zero byte in postcard).
+    // Format 2 is format 4 without the trailing `moved_from`, `bodies` and
+    // `contact` (an empty list is one zero byte in postcard).
     let mut snap = snapshot(42);
     snap.version = 2;
     snap.colliders = vec![(
@@ -335,7 +336,9 @@ fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
         }),
     )];
     let mut bytes = postcard::to_allocvec(&snap).unwrap();
-    assert_eq!(bytes.pop(), Some(0));
+    for _ in 0..3 {
+        assert_eq!(bytes.pop(), Some(0));
+    }
     let bytes = signed(bytes, 5);
     let (read, generation) = read_snapshot(&bytes).unwrap();
     assert_eq!(
@@ -350,6 +353,31 @@ fn a_version_2_snapshot_restores_with_no_collider_in_motion() {
     let bytes = signed(postcard::to_allocvec(&now).unwrap(), 6);
     let (read, _) = read_snapshot(&bytes).unwrap();
     assert_eq!(read.moved_from, now.moved_from);
+}
+
+#[test]
+fn a_version_3_snapshot_restores_with_no_fabric_in_contact() {
+    // Format 3 is format 4 without the trailing `contact`.
+    let mut snap = snapshot(42);
+    snap.version = 3;
+    snap.moved_from = vec![(
+        7,
+        twill_sim::Shape::Sphere {
+            center: glam::Vec3::Y,
+            radius: 0.2,
+        },
+    )];
+    let mut bytes = postcard::to_allocvec(&snap).unwrap();
+    assert_eq!(bytes.pop(), Some(0));
+    let (read, _) = read_snapshot(&signed(bytes, 5)).unwrap();
+    assert_eq!(read.version, SNAPSHOT_VERSION);
+    assert_eq!(read.moved_from, snap.moved_from);
+    assert!(read.contact.is_empty());
+    // And format 4 reads its own contact.
+    let mut now = snapshot(43);
+    now.contact = vec![(3, twill_sim::Contact::for_fabric(2.5e-4, 4e-3, true))];
+    let (read, _) = read_snapshot(&signed(postcard::to_allocvec(&now).unwrap(), 6)).unwrap();
+    assert_eq!(read.contact, now.contact);
 }
 
 /// A snapshot body as the store writes it: generation, checksum, tag.

@@ -47,6 +47,7 @@ impl From<Session> for SessionSnapshot {
             next_fabric: s.next_fabric,
             moved_from: Vec::new(),
             bodies: Vec::new(),
+            contact: Vec::new(),
         }
     }
 }

@@ -173,6 +173,28 @@ pub trait Solver: Send {
 
     /// Advance one tick: `K` substeps in the scene's wind and colliders.
     fn tick(&mut self, scene: &Scene) -> StepReport;
+
+    /// Self- and fabric-on-fabric contact (`crate::contact`), or none.
+    fn set_contact(&mut self, contact: Option<crate::Contact>) -> CommandResult<()> {
+        match contact {
+            None => Ok(()),
+            Some(_) => Err(crate::CommandError::Unsupported(format!(
+                "contact between fabrics runs on the CPU backend only; this fabric is on the {}",
+                self.backend()
+            ))),
+        }
+    }
+    fn contact(&self) -> Option<crate::Contact> {
+        None
+    }
+    /// This fabric as other fabrics touch it now (`fabric`: its id in the
+    /// session), where it has contact.
+    fn contact_surface(&self, _fabric: u32) -> Option<crate::Surface> {
+        None
+    }
+    /// The other fabrics' surfaces for the next ticks (from their
+    /// [`Solver::contact_surface`] as the tick begins).
+    fn set_neighbours(&mut self, _others: Vec<std::sync::Arc<crate::Surface>>) {}
     fn tick_count(&self) -> u64;
 
     fn pin(&mut self, pin: Pin) -> CommandResult<PinId>;

@@ -8,6 +8,7 @@
 //! colliders and moving ones).
 
 mod bodies;
+mod contact;
 mod faithful;
 mod hostile;
 mod lab;

@@ -94,14 +94,10 @@ impl Session {
             return Ok(());
         }
         for f in self.fabrics.values_mut() {
-            if f.solver.backend() == "cpu" {
-                continue;
+            if f.solver.backend() != "cpu" {
+                to_cpu(f)?;
+                tracing::info!(session = %self.name, fabric = f.id, "a body is placed: fabric moved from the GPU to the CPU");
             }
-            let state = f.solver.save();
-            let mut cpu = twill_sim::CpuSolver::new(state.spec.clone(), state.model, state.params)?;
-            cpu.load(&state)?;
-            f.solver = Box::new(cpu);
-            tracing::info!(session = %self.name, fabric = f.id, "a body is placed: fabric moved from the GPU to the CPU");
         }
         Ok(())
     }
@@ -110,6 +106,17 @@ impl Session {
     pub(in crate::session) fn publish_bodies(&self) {
         *self.bodies_out.lock().unwrap_or_else(|e| e.into_inner()) = self.bodies.clone();
     }
+}
+
+/// Moves fabric `f` to the CPU solver, its state bit for bit (`save` and
+/// `load`): what bodies and contact need until the WGSL passes have them.
+pub(in crate::session) fn to_cpu(f: &mut crate::session::SessionFabric) -> ApiResult<()> {
+    let state = f.solver.save();
+    let mut cpu = twill_sim::CpuSolver::new(state.spec.clone(), state.model, state.params)?;
+    cpu.load(&state)?;
+    cpu.set_contact(f.solver.contact())?;
+    f.solver = Box::new(cpu);
+    Ok(())
 }
 
 #[cfg(all(test, feature = "gpu"))]
@@ -169,11 +176,7 @@ mod tests {
         let ctx = ServerCtx::with_backend(Config::default(), backend).unwrap();
         let (_, rx) = channel();
         let mut s = Session::new("gpu-bodies", rx, ctx);
-        let create = || {
-            validated(pb::client_message::Command::CreateFabric(
-                small_fabric(),
-            ))
-        };
+        let create = || validated(pb::client_message::Command::CreateFabric(small_fabric()));
         s.apply(SERVER_CLIENT, create()).unwrap();
         let backend_of =
             |s: &Session| -> Vec<&str> { s.fabrics.values().map(|f| f.solver.backend()).collect() };

@@ -50,11 +50,18 @@ impl Session {
         let mut solver = self
             .ctx
             .backend
-            .solver(c.spec, c.model, self.params, self.places_bodies())
+            .solver(
+                c.spec,
+                c.model,
+                self.params,
+                self.places_bodies() || c.contact.is_some(),
+            )
             .map_err(ApiError::from)?;
         if let Some(e) = c.pin_edge {
             solver.pin_edge(e)?;
         }
+        let contact = c.contact.map(|k| k.resolve(solver.spec(), solver.model()));
+        solver.set_contact(contact)?;
         let id = self.next_fabric;
         self.next_fabric += 1;
         let name = if c.name.is_empty() {

@@ -4,6 +4,7 @@
 
 mod bodies;
 mod clock;
+mod contact;
 mod fabrics;
 mod links;
 mod pins;
@@ -74,6 +75,7 @@ impl Session {
             Command::DetachRerun => self.detach_rerun(),
             Command::AddBody(upload) => self.upload_body(upload),
             Command::RemoveBody(name) => self.remove_body(name),
+            Command::SetContact { fabric, contact } => self.set_contact(fabric, contact),
         }
     }
 

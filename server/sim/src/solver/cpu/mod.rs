@@ -1,6 +1,7 @@
 //! The CPU solver: the reference implementation of [`Solver`], parallel over
 //! rows with rayon (in whatever rayon pool the caller runs it).
 
+mod contact;
 mod host;
 #[cfg(feature = "gpu")]
 mod mirror;
@@ -59,6 +60,10 @@ pub struct CpuSolver {
     tether_plan_stale: bool,
     /// Counts rebuilds of the plan, so a backend knows when to upload it.
     tether_plan_generation: u64,
+    /// Self- and fabric-on-fabric contact, when on.
+    contact: Option<crate::Contact>,
+    /// The other fabrics' surfaces, as their ticks began.
+    neighbours: Vec<std::sync::Arc<crate::Surface>>,
 }
 
 /// The spring groups of a model, in the order the passes visit them.
@@ -193,6 +198,8 @@ impl CpuSolver {
             tether_plan: TetherPlan::default(),
             tether_plan_stale: true,
             tether_plan_generation: 0,
+            contact: None,
+            neighbours: Vec::new(),
         };
         solver.lay_out();
         solver.rebuild_links();
@@ -392,6 +399,7 @@ impl Solver for CpuSolver {
     fn tick(&mut self, scene: &Scene) -> StepReport {
         let inputs = self.tick_inputs(scene);
         let substeps = inputs.substeps;
+        let contact = self.plan_contact(substeps);
         self.last_good.clone_from(&self.lattice.pos);
         let mut report = StepReport {
             substeps,
@@ -421,6 +429,9 @@ impl Solver for CpuSolver {
             let placed = inputs.placed(fraction);
             self.lattice
                 .collide(&placed, inputs.clearance, inputs.friction);
+            if let Some(plan) = &contact {
+                self.lattice.resolve_contact(plan, substeps);
+            }
             // Strain is checked for tearing once a tick, on the state the tick
             // ends in: a link breaks when the strain limiter could not hold it
             // within its tear strain by the end of the tick.
@@ -457,6 +468,26 @@ impl Solver for CpuSolver {
             }
         }
         report
+    }
+
+    fn set_contact(&mut self, contact: Option<crate::Contact>) -> CommandResult<()> {
+        if let Some(c) = &contact {
+            c.validate()?;
+        }
+        self.contact = contact;
+        Ok(())
+    }
+
+    fn contact(&self) -> Option<crate::Contact> {
+        self.contact
+    }
+
+    fn contact_surface(&self, fabric: u32) -> Option<crate::Surface> {
+        self.surface(fabric)
+    }
+
+    fn set_neighbours(&mut self, others: Vec<std::sync::Arc<crate::Surface>>) {
+        self.neighbours = others;
     }
 
     fn tick_count(&self) -> u64 {
@@ -733,6 +764,9 @@ impl Solver for CpuSolver {
         fresh.time_s = state.time_s;
         fresh.refresh_gains(0, dims.m, 0, dims.n);
         fresh.rebuild_inv_mass();
+        // Contact is this solver's setting, not the state's.
+        fresh.contact = self.contact;
+        fresh.neighbours = std::mem::take(&mut self.neighbours);
         *self = fresh;
         Ok(())
     }

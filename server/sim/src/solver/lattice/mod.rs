@@ -24,10 +24,12 @@
 //! grid and aerodynamic forces), `interlace.rs` (the interlace spring),
 //! `integrate.rs` (every force, gathered, and the Verlet step),
 //! `strain.rs` (strain limiting, with `transpose.rs` for its SIMD lanes),
-//! `tethers.rs`, `collide.rs`, and on the last substep `measure.rs`.
+//! `tethers.rs`, `collide.rs`, `contact.rs` (self- and fabric-on-fabric
+//! contact, no shader yet), and on the last substep `measure.rs`.
 //! `simd.rs` holds the slice arithmetic they share.
 
 mod collide;
+mod contact;
 mod faithful;
 mod integrate;
 mod interlace;
@@ -55,6 +57,7 @@ use strain::*;
 use transpose::*;
 use wind::*;
 
+pub(crate) use contact::ContactPlan;
 pub(crate) use faithful::Faithful;
 use faithful::FaithfulScratch;
 pub(crate) use tethers::TetherPlan;

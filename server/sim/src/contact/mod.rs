@@ -1,0 +1,225 @@
+//! Self-contact and fabric-on-fabric contact (DESIGN §7): every weave
+//! point (pair midpoint) is kept a fabric's thickness from the cells of
+//! every fabric of the session, its own included, except the cells within
+//! a few weave points of it on the lattice.
+//!
+//! A fabric's cells, two triangles each where all four links are intact,
+//! form its contact [`Surface`]; a uniform grid over them ([`grid.rs`])
+//! finds, once a tick, the cells each point may reach within the tick
+//! (its thickness plus how far points moved in the last tick) and which
+//! side of each it starts on. Every substep those point–cell pairs are
+//! resolved: a point closer than the thickness to a cell it projects onto,
+//! or past it, goes back to its side by the thickness, the cell's corners
+//! moving the other way (half each for its own cells; for another
+//! fabric's, whose surface stands as it was when the tick began, the point
+//! takes half and that fabric takes the other half in its own tick), with
+//! Coulomb friction on the relative motion. Corrections are summed in the
+//! pairs' fixed order and averaged per point, so the result is the same
+//! bits whatever the thread count (`solver/lattice/contact.rs`).
+
+mod grid;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::connectivity::Connectivity;
+
+pub use grid::TriangleGrid;
+
+/// Lattice steps (in `s` and in `t`) within which a point does not touch
+/// its own fabric's cells: they are its neighbours, held by the springs.
+pub const EXCLUDE_STEPS: usize = 1;
+
+/// A fabric's contact settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Contact {
+    /// Whether the fabric keeps off its own cells (fabric-on-fabric
+    /// contact holds whenever both fabrics have contact).
+    pub self_contact: bool,
+    /// Distance kept between a weave point and a cell, m: the fabric's
+    /// thickness (two layers' midpoints lie one thickness apart).
+    pub thickness_m: f32,
+    /// Coulomb coefficient between fabrics (and folds of one), 0..=5.
+    pub friction: f32,
+}
+
+impl Contact {
+    /// The default for a fabric of yarn diameter `d` and weave points
+    /// `spacing` apart: its thickness (pair midpoints sit a diameter inside
+    /// each face, single particles half of one), or a quarter of the
+    /// spacing where that is more. Cells much wider than the fabric is
+    /// thick bend more than its thickness between their corners, and two
+    /// layers held apart only at the points cross between them; a quarter
+    /// of the spacing keeps them apart (`tests/solver/contact.rs`). At the
+    /// default 4 mm spacing that is 1 mm, against cotton's 0.5 mm.
+    pub fn for_fabric(yarn_diameter_m: f32, spacing_m: f32, pair: bool) -> Contact {
+        let thickness = if pair { 2.0 } else { 1.0 } * yarn_diameter_m;
+        Contact {
+            self_contact: true,
+            thickness_m: thickness.max(0.25 * spacing_m),
+            friction: 0.4,
+        }
+    }
+
+    pub fn validate(&self) -> crate::CommandResult<()> {
+        if !(self.thickness_m.is_finite() && (1e-5..=0.05).contains(&self.thickness_m)) {
+            return Err(crate::CommandError::OutOfRange {
+                field: "thickness_m",
+                message: format!("{} m is outside 0.00001..=0.05", self.thickness_m),
+            });
+        }
+        if !(self.friction.is_finite() && (0.0..=5.0).contains(&self.friction)) {
+            return Err(crate::CommandError::OutOfRange {
+                field: "friction",
+                message: format!("{} is outside 0..=5", self.friction),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A fabric as others touch it: its weave points (row-major, `t·m + s`)
+/// where the tick began, its intact cells as triangles, and a grid over
+/// them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surface {
+    /// Which fabric (the session's id), so a fabric skips itself.
+    pub fabric: u32,
+    pub m: usize,
+    pub n: usize,
+    pub points: Vec<Vec3>,
+    /// How far each point moved over the last tick.
+    pub motion: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+    /// The triangles' edges, each once.
+    pub edges: Vec<[u32; 2]>,
+    pub contact: Contact,
+    pub grid: TriangleGrid,
+    pub edge_grid: TriangleGrid,
+}
+
+impl Surface {
+    /// The surface of a fabric with weave points `points` (row-major) and
+    /// links `conn`, its grid reaching `reach` m around each triangle.
+    pub fn new(
+        fabric: u32,
+        conn: &Connectivity,
+        points: Vec<Vec3>,
+        motion: Vec<Vec3>,
+        contact: Contact,
+        reach: f32,
+    ) -> Surface {
+        let (m, n) = conn.size();
+        let triangles = cell_triangles(conn);
+        let edges = edges_of(&triangles);
+        let grid = TriangleGrid::new(&points, &triangles, reach);
+        let edge_grid = TriangleGrid::of_edges(&points, &edges, reach);
+        Surface {
+            fabric,
+            m,
+            n,
+            points,
+            motion,
+            triangles,
+            edges,
+            contact,
+            grid,
+            edge_grid,
+        }
+    }
+}
+
+/// Two triangles per intact cell, `(s,t) (s+1,t) (s+1,t+1)` and `(s,t)
+/// (s+1,t+1) (s,t+1)`, in row-major order of the cells.
+pub fn cell_triangles(conn: &Connectivity) -> Vec<[u32; 3]> {
+    let (m, n) = conn.size();
+    let mut out = Vec::new();
+    for t in 0..n.saturating_sub(1) {
+        for s in 0..m.saturating_sub(1) {
+            if conn.cell_intact(s, t) {
+                let i = |s: usize, t: usize| (t * m + s) as u32;
+                out.push([i(s, t), i(s + 1, t), i(s + 1, t + 1)]);
+                out.push([i(s, t), i(s + 1, t + 1), i(s, t + 1)]);
+            }
+        }
+    }
+    out
+}
+
+/// The edges of `triangles`, each once, lower index first, sorted.
+pub fn edges_of(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut out: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// The closest points of segments `p0`–`p1` and `q0`–`q1`: their
+/// parameters `(s, t)` along each (Ericson, *Real-Time Collision
+/// Detection*, 5.1.9); `None` for parallel or degenerate segments.
+#[inline]
+pub fn closest_on_segments(p0: Vec3, p1: Vec3, q0: Vec3, q1: Vec3) -> Option<(f32, f32)> {
+    let (d1, d2, r) = (p1 - p0, q1 - q0, p0 - q0);
+    let (a, e, f) = (d1.dot(d1), d2.dot(d2), d2.dot(r));
+    let (b, c) = (d1.dot(d2), d1.dot(r));
+    let denom = a * e - b * b;
+    if !(a > 1e-20 && e > 1e-20 && denom > 1e-12 * a * e) {
+        return None;
+    }
+    let mut s = ((b * f - c * e) / denom).clamp(0.0, 1.0);
+    let mut t = (b * s + f) / e;
+    if t < 0.0 {
+        t = 0.0;
+        s = (-c / a).clamp(0.0, 1.0);
+    } else if t > 1.0 {
+        t = 1.0;
+        s = ((b - c) / a).clamp(0.0, 1.0);
+    }
+    Some((s, t))
+}
+
+/// Where `p` projects onto the plane of triangle `(a, b, c)`: its
+/// barycentric weights of a, b, c (all ≥ 0 inside), and the unit normal
+/// `(b − a) × (c − a)`; `None` for a degenerate triangle.
+#[inline]
+pub fn project(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Option<([f32; 3], Vec3)> {
+    let (e1, e2) = (b - a, c - a);
+    let n = e1.cross(e2);
+    let nn = n.length_squared();
+    if nn.is_nan() || nn <= 1e-20 {
+        return None;
+    }
+    let w = p - a;
+    let v = e1.cross(w).dot(n) / nn;
+    let u = w.cross(e2).dot(n) / nn;
+    Some(([1.0 - u - v, u, v], n / nn.sqrt()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_point_projects_with_its_weights_and_side() {
+        let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
+        let (w, n) = project(Vec3::new(0.25, 0.25, 0.1), a, b, c).unwrap();
+        assert!((w[0] - 0.5).abs() < 1e-6 && (w[1] - 0.25).abs() < 1e-6);
+        assert!((n - Vec3::Z).length() < 1e-6);
+        let (w, _) = project(Vec3::new(2.0, 0.0, 0.0), a, b, c).unwrap();
+        assert!(w[0] < 0.0, "outside: {w:?}");
+        assert!(project(Vec3::ZERO, a, a, c).is_none());
+    }
+
+    #[test]
+    fn torn_cells_have_no_triangles() {
+        let mut conn = Connectivity::new(4, 3);
+        assert_eq!(cell_triangles(&conn).len(), 2 * 3 * 2);
+        conn.set(crate::LinkId::weft(1, 1), false);
+        // The cells above and below the torn weft link lose theirs.
+        assert_eq!(cell_triangles(&conn).len(), 2 * 3 * 2 - 4);
+    }
+}
