@@ -75,6 +75,25 @@ fn refuse(code: ErrorCode, field: &str, message: impl Into<String>) -> Response 
     refusal(&ApiError::new(code, field, message))
 }
 
+/// Refuses any role but the editor's.
+fn editor_only(role: Option<pb::Role>, session: &str) -> Result<(), Response> {
+    match role {
+        Some(pb::Role::Editor) => Ok(()),
+        Some(_) => Err(refuse(
+            ErrorCode::PermissionDenied,
+            "",
+            "the viewer token may not add bodies; use the editor token",
+        )),
+        None => Err(refuse(
+            ErrorCode::PermissionDenied,
+            "",
+            format!(
+                "the editor token of session {session:?} is required (Authorization: Bearer TOKEN, or ?token=)"
+            ),
+        )),
+    }
+}
+
 /// The session, running or restored for this token, and the role the
 /// token grants in it.
 async fn session_for(
@@ -102,24 +121,8 @@ pub(super) async fn put_body(
         Ok(found) => found,
         Err(r) => return r,
     };
-    match role {
-        Some(pb::Role::Editor) => {}
-        Some(_) => {
-            return refuse(
-                ErrorCode::PermissionDenied,
-                "",
-                "the viewer token may not add bodies; use the editor token",
-            );
-        }
-        None => {
-            return refuse(
-                ErrorCode::PermissionDenied,
-                "",
-                format!(
-                    "the editor token of session {session:?} is required (Authorization: Bearer TOKEN, or ?token=)"
-                ),
-            );
-        }
+    if let Err(r) = editor_only(role, &session) {
+        return r;
     }
     if app.ctx.shutting_down.load(Ordering::SeqCst) {
         return refuse(ErrorCode::FailedPrecondition, "", "server shutting down");
@@ -194,8 +197,13 @@ pub(super) async fn put_body(
         Ok(rx) => rx,
         Err(e) => return refusal(&e),
     };
-    match reply.await {
-        Ok(pb::server_message::Body::Ack(ack)) => {
+    answered(reply.await.ok())
+}
+
+/// The session's answer to an upload, as the HTTP reply.
+fn answered(reply: Option<pb::server_message::Body>) -> Response {
+    match reply {
+        Some(pb::server_message::Body::Ack(ack)) => {
             let b = ack.outcome.and_then(|o| o.body).unwrap_or_default();
             let v = |p: Option<pb::Vec3>| p.map(|p| [p.x, p.y, p.z]);
             let json = serde_json::json!({
@@ -216,7 +224,7 @@ pub(super) async fn put_body(
             )
                 .into_response()
         }
-        Ok(pb::server_message::Body::Error(e)) => refusal(&ApiError::new(
+        Some(pb::server_message::Body::Error(e)) => refusal(&ApiError::new(
             ErrorCode::try_from(e.code).unwrap_or(ErrorCode::Internal),
             e.field,
             e.message,

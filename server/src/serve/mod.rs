@@ -169,6 +169,55 @@ impl Running {
     }
 }
 
+/// Starts the demo session, if configured (the curtain, or a scenario);
+/// its (viewer, editor) tokens.
+fn start_demo(app: &Arc<App>, ctx: &Arc<ServerCtx>) -> Result<Option<(String, String)>> {
+    let mut demo_tokens = None;
+    if ctx.config.demo.enabled {
+        let (setup, later) = match &ctx.config.demo.scenario {
+            Some(path) => crate::demo::scenario_setup(path)
+                .with_context(|| format!("demo scenario {}", path.display()))?,
+            None => {
+                let setup = crate::demo::demo_commands(ctx.config.demo.size)
+                    .into_iter()
+                    .map(|msg| {
+                        let cmd =
+                            api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
+                        Ok((msg, cmd))
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                (setup, Vec::new())
+            }
+        };
+        // The demo fabric is there from the first tick (a `serve` stream's
+        // late viewer sees it from tick 1).
+        match SessionHandle::spawn_with(
+            DEMO_SESSION,
+            ctx.config.demo.viewer_token.clone(),
+            ctx.config.demo.editor_token.clone(),
+            ctx.clone(),
+            setup,
+        ) {
+            Ok(session) => {
+                demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
+                if !session.restored {
+                    tokio::spawn(send_later(session.clone(), later));
+                }
+                app.sessions
+                    .write()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .insert(DEMO_SESSION.to_owned(), session);
+            }
+            // Instances sharing a state directory: one of them runs it.
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                tracing::warn!("no demo session here: {e}");
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(demo_tokens)
+}
+
 /// A demo scenario's later commands, each at its time (wall clock from
 /// now, the session running at its rate) from the server itself.
 async fn send_later(session: Arc<SessionHandle>, later: Vec<(f64, crate::demo::Setup)>) {
@@ -243,49 +292,7 @@ pub async fn start(config: Config) -> Result<Running> {
         sessions: RwLock::new(HashMap::new()),
         rates: rate::RateLimits::default(),
     });
-    let mut demo_tokens = None;
-    if ctx.config.demo.enabled {
-        let (setup, later) = match &ctx.config.demo.scenario {
-            Some(path) => crate::demo::scenario_setup(path)
-                .with_context(|| format!("demo scenario {}", path.display()))?,
-            None => {
-                let setup = crate::demo::demo_commands(ctx.config.demo.size)
-                    .into_iter()
-                    .map(|msg| {
-                        let cmd =
-                            api::validate(&msg).map_err(|e| anyhow::anyhow!("demo setup: {e}"))?;
-                        Ok((msg, cmd))
-                    })
-                    .collect::<anyhow::Result<Vec<_>>>()?;
-                (setup, Vec::new())
-            }
-        };
-        // The demo fabric is there from the first tick (a `serve` stream's
-        // late viewer sees it from tick 1).
-        match SessionHandle::spawn_with(
-            DEMO_SESSION,
-            ctx.config.demo.viewer_token.clone(),
-            ctx.config.demo.editor_token.clone(),
-            ctx.clone(),
-            setup,
-        ) {
-            Ok(session) => {
-                demo_tokens = Some((session.viewer_token.clone(), session.editor_token.clone()));
-                if !session.restored {
-                    tokio::spawn(send_later(session.clone(), later));
-                }
-                app.sessions
-                    .write()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .insert(DEMO_SESSION.to_owned(), session);
-            }
-            // Instances sharing a state directory: one of them runs it.
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                tracing::warn!("no demo session here: {e}");
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
+    let demo_tokens = start_demo(&app, &ctx)?;
     let router = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics))

@@ -372,18 +372,26 @@ fn command() -> impl Strategy<Value = Command> {
             .prop_map(|fabric_ids| Command::Unsubscribe(pb::Unsubscribe { fabric_ids })),
         rerun_command(),
         Just(Command::DetachRerun(pb::DetachRerun {})),
-        (id(), any::<bool>(), any::<bool>(), hostile_f32(), prop::option::of(hostile_f32()))
-            .prop_map(|(fabric_id, enabled, self_contact, thickness_m, friction)| {
-                Command::SetContact(pb::SetContact {
-                    fabric_id,
-                    contact: Some(pb::ContactSettings {
-                        enabled,
-                        self_contact,
-                        thickness_m,
-                        friction,
-                    }),
-                })
-            }),
+        (
+            id(),
+            any::<bool>(),
+            any::<bool>(),
+            hostile_f32(),
+            prop::option::of(hostile_f32())
+        )
+            .prop_map(
+                |(fabric_id, enabled, self_contact, thickness_m, friction)| {
+                    Command::SetContact(pb::SetContact {
+                        fabric_id,
+                        contact: Some(pb::ContactSettings {
+                            enabled,
+                            self_contact,
+                            thickness_m,
+                            friction,
+                        }),
+                    })
+                }
+            ),
         "[a-z.]{0,8}".prop_map(|name| Command::RemoveBody(pb::RemoveBody { name })),
     ]
 }

@@ -9,6 +9,8 @@ use glam::{Quat, Vec3};
 use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
 use twill_sim::*;
 
+use super::midpoints;
+
 fn mannequin_body() -> Arc<Body> {
     static BODY: OnceLock<Arc<Body>> = OnceLock::new();
     BODY.get_or_init(|| {
@@ -22,15 +24,6 @@ fn mannequin_body() -> Arc<Body> {
         )
     })
     .clone()
-}
-
-/// Pair midpoints of every weave point.
-fn midpoints(solver: &CpuSolver) -> Vec<Vec3> {
-    let p = solver.particles();
-    (0..p.n)
-        .flat_map(|t| (0..p.m).map(move |s| (s, t)))
-        .map(|(s, t)| p.point(s, t))
-        .collect()
 }
 
 /// The bounds `(lo, hi)` of every weave point.

@@ -10,6 +10,8 @@ use glam::Vec3;
 use twill_sim::contact::{Surface, cell_triangles, project};
 use twill_sim::*;
 
+use super::midpoints;
+
 /// Steps fabrics together, each touching the others as the tick began.
 fn tick_all(fabrics: &mut [CpuSolver], scene: &Scene) {
     let surfaces: Vec<Arc<Surface>> = (fabrics.iter().enumerate())
@@ -20,14 +22,6 @@ fn tick_all(fabrics: &mut [CpuSolver], scene: &Scene) {
         f.set_neighbours(others.collect());
         f.tick(scene);
     }
-}
-
-fn midpoints(solver: &CpuSolver) -> Vec<Vec3> {
-    let p = solver.particles();
-    (0..p.n)
-        .flat_map(|t| (0..p.m).map(move |s| (s, t)))
-        .map(|(s, t)| p.point(s, t))
-        .collect()
 }
 
 fn square(n: usize, spacing: f32, corner: Vec3, contact: Option<Contact>) -> CpuSolver {

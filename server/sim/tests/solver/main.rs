@@ -32,6 +32,15 @@ fn solver(spec: FabricSpec, model: Model) -> CpuSolver {
     CpuSolver::new(spec, model, SimParams::default()).unwrap()
 }
 
+/// Pair midpoints of every weave point, row-major.
+fn midpoints(solver: &CpuSolver) -> Vec<Vec3> {
+    let p = solver.particles();
+    (0..p.n)
+        .flat_map(|t| (0..p.m).map(move |s| (s, t)))
+        .map(|(s, t)| p.point(s, t))
+        .collect()
+}
+
 fn run(solver: &mut CpuSolver, scene: &Scene, ticks: usize) -> Vec<StepReport> {
     (0..ticks).map(|_| solver.tick(scene)).collect()
 }
