@@ -419,9 +419,13 @@ fn message() -> impl Strategy<Value = Vec<u8>> {
 }
 
 /// The session answers a command on this connection (or a new one, if
-/// the fuzz got this one closed, e.g. by the refusal limit).
+/// the fuzz got this one closed, e.g. by the refusal limit). A fuzzed
+/// message may carry the very seq the probe gets next, and its late Error
+/// then reads as the probe's answer: a refusal counts only when three
+/// probes in a row (three seqs) are refused.
 async fn still_answers(client: &mut Option<Client>, url: &str) -> Result<()> {
-    for _ in 0..2 {
+    let mut refused = Vec::new();
+    for _ in 0..4 {
         if client.is_none() {
             *client = Some(Client::connect(url).await?);
         }
@@ -433,8 +437,13 @@ async fn still_answers(client: &mut Option<Client>, url: &str) -> Result<()> {
         });
         match tokio::time::timeout(Duration::from_secs(10), c.request(probe)).await {
             Ok(Ok(Ok(_))) => return Ok(()),
-            Ok(Ok(Err(e))) => bail!("the probe was refused: {e:?}"),
-            // Closed by the server (too many refusals): reconnect once.
+            Ok(Ok(Err(e))) => {
+                refused.push(e);
+                if refused.len() == 3 {
+                    bail!("the probe was refused three times: {refused:?}");
+                }
+            }
+            // Closed by the server (too many refusals): reconnect.
             Ok(Err(_)) => *client = None,
             Err(_) => bail!("the session did not answer within 10 s"),
         }
