@@ -141,19 +141,7 @@ async fn bad_bodies_are_refused_by_name_and_the_session_goes_on() -> Result<()> 
     let config = dir.join("twill.toml");
     std::fs::write(&config, "[limits]\nmax_body_bytes = 100000\n")?;
     let config = config.to_str().unwrap().to_owned();
-    let s = serve_with(
-        &dir,
-        &[
-            "--demo-size",
-            "16",
-            "--editor-token",
-            "ed",
-            "--viewer-token",
-            "vi",
-            "--config",
-            &config,
-        ],
-    )?;
+    let s = serve_with(&dir, &[&DEMO_ARGS[..], &["--config", &config]].concat())?;
     let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "editor")).await?;
     let demo = c.welcome.fabrics[0].fabric_id;
     let refused = |file: &[u8], name: &str| -> Result<(u16, serde_json::Value)> {

@@ -14,18 +14,18 @@ pub struct Server {
     pub addr: String,
 }
 
+/// The flags of the demo: 16², tokens `ed` and `vi`.
+pub const DEMO_ARGS: [&str; 6] = [
+    "--demo-size",
+    "16",
+    "--editor-token",
+    "ed",
+    "--viewer-token",
+    "vi",
+];
+
 pub fn serve(state: &Path) -> Result<Server> {
-    serve_with(
-        state,
-        &[
-            "--demo-size",
-            "16",
-            "--editor-token",
-            "ed",
-            "--viewer-token",
-            "vi",
-        ],
-    )
+    serve_with(state, &DEMO_ARGS)
 }
 
 pub fn serve_with(state: &Path, args: &[&str]) -> Result<Server> {
