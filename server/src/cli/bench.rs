@@ -55,6 +55,11 @@ pub struct BenchArgs {
     /// body's upload-to-first-tick time.
     #[arg(long)]
     pub contact: bool,
+    /// With --contact: simulated seconds the square settles on the body
+    /// before it is measured (the last half second with self-contact on,
+    /// in the self-contact rows); 0.5 catches it still falling.
+    #[arg(long, default_value_t = 3.0)]
+    pub settle: f64,
 }
 
 #[derive(Serialize)]

@@ -30,6 +30,11 @@ struct Row {
     /// The same fabric in the same state with no collider, measured alongside.
     no_body_ticks_per_s: f64,
     ratio: f64,
+    /// Simulated seconds it settled on the body before it was measured.
+    settled_s: f64,
+    /// Its kinetic energy where measuring starts, J (still falling above
+    /// ~1e-2 J at 128²; draped below ~1e-3).
+    kinetic_energy_j: f64,
     /// Body bytes in, to the first tick stepped with it: read, repaired,
     /// BVH, distance grid, one tick.
     upload_to_first_tick_s: f64,
@@ -45,11 +50,12 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
     let glb = super::body::mannequin_glb(mannequin::CELL_M)?;
     if !args.json {
         println!(
-            "twill bench --contact: a cotton square dropped over the mannequin ({} KiB GLB), settled 0.5 s, {method} solver; ticks/s with the body vs none",
-            glb.len() >> 10
+            "twill bench --contact: a cotton square dropped over the mannequin ({} KiB GLB), settled {} s, {method} solver; ticks/s with the body vs none",
+            glb.len() >> 10,
+            args.settle
         );
         println!(
-            "{:>6} {:>7} {:>10} {:>5} {:>10} {:>10} {:>7} {:>14}",
+            "{:>6} {:>7} {:>10} {:>5} {:>10} {:>10} {:>7} {:>8} {:>14}",
             "size",
             "threads",
             "triangles",
@@ -57,6 +63,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             "body t/s",
             "none t/s",
             "ratio",
+            "KE J",
             "upload→tick s"
         );
     }
@@ -65,13 +72,22 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             for self_contact in [false, true] {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
                 let row = pool.install(|| {
-                    measure(&glb, size, t, params, method, args.seconds, self_contact)
+                    let run = Run {
+                        size,
+                        threads: t,
+                        params,
+                        method,
+                        seconds: args.seconds,
+                        settle: args.settle,
+                        self_contact,
+                    };
+                    measure(&glb, &run)
                 })?;
                 if args.json {
                     println!("{}", serde_json::to_string(&row)?);
                 } else {
                     println!(
-                        "{:>5}² {:>7} {:>10} {:>5} {:>10.1} {:>10.1} {:>7.2} {:>14.2}",
+                        "{:>5}² {:>7} {:>10} {:>5} {:>10.1} {:>10.1} {:>7.2} {:>8.1e} {:>14.2}",
                         row.size,
                         row.threads,
                         row.body_triangles,
@@ -79,6 +95,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
                         row.ticks_per_s,
                         row.no_body_ticks_per_s,
                         row.ratio,
+                        row.kinetic_energy_j,
                         row.upload_to_first_tick_s
                     );
                 }
@@ -88,15 +105,27 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
     Ok(())
 }
 
-fn measure(
-    glb: &[u8],
+/// One row's fabric and how it is run.
+struct Run {
     size: usize,
     threads: usize,
     params: SimParams,
     method: &'static str,
     seconds: f64,
+    settle: f64,
     self_contact: bool,
-) -> Result<Row> {
+}
+
+fn measure(glb: &[u8], run: &Run) -> Result<Row> {
+    let &Run {
+        size,
+        threads,
+        params,
+        method,
+        seconds,
+        settle,
+        self_contact,
+    } = run;
     let extent = 1.2;
     let spacing = extent / (size - 1) as f32;
     let corner = Vec3::new(-extent / 2.0, mannequin::HEIGHT_M + 0.05, extent / 2.0);
@@ -110,28 +139,39 @@ fn measure(
     let contact =
         self_contact.then(|| twill_sim::Contact::for_fabric(spec.yarn_diameter_m, spacing, true));
     let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
-    solver.set_contact(contact)?;
 
     let t0 = Instant::now();
     let (mesh, _, _) = twill_server::body::read_body(glb)?;
     let triangles = mesh.triangles.len();
     let body = Arc::new(Body::new("mannequin", mesh, DEFAULT_CELL_M)?);
+    let mut body_collider = Collider::new(Shape::Mesh {
+        body,
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    });
+    // A skin-like grip: at the colliders' default 0.5 the capped solver's
+    // square slides off the shoulders within the settling time.
+    body_collider.friction = 1.0;
     let with_body = Scene {
-        colliders: vec![Collider::new(Shape::Mesh {
-            body,
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        })],
+        colliders: vec![body_collider],
         ..Scene::default()
     };
     solver.tick(&with_body);
     let upload_to_first_tick_s = t0.elapsed().as_secs_f64();
 
-    // Settled onto the head and shoulders, then both scenes from the same
-    // state, in alternating slices so both see the same machine.
-    for _ in 0..(0.5 * params.rate_hz) as usize {
+    // Settled onto the head and shoulders (self-contact on for the last
+    // half second only: settling is not what is measured), then both
+    // scenes from the same state, in alternating slices so both see the
+    // same machine.
+    let ticks = |s: f64| (s.max(0.0) * params.rate_hz as f64).round() as usize;
+    for k in 0..ticks(settle) {
+        if k == ticks(settle - 0.5) {
+            solver.set_contact(contact)?;
+        }
         solver.tick(&with_body);
     }
+    solver.set_contact(contact)?;
+    let kinetic_energy_j = solver.energy().kinetic;
     let state = solver.save();
     let none = Scene::default();
     let (mut body_s, mut none_s, mut ticks) = (0.0, 0.0, 0u64);
@@ -161,6 +201,8 @@ fn measure(
         ticks_per_s: with,
         no_body_ticks_per_s: without,
         ratio: with / without,
+        settled_s: settle,
+        kinetic_energy_j,
         upload_to_first_tick_s,
     })
 }

@@ -4,10 +4,13 @@
 //! a few weave points of it on the lattice.
 //!
 //! A fabric's cells, two triangles each where all four links are intact,
-//! form its contact [`Surface`]; a uniform grid over them ([`grid.rs`])
-//! finds, once a tick, the cells each point may reach within the tick
-//! (its thickness plus how far points moved in the last tick) and which
-//! side of each it starts on. Every substep those point–cell pairs are
+//! form its contact [`Surface`]. Once a tick, each point's path over the
+//! tick is foreseen from its last motion and gravity, and a spatial hash
+//! over the cells' swept boxes ([`grid.rs`]) finds the cells each point may
+//! come within the thickness of in the tick (at its start or end, or
+//! crossing between: its motion relative to theirs is what counts, so a
+//! fabric falling whole finds only its folds) and which side of each it
+//! starts on; likewise each edge the edges it may come near. Every substep those point–cell pairs are
 //! resolved: a point closer than the thickness to a cell it projects onto,
 //! or past it, goes back to its side by the thickness, the cell's corners
 //! moving the other way (half each for its own cells; for another
@@ -24,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::connectivity::Connectivity;
 
-pub use grid::TriangleGrid;
+pub use grid::BoxGrid;
 
 /// Lattice steps (in `s` and in `t`) within which a point does not touch
 /// its own fabric's cells: they are its neighbours, held by the springs.
@@ -79,8 +82,8 @@ impl Contact {
 }
 
 /// A fabric as others touch it: its weave points (row-major, `t·m + s`)
-/// where the tick began, its intact cells as triangles, and a grid over
-/// them.
+/// where the tick began, its intact cells as triangles and their edges,
+/// and a grid over each.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Surface {
     /// Which fabric (the session's id), so a fabric skips itself.
@@ -90,42 +93,86 @@ pub struct Surface {
     pub points: Vec<Vec3>,
     /// How far each point moved over the last tick.
     pub motion: Vec<Vec3>,
+    /// Where each point is foreseen at the tick's end: its last tick's
+    /// motion again, and a fall under gravity from rest.
+    pub ahead: Vec<Vec3>,
+    /// How far each point may end from where it is foreseen, m.
+    pub slack: Vec<f32>,
     pub triangles: Vec<[u32; 3]>,
-    /// The triangles' edges, each once.
+    /// The triangles' edges, each once, sorted.
     pub edges: Vec<[u32; 2]>,
     pub contact: Contact,
-    pub grid: TriangleGrid,
-    pub edge_grid: TriangleGrid,
+    /// The triangles' boxes over the tick (where they start and where they
+    /// are foreseen), each grown by the thickness and its corners' slack.
+    pub grid: BoxGrid,
+    /// The edges' boxes over the tick, grown likewise.
+    pub edge_grid: BoxGrid,
 }
 
 impl Surface {
     /// The surface of a fabric with weave points `points` (row-major) and
-    /// links `conn`, its grid reaching `reach` m around each triangle.
+    /// links `conn`, each point having moved by `motion` in the last tick
+    /// and falling by up to `fall` under gravity in the next.
     pub fn new(
         fabric: u32,
         conn: &Connectivity,
         points: Vec<Vec3>,
         motion: Vec<Vec3>,
+        fall: Vec3,
         contact: Contact,
-        reach: f32,
     ) -> Surface {
         let (m, n) = conn.size();
         let triangles = cell_triangles(conn);
-        let edges = edges_of(&triangles);
-        let grid = TriangleGrid::new(&points, &triangles, reach);
-        let edge_grid = TriangleGrid::of_edges(&points, &edges, reach);
-        Surface {
+        let edges = cell_edges(conn);
+        let ahead = (points.iter().zip(&motion))
+            .map(|(p, d)| *p + *d + fall)
+            .collect();
+        // A quarter of the motion may change in a tick (it was twice the
+        // motion before the foresight), and a fall from rest.
+        let slack = (motion.iter())
+            .map(|d| 0.25 * d.length() + fall.length())
+            .collect();
+        let mut surface = Surface {
             fabric,
             m,
             n,
             points,
             motion,
+            ahead,
+            slack,
             triangles,
             edges,
             contact,
-            grid,
-            edge_grid,
+            grid: BoxGrid::default(),
+            edge_grid: BoxGrid::default(),
+        };
+        let thickness = contact.thickness_m;
+        let boxes = |ids: &[u32]| surface.swept(ids, thickness);
+        let grid = BoxGrid::new(surface.triangles.iter().map(|t| boxes(t)).collect());
+        let edge_grid = BoxGrid::new(surface.edges.iter().map(|e| boxes(e)).collect());
+        (surface.grid, surface.edge_grid) = (grid, edge_grid);
+        surface
+    }
+
+    /// The most slack of points `ids`.
+    #[inline]
+    pub fn slack_of(&self, ids: &[u32]) -> f32 {
+        ids.iter()
+            .map(|&j| self.slack[j as usize])
+            .fold(0.0, f32::max)
+    }
+
+    /// The box points `ids` sweep over the tick (from where they are to
+    /// where they are foreseen), grown by `grow` and their slack.
+    #[inline]
+    pub fn swept(&self, ids: &[u32], grow: f32) -> (Vec3, Vec3) {
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for &j in ids {
+            let (p, q) = (self.points[j as usize], self.ahead[j as usize]);
+            (lo, hi) = (lo.min(p).min(q), hi.max(p).max(q));
         }
+        let r = Vec3::splat(grow + self.slack_of(ids));
+        (lo - r, hi + r)
     }
 }
 
@@ -146,15 +193,27 @@ pub fn cell_triangles(conn: &Connectivity) -> Vec<[u32; 3]> {
     out
 }
 
-/// The edges of `triangles`, each once, lower index first, sorted.
-pub fn edges_of(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    let mut out: Vec<[u32; 2]> = triangles
-        .iter()
-        .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
-        .map(|[a, b]| [a.min(b), a.max(b)])
-        .collect();
-    out.sort_unstable();
-    out.dedup();
+/// The edges of [`cell_triangles`], each once, lower index first, sorted:
+/// from each weave point `a`, to `a + 1` (weft), `a + m` (warp) and
+/// `a + m + 1` (the diagonal), where an intact cell has that edge.
+pub fn cell_edges(conn: &Connectivity) -> Vec<[u32; 2]> {
+    let (m, n) = conn.size();
+    let cell = |s: usize, t: usize| s + 1 < m && t + 1 < n && conn.cell_intact(s, t);
+    let mut out = Vec::new();
+    for t in 0..n {
+        for s in 0..m {
+            let a = (t * m + s) as u32;
+            if cell(s, t) || (t > 0 && cell(s, t - 1)) {
+                out.push([a, a + 1]);
+            }
+            if cell(s, t) || (s > 0 && cell(s - 1, t)) {
+                out.push([a, a + m as u32]);
+            }
+            if cell(s, t) {
+                out.push([a, a + m as u32 + 1]);
+            }
+        }
+    }
     out
 }
 
@@ -221,5 +280,19 @@ mod tests {
         conn.set(crate::LinkId::weft(1, 1), false);
         // The cells above and below the torn weft link lose theirs.
         assert_eq!(cell_triangles(&conn).len(), 2 * 3 * 2 - 4);
+    }
+
+    #[test]
+    fn cell_edges_are_the_triangles_edges_each_once_sorted() {
+        let mut conn = Connectivity::new(5, 4);
+        conn.set(crate::LinkId::weft(1, 1), false);
+        conn.set(crate::LinkId::warp(3, 2), false);
+        let mut want: Vec<[u32; 2]> = (cell_triangles(&conn).iter())
+            .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
+            .map(|[a, b]| [a.min(b), a.max(b)])
+            .collect();
+        want.sort_unstable();
+        want.dedup();
+        assert_eq!(cell_edges(&conn), want);
     }
 }

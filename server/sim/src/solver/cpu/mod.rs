@@ -399,7 +399,7 @@ impl Solver for CpuSolver {
     fn tick(&mut self, scene: &Scene) -> StepReport {
         let inputs = self.tick_inputs(scene);
         let substeps = inputs.substeps;
-        let contact = self.plan_contact(substeps);
+        let contact = self.plan_contact();
         self.last_good.clone_from(&self.lattice.pos);
         let mut report = StepReport {
             substeps,

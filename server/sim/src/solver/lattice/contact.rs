@@ -105,21 +105,11 @@ impl Lattice {
         out
     }
 
-    /// How far weave points may move this tick: twice the most any moved
-    /// in the last substep, times the substeps.
-    pub fn tick_reach(&self, substeps: u32) -> f32 {
-        let moved = (self.pos.iter().zip(&self.prev))
-            .map(|(a, b)| (a - b).abs())
-            .filter(|d| d.is_finite())
-            .fold(0.0f32, f32::max);
-        2.0 * 3f32.sqrt() * moved * substeps as f32
-    }
-
     /// The tick's pairs: every weave point against the cells, and every
     /// edge against the edges, of its own fabric (when `own` has
     /// self-contact; not those within [`EXCLUDE_STEPS`] on the lattice)
-    /// and of `others`, within `reach` of each other as the tick begins.
-    pub fn plan_contact(&self, own: Surface, others: &[Arc<Surface>], reach: f32) -> ContactPlan {
+    /// and of `others`, that may come within the thickness in the tick.
+    pub fn plan_contact(&self, own: Surface, others: &[Arc<Surface>]) -> ContactPlan {
         let d = self.dims;
         let own = Arc::new(own);
         let mut surfaces: Vec<(u32, &Surface)> = Vec::new();
@@ -127,8 +117,8 @@ impl Lattice {
             surfaces.push((0, &own));
         }
         surfaces.extend((others.iter().enumerate()).map(|(k, s)| (k as u32 + 1, &**s)));
-        let points = point_pairs(&own, &surfaces, reach);
-        let edges = edge_pairs(&own, &surfaces, reach);
+        let points = point_pairs(&own, &surfaces);
+        let edges = edge_pairs(&own, &surfaces);
         let free = (0..d.n)
             .flat_map(|t| (0..d.m).map(move |s| (s, t)))
             .map(|(s, t)| {
@@ -311,86 +301,120 @@ impl View<'_> {
 }
 
 /// Every weave point of `own` against the cells of `surfaces` it projects
-/// onto within `reach`.
-fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)], reach: f32) -> Vec<Pair> {
+/// onto (at the tick's start or where both are foreseen at its end) and
+/// may come within the thickness of, or cross, in the tick.
+fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
     let m = own.m;
     (0..own.points.len())
         .into_par_iter()
         .with_min_len(256)
         .flat_map_iter(|i| {
-            let p = own.points[i];
+            let this = [i as u32];
+            let (p, p1) = (own.points[i], own.ahead[i]);
             let mut found = Vec::new();
             for &(surface, surf) in surfaces {
-                let reach = reach.max(surf.contact.thickness_m);
-                for &k in surf.grid.near(p) {
+                let thickness = own.contact.thickness_m.max(surf.contact.thickness_m);
+                let (lo, hi) = own.swept(&this, thickness - surf.contact.thickness_m);
+                surf.grid.overlapping(lo, hi, |k| {
                     let v = surf.triangles[k as usize];
                     if surface == 0 && v.iter().any(|&j| near_on_lattice(j, i as u32, m)) {
-                        continue;
+                        return;
                     }
-                    let [a, b, c] = v.map(|j| surf.points[j as usize]);
-                    let Some((w, n)) = project(p, a, b, c) else {
-                        continue;
+                    let start = v.map(|j| surf.points[j as usize]);
+                    let end = v.map(|j| surf.ahead[j as usize]);
+                    let (Some((w0, n0)), Some((w1, n1))) = (
+                        project(p, start[0], start[1], start[2]),
+                        project(p1, end[0], end[1], end[2]),
+                    ) else {
+                        return;
                     };
-                    let sd = (p - a).dot(n);
-                    if w.iter().all(|&x| x >= SEAM) && sd.abs() < reach {
+                    let inside = |w: [f32; 3]| w.iter().all(|&x| x >= SEAM);
+                    let sd0 = (p - start[0]).dot(n0);
+                    let sd1 = (p1 - end[0]).dot(aligned(n1, n0));
+                    let margin = thickness + own.slack[i] + surf.slack_of(&v);
+                    if (inside(w0) || inside(w1)) && near(sd0, sd1, margin) {
                         found.push(Pair {
                             this: i as u32,
                             surface,
                             that: k,
-                            normal: if sd < 0.0 { -n } else { n },
+                            normal: if sd0 < 0.0 { -n0 } else { n0 },
                         });
                     }
-                }
+                });
             }
             found
         })
         .collect()
 }
 
+/// Whether a pair at signed distance `sd0` as the tick begins and `sd1`
+/// where it is foreseen at its end comes within `margin`, or crosses.
+#[inline]
+fn near(sd0: f32, sd1: f32, margin: f32) -> bool {
+    sd0.abs() < margin || sd1.abs() < margin || (sd0 < 0.0) != (sd1 < 0.0)
+}
+
 /// Every edge of `own` against the edges of `surfaces` whose closest
-/// points lie inside both, within `reach` (an edge of its own fabric
-/// against those after it only, each pair once).
-fn edge_pairs(own: &Surface, surfaces: &[(u32, &Surface)], reach: f32) -> Vec<Pair> {
+/// points lie inside both (at the tick's start or foreseen end) and that
+/// may come within the thickness, or cross, in the tick (an edge of its
+/// own fabric against those after it only, each pair once).
+fn edge_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
     let m = own.m;
     (0..own.edges.len())
         .into_par_iter()
         .with_min_len(256)
         .flat_map_iter(|e| {
             let a = own.edges[e];
-            let [a0, a1] = a.map(|j| own.points[j as usize]);
+            let (a0, a1) = (
+                a.map(|j| own.points[j as usize]),
+                a.map(|j| own.ahead[j as usize]),
+            );
             let mut found = Vec::new();
             for &(surface, surf) in surfaces {
-                let reach = reach.max(surf.contact.thickness_m);
-                for k in surf.edge_grid.near_box(a0.min(a1), a0.max(a1)) {
+                let thickness = own.contact.thickness_m.max(surf.contact.thickness_m);
+                let (lo, hi) = own.swept(&a, thickness - surf.contact.thickness_m);
+                let first = if surface == 0 { e as u32 + 1 } else { 0 };
+                surf.edge_grid.overlapping_after(lo, hi, first, |k| {
                     let b = surf.edges[k as usize];
-                    if surface == 0
-                        && (k as usize <= e
-                            || b.iter()
-                                .any(|&j| a.iter().any(|&i| near_on_lattice(j, i, m))))
-                    {
-                        continue;
+                    let close = |b: [u32; 2]| {
+                        b.iter()
+                            .any(|&j| a.iter().any(|&i| near_on_lattice(j, i, m)))
+                    };
+                    if surface == 0 && close(b) {
+                        return;
                     }
-                    let [b0, b1] = b.map(|j| surf.points[j as usize]);
-                    let Some((s, t)) = closest_on_segments(a0, a1, b0, b1) else {
-                        continue;
+                    let b0 = b.map(|j| surf.points[j as usize]);
+                    let b1 = b.map(|j| surf.ahead[j as usize]);
+                    let (Some((n0, sd0, in0)), Some((n1, sd1, in1))) =
+                        (apart(a0, b0), apart(a1, b1))
+                    else {
+                        return;
                     };
-                    let Some(n) = (a1 - a0).cross(b1 - b0).try_normalize() else {
-                        continue;
-                    };
-                    let sd = (a0.lerp(a1, s) - b0.lerp(b1, t)).dot(n);
-                    if s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0 && sd.abs() < reach {
+                    let sd1 = if n1.dot(n0) < 0.0 { -sd1 } else { sd1 };
+                    let margin = thickness + own.slack_of(&a) + surf.slack_of(&b);
+                    if (in0 || in1) && near(sd0, sd1, margin) {
                         found.push(Pair {
                             this: e as u32,
                             surface,
                             that: k,
-                            normal: if sd < 0.0 { -n } else { n },
+                            normal: if sd0 < 0.0 { -n0 } else { n0 },
                         });
                     }
-                }
+                });
             }
             found
         })
         .collect()
+}
+
+/// Segments `a` and `b`: the unit normal of both, how far `a` lies from
+/// `b` along it at their closest points, and whether those lie inside both.
+#[inline]
+fn apart(a: [Vec3; 2], b: [Vec3; 2]) -> Option<(Vec3, f32, bool)> {
+    let (s, t) = closest_on_segments(a[0], a[1], b[0], b[1])?;
+    let n = (a[1] - a[0]).cross(b[1] - b[0]).try_normalize()?;
+    let sd = (a[0].lerp(a[1], s) - b[0].lerp(b[1], t)).dot(n);
+    Some((n, sd, s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0))
 }
 
 /// Whether weave points `j` and `i` (row-major, `m` a row) lie within
