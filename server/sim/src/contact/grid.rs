@@ -122,8 +122,9 @@ impl BoxGrid {
                     };
                     for e in &run[from..] {
                         let overlaps = lo.cmple(e.hi).all() && e.lo.cmple(hi).all();
-                        // Found in one cell only: the one its overlap starts in.
-                        if overlaps && key(lo.max(e.lo), self.cell) == c {
+                        // Found in one cell only: the one its overlap starts
+                        // in (a query in one cell has no other).
+                        if overlaps && (l == h || key(lo.max(e.lo), self.cell) == c) {
                             found(e.k);
                         }
                     }

@@ -96,14 +96,19 @@ pub struct Surface {
     /// Where each point is foreseen at the tick's end: its last tick's
     /// motion again, and a fall under gravity from rest.
     pub ahead: Vec<Vec3>,
-    /// How far each point may end from where it is foreseen, m.
+    /// How far each point may end from where it is foreseen, m, besides
+    /// `fall_m`.
     pub slack: Vec<f32>,
+    /// How far a point held up in the last tick (so foreseen to fall from
+    /// rest) may instead stay, m.
+    pub fall_m: f32,
     pub triangles: Vec<[u32; 3]>,
     /// The triangles' edges, each once, sorted.
     pub edges: Vec<[u32; 2]>,
     pub contact: Contact,
     /// The triangles' boxes over the tick (where they start and where they
-    /// are foreseen), each grown by the thickness and its corners' slack.
+    /// are foreseen), each grown by the thickness, the fall and its
+    /// corners' slack.
     pub grid: BoxGrid,
     /// The edges' boxes over the tick, grown likewise.
     pub edge_grid: BoxGrid,
@@ -128,10 +133,8 @@ impl Surface {
             .map(|(p, d)| *p + *d + fall)
             .collect();
         // A quarter of the motion may change in a tick (it was twice the
-        // motion before the foresight), and a fall from rest.
-        let slack = (motion.iter())
-            .map(|d| 0.25 * d.length() + fall.length())
-            .collect();
+        // motion before the foresight).
+        let slack = (motion.iter()).map(|d| 0.25 * d.length()).collect();
         let mut surface = Surface {
             fabric,
             m,
@@ -140,14 +143,17 @@ impl Surface {
             motion,
             ahead,
             slack,
+            fall_m: fall.length(),
             triangles,
             edges,
             contact,
             grid: BoxGrid::default(),
             edge_grid: BoxGrid::default(),
         };
-        let thickness = contact.thickness_m;
-        let boxes = |ids: &[u32]| surface.swept(ids, thickness);
+        // The fall once, on this side: of two touching, one may be held up
+        // while the other falls, not both.
+        let grow = contact.thickness_m + surface.fall_m;
+        let boxes = |ids: &[u32]| surface.swept(ids, grow);
         let grid = BoxGrid::new(surface.triangles.iter().map(|t| boxes(t)).collect());
         let edge_grid = BoxGrid::new(surface.edges.iter().map(|e| boxes(e)).collect());
         (surface.grid, surface.edge_grid) = (grid, edge_grid);

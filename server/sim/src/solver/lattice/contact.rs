@@ -331,7 +331,7 @@ fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
                     let inside = |w: [f32; 3]| w.iter().all(|&x| x >= SEAM);
                     let sd0 = (p - start[0]).dot(n0);
                     let sd1 = (p1 - end[0]).dot(aligned(n1, n0));
-                    let margin = thickness + own.slack[i] + surf.slack_of(&v);
+                    let margin = thickness + surf.fall_m + own.slack[i] + surf.slack_of(&v);
                     if (inside(w0) || inside(w1)) && near(sd0, sd1, margin) {
                         found.push(Pair {
                             this: i as u32,
@@ -391,7 +391,7 @@ fn edge_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
                         return;
                     };
                     let sd1 = if n1.dot(n0) < 0.0 { -sd1 } else { sd1 };
-                    let margin = thickness + own.slack_of(&a) + surf.slack_of(&b);
+                    let margin = thickness + surf.fall_m + own.slack_of(&a) + surf.slack_of(&b);
                     if (in0 || in1) && near(sd0, sd1, margin) {
                         found.push(Pair {
                             this: e as u32,
