@@ -32,8 +32,7 @@ struct Row {
     ratio: f64,
     /// Simulated seconds it settled on the body before it was measured.
     settled_s: f64,
-    /// Its kinetic energy where measuring starts, J (still falling above
-    /// ~1e-2 J at 128²; draped below ~1e-3).
+    /// Its kinetic energy where measuring starts, J.
     kinetic_energy_j: f64,
     /// Body bytes in, to the first tick stepped with it: read, repaired,
     /// BVH, distance grid, one tick.
@@ -163,9 +162,9 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
     // half second only: settling is not what is measured), then both
     // scenes from the same state, in alternating slices so both see the
     // same machine.
-    let ticks = |s: f64| (s.max(0.0) * params.rate_hz as f64).round() as usize;
-    for k in 0..ticks(settle) {
-        if k == ticks(settle - 0.5) {
+    let ticks_in = |s: f64| (s.max(0.0) * params.rate_hz as f64).round() as usize;
+    for k in 0..ticks_in(settle) {
+        if k == ticks_in(settle - 0.5) {
             solver.set_contact(contact)?;
         }
         solver.tick(&with_body);

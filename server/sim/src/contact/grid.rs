@@ -48,15 +48,17 @@ impl BoxGrid {
         let cell = ((sum / count.max(1) as f64) as f32).max(1e-4);
         // Each box's buckets, each once (two of its cells may share one).
         // About as many buckets as filings (twice as many measured no faster).
-        let filings: usize = (boxes.iter())
-            .filter_map(|&(lo, hi)| cells(lo, hi, cell))
-            .map(|(l, h)| (h - l + IVec3::ONE).element_product() as usize)
+        let spans: Vec<_> = (boxes.iter())
+            .map(|&(lo, hi)| cells(lo, hi, cell))
+            .collect();
+        let filings: usize = (spans.iter().flatten())
+            .map(|(l, h)| (*h - *l + IVec3::ONE).element_product() as usize)
             .sum();
         let buckets = filings.next_power_of_two().max(64);
         let mut filed: Vec<(u32, u32)> = Vec::with_capacity(filings);
         let mut mine: Vec<u32> = Vec::new();
-        for (k, &(lo, hi)) in boxes.iter().enumerate() {
-            let Some((l, h)) = cells(lo, hi, cell) else {
+        for (k, span) in spans.iter().enumerate() {
+            let Some((l, h)) = *span else {
                 continue;
             };
             mine.clear();

@@ -10,9 +10,10 @@
 //! come within the thickness of in the tick (at its start or end, or
 //! crossing between: its motion relative to theirs is what counts, so a
 //! fabric falling whole finds only its folds) and which side of each it
-//! starts on; likewise each edge the edges it may come near. Every substep those point–cell pairs are
-//! resolved: a point closer than the thickness to a cell it projects onto,
-//! or past it, goes back to its side by the thickness, the cell's corners
+//! starts on; likewise each edge the edges it may come near. Every
+//! substep those pairs are resolved: a point closer than the thickness
+//! to a cell it projects onto, or past it, goes back to its side by the
+//! thickness (an edge likewise from an edge), the cell's corners
 //! moving the other way (half each for its own cells; for another
 //! fabric's, whose surface stands as it was when the tick began, the point
 //! takes half and that fabric takes the other half in its own tick), with
