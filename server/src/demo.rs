@@ -26,6 +26,7 @@ pub fn demo_fabric(backend: &Backend, size: usize) -> Result<(Box<dyn Solver>, S
         wind: Wind::demo_breeze(),
         colliders: Vec::new(),
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     Ok((solver, scene))
 }
@@ -108,6 +109,7 @@ pub fn scenario_setup(path: &std::path::Path) -> Result<(Setup, Vec<(f64, Setup)
         let body = std::sync::Arc::new(body);
         let cmd = Command::AddBody(BodyUpload {
             body,
+            skin: None,
             warnings: Vec::new(),
         });
         setup.push((msg, cmd));

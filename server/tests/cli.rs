@@ -81,6 +81,7 @@ fn bench_setup(size: usize) -> (twill_sim::FabricSpec, twill_sim::Scene) {
         },
         colliders: Vec::new(),
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     (spec, scene)
 }

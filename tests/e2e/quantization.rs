@@ -50,7 +50,7 @@ async fn decoded_positions_stay_within_the_documented_bound() -> Result<()> {
         let api::Command::CreateFabric(spec) = api::validate(&create)? else { unreachable!() };
         let mut local = CpuSolver::new(spec.spec, spec.model, SimParams::default())?;
         // The session's colliders in its order: the demo's floor, then the sphere.
-        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&twill_server::demo::floor(), "f")?, api::collider(&sphere, "c")?], motions: Vec::new() };
+        let scene = Scene { wind: Default::default(), colliders: vec![api::collider(&twill_server::demo::floor(), "f")?, api::collider(&sphere, "c")?], motions: Vec::new(), poses: Vec::new() };
         let api::Command::Cut { cut, .. } = api::validate(&pb::ClientMessage { seq: 0, command: Some(Command::Tear(tear)) })? else { unreachable!() };
         assert_eq!(local.cut(&cut)?.len(), 16);
         let rest = local.particles().point(0, 0);

@@ -19,6 +19,7 @@ fn main() {
         wind: Wind::demo_breeze(),
         colliders: Vec::new(),
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     for it in iterations {
         let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), size, size, 5e-3)
@@ -78,6 +79,7 @@ fn drop(height: f32) {
         wind: Wind::default(),
         colliders: vec![sphere, floor],
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     let mut peak = [0.0f32; 2];
     for _ in 0..180 {

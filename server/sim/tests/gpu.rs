@@ -58,6 +58,7 @@ fn scene() -> Scene {
         wind,
         colliders: vec![sphere, tilted],
         motions: Vec::new(),
+        poses: Vec::new(),
     }
 }
 
@@ -290,6 +291,7 @@ fn calm() -> Scene {
             radius: 0.03,
         })],
         motions: Vec::new(),
+        poses: Vec::new(),
     }
 }
 
@@ -436,6 +438,7 @@ fn non_finite_state_on_the_gpu_is_detected_and_restored() {
         },
         colliders: vec![],
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     for _ in 0..10 {
         s.tick(&gusty);

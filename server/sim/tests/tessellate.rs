@@ -413,6 +413,7 @@ fn a_kept_tessellation_refreshes_to_exactly_what_a_fresh_one_builds() {
         wind: Wind::steady(Vec3::new(0.5, 0.0, 1.0)),
         colliders: vec![],
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     let eye = Vec3::new(0.0, 0.0, 0.3);
     let mut patches = Vec::new();

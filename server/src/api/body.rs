@@ -54,6 +54,7 @@ pub(super) fn add_body(c: &pb::AddBody) -> ApiResult<Command> {
         .collect();
     Ok(Command::AddBody(BodyUpload {
         body: Arc::new(body),
+        skin: None,
         warnings,
     }))
 }
@@ -62,8 +63,8 @@ pub(super) fn remove_body(c: &pb::RemoveBody) -> ApiResult<Command> {
     Ok(Command::RemoveBody(body_name(&c.name, "remove_body.name")?))
 }
 
-/// What a client learns of a body.
-pub fn body_info(b: &Body) -> pb::BodyInfo {
+/// What a client learns of a body (and its skin's joints, where it has one).
+pub fn body_info(b: &Body, skin: Option<&twill_sim::body::Skin>) -> pb::BodyInfo {
     let (min, max) = b.bounds();
     pb::BodyInfo {
         name: b.name.clone(),
@@ -73,6 +74,9 @@ pub fn body_info(b: &Body) -> pb::BodyInfo {
         max: Some(vec3_to_proto(max)),
         grid_bytes: b.bytes() as u64,
         cell_m: b.field().cell,
+        joints: skin.map_or_else(Vec::new, |s| {
+            s.joints.iter().map(|j| j.name.clone()).collect()
+        }),
     }
 }
 

@@ -139,12 +139,16 @@ pub enum Command {
         fabric: u32,
         contact: Option<super::ContactSpec>,
     },
+    /// Re-pose collider `id`'s body.
+    PoseBody(u32, super::PoseSpec),
 }
 
 /// A body file read, repaired and gridded (see `api/body.rs`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct BodyUpload {
     pub body: std::sync::Arc<twill_sim::Body>,
+    /// Its skin, where the file had one (`PoseBody.joints`).
+    pub skin: Option<std::sync::Arc<twill_sim::body::Skin>>,
     /// The repairs made, for the Ack.
     pub warnings: Vec<String>,
 }

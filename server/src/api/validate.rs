@@ -307,6 +307,7 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
             fabric: c.fabric_id,
             contact: super::contact(c.contact.as_ref(), "set_contact.contact")?,
         },
+        Pb::PoseBody(c) => super::pose::pose_body(c)?,
     })
 }
 

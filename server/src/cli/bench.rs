@@ -142,6 +142,7 @@ pub fn bench_scene() -> Scene {
         },
         colliders: Vec::new(),
         motions: Vec::new(),
+        poses: Vec::new(),
     }
 }
 

@@ -155,7 +155,9 @@ impl Session {
                 max_bodies_per_session: l.max_bodies_per_session,
             }),
             server_version: env!("CARGO_PKG_VERSION").to_owned(),
-            bodies: self.bodies.values().map(|b| api::body_info(b)).collect(),
+            bodies: (self.bodies.values())
+                .map(|b| api::body_info(b, self.skins.get(&b.name).map(|s| &**s)))
+                .collect(),
         }
     }
 

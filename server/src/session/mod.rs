@@ -91,6 +91,13 @@ struct Session {
     moved_from: BTreeMap<u32, Shape>,
     /// Bodies colliders may name (`ColliderSpec::Body`), by name.
     bodies: BTreeMap<String, Arc<twill_sim::Body>>,
+    /// The skins of the bodies that have one (`PoseBody.joints`), by name.
+    skins: BTreeMap<String, Arc<twill_sim::body::Skin>>,
+    /// Posed body colliders' vertices, by collider id (`PoseBody`).
+    poses: BTreeMap<u32, Arc<[glam::Vec3]>>,
+    /// Colliders posed since the last tick: the vertices each had when
+    /// that tick ended (`moved_from`'s kin).
+    posed_from: BTreeMap<u32, Arc<[glam::Vec3]>>,
     /// A copy of `bodies` the HTTP side reads (`GET …/bodies/{name}`).
     bodies_out: SharedBodies,
     next_collider: u32,
@@ -149,6 +156,9 @@ impl Session {
             collider_ids: Vec::new(),
             moved_from: BTreeMap::new(),
             bodies: BTreeMap::new(),
+            skins: BTreeMap::new(),
+            poses: BTreeMap::new(),
+            posed_from: BTreeMap::new(),
             bodies_out: SharedBodies::default(),
             next_collider: 1,
             fabrics: BTreeMap::new(),
@@ -166,8 +176,9 @@ impl Session {
     /// Steps, unless paused with no steps pending; whether it stepped.
     fn advance(&mut self) -> bool {
         if self.paused && self.steps_pending == 0 {
-            // No time passes: a collider moved meanwhile jumps.
+            // No time passes: a collider moved (or posed) meanwhile jumps.
             self.moved_from.clear();
+            self.posed_from.clear();
             return false;
         }
         self.steps_pending = self.steps_pending.saturating_sub(1);
@@ -301,6 +312,7 @@ impl Session {
                 .collect();
             self.moved_from.clear();
         }
+        self.scene.poses = self.take_poses();
         self.share_surfaces();
         for f in self.fabrics.values_mut() {
             let t0 = Instant::now();

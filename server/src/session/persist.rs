@@ -58,6 +58,15 @@ impl Session {
             contact: (self.fabrics.values())
                 .filter_map(|f| Some((f.id, f.solver.contact()?)))
                 .collect(),
+            poses: (self.poses.iter())
+                .map(|(id, p)| (*id, p.to_vec()))
+                .collect(),
+            posed_from: (self.posed_from.iter())
+                .map(|(id, p)| (*id, p.to_vec()))
+                .collect(),
+            skins: (self.skins.iter())
+                .map(|(name, s)| (name.clone(), (**s).clone()))
+                .collect(),
         }
     }
 
@@ -96,6 +105,15 @@ impl Session {
         self.collider_ids = snap.colliders.iter().map(|c| c.0).collect();
         self.scene.colliders = snap.colliders.iter().map(|c| c.1.clone()).collect();
         self.moved_from = snap.moved_from.into_iter().collect();
+        self.poses = (snap.poses.into_iter())
+            .map(|(id, p)| (id, p.into()))
+            .collect();
+        self.posed_from = (snap.posed_from.into_iter())
+            .map(|(id, p)| (id, p.into()))
+            .collect();
+        self.skins = (snap.skins.into_iter())
+            .map(|(name, s)| (name, Arc::new(s)))
+            .collect();
         let placed = self.scene.colliders.iter().filter_map(|c| match &c.shape {
             twill_sim::Shape::Mesh { body, .. } => Some(body.clone()),
             _ => None,
@@ -518,5 +536,148 @@ mod tests {
             t,
             ..Default::default()
         })
+    }
+
+    /// A body posed by streamed vertices (deltas from its rest) sweeps a
+    /// cube into the demo curtain and pushes it, no weave point entering
+    /// it; a save mid-sweep (the tick-start pose in the snapshot, the poses
+    /// after it journaled) restores to the same bits. Poses that cannot
+    /// apply are refused, naming the field.
+    #[test]
+    fn a_posed_body_pushes_the_curtain_and_restores_to_the_bit() {
+        use pb::client_message::Command as C;
+        let (dir, mut ran) = saved_demo("pose", 10);
+        let (h, start) = (0.04, glam::Vec3::new(0.0, 1.44, -0.1));
+        let corners: Vec<glam::Vec3> = (0..8)
+            .map(|i| {
+                let at = |b: usize| if i >> b & 1 == 1 { h } else { -h };
+                start + glam::Vec3::new(at(0), at(1), at(2))
+            })
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = (quads.iter())
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        let (mesh, _) = twill_sim::body::BodyMesh::new(corners, triangles).unwrap();
+        let rest: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+        ran.add_body(Arc::new(twill_sim::Body::new("cube", mesh, 10e-3).unwrap()))
+            .unwrap();
+        command(
+            &mut ran,
+            C::AddCollider(pb::AddCollider {
+                collider: Some(pb::Collider {
+                    shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                        body: "cube".into(),
+                        translation: None,
+                        rotation: None,
+                    })),
+                    thickness_m: 1e-3,
+                    friction: 0.8,
+                }),
+            }),
+        );
+        let id = *ran.collider_ids.last().unwrap();
+        ran.save();
+        let grid = twill_proto::codec::Grid {
+            min: [-0.5, 1.0, -0.5],
+            max: [0.5, 2.0, 0.5],
+        };
+        let pose = |dz: f32| {
+            let moved: Vec<[f32; 3]> = rest.iter().map(|p| [p[0], p[1], p[2] + dz]).collect();
+            let v = crate::api::encode_vertices(&moved, grid, Some(&rest)).unwrap();
+            pb::PoseBody {
+                collider_id: id,
+                pose: Some(pb::pose_body::Pose::Vertices(v)),
+            }
+        };
+        // Swept 1 cm a tick along +z, through where the curtain hangs.
+        let (mut closest, mut deepest) = (f32::INFINITY, 0.0f32);
+        for k in 1..=15 {
+            let dz = 0.01 * k as f32;
+            command(&mut ran, C::PoseBody(pose(dz)));
+            if k == 9 {
+                ran.save();
+                assert!(!ran.posed_from.is_empty());
+            }
+            ran.step();
+            // Each weave point's (pair midpoint's) signed distance to the
+            // cube where it now is.
+            let centre = start + glam::Vec3::Z * dz;
+            let p = ran.fabrics.values().next().unwrap().solver.particles();
+            let points = (0..p.n).flat_map(|t| (0..p.m).map(move |s| (s, t)));
+            for q in points.map(|(s, t)| p.point(s, t)) {
+                let e = (q - centre).abs() - glam::Vec3::splat(h);
+                let d = e.max(glam::Vec3::ZERO).length() + e.max_element().min(0.0);
+                closest = closest.min(d);
+                deepest = deepest.max(-d);
+            }
+        }
+        assert!(
+            closest < 3e-3,
+            "the cube never touched the curtain: {closest} m"
+        );
+        assert!(
+            deepest < 1e-3,
+            "a weave point went {deepest} m into the cube"
+        );
+        // Refusals: a collider that places no body, a pose of the wrong
+        // size, joints for a body without a skin.
+        let refused = |s: &mut Session, c: pb::PoseBody| {
+            let msg = pb::ClientMessage {
+                seq: 1,
+                command: Some(C::PoseBody(c)),
+            };
+            s.apply(SERVER_CLIENT, crate::api::validate(&msg).unwrap())
+                .unwrap_err()
+        };
+        let floor = ran.collider_ids[0];
+        let e = refused(
+            &mut ran,
+            pb::PoseBody {
+                collider_id: floor,
+                ..pose(0.0)
+            },
+        );
+        assert!(e.message.contains("places no body"), "{}", e.message);
+        let mut short = pose(0.0);
+        if let Some(pb::pose_body::Pose::Vertices(v)) = &mut short.pose {
+            *v = crate::api::encode_vertices(&rest[..7], grid, None).unwrap();
+        }
+        let e = refused(&mut ran, short);
+        assert_eq!(e.field, "pose_body.vertices.vertex_count", "{}", e.message);
+        let joints = pb::PoseBody {
+            collider_id: id,
+            pose: Some(pb::pose_body::Pose::Joints(pb::JointPose {
+                joints: vec![pb::JointRotation {
+                    joint: "elbow".into(),
+                    rotation: None,
+                }],
+            })),
+        };
+        let e = refused(&mut ran, joints);
+        assert!(e.message.contains("no skin"), "{}", e.message);
+        for _ in 0..5 {
+            ran.step();
+        }
+        let mut restored = session(&dir);
+        ran.store = None;
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        assert_eq!(snap.posed_from.len(), 1, "the cube's tick-start pose");
+        assert_eq!(snap.poses.len(), 1);
+        restored.restore(snap, records).unwrap();
+        while restored.tick < ran.tick {
+            restored.step();
+        }
+        assert_eq!(restored.poses, ran.poses);
+        assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Edge, FabricState, Shape, SimParams, Wind};
 
-pub const SNAPSHOT_VERSION: u32 = 4;
+pub const SNAPSHOT_VERSION: u32 = 5;
 
 const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
 const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
@@ -97,6 +97,12 @@ pub struct SessionSnapshot {
     pub bodies: Vec<std::sync::Arc<twill_sim::Body>>,
     /// Each fabric's contact, where it is on (format 4 on).
     pub contact: Vec<(u32, twill_sim::Contact)>,
+    /// Posed body colliders' vertices by collider id, those posed since
+    /// the last tick's tick-start vertices, and the bodies' skins by body
+    /// name (format 5 on).
+    pub poses: Vec<(u32, Vec<glam::Vec3>)>,
+    pub posed_from: Vec<(u32, Vec<glam::Vec3>)>,
+    pub skins: Vec<(String, twill_sim::body::Skin)>,
 }
 
 /// One journaled edit.
@@ -473,6 +479,10 @@ fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
         postcard::from_bytes::<v3::Session>(body)
             .map_err(|e| e.to_string())?
             .into()
+    } else if version == v4::VERSION {
+        postcard::from_bytes::<v4::Session>(body)
+            .map_err(|e| e.to_string())?
+            .into()
     } else {
         postcard::from_bytes(body).map_err(|e| e.to_string())?
     };
@@ -578,3 +588,4 @@ mod tests;
 mod v1;
 mod v2;
 mod v3;
+mod v4;

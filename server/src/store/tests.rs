@@ -14,6 +14,9 @@ fn snapshot(tick: u64) -> SessionSnapshot {
     SessionSnapshot {
         moved_from: Vec::new(),
         contact: Vec::new(),
+        poses: Vec::new(),
+        posed_from: Vec::new(),
+        skins: Vec::new(),
         bodies: Vec::new(),
         version: SNAPSHOT_VERSION,
         name: "s".into(),

@@ -48,6 +48,9 @@ impl From<Session> for SessionSnapshot {
             moved_from: Vec::new(),
             bodies: Vec::new(),
             contact: Vec::new(),
+            poses: Vec::new(),
+            posed_from: Vec::new(),
+            skins: Vec::new(),
         }
     }
 }

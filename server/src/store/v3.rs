@@ -49,6 +49,9 @@ impl From<Session> for SessionSnapshot {
             moved_from: s.moved_from,
             bodies: s.bodies,
             contact: Vec::new(),
+            poses: Vec::new(),
+            posed_from: Vec::new(),
+            skins: Vec::new(),
         }
     }
 }

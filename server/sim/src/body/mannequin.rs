@@ -10,6 +10,7 @@ use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
 use glam::Vec3;
 
 use super::mesh::{BodyMesh, BodyResult};
+use super::skin::{Joint, Skin};
 
 /// The mannequin's height, m.
 pub const HEIGHT_M: f32 = 1.70;
@@ -132,4 +133,107 @@ pub fn mesh(cell_m: f32) -> BodyResult<BodyMesh> {
         .map(|t| [t[0], t[1], t[2]])
         .collect();
     BodyMesh::new(positions, triangles).map(|(mesh, _)| mesh)
+}
+
+/// The mannequin's joints: name, parent and place (its rest rotations are
+/// the identity). The parts' bones are listed in [`bone_of`].
+fn joints() -> Vec<(String, Option<u32>, Vec3)> {
+    let mut joints = vec![
+        ("hips".to_string(), None, Vec3::new(0.0, 0.93, 0.0)),
+        ("spine".into(), Some(0), Vec3::new(0.0, 1.06, 0.0)),
+        ("chest".into(), Some(1), Vec3::new(0.0, 1.25, 0.0)),
+        ("neck".into(), Some(2), Vec3::new(0.0, 1.43, 0.0)),
+        ("head".into(), Some(3), Vec3::new(0.0, 1.52, 0.0)),
+    ];
+    // Right (−x) then left (+x): the mannequin faces +z.
+    for (side, tag) in [(-1.0f32, "R"), (1.0, "L")] {
+        let base = joints.len() as u32;
+        let x = |v: f32| v * side;
+        joints.extend([
+            (
+                format!("upper_arm.{tag}"),
+                Some(2),
+                Vec3::new(x(0.19), 1.37, -0.01),
+            ),
+            (
+                format!("forearm.{tag}"),
+                Some(base),
+                Vec3::new(x(0.25), 1.11, -0.01),
+            ),
+            (
+                format!("hand.{tag}"),
+                Some(base + 1),
+                Vec3::new(x(0.29), 0.86, 0.02),
+            ),
+            (
+                format!("thigh.{tag}"),
+                Some(0),
+                Vec3::new(x(0.09), 0.90, 0.0),
+            ),
+            (
+                format!("shin.{tag}"),
+                Some(base + 3),
+                Vec3::new(x(0.10), 0.49, 0.0),
+            ),
+            (
+                format!("foot.{tag}"),
+                Some(base + 4),
+                Vec3::new(x(0.10), 0.09, -0.01),
+            ),
+        ]);
+    }
+    joints
+}
+
+/// The joint that moves part `k` of [`parts`].
+fn bone_of(k: usize) -> u32 {
+    match k {
+        0 | 1 => 4,        // head, nose
+        2 => 3,            // neck
+        3 | 6 => 2,        // chest, shoulder line
+        4 => 1,            // waist
+        5 => 0,            // hips
+        k => k as u32 - 2, // the limbs, in the joints' order
+    }
+}
+
+/// How far, m, the weights blend from one part's bone to the next.
+const BLEND_M: f32 = 0.012;
+
+/// A skin for the mannequin's `mesh`: each vertex weighted to the bones
+/// of the up to four parts nearest it, by `exp(−(d − d_min)/BLEND_M)`
+/// of the parts' distances, so joints bend smoothly.
+pub fn skin(mesh: &BodyMesh) -> BodyResult<Skin> {
+    let parts = parts();
+    let placed = joints();
+    let joints: Vec<Joint> = (placed.iter())
+        .map(|(name, parent, at)| Joint {
+            name: name.clone(),
+            parent: *parent,
+            translation: *at - parent.map_or(Vec3::ZERO, |p| placed[p as usize].2),
+            rotation: glam::Quat::IDENTITY,
+            scale: Vec3::ONE,
+            inverse_bind: glam::Mat4::from_translation(-*at),
+        })
+        .collect();
+    let weights = (mesh.positions.iter())
+        .map(|&p| {
+            let mut near = vec![f32::INFINITY; joints.len()];
+            for (k, part) in parts.iter().enumerate() {
+                let b = bone_of(k) as usize;
+                near[b] = near[b].min(part.distance(p));
+            }
+            let mut ranked: Vec<(u32, f32)> = (0..joints.len() as u32)
+                .map(|b| (b, near[b as usize]))
+                .collect();
+            ranked.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            let nearest = ranked[0].1;
+            let mut set = [(0u32, 0.0f32); 4];
+            for (slot, &(b, d)) in set.iter_mut().zip(&ranked) {
+                *slot = (b, (-(d - nearest) / BLEND_M).exp());
+            }
+            set
+        })
+        .collect();
+    Skin::new(joints, weights, mesh.positions.len())
 }

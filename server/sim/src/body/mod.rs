@@ -7,6 +7,8 @@
 pub mod field;
 pub mod mannequin;
 pub mod mesh;
+pub mod pose;
+pub mod skin;
 
 use std::fmt;
 
@@ -16,6 +18,8 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 pub use field::DistanceField;
 pub use mesh::{BodyError, BodyMesh, BodyResult, MAX_BODY_TRIANGLES, Repairs};
+pub use pose::{PoseMotion, PosedTick, check_pose};
+pub use skin::{Joint, Skin};
 
 /// The distance grid's default sample spacing, m: a quarter of a body's
 /// thinnest limbs' radius (~2 cm wrists) keeps trilinear error under

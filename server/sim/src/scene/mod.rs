@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 pub use motion::{Motion, Placed};
 
-use crate::body::Body;
+use crate::body::{Body, PoseMotion};
 
 use crate::error::{CommandError, CommandResult};
 use crate::params::MAX_COORDINATE_M;
@@ -325,6 +325,12 @@ pub struct Scene {
     /// `None`: it stands still; a collider that changed shape jumps).
     #[serde(default)]
     pub motions: Vec<Option<Motion>>,
+    /// How the vertices of `colliders[i]`'s body move during the tick,
+    /// where it is posed (then its mesh is met as posed, not as built;
+    /// `crate::body::pose`). Not saved with a scene: a session keeps its
+    /// poses itself.
+    #[serde(skip)]
+    pub poses: Vec<Option<PoseMotion>>,
 }
 
 impl Scene {
@@ -346,6 +352,27 @@ impl Scene {
             .iter()
             .flatten()
             .try_for_each(Motion::validate)?;
+        if self.poses.len() > self.colliders.len() {
+            return Err(CommandError::OutOfRange {
+                field: "poses",
+                message: "one per collider at most".into(),
+            });
+        }
+        for (c, pose) in self.colliders.iter().zip(&self.poses) {
+            let Some(pose) = pose else { continue };
+            let Shape::Mesh { body, .. } = &c.shape else {
+                return Err(CommandError::OutOfRange {
+                    field: "poses",
+                    message: "only a body collider can be posed".into(),
+                });
+            };
+            for positions in [&pose.from, &pose.to] {
+                crate::body::check_pose(body, positions).map_err(|e| CommandError::OutOfRange {
+                    field: "poses",
+                    message: e.to_string(),
+                })?;
+            }
+        }
         self.colliders.iter().try_for_each(Collider::validate)
     }
 }

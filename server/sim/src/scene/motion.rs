@@ -9,6 +9,7 @@ use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::{Collider, Shape};
+use crate::body::PosedTick;
 use crate::error::{CommandError, CommandResult};
 use crate::params::MAX_COORDINATE_M;
 
@@ -122,6 +123,10 @@ impl Motion {
 pub struct Placed<'a> {
     pub collider: &'a Collider,
     frame: Option<Frame>,
+    /// A posed body's tick, where the collider's body is posed.
+    posed: Option<&'a PosedTick>,
+    fraction: f32,
+    step: f32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -139,6 +144,18 @@ struct Frame {
 
 impl<'a> Placed<'a> {
     pub fn new(collider: &'a Collider, motion: Option<Motion>, fraction: f32, step: f32) -> Self {
+        Placed::posed(collider, motion, None, fraction, step)
+    }
+
+    /// [`Placed::new`] for a collider whose body is posed this tick:
+    /// weave points meet the posed mesh (`posed`) where it stands.
+    pub fn posed(
+        collider: &'a Collider,
+        motion: Option<Motion>,
+        posed: Option<&'a PosedTick>,
+        fraction: f32,
+        step: f32,
+    ) -> Self {
         let frame = motion.map(|m| {
             let to_end = Quat::IDENTITY.slerp(m.turn, 1.0 - fraction);
             Frame {
@@ -150,41 +167,99 @@ impl<'a> Placed<'a> {
                 back_shift: m.shift * step,
             }
         });
-        Placed { collider, frame }
-    }
-
-    /// Signed distance and outward normal at `p`, the collider where it
-    /// stands now, exact out to `reach` (see [`Collider::distance_within`]).
-    #[inline]
-    pub fn distance(&self, p: Vec3, reach: f32) -> (f32, Vec3) {
-        match &self.frame {
-            None => self.collider.distance_within(p, reach),
-            Some(f) => {
-                let (d, n) = self
-                    .collider
-                    .distance_within(f.to_end * (p - f.centre) + f.end_centre, reach);
-                (d, f.from_end * n)
-            }
+        Placed {
+            collider,
+            frame,
+            posed,
+            fraction,
+            step,
         }
     }
 
-    /// As [`Collider::bound_distance`], the collider where it stands now.
+    /// `p` carried to where it lies against the collider's final shape.
+    #[inline]
+    fn carried(&self, p: Vec3) -> Vec3 {
+        match &self.frame {
+            None => p,
+            Some(f) => f.to_end * (p - f.centre) + f.end_centre,
+        }
+    }
+
+    /// A direction at the final shape, turned back to now.
+    #[inline]
+    fn turned_back(&self, n: Vec3) -> Vec3 {
+        match &self.frame {
+            None => n,
+            Some(f) => f.from_end * n,
+        }
+    }
+
+    /// The posed tick and the body's placement, where the body is posed.
+    #[inline]
+    fn pose(&self) -> Option<(&'a PosedTick, Vec3, Quat)> {
+        match (self.posed, &self.collider.shape) {
+            (
+                Some(posed),
+                Shape::Mesh {
+                    translation,
+                    rotation,
+                    ..
+                },
+            ) => Some((posed, *translation, *rotation)),
+            _ => None,
+        }
+    }
+
+    /// Signed distance and outward normal at `p` (weave point `point`),
+    /// the collider where it stands now, exact out to `reach` (see
+    /// [`Collider::distance_within`]; a posed body answers from `point`'s
+    /// nearest triangle, and past it with infinity).
+    #[inline]
+    pub fn distance(&self, point: usize, p: Vec3, reach: f32) -> (f32, Vec3) {
+        let q = self.carried(p);
+        let (d, n) = match self.pose() {
+            Some((posed, t, r)) => {
+                match posed.distance(point, r.inverse() * (q - t), self.fraction) {
+                    Some((d, n)) => (d, r * n),
+                    None => (f32::INFINITY, Vec3::Y),
+                }
+            }
+            None => self.collider.distance_within(q, reach),
+        };
+        (d, self.turned_back(n))
+    }
+
+    /// As [`Collider::bound_distance`], the collider where it stands now
+    /// (a posed body's bounds are those of its two poses this tick).
     #[inline]
     pub fn bound_distance(&self, p: Vec3) -> f32 {
-        match &self.frame {
-            None => self.collider.bound_distance(p),
-            Some(f) => self
-                .collider
-                .bound_distance(f.to_end * (p - f.centre) + f.end_centre),
+        let q = self.carried(p);
+        match self.pose() {
+            Some((posed, t, r)) => {
+                let (lo, hi) = posed.bounds;
+                let local = r.inverse() * (q - t);
+                let e = (local - 0.5 * (lo + hi)).abs() - 0.5 * (hi - lo);
+                e.max(Vec3::ZERO).length() + e.max_element().min(0.0)
+            }
+            None => self.collider.bound_distance(q),
         }
     }
 
-    /// How far the collider's surface at `p` moved during this substep.
+    /// How far the collider's surface at `p` (weave point `point`) moved
+    /// during this substep: the rigid motion, and a posed body's own.
     #[inline]
-    pub fn surface_shift(&self, p: Vec3) -> Vec3 {
-        match &self.frame {
+    pub fn surface_shift(&self, point: usize, p: Vec3) -> Vec3 {
+        let rigid = match &self.frame {
             None => Vec3::ZERO,
             Some(f) => p - (f.back_turn * (p - f.centre) + f.centre - f.back_shift),
+        };
+        match self.pose() {
+            Some((posed, t, r)) => {
+                let local = r.inverse() * (self.carried(p) - t);
+                let own = posed.surface_shift(point, local, self.fraction, self.step);
+                rigid + self.turned_back(r * own)
+            }
+            None => rigid,
         }
     }
 }
@@ -204,14 +279,14 @@ mod tests {
         let end = Collider::new(at(1.0));
         // Half way through the tick the box is centred at x = 0.5.
         let half = Placed::new(&end, Some(motion), 0.5, 0.25);
-        let (d, n) = half.distance(Vec3::new(0.5, 0.75, 0.0), 1.0);
+        let (d, n) = half.distance(0, Vec3::new(0.5, 0.75, 0.0), 1.0);
         assert!((d - 0.25).abs() < 1e-6 && (n - Vec3::Y).length() < 1e-6);
         // A quarter of the shift per substep of a quarter tick.
-        let s = half.surface_shift(Vec3::new(0.5, 0.5, 0.0));
+        let s = half.surface_shift(0, Vec3::new(0.5, 0.5, 0.0));
         assert!((s - Vec3::new(0.25, 0.0, 0.0)).length() < 1e-6, "{s}");
         // At the end it is where its shape says.
         let done = Placed::new(&end, Some(motion), 1.0, 0.25);
-        assert!((done.distance(Vec3::new(1.0, 0.75, 0.0), 1.0).0 - 0.25).abs() < 1e-6);
+        assert!((done.distance(0, Vec3::new(1.0, 0.75, 0.0), 1.0).0 - 0.25).abs() < 1e-6);
         assert!(Motion::between(&at(1.0), &at(1.0)).is_none());
     }
 
@@ -231,10 +306,10 @@ mod tests {
         // Half way: the tip points at angle 0.1 (within the 5 mm the
         // centre's straight path cuts from its arc).
         let tip = Vec3::new(0.1f32.cos(), 0.1f32.sin(), 0.0) * 2.0;
-        let (d, _) = placed.distance(tip + Vec3::new(0.0, 0.0, 0.1), 1.0);
+        let (d, _) = placed.distance(0, tip + Vec3::new(0.0, 0.0, 0.1), 1.0);
         assert!(d.abs() < 5e-4, "{d}");
         // The surface there moved about r·Δθ = (2 − ~0)·0.1 along +y-ish.
-        let s = placed.surface_shift(tip);
+        let s = placed.surface_shift(0, tip);
         assert!((s.length() - 0.2).abs() < 0.02 && s.y > 0.0, "{s}");
     }
 }

@@ -11,7 +11,7 @@ use twill_sim::*;
 
 use super::midpoints;
 
-fn mannequin_body() -> Arc<Body> {
+pub(super) fn mannequin_body() -> Arc<Body> {
     static BODY: OnceLock<Arc<Body>> = OnceLock::new();
     BODY.get_or_init(|| {
         Arc::new(
@@ -27,24 +27,25 @@ fn mannequin_body() -> Arc<Body> {
 }
 
 /// The bounds `(lo, hi)` of every weave point.
-fn bounds(solver: &CpuSolver) -> (Vec3, Vec3) {
+pub(super) fn bounds(solver: &CpuSolver) -> (Vec3, Vec3) {
     midpoints(solver).iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
     )
 }
 
-/// The deepest of `points` inside `body`'s mesh, by trimesh
-/// (tests/bodies/signed_distance.py).
-fn trimesh_deepest(body: &Body, points: &[Vec3]) -> f64 {
-    let dir = std::env::temp_dir().join(format!("twill-bodies-{}", std::process::id()));
+/// The deepest of `points` inside the mesh of `positions` and
+/// `triangles`, by trimesh (tests/bodies/signed_distance.py).
+pub(super) fn trimesh_deepest(positions: &[Vec3], triangles: &[[u32; 3]], points: &[Vec3]) -> f64 {
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("twill-bodies-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let mesh = body.mesh();
     let mut obj = String::new();
-    for p in &mesh.positions {
+    for p in positions {
         obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
     }
-    for t in &mesh.triangles {
+    for t in triangles {
         obj += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
     }
     let pts: String = points
@@ -116,7 +117,7 @@ fn a_cotton_square_drapes_on_the_mannequins_shoulders() {
         deepest_any = deepest_any.max(deepest);
     }
     let points = midpoints(&solver);
-    let deepest = trimesh_deepest(&body, &points);
+    let deepest = trimesh_deepest(&body.mesh().positions, &body.mesh().triangles, &points);
     let resting = points
         .iter()
         .filter(|p| body.exact_distance(**p).0 < 0.01)

@@ -5,13 +5,14 @@
 //! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field),
 //! `lab.rs` (the fabric lab's machinery), `faithful.rs` (the faithful
 //! solver against the presets' measured properties), `bodies.rs` (mesh
-//! colliders and moving ones).
+//! colliders and moving ones), `posed.rs` (a body posed under cloth).
 
 mod bodies;
 mod contact;
 mod faithful;
 mod hostile;
 mod lab;
+mod posed;
 mod refusals;
 mod rest;
 mod simd;

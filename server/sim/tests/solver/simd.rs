@@ -30,6 +30,7 @@ fn run(model: Model) -> Vec<u32> {
             radius: 0.03,
         })],
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     for tick in 0..60 {
         if tick == 20 {

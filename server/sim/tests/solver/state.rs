@@ -53,6 +53,7 @@ fn scripted_run_reloading(
                 radius: 0.02,
             })],
             motions: Vec::new(),
+            poses: Vec::new(),
         };
         for tick in 0..90 {
             if tick == 30 {
@@ -183,6 +184,7 @@ fn a_fabric_that_goes_non_finite_is_restored_and_reported() {
         },
         colliders: vec![],
         motions: Vec::new(),
+        poses: Vec::new(),
     };
     run(&mut s, &gusty, 10);
     let wild = SimParams {

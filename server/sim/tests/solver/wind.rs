@@ -114,6 +114,7 @@ fn a_sheet_dropped_from_80_cm_onto_a_sphere_does_not_tear() {
             wind: Wind::default(),
             colliders: vec![sphere, floor],
             motions: Vec::new(),
+            poses: Vec::new(),
         },
         180,
     );
@@ -134,5 +135,6 @@ fn demo_breeze() -> Scene {
         wind: Wind::demo_breeze(),
         colliders: vec![],
         motions: Vec::new(),
+        poses: Vec::new(),
     }
 }

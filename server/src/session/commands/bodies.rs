@@ -52,8 +52,13 @@ impl Session {
     }
 
     pub(super) fn upload_body(&mut self, upload: BodyUpload) -> Applied {
-        let info = api::body_info(&upload.body);
+        let info = api::body_info(&upload.body, upload.skin.as_deref());
+        let name = upload.body.name.clone();
         self.add_body(upload.body)?;
+        match upload.skin {
+            Some(skin) => self.skins.insert(name, skin),
+            None => self.skins.remove(&name),
+        };
         outcome(pb::Outcome {
             body: Some(info),
             ..Default::default()
@@ -77,6 +82,7 @@ impl Session {
             ));
         }
         self.bodies.remove(&name);
+        self.skins.remove(&name);
         self.publish_bodies();
         Ok(None)
     }

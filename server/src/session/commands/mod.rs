@@ -8,6 +8,7 @@ mod contact;
 mod fabrics;
 mod links;
 mod pins;
+mod pose;
 mod rerun;
 mod scene;
 mod subscribe;
@@ -76,6 +77,7 @@ impl Session {
             Command::AddBody(upload) => self.upload_body(upload),
             Command::RemoveBody(name) => self.remove_body(name),
             Command::SetContact { fabric, contact } => self.set_contact(fabric, contact),
+            Command::PoseBody(id, pose) => self.pose_body(id, pose),
         }
     }
 

@@ -75,6 +75,14 @@ impl Session {
         let c = self.resolve(spec, "move_collider.collider")?;
         self.bodies_to_cpu(&c)?;
         let before = std::mem::replace(&mut self.scene.colliders[i], c);
+        let same_body = match (&before.shape, &self.scene.colliders[i].shape) {
+            (Shape::Mesh { body: a, .. }, Shape::Mesh { body: b, .. }) => a == b,
+            _ => false,
+        };
+        if !same_body {
+            // Another body (or none): the pose was of the old one.
+            self.forget_pose(id);
+        }
         // Moved twice before a tick: it moves from where the last tick left it.
         self.moved_from.entry(id).or_insert(before.shape);
         Ok(None)
@@ -85,11 +93,12 @@ impl Session {
         self.collider_ids.remove(i);
         self.scene.colliders.remove(i);
         self.moved_from.remove(&id);
+        self.forget_pose(id);
         Ok(None)
     }
 
     /// Where collider `id` is in the scene's list, or a refusal naming `field`.
-    fn collider_index(&self, id: u32, field: &str) -> ApiResult<usize> {
+    pub(super) fn collider_index(&self, id: u32, field: &str) -> ApiResult<usize> {
         self.collider_ids
             .iter()
             .position(|&c| c == id)

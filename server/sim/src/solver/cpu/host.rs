@@ -10,8 +10,9 @@
 //! solver.
 
 use super::*;
+use crate::body::{PoseMotion, PosedTick};
 use crate::connectivity::LinkId;
-use crate::scene::{Scene, Wind};
+use crate::scene::{Collider, Scene, Shape, Wind};
 use crate::solver::StepReport;
 
 /// Ticks in a row a link must stay past its tear strain to break: 3 ticks
@@ -150,18 +151,20 @@ impl CpuSolver {
         } else {
             Wind::default()
         };
+        let mut poses = Vec::new();
         let (colliders, motions): (Vec<_>, Vec<_>) = scene
             .colliders
             .iter()
             .enumerate()
-            .map(|(i, c)| {
-                let motion = scene.motions.get(i).copied().flatten();
-                (c.clone(), motion.filter(|m| m.validate().is_ok()))
-            })
-            .filter(|(c, _)| c.validate().is_ok())
+            .filter(|(_, c)| c.validate().is_ok())
             // The GPU's collider block holds this many; the CPU takes the
             // same ones, so both backends see one scene.
             .take(crate::scene::MAX_COLLIDERS)
+            .map(|(i, c)| {
+                let motion = scene.motions.get(i).copied().flatten();
+                poses.push(usable_pose(c, scene.poses.get(i).cloned().flatten()));
+                (c.clone(), motion.filter(|m| m.validate().is_ok()))
+            })
             .unzip();
         let tear = [
             self.spec.material.weft.tear_strain,
@@ -177,6 +180,8 @@ impl CpuSolver {
             wind,
             colliders,
             motions,
+            poses,
+            posed: Vec::new(),
             substeps: self.params.substeps,
             tau: self.params.substep_s(),
             tear: if tearing { tear } else { [f32::INFINITY; 2] },
@@ -266,6 +271,11 @@ pub(in crate::solver) struct TickInputs {
     pub colliders: Vec<crate::scene::Collider>,
     /// How each of `colliders` moves during the tick.
     pub motions: Vec<Option<crate::scene::Motion>>,
+    /// How each of `colliders`' bodies is posed during the tick.
+    pub poses: Vec<Option<PoseMotion>>,
+    /// Each posed body's tick as this fabric meets it (the CPU backend's;
+    /// empty where none is posed).
+    pub posed: Vec<Option<PosedTick>>,
     pub substeps: u32,
     pub tau: f32,
     /// Tear strains, infinite where that direction does not tear.
@@ -282,9 +292,53 @@ impl TickInputs {
         self.colliders
             .iter()
             .zip(&self.motions)
-            .map(|(c, &m)| crate::scene::Placed::new(c, m, fraction, step))
+            .enumerate()
+            .map(|(i, (c, &m))| {
+                let posed = self.posed.get(i).and_then(Option::as_ref);
+                crate::scene::Placed::posed(c, m, posed, fraction, step)
+            })
             .collect()
     }
+
+    /// Each posed body's nearest triangles for `points` (weave points at
+    /// the tick's start, world frame), found once for the tick.
+    pub fn find_posed(&mut self, points: &[Vec3]) {
+        let posed = (self.colliders.iter().zip(&self.poses))
+            .map(|(c, pose)| {
+                let (
+                    Some(pose),
+                    Shape::Mesh {
+                        body,
+                        translation,
+                        rotation,
+                    },
+                ) = (pose, &c.shape)
+                else {
+                    return None;
+                };
+                let back = rotation.inverse();
+                let local: Vec<Vec3> = (points.iter())
+                    .map(|p| back * (*p - *translation))
+                    .collect();
+                let reach = c.thickness_m + self.clearance + crate::body::pose::SEARCH_M;
+                Some(PosedTick::new(body.clone(), pose.clone(), &local, reach))
+            })
+            .collect();
+        self.posed = posed;
+    }
+}
+
+/// `pose` where it fits `collider` (a body with that many vertices, all
+/// finite); a pose that does not is left out (the body met as built).
+fn usable_pose(collider: &Collider, pose: Option<PoseMotion>) -> Option<PoseMotion> {
+    let Shape::Mesh { body, .. } = &collider.shape else {
+        return None;
+    };
+    let pose = pose?;
+    let fits = [&pose.from, &pose.to]
+        .iter()
+        .all(|p| crate::body::check_pose(body, p).is_ok());
+    fits.then_some(pose)
 }
 
 /// How a tick ended.

@@ -397,7 +397,10 @@ impl Solver for CpuSolver {
     }
 
     fn tick(&mut self, scene: &Scene) -> StepReport {
-        let inputs = self.tick_inputs(scene);
+        let mut inputs = self.tick_inputs(scene);
+        if inputs.poses.iter().any(Option::is_some) {
+            inputs.find_posed(&self.lattice.points_of(&self.lattice.pos));
+        }
         let substeps = inputs.substeps;
         let contact = self.plan_contact();
         self.last_good.clone_from(&self.lattice.pos);

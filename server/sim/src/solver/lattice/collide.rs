@@ -46,14 +46,14 @@ impl Lattice {
                     for placed in colliders {
                         let col = placed.collider;
                         let clearance = col.thickness_m + gap;
-                        let (d, normal) = placed.distance(mid, clearance);
+                        let (d, normal) = placed.distance(t * m + s, mid, clearance);
                         if d < clearance {
                             let depth = clearance - d;
                             mid += normal * depth;
                             // Coulomb friction on the tangential part of this
                             // substep's motion relative to the surface.
                             let mu = (friction * col.friction).sqrt();
-                            let motion = mid - before - placed.surface_shift(mid);
+                            let motion = mid - before - placed.surface_shift(t * m + s, mid);
                             let tangential = motion - normal * motion.dot(normal);
                             let tl = tangential.length();
                             if tl > 0.0 {

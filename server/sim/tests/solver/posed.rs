@@ -1,0 +1,133 @@
+//! A posed body (issue 21): the mannequin, skinned, raises its left arm
+//! 90° in 1 s under a draped cotton square; in no tick is a weave point
+//! deeper than 2 mm inside the posed mesh, by parry3d's exact distance on
+//! a BVH built afresh from each tick's pose (not the solver's nearest-
+//! triangle planes), and by trimesh on the last.
+
+use std::sync::Arc;
+
+use glam::{Quat, Vec3};
+use parry3d::query::PointQuery;
+use parry3d::shape::{TriMesh, TriMeshFlags};
+use twill_sim::body::{PoseMotion, mannequin};
+use twill_sim::*;
+
+use super::bodies::{mannequin_body, trimesh_deepest};
+use super::midpoints;
+
+/// The deepest of `points` inside the mesh posed at `positions`, m.
+fn deepest_inside(positions: &[Vec3], triangles: &[[u32; 3]], points: &[Vec3]) -> f32 {
+    let v = |p: Vec3| parry3d::math::Vector::from_array(p.to_array());
+    let mesh = TriMesh::with_flags(
+        positions.iter().map(|&p| v(p)).collect(),
+        triangles.to_vec(),
+        TriMeshFlags::ORIENTED,
+    )
+    .unwrap();
+    points
+        .iter()
+        .map(|&p| {
+            let proj = mesh.project_local_point(v(p), false);
+            if proj.is_inside {
+                (Vec3::from_array(proj.point.to_array()) - p).length()
+            } else {
+                0.0
+            }
+        })
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
+    let body = mannequin_body();
+    let skin = mannequin::skin(body.mesh()).unwrap();
+    let bind = &body.mesh().positions;
+    let triangles = &body.mesh().triangles;
+    let arm = skin.joint("upper_arm.L").unwrap();
+    let n = 128;
+    let size = 1.2;
+    let spacing = size / (n - 1) as f32;
+    let corner = Vec3::new(-size / 2.0, mannequin::HEIGHT_M + 0.05, size / 2.0);
+    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
+        .with_placement(Placement::flat(corner));
+    let params = SimParams::faithful();
+    let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
+    let collider = Collider::new(Shape::Mesh {
+        body: body.clone(),
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    });
+    // The arm's angle (about +z, which lifts the left arm out to the side)
+    // at time t of the raise: 0 to 90° over 1 s, easing in and out.
+    let angle = |t: f32| {
+        let s = t.clamp(0.0, 1.0);
+        std::f32::consts::FRAC_PI_2 * s * s * (3.0 - 2.0 * s)
+    };
+    let pose_at = |t: f32| -> Arc<[Vec3]> {
+        skin.pose(bind, &[(arm, Quat::from_rotation_z(angle(t)))])
+            .into()
+    };
+    let rest = pose_at(0.0);
+    let mut scene = Scene {
+        colliders: vec![collider],
+        poses: vec![Some(PoseMotion::still(rest.clone()))],
+        ..Scene::default()
+    };
+    // Settle 2 s on the still (posed at rest) body.
+    let dt = params.tick_s();
+    for _ in 0..(2.0 / dt).round() as usize {
+        assert!(!solver.tick(&scene).restored, "rolled back while settling");
+    }
+    let settled = deepest_inside(&rest, triangles, &midpoints(&solver));
+    // Raise the arm over 1 s, checking every tick's pose.
+    let (mut from, mut deepest, mut worst_tick) = (rest, 0.0f32, 0);
+    let ticks = (1.0 / dt).round() as usize;
+    let mut wall = 0.0;
+    for k in 1..=ticks {
+        let to = pose_at(k as f32 * dt);
+        scene.poses = vec![Some(PoseMotion {
+            from: from.clone(),
+            to: to.clone(),
+        })];
+        let started = std::time::Instant::now();
+        assert!(!solver.tick(&scene).restored, "rolled back at tick {k}");
+        wall += started.elapsed().as_secs_f64();
+        let d = deepest_inside(&to, triangles, &midpoints(&solver));
+        if d > deepest {
+            (deepest, worst_tick) = (d, k);
+        }
+        from = to;
+    }
+    let points = midpoints(&solver);
+    let by_trimesh = trimesh_deepest(&from, triangles, &points);
+    // The hand went up by about its distance from the shoulder.
+    let hand = bind
+        .iter()
+        .zip(from.iter())
+        .map(|(b, p)| p.y - b.y)
+        .fold(0.0f32, f32::max);
+    let lifted = points.iter().filter(|p| p.x > 0.3 && p.y > 1.2).count();
+    eprintln!(
+        "arm raised 90° in 1 s under a 128² square: deepest {:.2} mm (parry, every tick; worst at tick {worst_tick}), {:.2} mm at the end by trimesh, {:.2} mm after settling; the hand rose {:.0} cm; {lifted} weave points beyond x 0.3 m above 1.2 m; {:.1} solver ticks/s while posed",
+        deepest * 1e3,
+        by_trimesh * 1e3,
+        settled * 1e3,
+        hand * 1e2,
+        ticks as f64 / wall
+    );
+    assert!(
+        hand > 0.4,
+        "the pose did not raise the arm: the hand rose {hand} m"
+    );
+    assert!(settled < 1e-3, "{settled} m inside after settling");
+    assert!(deepest < 2e-3, "{deepest} m inside at tick {worst_tick}");
+    assert!(
+        by_trimesh < 2e-3,
+        "{by_trimesh} m inside at the end (trimesh)"
+    );
+    // The cloth on the arm went up with it.
+    assert!(
+        lifted > 100,
+        "only {lifted} weave points were lifted by the arm"
+    );
+}
