@@ -7,7 +7,9 @@
 //! and checked like any body (`twill_sim::body::mesh`).
 
 use glam::{Mat4, Vec3};
-use twill_sim::body::{BodyError, BodyMesh, BodyResult, MAX_BODY_TRIANGLES, Repairs};
+use twill_sim::body::{BodyError, BodyMesh, BodyResult, MAX_BODY_TRIANGLES, Repairs, Skin};
+
+use crate::body_skin::SkinnedSoup;
 
 /// The largest body file read, bytes (a 70k-triangle GLB is ~1.3 MB; a
 /// dense scan as OBJ text tens of MB).
@@ -32,6 +34,14 @@ impl BodyFormat {
 /// A body file's mesh, repaired, what was repaired, and its format: glTF
 /// where the bytes start as glTF does (the GLB magic, or JSON), else OBJ.
 pub fn read_body(bytes: &[u8]) -> BodyResult<(BodyMesh, Repairs, BodyFormat)> {
+    read_skinned_body(bytes).map(|(mesh, repairs, format, _)| (mesh, repairs, format))
+}
+
+/// [`read_body`], and the body's skin where the file has one (a glTF
+/// skin: the mesh is then the skin at its rest pose, `crate::body_skin`).
+pub fn read_skinned_body(
+    bytes: &[u8],
+) -> BodyResult<(BodyMesh, Repairs, BodyFormat, Option<Skin>)> {
     if bytes.len() > MAX_BODY_FILE_BYTES {
         return Err(BodyError::Format(format!(
             "{} bytes; at most {MAX_BODY_FILE_BYTES}",
@@ -39,27 +49,35 @@ pub fn read_body(bytes: &[u8]) -> BodyResult<(BodyMesh, Repairs, BodyFormat)> {
         )));
     }
     let trimmed = bytes.trim_ascii_start();
-    let (format, (positions, triangles)) =
-        if bytes.starts_with(b"glTF") || trimmed.starts_with(b"{") {
-            (BodyFormat::Gltf, gltf_triangles(bytes)?)
-        } else {
-            (BodyFormat::Obj, obj_triangles(bytes)?)
-        };
-    let (mesh, repairs) = BodyMesh::new(positions, triangles)?;
-    Ok((mesh, repairs, format))
+    if !(bytes.starts_with(b"glTF") || trimmed.starts_with(b"{")) {
+        let (positions, triangles) = obj_triangles(bytes)?;
+        let (mesh, repairs) = BodyMesh::new(positions, triangles)?;
+        return Ok((mesh, repairs, BodyFormat::Obj, None));
+    }
+    let gltf =
+        gltf::Gltf::from_slice(bytes).map_err(|e| BodyError::Format(format!("glTF: {e}")))?;
+    let ((positions, triangles), skinned) = gltf_triangles(&gltf)?;
+    let Some(skinned) = skinned else {
+        let (mesh, repairs) = BodyMesh::new(positions, triangles)?;
+        return Ok((mesh, repairs, BodyFormat::Gltf, None));
+    };
+    let (mesh, repairs, skin) =
+        crate::body_skin::skinned_mesh(&gltf, skinned, positions, triangles)?;
+    Ok((mesh, repairs, BodyFormat::Gltf, Some(skin)))
 }
 
-type Soup = (Vec<Vec3>, Vec<[u32; 3]>);
+pub(crate) type Soup = (Vec<Vec3>, Vec<[u32; 3]>);
 
-fn gltf_triangles(bytes: &[u8]) -> BodyResult<Soup> {
+fn gltf_triangles(gltf: &gltf::Gltf) -> BodyResult<(Soup, Option<SkinnedSoup>)> {
     let bad = |m: String| BodyError::Format(format!("glTF: {m}"));
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(e.to_string()))?;
     let blob = gltf.blob.as_deref();
     let scene = gltf
         .default_scene()
         .or_else(|| gltf.scenes().next())
         .ok_or_else(|| bad("no scene".into()))?;
     let mut soup = (Vec::new(), Vec::new());
+    let mut skinned: Option<SkinnedSoup> = None;
+    let mut unskinned = None;
     let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
     while let Some((node, parent)) = stack.pop() {
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
@@ -76,6 +94,13 @@ fn gltf_triangles(bytes: &[u8]) -> BodyResult<Soup> {
                     gltf::buffer::Source::Bin => blob,
                     gltf::buffer::Source::Uri(_) => None,
                 });
+                // A skinned mesh's node transform is ignored (glTF 2.0,
+                // "Skins"): its joints place it.
+                let place = if node.skin().is_some() {
+                    Mat4::IDENTITY
+                } else {
+                    world
+                };
                 let positions: Vec<Vec3> = reader
                     .read_positions()
                     .ok_or_else(|| {
@@ -83,8 +108,24 @@ fn gltf_triangles(bytes: &[u8]) -> BodyResult<Soup> {
                             "{at}: no readable POSITION (buffers must be inside the GLB)"
                         ))
                     })?
-                    .map(|p| world.transform_point3(Vec3::from_array(p)))
+                    .map(|p| place.transform_point3(Vec3::from_array(p)))
                     .collect();
+                match node.skin() {
+                    Some(skin) => crate::body_skin::read_weights(
+                        &mut skinned,
+                        &skin,
+                        &reader,
+                        positions.len(),
+                        &at,
+                    )?,
+                    None => unskinned = Some(at.clone()),
+                }
+                if let (Some(s), Some(plain)) = (&skinned, &unskinned) {
+                    return Err(bad(format!(
+                        "{plain} has no skin while skin {} moves the rest: a skinned body is one skin",
+                        s.skin
+                    )));
+                }
                 let base = soup.0.len() as u32;
                 let indices: Vec<u32> = match reader.read_indices() {
                     Some(ix) => ix.into_u32().collect(),
@@ -120,7 +161,7 @@ fn gltf_triangles(bytes: &[u8]) -> BodyResult<Soup> {
     if soup.1.is_empty() {
         return Err(bad("the scene has no triangle mesh".into()));
     }
-    Ok(soup)
+    Ok((soup, skinned))
 }
 
 fn obj_triangles(bytes: &[u8]) -> BodyResult<Soup> {

@@ -97,19 +97,24 @@ pub fn scenario_setup(path: &std::path::Path) -> Result<(Setup, Vec<(f64, Setup)
     use crate::api::{BodyUpload, Command, validate};
     let scenario = crate::scenario::Scenario::load(path)?;
     let mut setup = Setup::new();
-    for body in scenario.load_bodies()? {
+    for (body, skin) in scenario.load_bodies()? {
+        // Journaled as the GLB a client would upload, its skin in it.
+        let data = match &skin {
+            Some(s) => crate::gltf_out::skinned_body_glb(body.mesh(), s)?,
+            None => crate::gltf_out::body_glb(body.mesh())?,
+        };
         let msg = pb::ClientMessage {
             seq: 0,
             command: Some(pb::client_message::Command::AddBody(pb::AddBody {
                 name: body.name.clone(),
-                data: crate::gltf_out::body_glb(body.mesh())?,
+                data,
                 cell_m: body.wanted_cell(),
             })),
         };
         let body = std::sync::Arc::new(body);
         let cmd = Command::AddBody(BodyUpload {
             body,
-            skin: None,
+            skin: skin.map(std::sync::Arc::new),
             warnings: Vec::new(),
         });
         setup.push((msg, cmd));

@@ -16,7 +16,7 @@ use glam::Vec3;
 use gltf_json as json;
 use json::validation::Checked::Valid;
 use json::validation::USize64;
-use twill_sim::body::BodyMesh;
+use twill_sim::body::{BodyMesh, Skin};
 use twill_sim::tessellate::{Geometry, LineStrips, TriangleMesh};
 
 /// A mesh exported as its own named node, placed (a scenario's bodies).
@@ -45,6 +45,111 @@ pub fn body_geometry(mesh: &BodyMesh) -> Geometry {
 /// A body's mesh as GLB bytes.
 pub fn body_glb(mesh: &BodyMesh) -> Result<Vec<u8>> {
     glb(&body_geometry(mesh))
+}
+
+/// A skinned body as GLB bytes: its bound mesh with JOINTS_0 and
+/// WEIGHTS_0, a node per joint (rest transforms, the hierarchy), and the
+/// skin with its inverse bind matrices, as glTF 2.0 lays a skin out.
+pub fn skinned_body_glb(mesh: &BodyMesh, skin: &Skin) -> Result<Vec<u8>> {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
+    if skin.bind.len() != mesh.positions.len() {
+        bail!(
+            "a skin of {} vertices for a mesh of {}",
+            skin.bind.len(),
+            mesh.positions.len()
+        );
+    }
+    let bound = BodyMesh {
+        positions: skin.bind.clone(),
+        triangles: mesh.triangles.clone(),
+    };
+    let geometry = body_geometry(&bound);
+    let mut root = json::Root::default();
+    let mut bin = Bin { bytes: Vec::new() };
+    let mut primitive = triangle_primitive(&mut root, &mut bin, &geometry.triangles);
+    // Weights under 1e-6 dropped (their joint set to 0), the rest summing to 1.
+    let (joints, weights): (Vec<[u16; 4]>, Vec<[f32; 4]>) = (skin.weights.iter())
+        .map(|set| {
+            let kept = set.map(|(j, w)| if w < 1e-6 { (0, 0.0) } else { (j, w) });
+            let sum: f32 = kept.iter().map(|k| k.1).sum();
+            (kept.map(|k| k.0 as u16), kept.map(|k| k.1 / sum))
+        })
+        .unzip();
+    let n = joints.len();
+    let v = bin.push(&mut root, &joints, Target::ArrayBuffer);
+    let a = accessor(&mut root, v, n, C::U16, T::Vec4, false, None);
+    primitive
+        .attributes
+        .insert(Valid(json::mesh::Semantic::Joints(0)), a);
+    let v = bin.push(&mut root, &weights, Target::ArrayBuffer);
+    let a = accessor(&mut root, v, n, C::F32, T::Vec4, false, None);
+    primitive
+        .attributes
+        .insert(Valid(json::mesh::Semantic::Weights(0)), a);
+    let matrices: Vec<[f32; 16]> = (skin.joints.iter())
+        .map(|j| j.inverse_bind.to_cols_array())
+        .collect();
+    // Inverse bind matrices are not vertex data: a view with no target.
+    let v = bin.push(&mut root, &matrices, Target::ArrayBuffer);
+    root.buffer_views[v.value()].target = None;
+    let ibm = accessor(&mut root, v, matrices.len(), C::F32, T::Mat4, false, None);
+    root.push(json::Buffer {
+        name: None,
+        byte_length: USize64::from(bin.bytes.len()),
+        extensions: Default::default(),
+        extras: Default::default(),
+        uri: None,
+    });
+    let mesh_index = root.push(json::Mesh {
+        name: None,
+        extensions: Default::default(),
+        extras: Default::default(),
+        primitives: vec![primitive],
+        weights: None,
+    });
+    // Node 0 is the body; joint k is node 1 + k.
+    let node = |k: usize| json::Index::<json::Node>::new(1 + k as u32);
+    let body = root.push(json::Node {
+        mesh: Some(mesh_index),
+        name: Some("body".into()),
+        skin: Some(json::Index::new(0)),
+        ..Default::default()
+    });
+    for (k, j) in skin.joints.iter().enumerate() {
+        let children: Vec<_> = (skin.joints.iter().enumerate())
+            .filter(|(_, c)| c.parent == Some(k as u32))
+            .map(|(c, _)| node(c))
+            .collect();
+        root.push(json::Node {
+            name: Some(j.name.clone()),
+            translation: Some(j.translation.to_array()),
+            rotation: Some(json::scene::UnitQuaternion(j.rotation.to_array())),
+            scale: Some(j.scale.to_array()),
+            children: (!children.is_empty()).then_some(children),
+            ..Default::default()
+        });
+    }
+    root.push(json::Skin {
+        extensions: Default::default(),
+        extras: Default::default(),
+        inverse_bind_matrices: Some(ibm),
+        joints: (0..skin.joints.len()).map(node).collect(),
+        name: Some("body".into()),
+        skeleton: None,
+    });
+    let roots = (skin.joints.iter().enumerate())
+        .filter(|(_, j)| j.parent.is_none())
+        .map(|(k, _)| node(k));
+    let scene = root.push(json::Scene {
+        name: None,
+        extensions: Default::default(),
+        extras: Default::default(),
+        nodes: std::iter::once(body).chain(roots).collect(),
+    });
+    root.scene = Some(scene);
+    root.asset.generator = Some(format!("twill {}", env!("CARGO_PKG_VERSION")));
+    container(&root, bin.bytes)
 }
 
 /// Appends typed data to the binary chunk, 4-byte aligned, and records views.

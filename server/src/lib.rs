@@ -10,6 +10,7 @@ pub mod api;
 pub mod auth;
 pub mod backend;
 pub mod body;
+pub mod body_skin;
 pub mod bucket;
 pub mod config;
 pub mod context;

@@ -120,33 +120,35 @@ impl Scenario {
         Ok(scenario)
     }
 
-    /// Reads and builds each of the scenario's bodies.
-    pub fn load_bodies(&self) -> Result<Vec<twill_sim::Body>> {
+    /// Reads and builds each of the scenario's bodies, each with its skin
+    /// where it has one (the mannequin's own; a glTF file's).
+    pub fn load_bodies(&self) -> Result<Vec<(twill_sim::Body, Option<twill_sim::body::Skin>)>> {
         use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
         self.bodies
             .iter()
             .map(|b| {
-                let mesh = match (&b.path, b.mannequin) {
-                    (None, true) => mannequin::mesh(mannequin::CELL_M)?,
+                let (mesh, skin) = match (&b.path, b.mannequin) {
+                    (None, true) => {
+                        let mesh = mannequin::mesh(mannequin::CELL_M)?;
+                        let skin = mannequin::skin(&mesh)?;
+                        (mesh, Some(skin))
+                    }
                     (Some(p), false) => {
                         let path = self.base.join(p);
                         let bytes = std::fs::read(&path).with_context(|| {
                             format!("body {:?}: reading {}", b.name, path.display())
                         })?;
-                        crate::body::read_body(&bytes)
-                            .with_context(|| format!("body {:?}: {}", b.name, path.display()))?
-                            .0
+                        let (mesh, _, _, skin) = crate::body::read_skinned_body(&bytes)
+                            .with_context(|| format!("body {:?}: {}", b.name, path.display()))?;
+                        (mesh, skin)
                     }
                     _ => bail!(
                         "body {:?}: give a path or mannequin = true, not both",
                         b.name
                     ),
                 };
-                Ok(Body::new(
-                    &b.name,
-                    mesh,
-                    b.cell_m.unwrap_or(DEFAULT_CELL_M),
-                )?)
+                let body = Body::new(&b.name, mesh, b.cell_m.unwrap_or(DEFAULT_CELL_M))?;
+                Ok((body, skin))
             })
             .collect()
     }

@@ -260,3 +260,91 @@ async fn the_demo_session_runs_a_try_on_scenario() -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// A skinned body (the mannequin's GLB with its skin, as `twill body
+/// --mannequin --out` writes it) uploaded, placed and posed over a real
+/// WebSocket: its joints in the Welcome, a raised arm by joint rotation,
+/// a pose by streamed vertices; bad poses refused naming the field while
+/// the session goes on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_skinned_body_is_posed_by_joints_and_by_vertices() -> Result<()> {
+    let dir = state_dir("body-pose");
+    let s = serve(&dir)?;
+    let mesh = mannequin::mesh(12e-3)?;
+    let skin = mannequin::skin(&mesh)?;
+    let glb = twill_server::gltf_out::skinned_body_glb(&mesh, &skin)?;
+    let (code, body) = request(&s.addr, &put(&s.addr, "ed", "mannequin", glb.len()), &glb)?;
+    assert_eq!(code, 201, "{}", String::from_utf8_lossy(&body));
+    assert_eq!(json(&body)?["joints"].as_array().map(Vec::len), Some(17));
+    let mut c = Client::connect(&session_url(&s.addr, "demo", "ed", "poser")).await?;
+    let info = &c.welcome.bodies[0];
+    assert!(info.joints.iter().any(|j| j == "upper_arm.L"), "{info:?}");
+    let id = c
+        .ok(place("mannequin"))
+        .await?
+        .outcome
+        .context("id")?
+        .collider_id;
+    let joints = |name: &str, q: glam::Quat| {
+        Cmd::PoseBody(pb::PoseBody {
+            collider_id: id,
+            pose: Some(pb::pose_body::Pose::Joints(pb::JointPose {
+                joints: vec![pb::JointRotation {
+                    joint: name.into(),
+                    rotation: Some(pb::Quat {
+                        x: q.x,
+                        y: q.y,
+                        z: q.z,
+                        w: q.w,
+                    }),
+                }],
+            })),
+        })
+    };
+    for k in 1..=10 {
+        let q = glam::Quat::from_rotation_z(0.157 * k as f32);
+        c.ok(joints("upper_arm.L", q)).await?;
+    }
+    // Streamed: every vertex 1 cm up, as a delta from rest.
+    let rest: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+    let up: Vec<[f32; 3]> = rest.iter().map(|p| [p[0], p[1] + 0.01, p[2]]).collect();
+    let grid = twill_proto::codec::Grid {
+        min: [-0.5, -0.1, -0.5],
+        max: [0.5, 1.9, 0.5],
+    };
+    let vertices = twill_server::api::encode_vertices(&up, grid, Some(&rest)).unwrap();
+    let bytes = vertices.data.len();
+    assert!(bytes < rest.len(), "a uniform lift coded in {bytes} bytes");
+    let streamed = |v: pb::BodyVertices| {
+        Cmd::PoseBody(pb::PoseBody {
+            collider_id: id,
+            pose: Some(pb::pose_body::Pose::Vertices(v)),
+        })
+    };
+    c.ok(streamed(vertices.clone())).await?;
+    let back = Cmd::PoseBody(pb::PoseBody {
+        collider_id: id,
+        pose: Some(pb::pose_body::Pose::Rest(true)),
+    });
+    c.ok(back).await?;
+    // Refused, naming the field: an unknown joint, a pose of the wrong
+    // size, a collider that is not there.
+    let e = c
+        .request(joints("tail", glam::Quat::IDENTITY))
+        .await?
+        .unwrap_err();
+    assert_eq!(e.field, "pose_body.joints.joints[0].joint", "{e:?}");
+    let short = twill_server::api::encode_vertices(&up[..10], grid, None).unwrap();
+    let e = c.request(streamed(short)).await?.unwrap_err();
+    assert_eq!(e.field, "pose_body.vertices.vertex_count", "{e:?}");
+    let mut lost = vertices;
+    lost.data.truncate(8);
+    let e = c.request(streamed(lost)).await?.unwrap_err();
+    assert_eq!(e.field, "pose_body.vertices.data", "{e:?}");
+    // The session went on: the fabric still ticks and answers.
+    let fabric = c.welcome.fabrics[0].fabric_id;
+    c.ok(Cmd::Reset(pb::Reset { fabric_id: fabric })).await?;
+    kill(s)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

@@ -228,3 +228,46 @@ fn a_try_on_scenario_exports_the_body_as_its_own_node() {
     assert_eq!(tris, mannequin.triangles.len());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `twill body --mannequin --out F.glb` writes the mannequin skinned
+/// (JOINTS_0, WEIGHTS_0, a node per joint, inverse bind matrices), and
+/// the Khronos validator finds neither error nor warning in it.
+#[test]
+fn the_skinned_mannequin_passes_the_khronos_validator() {
+    let dir = std::env::temp_dir().join(format!("twill-skinned-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("mannequin.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args([
+            "body",
+            "--mannequin",
+            "--mannequin-cell-m",
+            "0.012",
+            "--json",
+            "--out",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["joints"].as_array().unwrap().len(), 17, "{info}");
+    let report = json_lines(
+        Command::new("node")
+            .arg(checks_dir().join("validate.mjs"))
+            .arg(&path),
+        "node (gltf-validator)",
+    );
+    let r = &report[0];
+    assert_eq!(r["numErrors"], 0, "{r}");
+    assert_eq!(r["numWarnings"], 0, "{r}");
+    // Read back, it is skinned with the same joints.
+    let (_, _, _, skin) =
+        twill_server::body::read_skinned_body(&std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(skin.unwrap().joints.len(), 17);
+    std::fs::remove_dir_all(&dir).ok();
+}

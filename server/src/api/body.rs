@@ -45,7 +45,7 @@ pub(super) fn add_body(c: &pb::AddBody) -> ApiResult<Command> {
     let bad = |e: twill_sim::body::BodyError| {
         ApiError::invalid("add_body.data", format!("body {name:?}: {e}"))
     };
-    let (mesh, repairs, format) = crate::body::read_body(&c.data).map_err(bad)?;
+    let (mesh, repairs, format, skin) = crate::body::read_skinned_body(&c.data).map_err(bad)?;
     let body = Body::new(name.clone(), mesh, cell).map_err(bad)?;
     let warnings = repairs
         .warnings()
@@ -54,7 +54,7 @@ pub(super) fn add_body(c: &pb::AddBody) -> ApiResult<Command> {
         .collect();
     Ok(Command::AddBody(BodyUpload {
         body: Arc::new(body),
-        skin: None,
+        skin: skin.map(Arc::new),
         warnings,
     }))
 }

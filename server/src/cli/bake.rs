@@ -69,8 +69,10 @@ pub fn run_scenario(
         ..Config::default()
     };
     let mut offline = Offline::new(&scenario.name, config)?;
-    for body in scenario.load_bodies()? {
-        offline.add_body(body).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (body, skin) in scenario.load_bodies()? {
+        offline
+            .add_body(body, skin)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     if let Some(stream) = rerun {
         offline.attach_rerun(stream);

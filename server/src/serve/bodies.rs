@@ -215,6 +215,7 @@ fn answered(reply: Option<pb::server_message::Body>) -> Response {
                 "max": v(b.max),
                 "grid_bytes": b.grid_bytes,
                 "cell_m": b.cell_m,
+                "joints": b.joints,
                 "warnings": ack.warnings,
             });
             (

@@ -51,9 +51,15 @@ impl Offline {
         }
     }
 
-    /// A body the commands may place by name.
-    pub fn add_body(&mut self, body: twill_sim::Body) -> ApiResult<()> {
-        self.session.add_body(Arc::new(body))
+    /// A body the commands may place by name (with its skin, for
+    /// `PoseBody.joints`).
+    pub fn add_body(
+        &mut self,
+        body: twill_sim::Body,
+        skin: Option<twill_sim::body::Skin>,
+    ) -> ApiResult<()> {
+        self.session
+            .add_skinned_body(Arc::new(body), skin.map(Arc::new))
     }
 
     /// The mesh colliders standing now: body name, mesh, placement.

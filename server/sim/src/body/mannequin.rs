@@ -235,5 +235,5 @@ pub fn skin(mesh: &BodyMesh) -> BodyResult<Skin> {
             set
         })
         .collect();
-    Skin::new(joints, weights, mesh.positions.len())
+    Skin::new(joints, weights, mesh.positions.clone())
 }

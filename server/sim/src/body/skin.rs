@@ -25,24 +25,33 @@ pub struct Joint {
     pub inverse_bind: Mat4,
 }
 
-/// A skeleton and each vertex's joints and weights (weights sum to 1).
+/// A skeleton, each vertex's joints and weights (weights sum to 1), and
+/// the vertices as bound (glTF's mesh positions; the body's own mesh is
+/// this skin at its rest rotations).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Skin {
     pub joints: Vec<Joint>,
     pub weights: Vec<[(u32, f32); 4]>,
+    pub bind: Vec<Vec3>,
     /// Joints in an order where each parent comes before its children.
     order: Vec<u32>,
 }
 
 impl Skin {
-    /// Checks the skeleton (parents in range, no cycles, finite transforms)
-    /// and the weights (one set per vertex, joints in range, finite and
-    /// non-negative, not all zero; normalised here).
+    /// Checks the skeleton (parents in range, no cycles, finite transforms),
+    /// the weights (one set per vertex of `bind`, joints in range, finite
+    /// and non-negative, not all zero; normalised here) and `bind` (finite).
     pub fn new(
         joints: Vec<Joint>,
         mut weights: Vec<[(u32, f32); 4]>,
-        vertices: usize,
+        bind: Vec<Vec3>,
     ) -> BodyResult<Skin> {
+        let vertices = bind.len();
+        if let Some(v) = bind.iter().position(|p| !p.is_finite()) {
+            return Err(BodyError::Format(format!(
+                "skin: bind vertex {v} is not finite"
+            )));
+        }
         let bad = |m: String| Err(BodyError::Format(format!("skin: {m}")));
         if joints.is_empty() || joints.len() > MAX_JOINTS {
             return bad(format!("{} joints (1..={MAX_JOINTS})", joints.len()));
@@ -79,6 +88,7 @@ impl Skin {
         Ok(Skin {
             joints,
             weights,
+            bind,
             order,
         })
     }
@@ -108,14 +118,14 @@ impl Skin {
         world
     }
 
-    /// `bind` (the mesh as bound) posed with `rotations`: every vertex
-    /// moved by its joints' blended skinning matrices.
-    pub fn pose(&self, bind: &[Vec3], rotations: &[(u32, Quat)]) -> Vec<Vec3> {
+    /// The mesh posed with `rotations`: every bound vertex moved by its
+    /// joints' blended skinning matrices.
+    pub fn pose(&self, rotations: &[(u32, Quat)]) -> Vec<Vec3> {
         let skinning: Vec<Affine3A> = (self.world(rotations).iter())
             .zip(&self.joints)
             .map(|(w, j)| *w * Affine3A::from_mat4(j.inverse_bind))
             .collect();
-        bind.iter()
+        (self.bind.iter())
             .zip(&self.weights)
             .map(|(&v, set)| {
                 set.iter()
@@ -193,15 +203,16 @@ mod tests {
             [(0, 1.0), (1, 1.0), (0, 0.0), (0, 0.0)],
             [(1, 2.0), (0, 0.0), (0, 0.0), (0, 0.0)],
         ];
-        Skin::new(joints, weights, 3).unwrap()
+        let bind = vec![Vec3::new(0.5, 0.0, 0.0), Vec3::X, Vec3::new(2.0, 0.0, 0.0)];
+        Skin::new(joints, weights, bind).unwrap()
     }
 
     #[test]
     fn rest_rotations_leave_the_mesh_as_bound() {
         let skin = arm();
-        let bind = [Vec3::new(0.5, 0.0, 0.0), Vec3::X, Vec3::new(2.0, 0.0, 0.0)];
-        let posed = skin.pose(&bind, &[]);
-        for (a, b) in posed.iter().zip(&bind) {
+        let posed = skin.pose(&[]);
+        let bind = &skin.bind;
+        for (a, b) in posed.iter().zip(bind) {
             assert!((*a - *b).length() < 1e-6, "{a} vs {b}");
         }
     }
@@ -209,9 +220,9 @@ mod tests {
     #[test]
     fn a_turned_elbow_carries_its_vertices_and_blends_between() {
         let skin = arm();
-        let bind = [Vec3::new(0.5, 0.0, 0.0), Vec3::X, Vec3::new(2.0, 0.0, 0.0)];
+        let bind = skin.bind.clone();
         let quarter = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
-        let posed = skin.pose(&bind, &[(skin.joint("elbow").unwrap(), quarter)]);
+        let posed = skin.pose(&[(skin.joint("elbow").unwrap(), quarter)]);
         // The elbow's own vertex swings to (1, 1); the shoulder's stays;
         // the one at the elbow, weighted half and half, stays at (1, 0)
         // (the elbow turns about itself).
@@ -223,7 +234,7 @@ mod tests {
         );
         assert!((posed[1] - Vec3::X).length() < 1e-6, "{}", posed[1]);
         // Turning the shoulder carries the elbow's vertex with it.
-        let posed = skin.pose(&bind, &[(0, quarter)]);
+        let posed = skin.pose(&[(0, quarter)]);
         assert!(
             (posed[2] - Vec3::new(0.0, 2.0, 0.0)).length() < 1e-6,
             "{}",
@@ -238,16 +249,18 @@ mod tests {
             joint("b", Some(0), Vec3::ZERO),
         ];
         let w = vec![[(0, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]];
-        let e = Skin::new(joints.clone(), w.clone(), 1).unwrap_err();
+        let one = || vec![Vec3::ZERO];
+        let e = Skin::new(joints.clone(), w.clone(), one()).unwrap_err();
         assert!(e.to_string().contains("cycle"), "{e}");
         joints[0].parent = None;
         assert!(
-            Skin::new(joints.clone(), w.clone(), 2).is_err(),
+            Skin::new(joints.clone(), w.clone(), vec![Vec3::ZERO; 2]).is_err(),
             "one weight set short"
         );
         let nan = vec![[(0, f32::NAN), (0, 0.0), (0, 0.0), (0, 0.0)]];
-        assert!(Skin::new(joints.clone(), nan, 1).is_err());
+        assert!(Skin::new(joints.clone(), nan, one()).is_err());
         let out = vec![[(9, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]];
-        assert!(Skin::new(joints, out, 1).is_err());
+        assert!(Skin::new(joints.clone(), out, one()).is_err());
+        assert!(Skin::new(joints, w, vec![Vec3::NAN]).is_err());
     }
 }

@@ -41,7 +41,6 @@ fn deepest_inside(positions: &[Vec3], triangles: &[[u32; 3]], points: &[Vec3]) -
 fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
     let body = mannequin_body();
     let skin = mannequin::skin(body.mesh()).unwrap();
-    let bind = &body.mesh().positions;
     let triangles = &body.mesh().triangles;
     let arm = skin.joint("upper_arm.L").unwrap();
     let n = 128;
@@ -63,10 +62,8 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
         let s = t.clamp(0.0, 1.0);
         std::f32::consts::FRAC_PI_2 * s * s * (3.0 - 2.0 * s)
     };
-    let pose_at = |t: f32| -> Arc<[Vec3]> {
-        skin.pose(bind, &[(arm, Quat::from_rotation_z(angle(t)))])
-            .into()
-    };
+    let pose_at =
+        |t: f32| -> Arc<[Vec3]> { skin.pose(&[(arm, Quat::from_rotation_z(angle(t)))]).into() };
     let rest = pose_at(0.0);
     let mut scene = Scene {
         colliders: vec![collider],
@@ -101,8 +98,7 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
     let points = midpoints(&solver);
     let by_trimesh = trimesh_deepest(&from, triangles, &points);
     // The hand went up by about its distance from the shoulder.
-    let hand = bind
-        .iter()
+    let hand = (body.mesh().positions.iter())
         .zip(from.iter())
         .map(|(b, p)| p.y - b.y)
         .fold(0.0f32, f32::max);

@@ -53,16 +53,40 @@ impl Session {
 
     pub(super) fn upload_body(&mut self, upload: BodyUpload) -> Applied {
         let info = api::body_info(&upload.body, upload.skin.as_deref());
-        let name = upload.body.name.clone();
-        self.add_body(upload.body)?;
-        match upload.skin {
-            Some(skin) => self.skins.insert(name, skin),
-            None => self.skins.remove(&name),
-        };
+        self.add_skinned_body(upload.body, upload.skin)?;
         outcome(pb::Outcome {
             body: Some(info),
             ..Default::default()
         })
+    }
+
+    /// [`Session::add_body`] with its skin, where it has one (it replaces
+    /// the skin of the body it replaces).
+    pub(crate) fn add_skinned_body(
+        &mut self,
+        body: Arc<Body>,
+        skin: Option<Arc<twill_sim::body::Skin>>,
+    ) -> ApiResult<()> {
+        if let Some(s) = &skin
+            && s.bind.len() != body.mesh().positions.len()
+        {
+            return Err(ApiError::invalid(
+                "add_body.data",
+                format!(
+                    "body {:?}: a skin of {} vertices for a mesh of {}",
+                    body.name,
+                    s.bind.len(),
+                    body.mesh().positions.len()
+                ),
+            ));
+        }
+        let name = body.name.clone();
+        self.add_body(body)?;
+        match skin {
+            Some(skin) => self.skins.insert(name, skin),
+            None => self.skins.remove(&name),
+        };
+        Ok(())
     }
 
     pub(super) fn remove_body(&mut self, name: String) -> Applied {

@@ -81,7 +81,7 @@ impl Session {
                 Ok((j, *q))
             })
             .collect::<ApiResult<Vec<_>>>()?;
-        Ok(skin.pose(&body.mesh().positions, &rotations))
+        Ok(skin.pose(&rotations))
     }
 
     /// Each collider's pose over the coming tick (`Scene.poses`), or empty
