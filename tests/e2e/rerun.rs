@@ -547,21 +547,30 @@ async fn a_recording_stops_at_its_size_limit() -> Result<()> {
 }
 
 /// A body collider in a recording: its mesh logged once (shaded, with
-/// normals), its pose as the entity's transform each time it moves, and
-/// nothing while it stands still; read back by the Rerun SDK.
+/// normals), its pose as the entity's transform each time it moves, its
+/// vertices each time it is posed anew, and nothing while it stands
+/// still; read back by the Rerun SDK.
 #[test]
 fn a_body_is_recorded_as_a_mesh_once_and_a_pose_per_move() -> Result<()> {
     use std::sync::Arc;
     use twill_sim::body::{Body, mannequin};
     let body = Arc::new(Body::new("mannequin", mannequin::mesh(20e-3)?, 10e-3)?);
     let triangles = body.mesh().triangles.len() as u64;
-    let at = |x: f32| twill_rerun::ColliderRecord {
+    // Posed at ticks 5 and 6 (the body 1 cm, then 2 cm higher), held at 7.
+    let raised = |dy: f32| -> Arc<[glam::Vec3]> {
+        (body.mesh().positions.iter())
+            .map(|p| *p + glam::Vec3::Y * dy)
+            .collect()
+    };
+    let (one, two) = (raised(0.01), raised(0.02));
+    let at = |x: f32, pose: Option<&Arc<[glam::Vec3]>>| twill_rerun::ColliderRecord {
         id: 4,
         collider: twill_sim::Collider::new(twill_sim::Shape::Mesh {
             body: body.clone(),
             translation: glam::Vec3::new(x, 0.0, 0.0),
             rotation: glam::Quat::IDENTITY,
         }),
+        pose: pose.cloned(),
     };
     let rrd = temp("body").join("body.rrd");
     let stream = twill_rerun::Stream::start(
@@ -569,12 +578,21 @@ fn a_body_is_recorded_as_a_mesh_once_and_a_pose_per_move() -> Result<()> {
         "bodies",
         twill_rerun::Options::default(),
     )?;
-    for (tick, x) in [(1, 0.0), (2, 0.1), (3, 0.1), (4, 0.25)] {
+    let poses = [None, None, None, None, Some(&one), Some(&two), Some(&two)];
+    for (tick, x) in [
+        (1, 0.0),
+        (2, 0.1),
+        (3, 0.1),
+        (4, 0.25),
+        (5, 0.25),
+        (6, 0.25),
+        (7, 0.25),
+    ] {
         stream.send(twill_rerun::TickRecord {
             tick,
             time_s: tick as f64 / 60.0,
             wind: Default::default(),
-            colliders: vec![at(x)],
+            colliders: vec![at(x, poses[tick as usize - 1])],
             fabrics: vec![],
             tick_ms: 0.0,
             substeps: 8,
@@ -584,8 +602,10 @@ fn a_body_is_recorded_as_a_mesh_once_and_a_pose_per_move() -> Result<()> {
     verify(&rrd)?;
     let s = summary(&rrd)?;
     let e = "/world/colliders/4";
-    assert_eq!(rows(&s, e, "Mesh3D:vertex_positions"), 1, "{s}");
-    assert_eq!(rows(&s, e, "Mesh3D:vertex_normals"), 1, "{s}");
+    // The mesh once, then its vertices at each of the two new poses.
+    assert_eq!(rows(&s, e, "Mesh3D:vertex_positions"), 3, "{s}");
+    assert_eq!(rows(&s, e, "Mesh3D:vertex_normals"), 3, "{s}");
+    assert_eq!(rows(&s, e, "Mesh3D:triangle_indices"), 1, "{s}");
     assert_eq!(
         s["entities"][e]["columns"]["Mesh3D:triangle_indices"]["max"].as_u64(),
         Some(triangles)

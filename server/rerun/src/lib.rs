@@ -27,7 +27,7 @@
 //! | `world/fabrics/{f}/fibers` | LineStrips3D, fiber scale: the twisted fibers | every frame |
 //! | `world/fabrics/{f}/pins` | Points3D: pinned weave points | every frame |
 //! | `world/fabrics/{f}/torn` | LineStrips3D: one two-point strip per torn stretch link, between its particles | every frame |
-//! | `world/colliders/{c}` | Ellipsoids3D (sphere), Capsules3D, Boxes3D (box; a plane is a thin 4 m square) | when added or moved |
+//! | `world/colliders/{c}` | Ellipsoids3D (sphere), Capsules3D, Boxes3D (box; a plane is a thin 4 m square); a body: Mesh3D once, Transform3D per move, its vertices and normals per new pose | when added, moved or posed |
 //! | `world/wind` | Arrows3D: the wind at the fabrics' centre, gusts included, 1 m per m/s × 0.1 | every frame |
 //! | `stats/fabrics/{f}/kinetic_energy` | Scalars, J | every frame |
 //! | `stats/fabrics/{f}/max_strain/weft`, `…/warp` | Scalars | every frame |

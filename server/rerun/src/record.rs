@@ -19,11 +19,13 @@ pub struct TickRecord {
     pub substeps: u32,
 }
 
-/// A collider with its session id.
+/// A collider with its session id, and its body's vertices where it is
+/// posed (`PoseBody`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColliderRecord {
     pub id: u32,
     pub collider: Collider,
+    pub pose: Option<std::sync::Arc<[Vec3]>>,
 }
 
 /// One fabric at the end of a tick.

@@ -64,6 +64,8 @@ pub struct Recorder {
     options: Options,
     fabrics: BTreeMap<u32, Logged>,
     colliders: BTreeMap<u32, Collider>,
+    /// The posed bodies' vertices as last logged, by collider id.
+    poses: BTreeMap<u32, std::sync::Arc<[Vec3]>>,
     coordinates: bool,
     frames: u64,
 }
@@ -82,6 +84,7 @@ impl Recorder {
             options,
             fabrics: BTreeMap::new(),
             colliders: BTreeMap::new(),
+            poses: BTreeMap::new(),
             coordinates: false,
             frames: 0,
         }
@@ -150,9 +153,44 @@ impl Recorder {
             let before = self.colliders.get(id);
             if before != Some(c) {
                 log_collider(rec, *id, c, before)?;
+                if !matches!((before, &c.shape), (Some(b), Shape::Mesh { body, .. })
+                    if matches!(&b.shape, Shape::Mesh { body: was, .. } if was == body))
+                {
+                    // Its mesh was logged afresh, at rest.
+                    self.poses.remove(id);
+                }
             }
         }
         self.colliders = now;
+        // Posed bodies: the vertices and normals when the pose changes (back
+        // at rest, the mesh's own).
+        let posed: BTreeMap<u32, std::sync::Arc<[Vec3]>> = (frame.colliders.iter())
+            .filter_map(|c| Some((c.id, c.pose.clone()?)))
+            .collect();
+        for c in &frame.colliders {
+            let Shape::Mesh { body, .. } = &c.collider.shape else {
+                continue;
+            };
+            let (was, is) = (self.poses.get(&c.id), posed.get(&c.id));
+            let same = match (was, is) {
+                (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b) || a == b,
+                (None, None) => true,
+                _ => false,
+            };
+            if !same {
+                let mesh = twill_sim::body::BodyMesh {
+                    positions: is.map_or_else(|| body.mesh().positions.clone(), |p| p.to_vec()),
+                    triangles: body.mesh().triangles.clone(),
+                };
+                rec.log(
+                    format!("world/colliders/{}", c.id),
+                    &rerun::Mesh3D::update_fields()
+                        .with_vertex_positions(mesh.positions.iter().map(|p| p.to_array()))
+                        .with_vertex_normals(mesh.vertex_normals().iter().map(|n| n.to_array())),
+                )?;
+            }
+        }
+        self.poses = posed;
 
         // The wind where the fabrics are.
         let centre = if frame.fabrics.is_empty() {

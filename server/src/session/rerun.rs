@@ -122,6 +122,7 @@ impl Session {
                 .map(|(&id, collider)| twill_rerun::ColliderRecord {
                     id,
                     collider: collider.clone(),
+                    pose: self.poses.get(&id).cloned(),
                 })
                 .collect(),
             fabrics,
