@@ -110,6 +110,19 @@ impl PosedTick {
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), (l, h)| (lo.min(*l + reach), hi.max(*h - reach)),
         );
+        // Only the triangles near the fabric are filed (a draped square
+        // meets a fifth of the mannequin); a box that is not finite is
+        // filed nowhere.
+        let (near_lo, near_hi) = points.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let boxes = (boxes.into_iter())
+            .map(|(lo, hi)| {
+                let apart = lo.cmpgt(near_hi).any() || hi.cmplt(near_lo).any();
+                if apart { (Vec3::NAN, Vec3::NAN) } else { (lo, hi) }
+            })
+            .collect();
         let grid = BoxGrid::new(boxes);
         let near = (points.par_iter())
             .with_min_len(256)
