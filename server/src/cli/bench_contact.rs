@@ -3,7 +3,10 @@
 //! collider, without and with self-contact, beside the same fabric in the
 //! same state with no collider and no contact, measured alternately in one
 //! run; and the body's upload-to-first-tick time (read, repair, BVH and
-//! distance grid, one tick).
+//! distance grid, one tick). A posed row raises the mannequin's left arm
+//! as it is measured (skinned each tick from its GLB's skin, 1.7° a tick,
+//! about the raised-arm test's fastest): the posed path's cost
+//! (`twill_sim::body::pose`) against the static body's row above it.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -11,7 +14,7 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 use glam::{Quat, Vec3};
 use serde::Serialize;
-use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
+use twill_sim::body::{Body, DEFAULT_CELL_M, PoseMotion, mannequin};
 use twill_sim::{
     Collider, CpuSolver, FabricSpec, Model, Placement, Scene, Shape, SimParams, Solver, preset,
 };
@@ -23,6 +26,8 @@ struct Row {
     body_triangles: usize,
     /// Self-contact on (`twill_sim::contact`, its default thickness).
     self_contact: bool,
+    /// The body posed each tick (its arm rising), skinning included.
+    posed: bool,
     method: &'static str,
     size: usize,
     threads: usize,
@@ -54,11 +59,12 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             args.settle
         );
         println!(
-            "{:>6} {:>7} {:>10} {:>5} {:>10} {:>10} {:>7} {:>8} {:>14}",
+            "{:>6} {:>7} {:>10} {:>5} {:>6} {:>10} {:>10} {:>7} {:>8} {:>14}",
             "size",
             "threads",
             "triangles",
             "self",
+            "posed",
             "body t/s",
             "none t/s",
             "ratio",
@@ -68,7 +74,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
     }
     for &size in &args.sizes {
         for &t in threads {
-            for self_contact in [false, true] {
+            for (self_contact, posed) in [(false, false), (true, false), (false, true)] {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
                 let row = pool.install(|| {
                     let run = Run {
@@ -79,6 +85,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
                         seconds: args.seconds,
                         settle: args.settle,
                         self_contact,
+                        posed,
                     };
                     measure(&glb, &run)
                 })?;
@@ -86,11 +93,12 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
                     println!("{}", serde_json::to_string(&row)?);
                 } else {
                     println!(
-                        "{:>5}² {:>7} {:>10} {:>5} {:>10.1} {:>10.1} {:>7.2} {:>8.1e} {:>14.2}",
+                        "{:>5}² {:>7} {:>10} {:>5} {:>6} {:>10.1} {:>10.1} {:>7.2} {:>8.1e} {:>14.2}",
                         row.size,
                         row.threads,
                         row.body_triangles,
                         if row.self_contact { "on" } else { "off" },
+                        if row.posed { "arm" } else { "-" },
                         row.ticks_per_s,
                         row.no_body_ticks_per_s,
                         row.ratio,
@@ -113,6 +121,7 @@ struct Run {
     seconds: f64,
     settle: f64,
     self_contact: bool,
+    posed: bool,
 }
 
 fn measure(glb: &[u8], run: &Run) -> Result<Row> {
@@ -124,6 +133,7 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
         seconds,
         settle,
         self_contact,
+        posed,
     } = run;
     let extent = 1.2;
     let spacing = extent / (size - 1) as f32;
@@ -140,7 +150,7 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
     let mut solver = CpuSolver::new(spec, Model::Pair, params)?;
 
     let t0 = Instant::now();
-    let (mesh, _, _) = twill_server::body::read_body(glb)?;
+    let (mesh, _, _, skin) = twill_server::body::read_skinned_body(glb)?;
     let triangles = mesh.triangles.len();
     let body = Arc::new(Body::new("mannequin", mesh, DEFAULT_CELL_M)?);
     let mut body_collider = Collider::new(Shape::Mesh {
@@ -151,7 +161,7 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
     // A skin-like grip: at the colliders' default 0.5 the capped solver's
     // square slides off the shoulders within the settling time.
     body_collider.friction = 1.0;
-    let with_body = Scene {
+    let mut with_body = Scene {
         colliders: vec![body_collider],
         ..Scene::default()
     };
@@ -172,18 +182,34 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
     solver.set_contact(contact)?;
     let kinetic_energy_j = solver.energy().kinetic;
     let state = solver.save();
-    let none = Scene::default();
+    let mut none = Scene::default();
+    let skin = skin.filter(|_| posed);
+    let arm = match &skin {
+        Some(s) => s.joint("upper_arm.L"),
+        None if posed => bail!("the mannequin's GLB read back without its skin"),
+        None => None,
+    };
+    let rest: Arc<[Vec3]> = with_body_rest(&with_body);
     let (mut body_s, mut none_s, mut ticks) = (0.0, 0.0, 0u64);
     let start = Instant::now();
     while ticks < 10 || start.elapsed().as_secs_f64() < 2.0 * seconds {
         for (scene, total, contact) in [
-            (&with_body, &mut body_s, contact),
-            (&none, &mut none_s, None),
+            (&mut with_body, &mut body_s, contact),
+            (&mut none, &mut none_s, None),
         ] {
             solver.set_contact(contact)?;
             solver.load(&state)?;
+            let mut from = rest.clone();
             let t = Instant::now();
-            for _ in 0..5 {
+            for k in 1..=5 {
+                if let (Some(skin), Some(arm), false) = (&skin, arm, scene.colliders.is_empty()) {
+                    let turn = Quat::from_rotation_z(0.03 * k as f32);
+                    let to: Arc<[Vec3]> = skin.pose(&[(arm, turn)]).into();
+                    scene.poses = vec![Some(PoseMotion {
+                        from: std::mem::replace(&mut from, to.clone()),
+                        to,
+                    })];
+                }
                 solver.tick(scene);
             }
             *total += t.elapsed().as_secs_f64();
@@ -194,6 +220,7 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
     Ok(Row {
         body_triangles: triangles,
         self_contact,
+        posed,
         method,
         size,
         threads,
@@ -204,4 +231,12 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
         kinetic_energy_j,
         upload_to_first_tick_s,
     })
+}
+
+/// The body's vertices at rest in `scene` (its one collider).
+fn with_body_rest(scene: &Scene) -> Arc<[Vec3]> {
+    match scene.colliders.first().map(|c| &c.shape) {
+        Some(Shape::Mesh { body, .. }) => body.mesh().positions.clone().into(),
+        _ => Arc::from(Vec::new()),
+    }
 }

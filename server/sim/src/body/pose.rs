@@ -94,7 +94,8 @@ impl PosedTick {
     pub fn new(body: Arc<Body>, motion: PoseMotion, points: &[Vec3], reach: f32) -> PosedTick {
         let triangles = &body.mesh().triangles;
         let (from, to) = (&motion.from, &motion.to);
-        let boxes = (triangles.iter())
+        // Each triangle's box over both poses.
+        let tight = (triangles.iter())
             .map(|t| {
                 let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
                 for &i in t {
@@ -103,13 +104,16 @@ impl PosedTick {
                         hi = hi.max(p);
                     }
                 }
-                (lo - Vec3::splat(reach), hi + Vec3::splat(reach))
+                (lo, hi)
             })
             .collect::<Vec<_>>();
-        let bounds = boxes.iter().fold(
+        let bounds = tight.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-            |(lo, hi), (l, h)| (lo.min(*l + reach), hi.max(*h - reach)),
+            |(lo, hi), (l, h)| (lo.min(*l), hi.max(*h)),
         );
+        let boxes = (tight.iter())
+            .map(|&(lo, hi)| (lo - Vec3::splat(reach), hi + Vec3::splat(reach)))
+            .collect::<Vec<_>>();
         // Only the triangles near the fabric are filed (a draped square
         // meets a fifth of the mannequin); a box that is not finite is
         // filed nowhere.
@@ -120,7 +124,11 @@ impl PosedTick {
         let boxes = (boxes.into_iter())
             .map(|(lo, hi)| {
                 let apart = lo.cmpgt(near_hi).any() || hi.cmplt(near_lo).any();
-                if apart { (Vec3::NAN, Vec3::NAN) } else { (lo, hi) }
+                if apart {
+                    (Vec3::NAN, Vec3::NAN)
+                } else {
+                    (lo, hi)
+                }
             })
             .collect();
         let grid = BoxGrid::new(boxes);
@@ -129,6 +137,11 @@ impl PosedTick {
             .map(|&p| {
                 let mut best = (f32::INFINITY, NONE);
                 grid.overlapping(p, p, |k| {
+                    // No nearer than its box: most candidates end here.
+                    let (lo, hi) = tight[k as usize];
+                    if (p - p.clamp(lo, hi)).length_squared() > best.0 {
+                        return;
+                    }
                     // Nearest in either pose: a point the surface reaches
                     // during the tick is met from the tick's start.
                     let d = [from, to]
