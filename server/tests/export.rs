@@ -271,3 +271,67 @@ fn the_skinned_mannequin_passes_the_khronos_validator() {
     assert_eq!(skin.unwrap().joints.len(), 17);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A scenario that poses its body (`PoseBody` by joint rotation, the
+/// mannequin's own skin) exports the body as posed: the left arm raised
+/// 90° reaches out past the rest pose's hand.
+#[test]
+fn a_posed_body_is_exported_as_posed() {
+    let dir = std::env::temp_dir().join(format!("twill-posed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("raised.toml");
+    std::fs::write(
+        &scenario,
+        r#"name = "raised arm"
+seconds = 0.1
+
+[[body]]
+name = "mannequin"
+mannequin = true
+
+[[command]]
+add_collider = { collider = { mesh = { body = "mannequin" }, thickness_m = 0.001, friction = 0.5 } }
+
+[[command]]
+pose_body = { collider_id = 1, joints = { joints = [ { joint = "upper_arm.L", rotation = { x = 0.0, y = 0.0, z = 0.70710677, w = 0.70710677 } } ] } }
+
+[[command]]
+create_fabric = { name = "square", warp_count = 16, weft_count = 16, spacing_m = 0.01, placement = { kind = "PLACEMENT_KIND_FLAT", origin = { x = -0.08, y = 1.8, z = 0.08 } } }
+"#,
+    )
+    .unwrap();
+    let path = dir.join("raised.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["export"])
+        .arg(&scenario)
+        .args(["--scale", "panel", "--out"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let glb = gltf::Gltf::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let node = glb.nodes().find(|n| n.name() == Some("mannequin")).unwrap();
+    let prim = node.mesh().unwrap().primitives().next().unwrap();
+    let blob = glb.blob.as_deref();
+    let reader = prim.reader(|_| blob);
+    let reach = reader
+        .read_positions()
+        .unwrap()
+        .map(|p| p[0])
+        .fold(f32::NEG_INFINITY, f32::max);
+    let rest = twill_sim::body::mannequin::mesh(twill_sim::body::mannequin::CELL_M).unwrap();
+    let rest_reach = rest
+        .positions
+        .iter()
+        .map(|p| p.x)
+        .fold(f32::NEG_INFINITY, f32::max);
+    assert!(
+        reach > rest_reach + 0.3,
+        "the left hand reaches x {reach} m posed, {rest_reach} m at rest"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -59,9 +59,9 @@ pub fn run(args: ExportArgs) -> Result<()> {
             bodies = offline
                 .bodies()
                 .into_iter()
-                .map(|(body, translation, rotation)| Placed {
+                .map(|(body, mesh, translation, rotation)| Placed {
                     name: body.name.clone(),
-                    geometry: twill_server::gltf_out::body_geometry(body.mesh()),
+                    geometry: twill_server::gltf_out::body_geometry(&mesh),
                     translation,
                     rotation,
                 })

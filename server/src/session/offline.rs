@@ -62,18 +62,30 @@ impl Offline {
             .add_skinned_body(Arc::new(body), skin.map(Arc::new))
     }
 
-    /// The mesh colliders standing now: body name, mesh, placement.
-    pub fn bodies(&self) -> Vec<(Arc<twill_sim::Body>, glam::Vec3, glam::Quat)> {
-        self.session
-            .scene
-            .colliders
-            .iter()
-            .filter_map(|c| match &c.shape {
+    /// The mesh colliders standing now: the body, its mesh as posed now
+    /// (`PoseBody`; its own where it is not posed), its placement.
+    pub fn bodies(
+        &self,
+    ) -> Vec<(
+        Arc<twill_sim::Body>,
+        twill_sim::body::BodyMesh,
+        glam::Vec3,
+        glam::Quat,
+    )> {
+        let s = &self.session;
+        (s.collider_ids.iter().zip(&s.scene.colliders))
+            .filter_map(|(id, c)| match &c.shape {
                 twill_sim::Shape::Mesh {
                     body,
                     translation,
                     rotation,
-                } => Some((body.clone(), *translation, *rotation)),
+                } => {
+                    let mut mesh = body.mesh().clone();
+                    if let Some(p) = s.poses.get(id) {
+                        mesh.positions = p.to_vec();
+                    }
+                    Some((body.clone(), mesh, *translation, *rotation))
+                }
                 _ => None,
             })
             .collect()

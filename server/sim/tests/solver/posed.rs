@@ -127,3 +127,73 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
         "only {lifted} weave points were lifted by the arm"
     );
 }
+
+/// A pose that jumps (a client posing slower than the tick): a box's top
+/// rises 6 cm in one tick through a weightless square hanging 3 cm above
+/// it. The surface sweeps past points farther than the usual search from
+/// both its poses; the search widens by the jump, so the square is pushed
+/// up with the face, not left inside the box.
+#[test]
+fn a_pose_that_jumps_still_pushes_what_it_sweeps_through() {
+    let corners: Vec<Vec3> = (0..8)
+        .map(|i| {
+            let at = |b: usize, lo: f32, hi: f32| if i >> b & 1 == 1 { hi } else { lo };
+            Vec3::new(at(0, -0.2, 0.2), at(1, 0.6, 1.0), at(2, -0.2, 0.2))
+        })
+        .collect();
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let triangles = (quads.iter())
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    let (mesh, _) = twill_sim::body::BodyMesh::new(corners, triangles).unwrap();
+    let body = Arc::new(twill_sim::body::Body::new("box", mesh, 0.02).unwrap());
+    let rest: Arc<[Vec3]> = body.mesh().positions.clone().into();
+    let top_up = |dy: f32| -> Arc<[Vec3]> {
+        rest.iter()
+            .map(|p| if p.y > 0.9 { *p + Vec3::Y * dy } else { *p })
+            .collect()
+    };
+    let n = 16;
+    let spacing = 0.01;
+    let corner = Vec3::new(-0.075, 1.03, 0.075);
+    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
+        .with_placement(Placement::flat(corner));
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        ..SimParams::default()
+    };
+    let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
+    let mut scene = Scene {
+        colliders: vec![Collider::new(Shape::Mesh {
+            body: body.clone(),
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+        })],
+        poses: vec![Some(PoseMotion {
+            from: rest.clone(),
+            to: top_up(0.06),
+        })],
+        ..Scene::default()
+    };
+    solver.tick(&scene);
+    scene.poses = vec![Some(PoseMotion::still(top_up(0.06)))];
+    for _ in 0..5 {
+        solver.tick(&scene);
+    }
+    let lowest = midpoints(&solver)
+        .iter()
+        .map(|p| p.y)
+        .fold(f32::INFINITY, f32::min);
+    assert!(
+        lowest > 1.06 - 1e-3,
+        "a weave point was left {} mm under the raised top",
+        (1.06 - lowest) * 1e3
+    );
+}

@@ -320,7 +320,14 @@ impl TickInputs {
                 let local: Vec<Vec3> = (points.iter())
                     .map(|p| back * (*p - *translation))
                     .collect();
-                let reach = c.thickness_m + self.clearance + crate::body::pose::SEARCH_M;
+                // A pose that jumps (a client posing slower than the tick)
+                // sweeps its surface past points far from both its poses:
+                // the search reaches as far as any vertex moved.
+                let jump = (pose.from.iter().zip(pose.to.iter()))
+                    .map(|(a, b)| a.distance_squared(*b))
+                    .fold(0.0f32, f32::max)
+                    .sqrt();
+                let reach = c.thickness_m + self.clearance + crate::body::pose::SEARCH_M + jump;
                 Some(PosedTick::new(body.clone(), pose.clone(), &local, reach))
             })
             .collect();
