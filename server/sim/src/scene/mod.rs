@@ -306,13 +306,19 @@ impl Collider {
                 rotation,
             } => {
                 let (lo, hi) = body.bounds();
-                let local = rotation.inverse() * (p - *translation);
-                let q = (local - 0.5 * (lo + hi)).abs() - 0.5 * (hi - lo);
-                q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
+                box_distance(rotation.inverse() * (p - *translation), lo, hi)
             }
             _ => self.distance(p).0,
         }
     }
+}
+
+/// Signed distance from `p` to the box `lo..hi` (negative inside): a true
+/// lower bound on the distance to anything the box holds.
+#[inline]
+pub(crate) fn box_distance(p: Vec3, lo: Vec3, hi: Vec3) -> f32 {
+    let q = (p - 0.5 * (lo + hi)).abs() - 0.5 * (hi - lo);
+    q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
 }
 
 /// Everything around the fabrics that the solver reads each tick.

@@ -237,9 +237,7 @@ impl<'a> Placed<'a> {
         match self.pose() {
             Some((posed, t, r)) => {
                 let (lo, hi) = posed.bounds;
-                let local = r.inverse() * (q - t);
-                let e = (local - 0.5 * (lo + hi)).abs() - 0.5 * (hi - lo);
-                e.max(Vec3::ZERO).length() + e.max_element().min(0.0)
+                super::box_distance(r.inverse() * (q - t), lo, hi)
             }
             None => self.collider.bound_distance(q),
         }
