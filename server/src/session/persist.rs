@@ -548,24 +548,8 @@ mod tests {
         use pb::client_message::Command as C;
         let (dir, mut ran) = saved_demo("pose", 10);
         let (h, start) = (0.04, glam::Vec3::new(0.0, 1.44, -0.1));
-        let corners: Vec<glam::Vec3> = (0..8)
-            .map(|i| {
-                let at = |b: usize| if i >> b & 1 == 1 { h } else { -h };
-                start + glam::Vec3::new(at(0), at(1), at(2))
-            })
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let triangles = (quads.iter())
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        let (mesh, _) = twill_sim::body::BodyMesh::new(corners, triangles).unwrap();
+        let reach = glam::Vec3::splat(h);
+        let mesh = twill_sim::body::BodyMesh::cuboid(start - reach, start + reach).unwrap();
         let rest: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
         ran.add_body(Arc::new(twill_sim::Body::new("cube", mesh, 10e-3).unwrap()))
             .unwrap();

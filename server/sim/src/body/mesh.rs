@@ -162,6 +162,26 @@ impl BodyMesh {
         Ok((mesh, repairs))
     }
 
+    /// The box `lo..hi` as 8 vertices (vertex `i` takes `hi` on axis `b`
+    /// where bit `b` of `i` is set) and 12 outward triangles.
+    pub fn cuboid(lo: Vec3, hi: Vec3) -> BodyResult<BodyMesh> {
+        let positions = (0..8)
+            .map(|i| Vec3::select(glam::BVec3::new(i & 1 == 1, i & 2 == 2, i & 4 == 4), hi, lo))
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = (quads.iter())
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        BodyMesh::new(positions, triangles).map(|(mesh, _)| mesh)
+    }
+
     /// The enclosed volume, m³ (positive when wound outward).
     pub fn volume(&self) -> f64 {
         self.triangles

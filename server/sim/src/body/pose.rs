@@ -231,24 +231,9 @@ mod tests {
     use super::*;
     use crate::body::{BodyMesh, DEFAULT_CELL_M};
 
-    /// A unit cube's 12 triangles, wound outward.
+    /// A unit cube.
     fn cube() -> Arc<Body> {
-        let p: Vec<Vec3> = (0..8)
-            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let t = quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        let (mesh, _) = BodyMesh::new(p, t).unwrap();
+        let mesh = BodyMesh::cuboid(Vec3::ZERO, Vec3::ONE).unwrap();
         Arc::new(Body::new("cube", mesh, DEFAULT_CELL_M * 10.0).unwrap())
     }
 

@@ -135,24 +135,9 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
 /// up with the face, not left inside the box.
 #[test]
 fn a_pose_that_jumps_still_pushes_what_it_sweeps_through() {
-    let corners: Vec<Vec3> = (0..8)
-        .map(|i| {
-            let at = |b: usize, lo: f32, hi: f32| if i >> b & 1 == 1 { hi } else { lo };
-            Vec3::new(at(0, -0.2, 0.2), at(1, 0.6, 1.0), at(2, -0.2, 0.2))
-        })
-        .collect();
-    let quads = [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ];
-    let triangles = (quads.iter())
-        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-        .collect();
-    let (mesh, _) = twill_sim::body::BodyMesh::new(corners, triangles).unwrap();
+    let mesh =
+        twill_sim::body::BodyMesh::cuboid(Vec3::new(-0.2, 0.6, -0.2), Vec3::new(0.2, 1.0, 0.2))
+            .unwrap();
     let body = Arc::new(twill_sim::body::Body::new("box", mesh, 0.02).unwrap());
     let rest: Arc<[Vec3]> = body.mesh().positions.clone().into();
     let top_up = |dy: f32| -> Arc<[Vec3]> {
