@@ -168,9 +168,20 @@ fn export_refuses_unknown_formats_and_scenarios() {
 /// `twill export server/scenarios/NAME --scale panel --out PATH`, which
 /// must succeed: its standard output.
 fn export_scenario(name: &str, path: &std::path::Path) -> String {
-    let scenario = format!("{}/scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
+    export_scenario_file(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenarios")
+            .join(name),
+        path,
+    )
+}
+
+/// `twill export SCENARIO --scale panel --out PATH`, its stdout.
+fn export_scenario_file(scenario: &std::path::Path, path: &std::path::Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["export", &scenario, "--scale", "panel", "--out"])
+        .arg("export")
+        .arg(scenario)
+        .args(["--scale", "panel", "--out"])
         .arg(path)
         .output()
         .unwrap();
@@ -301,18 +312,7 @@ create_fabric = { name = "square", warp_count = 16, weft_count = 16, spacing_m =
     )
     .unwrap();
     let path = dir.join("raised.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["export"])
-        .arg(&scenario)
-        .args(["--scale", "panel", "--out"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    export_scenario_file(&scenario, &path);
     let glb = gltf::Gltf::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     let node = glb.nodes().find(|n| n.name() == Some("mannequin")).unwrap();
     let prim = node.mesh().unwrap().primitives().next().unwrap();

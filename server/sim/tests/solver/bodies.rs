@@ -74,16 +74,21 @@ pub(super) fn trimesh_deepest(positions: &[Vec3], triangles: &[[u32; 3]], points
     v["deepest_m"].as_f64().unwrap()
 }
 
-#[test]
-fn a_cotton_square_drapes_on_the_mannequins_shoulders() {
-    let body = mannequin_body();
+/// A 1.2 m cotton square of 128² weave points, flat, centred over the
+/// mannequin's head, 5 cm above it.
+pub(super) fn square_over_the_mannequin() -> FabricSpec {
     let n = 128;
     let size = 1.2;
     let spacing = size / (n - 1) as f32;
-    // Flat, centred over the head, 5 cm above it.
     let corner = Vec3::new(-size / 2.0, mannequin::HEIGHT_M + 0.05, size / 2.0);
-    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
-        .with_placement(Placement::flat(corner));
+    FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
+        .with_placement(Placement::flat(corner))
+}
+
+#[test]
+fn a_cotton_square_drapes_on_the_mannequins_shoulders() {
+    let body = mannequin_body();
+    let spec = square_over_the_mannequin();
     // The faithful solver: on the capped one the square slides off the head
     // at the default friction (0.5) and tears under its own weight at 1.0.
     let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::faithful()).unwrap();

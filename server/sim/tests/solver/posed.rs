@@ -12,7 +12,7 @@ use parry3d::shape::{TriMesh, TriMeshFlags};
 use twill_sim::body::{PoseMotion, mannequin};
 use twill_sim::*;
 
-use super::bodies::{mannequin_body, trimesh_deepest};
+use super::bodies::{mannequin_body, square_over_the_mannequin, trimesh_deepest};
 use super::midpoints;
 
 /// The deepest of `points` inside the mesh posed at `positions`, m.
@@ -43,12 +43,7 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
     let skin = mannequin::skin(body.mesh()).unwrap();
     let triangles = &body.mesh().triangles;
     let arm = skin.joint("upper_arm.L").unwrap();
-    let n = 128;
-    let size = 1.2;
-    let spacing = size / (n - 1) as f32;
-    let corner = Vec3::new(-size / 2.0, mannequin::HEIGHT_M + 0.05, size / 2.0);
-    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
-        .with_placement(Placement::flat(corner));
+    let spec = square_over_the_mannequin();
     let params = SimParams::faithful();
     let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
     let collider = Collider::new(Shape::Mesh {
