@@ -322,11 +322,29 @@ async fn a_skinned_body_is_posed_by_joints_and_by_vertices() -> Result<()> {
         })
     };
     c.ok(streamed(vertices.clone())).await?;
+    // What a viewer fetches to draw the pose: the vertices as posed.
+    let get_pose = format!(
+        "GET /v1/sessions/demo/colliders/{id}/pose?token=vi HTTP/1.0\r\nHost: {}",
+        s.addr
+    );
+    let (code, bytes) = request(&s.addr, &get_pose, &[])?;
+    assert_eq!(code, 200, "{}", String::from_utf8_lossy(&bytes));
+    let served: Vec<f32> = (bytes.chunks_exact(4))
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    assert_eq!(served.len(), 3 * up.len());
+    let off = (served.iter().zip(up.iter().flatten()))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(off < 1e-4, "served pose {off} m from the one sent");
     let back = Cmd::PoseBody(pb::PoseBody {
         collider_id: id,
         pose: Some(pb::pose_body::Pose::Rest(true)),
     });
     c.ok(back).await?;
+    let (code, bytes) = request(&s.addr, &get_pose, &[])?;
+    assert_eq!(code, 404, "at rest: {}", String::from_utf8_lossy(&bytes));
+    assert_eq!(json(&bytes)?["field"], "id");
     // Refused, naming the field: an unknown joint, a pose of the wrong
     // size, a collider that is not there.
     let e = c

@@ -108,45 +108,75 @@ async fn node(script: &Path, env: &[(&str, String)]) -> Result<serde_json::Value
 }
 
 /// A body placed in the session is drawn by a viewer's page: its mesh
-/// fetched from the server as GLB, every triangle of it rendered.
+/// fetched from the server as GLB, every triangle of it rendered. Posed
+/// (its skin's left upper arm turned 2.6 rad, the hand above the head),
+/// the page draws the pose, and so does a page that joins after it: the
+/// drawn mesh's box is the pose's own, computed here from the same skin.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_placed_body_is_drawn_by_the_viewer() -> Result<()> {
+async fn a_placed_body_is_drawn_by_the_viewer_at_rest_and_posed() -> Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let mut config = config();
     config.limits.idle_timeout_s = 900.0;
     let server = start(config).await?;
     let mut c = editor(&server, "tailor").await?;
     let mesh = twill_sim::body::mannequin::mesh(20e-3)?;
-    let glb = twill_server::gltf_out::body_glb(&mesh)?;
+    let skin = twill_sim::body::mannequin::skin(&mesh)?;
+    let glb = twill_server::gltf_out::skinned_body_glb(&mesh, &skin)?;
     c.ok(twill_client::Command::AddBody(pb::AddBody {
         name: "mannequin".into(),
         data: glb,
         cell_m: 0.02,
     }))
     .await?;
-    c.ok(twill_client::Command::AddCollider(pb::AddCollider {
-        collider: Some(pb::Collider {
-            shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
-                body: "mannequin".into(),
-                translation: cmd::v3(0.0, 0.0, -0.6),
-                rotation: None,
-            })),
-            thickness_m: 0.0,
-            friction: 0.5,
-        }),
-    }))
-    .await?;
+    let id = c
+        .ok(twill_client::Command::AddCollider(pb::AddCollider {
+            collider: Some(pb::Collider {
+                shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                    body: "mannequin".into(),
+                    translation: cmd::v3(0.0, 0.0, -0.6),
+                    rotation: None,
+                })),
+                thickness_m: 0.0,
+                friction: 0.5,
+            }),
+        }))
+        .await?
+        .outcome
+        .context("collider id")?
+        .collider_id;
     let shots = root.join("docs/screenshots");
     std::fs::create_dir_all(&shots)?;
-    let r = node(
-        &root.join("tests/web/body.mjs"),
-        &[
-            ("TWILL_HTTP", format!("http://{}", server.addr)),
-            ("TWILL_VIEWER", VIEWER.into()),
-            ("TWILL_SHOTS", shots.display().to_string()),
-        ],
-    )
+    let signal = std::env::temp_dir().join(format!("twill-body-{}", std::process::id()));
+    let _ = std::fs::remove_file(&signal);
+    let script = root.join("tests/web/body.mjs");
+    let env = [
+        ("TWILL_HTTP", format!("http://{}", server.addr)),
+        ("TWILL_VIEWER", VIEWER.into()),
+        ("TWILL_SHOTS", shots.display().to_string()),
+        ("TWILL_SIGNAL", signal.display().to_string()),
+    ];
+    let page = tokio::spawn(async move { node(&script, &env).await });
+    while !signal.exists() && !page.is_finished() {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let _ = std::fs::remove_file(&signal);
+    let arm = glam::Quat::from_rotation_z(2.6);
+    c.ok(twill_client::Command::PoseBody(pb::PoseBody {
+        collider_id: id,
+        pose: Some(pb::pose_body::Pose::Joints(pb::JointPose {
+            joints: vec![pb::JointRotation {
+                joint: "upper_arm.L".into(),
+                rotation: Some(pb::Quat {
+                    x: arm.x,
+                    y: arm.y,
+                    z: arm.z,
+                    w: arm.w,
+                }),
+            }],
+        })),
+    }))
     .await?;
+    let r = page.await??;
     let triangles = mesh.triangles.len() as u64;
     assert_eq!(r["bodies"][0]["name"], "mannequin", "{r}");
     assert_eq!(r["bodies"][0]["triangles"].as_u64(), Some(triangles), "{r}");
@@ -155,6 +185,47 @@ async fn a_placed_body_is_drawn_by_the_viewer() -> Result<()> {
         drawn >= triangles,
         "rendered {drawn} triangles, the body has {triangles}: {r}"
     );
+    let upper_arm = skin
+        .joint("upper_arm.L")
+        .context("the mannequin's left upper arm")?;
+    let posed = skin.pose(&[(upper_arm, arm)]);
+    let box_of = |p: &[glam::Vec3]| {
+        let (lo, hi) = (p.iter()).fold((glam::Vec3::MAX, glam::Vec3::MIN), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        [lo.to_array(), hi.to_array()]
+    };
+    let drawn_box = |v: &serde_json::Value| -> Option<[[f32; 3]; 2]> {
+        let corner = |c: &serde_json::Value| -> Option<[f32; 3]> {
+            let a = c.as_array()?;
+            Some([0, 1, 2].map(|k| a.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN) as f32))
+        };
+        Some([corner(&v["min"])?, corner(&v["max"])?])
+    };
+    let near = |a: [[f32; 3]; 2], b: [[f32; 3]; 2]| {
+        (a.iter().flatten().zip(b.iter().flatten())).all(|(x, y)| (x - y).abs() < 1e-4)
+    };
+    let (rest, want) = (box_of(&mesh.positions), box_of(&posed));
+    assert!(
+        want[1][1] > rest[1][1] + 0.2,
+        "the pose lifts the hand over the head: {want:?}"
+    );
+    assert_eq!(r["bodies"][0]["pose"], 0, "{r}");
+    let at_rest = drawn_box(&r["bodies"][0]).context("the rest box")?;
+    assert!(
+        near(at_rest, rest),
+        "drawn at rest {at_rest:?}, the mesh's box {rest:?}"
+    );
+    for page in ["posed", "joined"] {
+        let b = &r[page][0];
+        assert_ne!(b["pose"], 0, "{page}: {r}");
+        assert_eq!(b["shown"], b["pose"], "{page}: {r}");
+        let got = drawn_box(b).context("the posed box")?;
+        assert!(
+            near(got, want),
+            "{page}: drew {got:?}, the pose's box is {want:?}"
+        );
+    }
     server.shutdown().await
 }
 

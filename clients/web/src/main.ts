@@ -32,6 +32,7 @@ async function main() {
   }
   const view = new View($("view") as HTMLCanvasElement);
   view.bodyUrl = (body) => `/v1/sessions/${encodeURIComponent(sessionName)}/bodies/${encodeURIComponent(body)}?token=${encodeURIComponent(token)}`;
+  view.poseUrl = (id) => `/v1/sessions/${encodeURIComponent(sessionName)}/colliders/${id}/pose?token=${encodeURIComponent(token)}`;
   const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/v1/sessions/${encodeURIComponent(sessionName)}/ws?token=${encodeURIComponent(token)}&name=${encodeURIComponent(name)}`;
   let s: Session;
   try {

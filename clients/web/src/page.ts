@@ -2,7 +2,7 @@
 // log, the test hooks, and the connected session with its send helper.
 
 import type { Ack, Command, FabricState, Session } from "./net";
-import type { View, Scale } from "./view";
+import type { DrawnBody, View, Scale } from "./view";
 
 export const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 
@@ -44,7 +44,7 @@ export const hooks = {
   setScale: (_s: Scale) => {},
   zoom: (_keep: number) => {},
   /** The bodies drawn now (colliders placing them, their meshes loaded). */
-  bodies: (): { name: string; triangles: number }[] => [],
+  bodies: (): DrawnBody[] => [],
 };
 
 /** The joined session as the page's parts use it. */

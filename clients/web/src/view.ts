@@ -2,7 +2,7 @@
 // states — a lit panel mesh through the pair midpoints (panel scale) or a
 // line per yarn through its particles (yarn scale) — with torn links,
 // pins, colliders (bodies as shaded meshes, fetched once as GLB from the
-// server) and a ground grid.
+// server, a posed body's vertices fetched once a pose) and a ground grid.
 
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
@@ -202,6 +202,26 @@ class FabricDrawing {
   }
 }
 
+/** A posed body collider's copy of its body's mesh. */
+interface Posed {
+  rest: THREE.BufferGeometry;
+  geometry: THREE.BufferGeometry;
+  /** Tags of the pose drawn, and of the pose the frames ask for. */
+  shown: number;
+  wanted: number;
+  fetching: boolean;
+}
+
+/** A body as `View.drawnBodies` reports it. */
+export interface DrawnBody {
+  name: string;
+  triangles: number;
+  pose: number;
+  shown: number;
+  min: number[];
+  max: number[];
+}
+
 export class View {
   readonly renderer: THREE.WebGLRenderer;
   readonly scene = new THREE.Scene();
@@ -217,6 +237,10 @@ export class View {
   private bodyMaterial = new THREE.MeshStandardMaterial({ color: 0xcdbeaf, roughness: 0.75, metalness: 0 });
   /** Where body `name`'s GLB is; null: bodies are not drawn. */
   bodyUrl: ((name: string) => string) | null = null;
+  /** Posed body colliders' copies of their meshes, by collider id. */
+  private posed = new Map<number, Posed>();
+  /** Where collider `id`'s posed vertices are; null: bodies drawn at rest. */
+  poseUrl: ((id: number) => string) | null = null;
   scale: Scale = "panel";
   private framed = false;
 
@@ -328,8 +352,11 @@ export class View {
         placed.position.set(t?.x ?? 0, t?.y ?? 0, t?.z ?? 0);
         if (r) placed.quaternion.set(r.x, r.y, r.z, r.w);
         placed.name = `body-${sh.value.body}`;
+        const id = c.colliderId;
+        const tag = c.pose;
+        placed.userData = { pose: tag };
         void this.body(sh.value.body).then((g) => {
-          if (g) placed.add(new THREE.Mesh(g, this.bodyMaterial));
+          if (g) placed.add(new THREE.Mesh(tag ? this.posedGeometry(id, tag, g) : g, this.bodyMaterial));
         });
         mesh = placed;
       } else if (sh.case === "plane") {
@@ -361,20 +388,72 @@ export class View {
     return got;
   }
 
+  /**
+   * Collider `id`'s posed copy of `rest`, showing its last fetched pose
+   * (at first its rest) and fetching pose `tag` if it shows another. The
+   * copy's vertices are rewritten in place as poses arrive, so a body
+   * streamed at any rate costs at most one fetch in flight.
+   */
+  private posedGeometry(id: number, tag: number, rest: THREE.BufferGeometry): THREE.BufferGeometry {
+    let p = this.posed.get(id);
+    if (!p || p.rest !== rest) {
+      p = { rest, geometry: rest.clone(), shown: 0, wanted: tag, fetching: false };
+      this.posed.set(id, p);
+    }
+    p.wanted = tag;
+    if (p.shown !== tag && !p.fetching) void this.fetchPose(id, p);
+    return p.geometry;
+  }
+
+  /** Fetches collider `id`'s pose (`GET …/colliders/{id}/pose`) until it shows the one wanted. */
+  private async fetchPose(id: number, p: Posed) {
+    const url = this.poseUrl?.(id);
+    if (!url) return;
+    p.fetching = true;
+    try {
+      while (p.shown !== p.wanted) {
+        const r = await fetch(url);
+        if (!r.ok) break;
+        const tag = Number(r.headers.get("x-twill-pose"));
+        const v = new Float32Array(await r.arrayBuffer());
+        const pos = p.geometry.getAttribute("position") as THREE.BufferAttribute;
+        if (v.length !== pos.array.length) break;
+        (pos.array as Float32Array).set(v);
+        pos.needsUpdate = true;
+        p.geometry.computeVertexNormals();
+        p.geometry.computeBoundingBox();
+        p.geometry.computeBoundingSphere();
+        const before = p.shown;
+        p.shown = tag;
+        // The server is past the pose wanted: the next frame asks again.
+        if (tag === before) break;
+      }
+    } finally {
+      p.fetching = false;
+    }
+  }
+
   /** Body `name` changed (uploaded again): fetched anew when next drawn. */
   forgetBody(name: string) {
     this.bodies.delete(name);
     this.colliderKey = "";
   }
 
-  /** The bodies drawn now: name and triangles. */
-  drawnBodies(): { name: string; triangles: number }[] {
-    const out: { name: string; triangles: number }[] = [];
+  /**
+   * The bodies drawn now: name, triangles, the pose asked for and the one
+   * drawn (tags, 0 at rest), and the drawn mesh's box in the body's frame.
+   */
+  drawnBodies(): DrawnBody[] {
+    const out: DrawnBody[] = [];
     for (const c of this.colliders.children) {
       const m = c.children[0];
       if (c.name.startsWith("body-") && m instanceof THREE.Mesh) {
         const g = m.geometry as THREE.BufferGeometry;
-        out.push({ name: c.name.slice(5), triangles: (g.index?.count ?? 0) / 3 });
+        g.computeBoundingBox();
+        const b = g.boundingBox ?? new THREE.Box3();
+        const pose = (c.userData as { pose?: number }).pose ?? 0;
+        const shown = pose ? [...this.posed.values()].find((p) => p.geometry === g)?.shown ?? 0 : 0;
+        out.push({ name: c.name.slice(5), triangles: (g.index?.count ?? 0) / 3, pose, shown, min: b.min.toArray(), max: b.max.toArray() });
       }
     }
     return out;

@@ -41,7 +41,7 @@ pub use convert::{
 };
 pub use error::{ApiError, ApiResult};
 pub use fabric::{draft_from_proto, weave, weave_read};
-pub use pose::{MAX_POSE_VERTICES, PoseSpec, encode_vertices};
+pub use pose::{MAX_POSE_VERTICES, PoseSpec, encode_vertices, vertex_bytes};
 pub use scene::{collider, collider_spec, wind};
 pub use validate::{MAX_VERTEX_BUDGET, validate};
 

@@ -124,6 +124,15 @@ fn vertices(v: &pb::BodyVertices) -> ApiResult<PoseSpec> {
     })
 }
 
+/// Vertices as little-endian f32 x, y, z: a pose's tag is the CRC-32 of
+/// these bytes, and `GET …/colliders/{id}/pose` answers them.
+pub fn vertex_bytes(vertices: &[glam::Vec3]) -> Vec<u8> {
+    (vertices.iter())
+        .flat_map(|v| v.to_array())
+        .flat_map(f32::to_le_bytes)
+        .collect()
+}
+
 /// The `BodyVertices` a client sends for `positions` on `grid` (a
 /// keyframe; `rest`'s quantized values taken away for a delta): what the
 /// tests and the Python client send.

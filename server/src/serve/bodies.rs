@@ -8,6 +8,10 @@
 //!
 //! `GET` of the same path, with either token, answers the body's repaired
 //! mesh as GLB (`model/gltf-binary`): what the browser viewer draws.
+//! `GET /v1/sessions/{session}/colliders/{id}/pose` answers a posed body
+//! collider's vertices, in its body's frame and mesh order, as
+//! little-endian f32 x, y, z (`application/octet-stream`), its pose tag
+//! (`ColliderState.pose`) in `X-Twill-Pose`; `404` where it is at rest.
 
 use std::sync::Arc;
 
@@ -238,23 +242,68 @@ fn answered(reply: Option<pb::server_message::Body>) -> Response {
     }
 }
 
+/// Session `session`, where `token` grants a role in it (viewer or
+/// editor); else the refusal.
+async fn reader(
+    app: &Arc<App>,
+    session: &str,
+    token: Option<String>,
+) -> Result<Arc<SessionHandle>, Response> {
+    let (s, role) = session_for(app, session, token).await?;
+    match role {
+        Some(_) => Ok(s),
+        None => Err(refuse(
+            ErrorCode::PermissionDenied,
+            "",
+            format!("a viewer or editor token of session {session:?} is required"),
+        )),
+    }
+}
+
+pub(super) async fn get_pose(
+    State(app): State<Arc<App>>,
+    Path((session, id)): Path<(String, u32)>,
+    Query(q): Query<BodyQuery>,
+    headers: HeaderMap,
+) -> Response {
+    let s = match reader(&app, &session, token(&headers, &q)).await {
+        Ok(s) => s,
+        Err(r) => return r,
+    };
+    let Some((tag, vertices)) = s.pose(id) else {
+        return refuse(
+            ErrorCode::NotFound,
+            "id",
+            format!(
+                "collider {id} of session {session:?} is not posed: no such collider, no body, or its body at rest (GET …/bodies/{{name}})"
+            ),
+        );
+    };
+    let bytes = api::vertex_bytes(&vertices);
+    (
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_owned()),
+            (header::CACHE_CONTROL, "no-cache".to_owned()),
+            (
+                header::HeaderName::from_static("x-twill-pose"),
+                tag.to_string(),
+            ),
+        ],
+        bytes,
+    )
+        .into_response()
+}
+
 pub(super) async fn get_body(
     State(app): State<Arc<App>>,
     Path((session, name)): Path<(String, String)>,
     Query(q): Query<BodyQuery>,
     headers: HeaderMap,
 ) -> Response {
-    let (s, role) = match session_for(&app, &session, token(&headers, &q)).await {
-        Ok(found) => found,
+    let s = match reader(&app, &session, token(&headers, &q)).await {
+        Ok(s) => s,
         Err(r) => return r,
     };
-    if role.is_none() {
-        return refuse(
-            ErrorCode::PermissionDenied,
-            "",
-            format!("a viewer or editor token of session {session:?} is required"),
-        );
-    }
     let Some(body) = s.body(&name) else {
         return refuse(
             ErrorCode::NotFound,

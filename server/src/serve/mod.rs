@@ -304,6 +304,10 @@ pub async fn start(config: Config) -> Result<Running> {
                 .put(bodies::put_body)
                 // The handler reads the body up to `limits.max_body_bytes`.
                 .layer(axum::extract::DefaultBodyLimit::disable()),
+        )
+        .route(
+            "/v1/sessions/{session}/colliders/{id}/pose",
+            get(bodies::get_pose),
         );
     let web_root = &ctx.config.web_root;
     let router = if web_root.join("index.html").is_file() {

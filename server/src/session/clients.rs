@@ -168,6 +168,7 @@ impl Session {
             .map(|(&id, c)| pb::ColliderState {
                 collider_id: id,
                 collider: Some(api::collider_to_proto(c)),
+                pose: self.pose_tag(id),
             })
             .collect()
     }

@@ -32,6 +32,7 @@ pub struct SessionHandle {
     next_client: AtomicU32,
     thread: Mutex<Option<JoinHandle<()>>>,
     bodies: SharedBodies,
+    poses: SharedPoses,
     ctx: Arc<ServerCtx>,
 }
 
@@ -132,6 +133,7 @@ impl SessionHandle {
         let inbox = session.inbox.clone();
         let alive = session.alive.clone();
         let bodies = session.bodies_out.clone();
+        let poses = session.poses_out.clone();
         let thread = std::thread::Builder::new()
             .name(format!("session-{name}"))
             .spawn(move || session.run())?;
@@ -148,6 +150,7 @@ impl SessionHandle {
             next_client: AtomicU32::new(1),
             thread: Mutex::new(Some(thread)),
             bodies,
+            poses,
             ctx,
         }))
     }
@@ -156,6 +159,12 @@ impl SessionHandle {
     pub fn body(&self, name: &str) -> Option<Arc<twill_sim::Body>> {
         let bodies = self.bodies.lock().unwrap_or_else(|e| e.into_inner());
         bodies.get(name).cloned()
+    }
+
+    /// Collider `id`'s pose tag and posed vertices, if it is posed now.
+    pub fn pose(&self, id: u32) -> Option<(u32, Arc<[glam::Vec3]>)> {
+        let poses = self.poses.lock().unwrap_or_else(|e| e.into_inner());
+        poses.get(&id).cloned()
     }
 
     /// The role a token grants in this session.

@@ -100,6 +100,10 @@ struct Session {
     posed_from: BTreeMap<u32, Arc<[glam::Vec3]>>,
     /// A copy of `bodies` the HTTP side reads (`GET …/bodies/{name}`).
     bodies_out: SharedBodies,
+    /// Each posed collider's pose tag (`ColliderState.pose`).
+    pose_tags: BTreeMap<u32, u32>,
+    /// A copy of `poses` the HTTP side reads (`GET …/colliders/{id}/pose`).
+    poses_out: SharedPoses,
     next_collider: u32,
     fabrics: BTreeMap<u32, SessionFabric>,
     next_fabric: u32,
@@ -120,6 +124,8 @@ struct Session {
 
 /// A session's bodies by name, as the HTTP side sees them.
 pub type SharedBodies = Arc<std::sync::Mutex<BTreeMap<String, Arc<twill_sim::Body>>>>;
+/// Posed colliders' vertices and pose tags, by collider id.
+pub type SharedPoses = Arc<std::sync::Mutex<BTreeMap<u32, (u32, Arc<[glam::Vec3]>)>>>;
 
 impl Session {
     fn new(name: &str, rx: Receiver<Inbound>, ctx: Arc<ServerCtx>) -> Session {
@@ -160,6 +166,8 @@ impl Session {
             poses: BTreeMap::new(),
             posed_from: BTreeMap::new(),
             bodies_out: SharedBodies::default(),
+            pose_tags: BTreeMap::new(),
+            poses_out: SharedPoses::default(),
             next_collider: 1,
             fabrics: BTreeMap::new(),
             next_fabric: 1,

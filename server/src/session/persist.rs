@@ -111,6 +111,7 @@ impl Session {
         self.posed_from = (snap.posed_from.into_iter())
             .map(|(id, p)| (id, p.into()))
             .collect();
+        self.publish_poses();
         self.skins = (snap.skins.into_iter())
             .map(|(name, s)| (name, Arc::new(s)))
             .collect();
@@ -661,6 +662,9 @@ mod tests {
             restored.step();
         }
         assert_eq!(restored.poses, ran.poses);
+        // The frames' pose tags too, so a viewer's cached pose still holds.
+        assert_eq!(restored.collider_states(), ran.collider_states());
+        assert!(ran.collider_states().iter().any(|c| c.pose != 0));
         assert_eq!(bits(&restored), bits(&ran));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -47,7 +47,25 @@ impl Session {
             Some(p) => self.poses.insert(id, p.into()),
             None => self.poses.remove(&id),
         };
+        self.publish_poses();
         Ok(None)
+    }
+
+    /// Tags the poses (`ColliderState.pose`) and shares them with the HTTP
+    /// side (`GET …/colliders/{id}/pose`); after any change to `poses`.
+    pub(in crate::session) fn publish_poses(&mut self) {
+        self.pose_tags = (self.poses.iter())
+            .map(|(&id, p)| (id, pose_tag(p)))
+            .collect();
+        let shared = (self.poses.iter())
+            .map(|(&id, p)| (id, (self.pose_tags[&id], p.clone())))
+            .collect();
+        *self.poses_out.lock().unwrap_or_else(|e| e.into_inner()) = shared;
+    }
+
+    /// Collider `id`'s `ColliderState.pose`: 0 at rest.
+    pub(in crate::session) fn pose_tag(&self, id: u32) -> u32 {
+        self.pose_tags.get(&id).copied().unwrap_or(0)
     }
 
     /// Collider `id`'s body's vertices as they stand (its rest where unposed).
@@ -114,9 +132,17 @@ impl Session {
 
     /// A collider no longer posed (removed, or placing another body).
     pub(in crate::session) fn forget_pose(&mut self, id: u32) {
-        self.poses.remove(&id);
         self.posed_from.remove(&id);
+        if self.poses.remove(&id).is_some() {
+            self.publish_poses();
+        }
     }
+}
+
+/// A pose's tag: the CRC-32 of its vertices' bits, never 0 (which means
+/// at rest). A pose sent again unchanged keeps its tag.
+fn pose_tag(vertices: &[Vec3]) -> u32 {
+    crc32fast::hash(&crate::api::vertex_bytes(vertices)).max(1)
 }
 
 /// Positions from a streamed pose of `body`.
