@@ -12,8 +12,9 @@
 //! triangle is the surface to within `d·θ²/2` for a bend `θ` between
 //! neighbouring faces; a point farther than the search reach (2 cm past
 //! the clearance, plus the farthest any vertex moved in the tick, so a
-//! pose that jumps still finds what it sweeps through) from every
-//! triangle at the tick's start meets nothing that tick.
+//! pose that jumps still finds what it sweeps through, plus the farthest
+//! a rigid move of the body carries a point) from every triangle at the
+//! tick's start meets nothing that tick.
 
 use std::sync::Arc;
 

@@ -178,7 +178,7 @@ impl<'a> Placed<'a> {
 
     /// `p` carried to where it lies against the collider's final shape.
     #[inline]
-    fn carried(&self, p: Vec3) -> Vec3 {
+    pub(crate) fn carried(&self, p: Vec3) -> Vec3 {
         match &self.frame {
             None => p,
             Some(f) => f.to_end * (p - f.centre) + f.end_centre,

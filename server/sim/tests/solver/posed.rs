@@ -123,6 +123,53 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
     );
 }
 
+/// A body moved rigidly and posed in the same tick: the box (its pose
+/// held) rises 6 cm in one tick through the weightless square 3 cm above
+/// it. The nearest-triangle search stands at the end placement, where the
+/// square is 3 cm inside; it widens by how far the motion carries each
+/// point, so the square is pushed up with the top, not left inside.
+#[test]
+fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
+    let mesh =
+        twill_sim::body::BodyMesh::cuboid(Vec3::new(-0.2, 0.6, -0.2), Vec3::new(0.2, 1.0, 0.2))
+            .unwrap();
+    let body = Arc::new(twill_sim::body::Body::new("box", mesh, 0.02).unwrap());
+    let rest: Arc<[Vec3]> = body.mesh().positions.clone().into();
+    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 16, 16, 0.01)
+        .with_placement(Placement::flat(Vec3::new(-0.075, 1.03, 0.075)));
+    let params = SimParams {
+        gravity: Vec3::ZERO,
+        ..SimParams::default()
+    };
+    let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
+    let at = |y: f32| Shape::Mesh {
+        body: body.clone(),
+        translation: Vec3::Y * y,
+        rotation: Quat::IDENTITY,
+    };
+    let mut scene = Scene {
+        colliders: vec![Collider::new(at(0.06))],
+        motions: vec![Motion::between(&at(0.0), &at(0.06))],
+        poses: vec![Some(PoseMotion::still(rest))],
+        ..Scene::default()
+    };
+    assert!(scene.motions[0].is_some());
+    solver.tick(&scene);
+    scene.motions = vec![None];
+    for _ in 0..5 {
+        solver.tick(&scene);
+    }
+    let lowest = midpoints(&solver)
+        .iter()
+        .map(|p| p.y)
+        .fold(f32::INFINITY, f32::min);
+    assert!(
+        lowest > 1.06 - 1e-3,
+        "a weave point was left {} mm under the raised top",
+        (1.06 - lowest) * 1e3
+    );
+}
+
 /// A pose that jumps (a client posing slower than the tick): a box's top
 /// rises 6 cm in one tick through a weightless square hanging 3 cm above
 /// it. The surface sweeps past points farther than the usual search from

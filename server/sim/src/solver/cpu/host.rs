@@ -303,8 +303,8 @@ impl TickInputs {
     /// Each posed body's nearest triangles for `points` (weave points at
     /// the tick's start, world frame), found once for the tick.
     pub fn find_posed(&mut self, points: &[Vec3]) {
-        let posed = (self.colliders.iter().zip(&self.poses))
-            .map(|(c, pose)| {
+        let posed = (self.colliders.iter().zip(&self.poses).zip(&self.motions))
+            .map(|((c, pose), motion)| {
                 let (
                     Some(pose),
                     Shape::Mesh {
@@ -327,7 +327,18 @@ impl TickInputs {
                     .map(|(a, b)| a.distance_squared(*b))
                     .fold(0.0f32, f32::max)
                     .sqrt();
-                let reach = c.thickness_m + self.clearance + crate::body::pose::SEARCH_M + jump;
+                // The search stands at the end placement; moved rigidly too,
+                // the body meets each point, in its own frame, along a path
+                // from where the tick's start placement puts it (the
+                // farthest from its end for a tick's turn, under π).
+                let moved = motion.map_or(0.0, |m| {
+                    let start = crate::scene::Placed::new(c, Some(m), 0.0, 1.0);
+                    (points.iter().zip(&local))
+                        .map(|(p, l)| (back * (start.carried(*p) - *translation)).distance(*l))
+                        .fold(0.0f32, f32::max)
+                });
+                let reach =
+                    c.thickness_m + self.clearance + crate::body::pose::SEARCH_M + jump + moved;
                 Some(PosedTick::new(body.clone(), pose.clone(), &local, reach))
             })
             .collect();
