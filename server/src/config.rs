@@ -279,6 +279,10 @@ pub struct Config {
     /// Seconds between snapshots of a saved session (default 10); accepted
     /// edits are journaled in between.
     pub snapshot_interval_s: f32,
+    /// A saved session whose journal grows past this many bytes snapshots
+    /// early (default 32 MiB), so a client streaming large edits (poses of
+    /// a whole body, 200 a second) cannot fill the disk between snapshots.
+    pub journal_snapshot_bytes: u64,
     /// This instance's name in metrics and logs (default: the host name).
     pub instance_id: String,
     /// The URL clients reach this instance at, when it differs from the
@@ -337,6 +341,7 @@ impl Default for Config {
             web_root: default_web_root(),
             state_dir: None,
             snapshot_interval_s: 10.0,
+            journal_snapshot_bytes: 32 << 20,
             instance_id: default_instance_id(),
             public_url: None,
             admin_token: None,
@@ -522,6 +527,12 @@ impl Config {
             anyhow::bail!("keyframe_interval_ticks must be at least 1");
         }
         self.limits.validate()?;
+        if self.journal_snapshot_bytes < 1 << 16 {
+            anyhow::bail!(
+                "journal_snapshot_bytes = {} must be at least 65536",
+                self.journal_snapshot_bytes
+            );
+        }
         if !(self.snapshot_interval_s.is_finite() && self.snapshot_interval_s >= 0.1) {
             anyhow::bail!(
                 "snapshot_interval_s = {} must be at least 0.1",

@@ -6,7 +6,10 @@
 //! distance grid, one tick). A posed row raises the mannequin's left arm
 //! as it is measured (skinned each tick from its GLB's skin, 1.7° a tick,
 //! about the raised-arm test's fastest): the posed path's cost
-//! (`twill_sim::body::pose`) against the static body's row above it.
+//! (`twill_sim::body::pose`) against the static body's row above it, and
+//! what a client streaming those poses sends: the mean `PoseBody` message
+//! of the measured poses as DELTA-coded vertices (each one journaled until
+//! the next snapshot).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -42,6 +45,9 @@ struct Row {
     /// Body bytes in, to the first tick stepped with it: read, repaired,
     /// BVH, distance grid, one tick.
     upload_to_first_tick_s: f64,
+    /// Posed rows: the mean `ClientMessage` of one streamed pose (vertices
+    /// as a DELTA from rest, 16-bit on a box 1 m past the body), bytes.
+    pose_message_bytes: Option<usize>,
 }
 
 pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
@@ -59,7 +65,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             args.settle
         );
         println!(
-            "{:>6} {:>7} {:>10} {:>5} {:>6} {:>10} {:>10} {:>7} {:>8} {:>14}",
+            "{:>6} {:>7} {:>10} {:>5} {:>6} {:>10} {:>10} {:>7} {:>8} {:>14} {:>8}",
             "size",
             "threads",
             "triangles",
@@ -69,7 +75,8 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
             "none t/s",
             "ratio",
             "KE J",
-            "upload→tick s"
+            "upload→tick s",
+            "pose B"
         );
     }
     for &size in &args.sizes {
@@ -93,7 +100,7 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
                     println!("{}", serde_json::to_string(&row)?);
                 } else {
                     println!(
-                        "{:>5}² {:>7} {:>10} {:>5} {:>6} {:>10.1} {:>10.1} {:>7.2} {:>8.1e} {:>14.2}",
+                        "{:>5}² {:>7} {:>10} {:>5} {:>6} {:>10.1} {:>10.1} {:>7.2} {:>8.1e} {:>14.2} {:>8}",
                         row.size,
                         row.threads,
                         row.body_triangles,
@@ -103,7 +110,9 @@ pub fn run(args: &BenchArgs, threads: &[usize]) -> Result<()> {
                         row.no_body_ticks_per_s,
                         row.ratio,
                         row.kinetic_energy_j,
-                        row.upload_to_first_tick_s
+                        row.upload_to_first_tick_s,
+                        row.pose_message_bytes
+                            .map_or("-".to_owned(), |b| b.to_string())
                     );
                 }
             }
@@ -190,6 +199,10 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
         None => None,
     };
     let rest: Arc<[Vec3]> = with_body_rest(&with_body);
+    let pose_message_bytes = skin
+        .as_ref()
+        .zip(arm)
+        .map(|(skin, arm)| streamed_bytes(skin, arm, &rest));
     let (mut body_s, mut none_s, mut ticks) = (0.0, 0.0, 0u64);
     let start = Instant::now();
     while ticks < 10 || start.elapsed().as_secs_f64() < 2.0 * seconds {
@@ -230,7 +243,39 @@ fn measure(glb: &[u8], run: &Run) -> Result<Row> {
         settled_s: settle,
         kinetic_energy_j,
         upload_to_first_tick_s,
+        pose_message_bytes,
     })
+}
+
+/// The mean size of the measured poses (the arm turned 0.03 rad a tick,
+/// five ticks) streamed as `PoseBody` DELTA vertices from `rest`.
+fn streamed_bytes(skin: &twill_sim::body::Skin, arm: u32, rest: &[Vec3]) -> usize {
+    use prost::Message;
+    use twill_proto::v1 as pb;
+    let (lo, hi) = (rest.iter()).fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
+        (lo.min(*p), hi.max(*p))
+    });
+    let grid = twill_proto::codec::Grid {
+        min: (lo - Vec3::ONE).to_array(),
+        max: (hi + Vec3::ONE).to_array(),
+    };
+    let rest: Vec<[f32; 3]> = rest.iter().map(|p| p.to_array()).collect();
+    let sizes: Vec<usize> = (1..=5)
+        .filter_map(|k| {
+            let posed = skin.pose(&[(arm, Quat::from_rotation_z(0.03 * k as f32))]);
+            let posed: Vec<[f32; 3]> = posed.iter().map(|p| p.to_array()).collect();
+            let vertices = twill_server::api::encode_vertices(&posed, grid, Some(&rest))?;
+            let msg = pb::ClientMessage {
+                seq: k,
+                command: Some(pb::client_message::Command::PoseBody(pb::PoseBody {
+                    collider_id: 1,
+                    pose: Some(pb::pose_body::Pose::Vertices(vertices)),
+                })),
+            };
+            Some(msg.encoded_len())
+        })
+        .collect();
+    sizes.iter().sum::<usize>() / sizes.len().max(1)
 }
 
 /// The body's vertices at rest in `scene` (its one collider).

@@ -71,6 +71,8 @@ struct Session {
     next_epoch: u64,
     tokens: (String, String),
     store: Option<Store>,
+    /// Whether the last save succeeded.
+    save_ok: bool,
     last_save: Instant,
     rx: Receiver<Inbound>,
     ctx: Arc<ServerCtx>,
@@ -151,6 +153,7 @@ impl Session {
             tokens: (String::new(), String::new()),
             store: None,
             last_save: Instant::now(),
+            save_ok: true,
             rx,
             ctx,
             tick: 0,
@@ -281,7 +284,8 @@ impl Session {
     /// 3. publish frames to the subscribers due one;
     /// 4. record the tick to the Rerun stream, if it stepped;
     /// 5. reap clients whose control queue overflowed;
-    /// 6. snapshot, when the snapshot interval has passed.
+    /// 6. snapshot, when the snapshot interval has passed or the journal
+    ///    is past `journal_snapshot_bytes`.
     fn tick_once(&mut self, inbox: &mut Vec<Inbound>) {
         for m in inbox.drain(..) {
             self.handle(m);
@@ -294,10 +298,16 @@ impl Session {
             self.bound_recording();
         }
         self.reap();
-        if self.store.is_some()
-            && self.last_save.elapsed().as_secs_f32() >= self.ctx.config.snapshot_interval_s
-        {
-            self.save();
+        if let Some(store) = &self.store {
+            let config = &self.ctx.config;
+            let since = self.last_save.elapsed().as_secs_f32();
+            // A journal past its size snapshots now; after a failed save
+            // (a full disk), not again within a second.
+            let full = store.journal_bytes() >= config.journal_snapshot_bytes
+                && (self.save_ok || since >= 1.0);
+            if since >= config.snapshot_interval_s || full {
+                self.save();
+            }
         }
     }
 

@@ -78,7 +78,8 @@ impl Session {
         let snap = self.snapshot();
         let t0 = Instant::now();
         if let Some(store) = self.store.as_mut() {
-            match store.snapshot(&snap) {
+            let saved = store.snapshot(&snap);
+            match &saved {
                 Ok(()) => {
                     tracing::debug!(session = %self.name, tick = self.tick, ms = t0.elapsed().as_secs_f64() * 1e3, "session saved")
                 }
@@ -86,6 +87,7 @@ impl Session {
                     tracing::error!(session = %self.name, error = %e, "saving the session failed")
                 }
             }
+            self.save_ok = saved.is_ok();
         }
         self.last_save = Instant::now();
     }
@@ -205,10 +207,13 @@ mod tests {
     use crate::config::Config;
 
     fn session(dir: &std::path::Path) -> Session {
-        let config = Config {
+        session_with(Config {
             state_dir: Some(dir.to_owned()),
             ..Config::default()
-        };
+        })
+    }
+
+    fn session_with(config: Config) -> Session {
         let ctx = ServerCtx::with_backend(config, Backend::cpu()).unwrap();
         // The inbox's sender is dropped: these sessions are driven by hand.
         let (_, rx) = channel();
@@ -665,6 +670,102 @@ mod tests {
         // The frames' pose tags too, so a viewer's cached pose still holds.
         assert_eq!(restored.collider_states(), ran.collider_states());
         assert!(ran.collider_states().iter().any(|c| c.pose != 0));
+        assert_eq!(bits(&restored), bits(&ran));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A client streaming whole-body poses (every vertex moved, 200 a
+    /// second allowed) cannot grow the journal without bound: past
+    /// `journal_snapshot_bytes` the session snapshots at the tick's end,
+    /// and what it acknowledged restores to the same poses and bits.
+    #[test]
+    fn a_journal_past_its_size_snapshots_early() {
+        use pb::client_message::Command as C;
+        let dir = std::env::temp_dir().join(format!("twill-journal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cap = 1 << 16;
+        let config = Config {
+            state_dir: Some(dir.clone()),
+            journal_snapshot_bytes: cap,
+            ..Config::default()
+        };
+        let mut ran = session_with(config.clone());
+        ran.store = Some(Store::open(&dir, "replay", "test").unwrap());
+        for c in crate::demo::demo_commands(16) {
+            command(&mut ran, c.command.unwrap());
+        }
+        let mesh = twill_sim::body::mannequin::mesh(0.04).unwrap();
+        let rest: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+        ran.add_body(Arc::new(twill_sim::Body::new("m", mesh, 0.04).unwrap()))
+            .unwrap();
+        command(
+            &mut ran,
+            C::AddCollider(pb::AddCollider {
+                collider: Some(pb::Collider {
+                    shape: Some(pb::collider::Shape::Mesh(pb::BodyPlacement {
+                        body: "m".into(),
+                        translation: Some(pb::Vec3 {
+                            x: 0.0,
+                            y: 0.0,
+                            z: -1.0,
+                        }),
+                        rotation: None,
+                    })),
+                    thickness_m: 1e-3,
+                    friction: 0.5,
+                }),
+            }),
+        );
+        let id = *ran.collider_ids.last().unwrap();
+        ran.save();
+        let grid = twill_proto::codec::Grid {
+            min: [-1.0, -0.5, -1.0],
+            max: [1.0, 2.5, 1.0],
+        };
+        // Every vertex jittered by up to 5 mm: a key pose that barely codes.
+        let mut seed = 1u32;
+        let (mut largest, mut early) = (0u64, 0);
+        for k in 0..40 {
+            let jittered: Vec<[f32; 3]> = (rest.iter())
+                .map(|p| {
+                    p.map(|c| {
+                        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                        c + 5e-3 * ((seed >> 8) as f32 / (1 << 24) as f32 - 0.5)
+                    })
+                })
+                .collect();
+            let v = crate::api::encode_vertices(&jittered, grid, None).unwrap();
+            command(
+                &mut ran,
+                C::PoseBody(pb::PoseBody {
+                    collider_id: id,
+                    pose: Some(pb::pose_body::Pose::Vertices(v)),
+                }),
+            );
+            let before = ran.store.as_ref().unwrap().journal_bytes();
+            largest = largest.max(before);
+            ran.tick_once(&mut Vec::new());
+            let after = ran.store.as_ref().unwrap().journal_bytes();
+            if before >= cap {
+                assert_eq!(
+                    after, 0,
+                    "pose {k}: a {before}-byte journal was not snapshotted"
+                );
+                early += 1;
+            }
+        }
+        assert!(
+            early >= 3,
+            "{early} early snapshots (largest journal {largest} bytes)"
+        );
+        assert!(largest < 2 * cap, "the journal reached {largest} bytes");
+        let mut restored = session_with(config);
+        ran.store = None;
+        let mut store = Store::open(&dir, "replay", "test").unwrap();
+        let (snap, records) = store.load().unwrap().saved.unwrap();
+        restored.restore(snap, records).unwrap();
+        assert_eq!(restored.tick, ran.tick);
+        assert_eq!(restored.poses, ran.poses);
         assert_eq!(bits(&restored), bits(&ran));
         let _ = std::fs::remove_dir_all(&dir);
     }

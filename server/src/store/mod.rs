@@ -252,6 +252,11 @@ impl Store {
 
     /// Writes `msg`'s record and waits for the disk to have it; an error
     /// means nothing was added (the command must be refused).
+    /// Bytes of whole records in the journal (since the last snapshot).
+    pub fn journal_bytes(&self) -> u64 {
+        self.journal_len
+    }
+
     pub fn append(&mut self, tick: u64, client: u32, msg: &pb::ClientMessage) -> io::Result<()> {
         self.write_record(KIND_EDIT, tick, client, &msg.encode_to_vec())
     }
