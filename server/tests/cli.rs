@@ -504,6 +504,14 @@ fn pattern_prints_panels_and_stitches_and_refuses_by_field() {
     assert_eq!(panels[0]["name"], "front");
     let area = panels[0]["area_m2"].as_f64().unwrap();
     assert!((area - 0.267333).abs() < 1e-4, "{area}");
+    // Cut from a 5 mm lattice: 50 × 60 cm (and a curved waist) in 101 × 121
+    // weave points, about the area's worth inside it.
+    assert_eq!(panels[0]["lattice"], serde_json::json!([101, 121]));
+    let points = panels[0]["weave_points"].as_f64().unwrap();
+    assert!(
+        (points - area / 25e-6).abs() < 0.05 * points,
+        "{points} weave points"
+    );
     assert_eq!(v["stitches"][1]["right_wrong"], true);
     assert_eq!(v["stitches"][0]["a"], "front[1]");
 

@@ -64,6 +64,9 @@ pub enum CommandError {
     PointOutOfRange { s: i64, t: i64, m: usize, n: usize },
     #[error("link {link} is outside the fabric")]
     LinkOutOfRange { link: String },
+    /// A weave point (or a link to one) outside a panel's outline.
+    #[error("{what} lies outside the panel's outline: it does not exist")]
+    Absent { what: String },
     #[error("{field} is not finite")]
     NotFinite { field: &'static str },
     #[error("{field} is out of range: {message}")]

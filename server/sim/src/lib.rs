@@ -64,6 +64,7 @@ macro_rules! simd_dispatch {
 pub mod simd;
 
 pub mod body;
+pub mod clip;
 pub mod connectivity;
 pub mod contact;
 pub mod cut;

@@ -71,6 +71,12 @@ pub struct FabricSpec {
     pub material: Material,
     pub draft: Draft,
     pub placement: Placement,
+    /// A panel's outline in the fabric's own plane (x along `s`, y along
+    /// `t`, m; weave point `(0,0)` at the origin), closed by its last edge:
+    /// weave points outside it are absent (`clip.rs`). `None`: the whole
+    /// rectangle.
+    #[serde(default)]
+    pub outline: Option<Vec<[f32; 2]>>,
 }
 
 impl FabricSpec {
@@ -85,6 +91,7 @@ impl FabricSpec {
             material: preset.material,
             draft: preset.draft.clone(),
             placement: Placement::default(),
+            outline: None,
         }
     }
 
@@ -105,6 +112,12 @@ impl FabricSpec {
 
     pub fn with_placement(mut self, placement: Placement) -> FabricSpec {
         self.placement = placement;
+        self
+    }
+
+    /// This fabric cut to `outline` (see [`FabricSpec::outline`]).
+    pub fn with_outline(mut self, outline: Vec<[f32; 2]>) -> FabricSpec {
+        self.outline = Some(outline);
         self
     }
 
@@ -155,7 +168,7 @@ impl FabricSpec {
                 "must be a unit quaternion",
             ));
         }
-        Ok(())
+        crate::clip::check_outline(self)
     }
 
     /// The effective spring constants against the material's real ones, for

@@ -1,6 +1,7 @@
 //! `twill pattern`: a sewing-pattern file (GarmentCode JSON) read as the
-//! server will read it: its panels' areas, perimeters and placements, and
-//! each stitch's two edge lengths; or the field it is refused for.
+//! server will read it: its panels' areas, perimeters and placements, the
+//! weave lattice each is cut to (`Panel::fabric`), and each stitch's two
+//! edge lengths; or the field it is refused for.
 
 use std::path::PathBuf;
 
@@ -16,6 +17,12 @@ pub struct PatternArgs {
     /// One JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Weave-point spacing of the panels' lattices, mm.
+    #[arg(long, default_value_t = 5.0)]
+    pub spacing_mm: f32,
+    /// The fabric the lattices are cut from.
+    #[arg(long, default_value = "cotton-plain")]
+    pub preset: String,
 }
 
 #[derive(Serialize)]
@@ -28,6 +35,10 @@ struct PanelRow {
     counter_clockwise: bool,
     /// Where the panel's first vertex lands in the world, m.
     first_vertex_m: [f64; 3],
+    /// Its lattice: warp by weft weave points over the outline's box.
+    lattice: [usize; 2],
+    /// The weave points inside the outline (or under half a spacing out).
+    weave_points: usize,
 }
 
 #[derive(Serialize)]
@@ -46,7 +57,7 @@ struct Summary {
     stitches: Vec<StitchRow>,
 }
 
-fn summary(p: &Pattern) -> Summary {
+fn summary(p: &Pattern, preset: &twill_sim::Preset, spacing_m: f32) -> Result<Summary> {
     let u = p.units_in_meter;
     let panels = p
         .panels
@@ -54,16 +65,22 @@ fn summary(p: &Pattern) -> Summary {
         .map(|panel| {
             let o = panel.outline(u);
             let area = o.signed_area();
-            PanelRow {
+            let spec = panel
+                .fabric(u, preset, spacing_m)
+                .map_err(|e| anyhow!("{}: {}", e.field, e.message))?;
+            let present = twill_sim::clip::present_points(&spec).unwrap_or_default();
+            Ok(PanelRow {
                 name: panel.name.clone(),
                 edges: panel.edges.len(),
                 area_m2: area.abs(),
                 perimeter_m: o.perimeter(),
                 counter_clockwise: area > 0.0,
                 first_vertex_m: panel.to_world(panel.vertices[0].map(|c| c / u), u),
-            }
+                lattice: [spec.warp_count, spec.weft_count],
+                weave_points: present.iter().filter(|p| **p).count(),
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let length = |r: &twill_sim::pattern::EdgeRef| {
         p.panel(&r.panel)
             .expect("checked")
@@ -81,18 +98,20 @@ fn summary(p: &Pattern) -> Summary {
             b_length_m: length(&s.b),
         })
         .collect();
-    Summary {
+    Ok(Summary {
         units_in_meter: u,
         panels,
         stitches,
-    }
+    })
 }
 
 pub fn run(args: PatternArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?;
     let pattern = parse_pattern(&text).map_err(|e| anyhow!("{}: {e}", args.file.display()))?;
-    let s = summary(&pattern);
+    let preset = twill_sim::preset(&args.preset)
+        .ok_or_else(|| anyhow!("--preset: no preset {:?}", args.preset))?;
+    let s = summary(&pattern, &preset, args.spacing_mm * 1e-3)?;
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
         return Ok(());
@@ -105,7 +124,7 @@ pub fn run(args: PatternArgs) -> Result<()> {
     );
     for p in &s.panels {
         println!(
-            "panel {:<16} {:>2} edges  {:>7.4} m²  perimeter {:>6.3} m  {}  first vertex at ({:.3}, {:.3}, {:.3}) m",
+            "panel {:<16} {:>2} edges  {:>7.4} m²  perimeter {:>6.3} m  {}  first vertex at ({:.3}, {:.3}, {:.3}) m  {}×{} lattice, {} weave points",
             p.name,
             p.edges,
             p.area_m2,
@@ -113,7 +132,10 @@ pub fn run(args: PatternArgs) -> Result<()> {
             if p.counter_clockwise { "ccw" } else { "cw " },
             p.first_vertex_m[0],
             p.first_vertex_m[1],
-            p.first_vertex_m[2]
+            p.first_vertex_m[2],
+            p.lattice[0],
+            p.lattice[1],
+            p.weave_points
         );
     }
     for st in &s.stitches {

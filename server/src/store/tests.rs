@@ -299,8 +299,19 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
         ),
         (p.cap_bend, p.cap_interlace),
     );
+    // The spec as it was before outlines.
+    let s = &st.spec;
+    let old_spec = (
+        (
+            s.warp_count,
+            s.weft_count,
+            s.warp_spacing_m,
+            s.weft_spacing_m,
+        ),
+        (s.yarn_diameter_m, &s.material, &s.draft, &s.placement),
+    );
     let old_state = (
-        (1u32, st.model, &st.spec, old_params, st.tick, st.time_s),
+        (1u32, st.model, old_spec, old_params, st.tick, st.time_s),
         (&st.positions, &st.previous, &st.connectivity, &st.pins),
         (st.next_pin_id, &st.overloaded),
     );
@@ -381,6 +392,41 @@ fn a_version_3_snapshot_restores_with_no_fabric_in_contact() {
     now.contact = vec![(3, twill_sim::Contact::for_fabric(2.5e-4, 4e-3, true))];
     let (read, _) = read_snapshot(&signed(postcard::to_allocvec(&now).unwrap(), 6)).unwrap();
     assert_eq!(read.contact, now.contact);
+}
+
+#[test]
+fn a_version_5_snapshot_restores_its_fabrics_as_whole_rectangles() {
+    // Format 5 is format 6 without each fabric spec's `outline` (its `None`
+    // one zero byte at the end of the spec).
+    use twill_sim::Solver;
+    let spec = twill_sim::FabricSpec::panel(&twill_sim::preset("denim-twill").unwrap(), 8, 6, 5e-3);
+    let solver =
+        twill_sim::CpuSolver::new(spec.clone(), twill_sim::Model::Pair, SimParams::default())
+            .unwrap();
+    let mut snap = snapshot(42);
+    snap.fabrics = vec![FabricSnapshot {
+        id: 3,
+        name: "swatch".into(),
+        preset: "denim-twill".into(),
+        pin_edge: None,
+        state: solver.save(),
+    }];
+    let spec_bytes = postcard::to_allocvec(&spec).unwrap();
+    assert_eq!(spec_bytes.last(), Some(&0), "outline: None");
+    let mut bytes = postcard::to_allocvec(&snap).unwrap();
+    let at = (bytes.windows(spec_bytes.len()))
+        .position(|w| w == spec_bytes.as_slice())
+        .expect("the spec in the snapshot");
+    bytes.remove(at + spec_bytes.len() - 1);
+    bytes[0] = 5;
+    let (read, _) = read_snapshot(&signed(bytes, 5)).unwrap();
+    assert_eq!(read.version, SNAPSHOT_VERSION);
+    assert_eq!(read.fabrics[0].state, snap.fabrics[0].state);
+    // And format 6 reads a panel's outline.
+    let outline = vec![[0.0, 0.0], [0.03, 0.0], [0.0, 0.02]];
+    snap.fabrics[0].state.spec.outline = Some(outline.clone());
+    let (read, _) = read_snapshot(&signed(postcard::to_allocvec(&snap).unwrap(), 6)).unwrap();
+    assert_eq!(read.fabrics[0].state.spec.outline, Some(outline));
 }
 
 /// A snapshot body as the store writes it: generation, checksum, tag.

@@ -9,8 +9,7 @@ use glam::Vec3;
 use serde::Deserialize;
 use twill_sim::state::PinState;
 use twill_sim::{
-    Collider, Connectivity, Edge, FabricSpec, FabricState, LinkId, Method, Model, PinId, SimParams,
-    Wind,
+    Collider, Connectivity, Edge, FabricState, LinkId, Method, Model, PinId, SimParams, Wind,
 };
 
 use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
@@ -63,7 +62,7 @@ impl From<Params> for SimParams {
 struct State {
     _version: u32,
     model: Model,
-    spec: FabricSpec,
+    spec: super::v5::Spec,
     params: Params,
     tick: u64,
     time_s: f64,
@@ -126,7 +125,7 @@ impl From<Session> for SessionSnapshot {
                     state: FabricState {
                         version: twill_sim::state::STATE_VERSION,
                         model: f.state.model,
-                        spec: f.state.spec,
+                        spec: f.state.spec.into(),
                         params: f.state.params.into(),
                         tick: f.state.tick,
                         time_s: f.state.time_s,

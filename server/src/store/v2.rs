@@ -7,7 +7,7 @@
 use serde::Deserialize;
 use twill_sim::{Collider, SimParams, Wind};
 
-use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
+use super::{SNAPSHOT_VERSION, SessionSnapshot};
 
 /// The version-2 snapshot's `version` field.
 pub(super) const VERSION: u32 = 2;
@@ -25,7 +25,7 @@ pub(super) struct Session {
     wind: Wind,
     colliders: Vec<(u32, Collider)>,
     next_collider: u32,
-    fabrics: Vec<FabricSnapshot>,
+    fabrics: Vec<super::v5::Fabric>,
     next_fabric: u32,
 }
 
@@ -43,7 +43,7 @@ impl From<Session> for SessionSnapshot {
             wind: s.wind,
             colliders: s.colliders,
             next_collider: s.next_collider,
-            fabrics: s.fabrics,
+            fabrics: super::v5::fabrics(s.fabrics),
             next_fabric: s.next_fabric,
             moved_from: Vec::new(),
             bodies: Vec::new(),

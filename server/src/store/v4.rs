@@ -7,7 +7,7 @@
 use serde::Deserialize;
 use twill_sim::{Collider, Shape, SimParams, Wind};
 
-use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
+use super::{SNAPSHOT_VERSION, SessionSnapshot};
 
 /// The version-4 snapshot's `version` field.
 pub(super) const VERSION: u32 = 4;
@@ -25,7 +25,7 @@ pub(super) struct Session {
     wind: Wind,
     colliders: Vec<(u32, Collider)>,
     next_collider: u32,
-    fabrics: Vec<FabricSnapshot>,
+    fabrics: Vec<super::v5::Fabric>,
     next_fabric: u32,
     moved_from: Vec<(u32, Shape)>,
     bodies: Vec<std::sync::Arc<twill_sim::Body>>,
@@ -46,7 +46,7 @@ impl From<Session> for SessionSnapshot {
             wind: s.wind,
             colliders: s.colliders,
             next_collider: s.next_collider,
-            fabrics: s.fabrics,
+            fabrics: super::v5::fabrics(s.fabrics),
             next_fabric: s.next_fabric,
             moved_from: s.moved_from,
             bodies: s.bodies,

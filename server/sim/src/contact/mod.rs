@@ -113,6 +113,9 @@ pub struct Surface {
     pub grid: BoxGrid,
     /// The edges' boxes over the tick, grown likewise.
     pub edge_grid: BoxGrid,
+    /// Per point, outside its panel's outline (no cell, meets nothing);
+    /// empty where the fabric has no outline.
+    pub absent: Vec<bool>,
 }
 
 impl Surface {
@@ -150,6 +153,7 @@ impl Surface {
             contact,
             grid: BoxGrid::default(),
             edge_grid: BoxGrid::default(),
+            absent: Vec::new(),
         };
         // The fall once, on this side: of two touching, one may be held up
         // while the other falls, not both.

@@ -3,7 +3,7 @@
 //! outlines of straight, Bézier and arc edges, placed in 3D, and the
 //! stitches that pair their edges. This file reads and checks the format;
 //! `geometry.rs` flattens the outlines (lyon_geom), checks them (geo) and
-//! places them.
+//! places them; `fabric.rs` makes a panel a fabric cut to its outline.
 //!
 //! Read as the format is written in the wild: `curvature` in its older
 //! `[cx, cy]` form and its typed form, relative to the edge or (where
@@ -15,6 +15,7 @@
 //! refused with the path of the field: `panels.front.edges[2].curvature`,
 //! `stitches[1][0].edge`.
 
+mod fabric;
 mod geometry;
 
 pub use geometry::{MAX_STITCH_RATIO, Outline};

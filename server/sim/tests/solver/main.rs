@@ -5,13 +5,15 @@
 //! `simd.rs`, `hostile.rs` (NaN, ±∞ and subnormals in every float field),
 //! `lab.rs` (the fabric lab's machinery), `faithful.rs` (the faithful
 //! solver against the presets' measured properties), `bodies.rs` (mesh
-//! colliders and moving ones), `posed.rs` (a body posed under cloth).
+//! colliders and moving ones), `posed.rs` (a body posed under cloth),
+//! `panels.rs` (panels cut to an outline).
 
 mod bodies;
 mod contact;
 mod faithful;
 mod hostile;
 mod lab;
+mod panels;
 mod posed;
 mod refusals;
 mod rest;

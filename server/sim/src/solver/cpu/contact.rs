@@ -17,9 +17,9 @@ impl CpuSolver {
             .collect();
         let dt = self.params.tick_s();
         let fall = 0.5 * self.params.gravity * dt * dt;
-        Some(Surface::new(
-            fabric, &self.conn, points, motion, fall, contact,
-        ))
+        let mut surface = Surface::new(fabric, &self.conn, points, motion, fall, contact);
+        surface.absent.clone_from(&self.lattice.absent);
+        Some(surface)
     }
 
     /// The tick's point–cell pairs, when contact is on and there is

@@ -178,6 +178,9 @@ impl CpuSolver {
         lattice.slide = spec.material.interlace.slide_ratio;
         lattice.rest_spacing = [spec.warp_spacing_m, spec.weft_spacing_m];
         lattice.faithful = faithful(&coeff, &params);
+        lattice.absent = crate::clip::present_points(&spec)
+            .map(|present| present.iter().map(|p| !p).collect())
+            .unwrap_or_default();
         let mut solver = CpuSolver {
             model,
             conn: Connectivity::new(dims.m, dims.n),
@@ -201,8 +204,10 @@ impl CpuSolver {
             contact: None,
             neighbours: Vec::new(),
         };
+        solver.clip_links();
         solver.lay_out();
         solver.rebuild_links();
+        solver.rebuild_inv_mass();
         Ok(solver)
     }
 
@@ -227,10 +232,49 @@ impl CpuSolver {
         self.lattice.prev.clone_from(&self.lattice.pos);
     }
 
+    /// Severs every link to a weave point outside the outline, for good.
+    fn clip_links(&mut self) {
+        let dims = self.dims();
+        for (i, _) in self.lattice.absent.iter().enumerate().filter(|(_, a)| **a) {
+            let (s, t) = (i % dims.m, i / dims.m);
+            let touching = [
+                LinkId::weft(s, t),
+                LinkId::warp(s, t),
+                LinkId::weft(s.wrapping_sub(1), t),
+                LinkId::warp(s, t.wrapping_sub(1)),
+            ];
+            for link in touching {
+                self.conn.set(link, false);
+            }
+        }
+    }
+
+    /// Whether weave point `(s,t)` is outside the outline.
+    pub(super) fn absent(&self, s: usize, t: usize) -> bool {
+        let a = &self.lattice.absent;
+        !a.is_empty() && a[t * self.dims().m + s]
+    }
+
+    /// Refuses weave point `(s,t)` where it is outside the outline.
+    fn present(&self, s: usize, t: usize) -> CommandResult<()> {
+        if self.absent(s, t) {
+            return Err(CommandError::Absent {
+                what: format!("weave point ({s},{t})"),
+            });
+        }
+        Ok(())
+    }
+
     fn rebuild_inv_mass(&mut self) {
         self.tethers_stale = true;
         let dims = self.dims();
         self.lattice.inv_mass.fill(1.0 / self.lattice.particle_mass);
+        for (i, _) in self.lattice.absent.iter().enumerate().filter(|(_, a)| **a) {
+            let (s, t) = (i % dims.m, i / dims.m);
+            for sp in 0..dims.species {
+                self.lattice.inv_mass[dims.scalar(s, t, sp)] = 0.0;
+            }
+        }
         for pin in self.pins.values() {
             for &(sp, _) in &pin.offsets {
                 self.lattice.inv_mass[dims.scalar(pin.pin.s, pin.pin.t, sp)] = 0.0;
@@ -499,6 +543,7 @@ impl Solver for CpuSolver {
 
     fn pin(&mut self, pin: Pin) -> CommandResult<PinId> {
         self.point_in_range(pin.s, pin.t)?;
+        self.present(pin.s, pin.t)?;
         if let Some(target) = pin.target {
             Self::check_target(target)?;
         }
@@ -536,7 +581,12 @@ impl Solver for CpuSolver {
             Edge::Start => (0..dims.n).map(|t| (0, t)).collect(),
             Edge::End => (0..dims.n).map(|t| (dims.m - 1, t)).collect(),
         };
-        points
+        // A panel's edge row may run outside its outline: its points there
+        // do not exist, and are not pinned.
+        let present: Vec<_> = (points.into_iter())
+            .filter(|&(s, t)| !self.absent(s, t))
+            .collect();
+        present
             .into_iter()
             .map(|(s, t)| self.pin(Pin::at(s, t)))
             .collect()
@@ -612,6 +662,15 @@ impl Solver for CpuSolver {
     }
 
     fn mend_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
+        for &link in links {
+            self.conn.check(link)?;
+            let (a, b) = link.ends();
+            if self.absent(a.0, a.1) || self.absent(b.0, b.1) {
+                return Err(CommandError::Absent {
+                    what: format!("link {link}"),
+                });
+            }
+        }
         self.set_links(links, true)
     }
 
@@ -631,6 +690,7 @@ impl Solver for CpuSolver {
 
     fn reset(&mut self) {
         self.conn = Connectivity::new(self.dims().m, self.dims().n);
+        self.clip_links();
         self.overloaded.clear();
         self.pins.clear();
         self.lay_out();

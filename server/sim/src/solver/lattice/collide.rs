@@ -19,6 +19,7 @@ impl Lattice {
         let m = dims.m;
         let species = dims.species;
         let pos = &self.pos;
+        let absent = &self.absent;
         let min_len = self.min_len();
         self.next
             .par_chunks_mut(dims.row_len())
@@ -29,6 +30,9 @@ impl Lattice {
                     return;
                 }
                 for s in 0..m {
+                    if !absent.is_empty() && absent[t * m + s] {
+                        continue;
+                    }
                     let idx = |sp: usize, c: usize| (sp * 3 + c) * m + s;
                     let mut mid = Vec3::ZERO;
                     let mut before = Vec3::ZERO;

@@ -312,6 +312,9 @@ fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
             let this = [i as u32];
             let (p, p1) = (own.points[i], own.ahead[i]);
             let mut found = Vec::new();
+            if own.absent.get(i).copied().unwrap_or(false) {
+                return found;
+            }
             for &(surface, surf) in surfaces {
                 let thickness = own.contact.thickness_m.max(surf.contact.thickness_m);
                 let (lo, hi) = own.swept(&this, thickness - surf.contact.thickness_m);

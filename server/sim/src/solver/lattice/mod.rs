@@ -214,6 +214,9 @@ pub(crate) struct Lattice {
     /// The faithful solver's constants; `None` for the capped one.
     pub faithful: Option<Faithful>,
     faithful_scratch: FaithfulScratch,
+    /// Per weave point (row-major), outside a panel's outline
+    /// (`crate::clip`); empty where the fabric has none.
+    pub absent: Vec<bool>,
 }
 
 /// What one row contributes to a substep's measurements.
@@ -248,6 +251,7 @@ impl Lattice {
             rest_spacing: [0.0; 2],
             faithful: None,
             faithful_scratch: FaithfulScratch::default(),
+            absent: Vec::new(),
         }
     }
 

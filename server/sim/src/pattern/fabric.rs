@@ -1,0 +1,69 @@
+//! A pattern panel as a fabric: the weave lattice over its outline's
+//! bounding box, cut to the outline (`crate::clip`), with the warp along
+//! the panel's y axis (the format's grain line: it has no other) and the
+//! fabric placed where the pattern places the panel.
+
+use glam::{EulerRot, Quat, Vec3};
+
+use super::Panel;
+use crate::error::{SpecError, SpecResult};
+use crate::material::Preset;
+use crate::spec::{FabricSpec, MAX_YARNS, MIN_YARNS, Placement};
+
+impl Panel {
+    /// This panel in `preset` with weave points `spacing_m` apart (the
+    /// pattern in `units` per metre): weave point `(0,0)` at the outline's
+    /// low corner, the lattice reaching past its far corner, and every
+    /// point more than half a spacing outside the outline absent.
+    pub fn fabric(&self, units: f64, preset: &Preset, spacing_m: f32) -> SpecResult<FabricSpec> {
+        let field = |f: &str| format!("panels.{}.{f}", self.name);
+        if !(spacing_m.is_finite() && spacing_m > 0.0) {
+            return Err(SpecError::field(
+                "spacing_m",
+                format!("{spacing_m} is not a spacing"),
+            ));
+        }
+        let ring = self.outline(units).ring();
+        let (lo, hi) = (ring.iter()).fold(
+            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+            |(lo, hi), p| {
+                (
+                    [lo[0].min(p[0]), lo[1].min(p[1])],
+                    [hi[0].max(p[0]), hi[1].max(p[1])],
+                )
+            },
+        );
+        let l = spacing_m as f64;
+        let count = |extent: f64, axis: &str| -> SpecResult<usize> {
+            // Past the far edge by a rounding is not a weave point more.
+            let c = (extent / l - 1e-4).ceil() + 1.0;
+            if !(c.is_finite() && (MIN_YARNS as f64..=MAX_YARNS as f64).contains(&c)) {
+                return Err(SpecError::field(
+                    field("vertices"),
+                    format!(
+                        "{:.1} cm along {axis} makes {c} weave points at {:.1} mm: at most {MAX_YARNS}, at least {MIN_YARNS}",
+                        100.0 * extent,
+                        1e3 * l
+                    ),
+                ));
+            }
+            Ok(c as usize)
+        };
+        let (m, n) = (count(hi[0] - lo[0], "x")?, count(hi[1] - lo[1], "y")?);
+        let outline = (ring.iter())
+            .map(|p| [(p[0] - lo[0]) as f32, (p[1] - lo[1]) as f32])
+            .collect();
+        let [rx, ry, rz] = self.rotation_deg.map(|d| (d as f32).to_radians());
+        let placement = Placement {
+            translation: Vec3::from_array(self.to_world(lo, units).map(|c| c as f32)),
+            // R = Rz·Ry·Rx, as the format applies it.
+            rotation: Quat::from_euler(EulerRot::ZYX, rz, ry, rx),
+        };
+        let spec = FabricSpec::panel(preset, m, n, spacing_m)
+            .with_placement(placement)
+            .with_outline(outline);
+        spec.validate()
+            .map_err(|e| SpecError::field(field(&e.field), e.message))?;
+        Ok(spec)
+    }
+}
