@@ -11,17 +11,22 @@
 //! and no other fabric, and a pin may not hold it. The rectangle's arrays
 //! keep a place for it, so the row-blocked passes run unchanged.
 //!
-//! Inside and distance come from geo (`Euclidean` distance to the polygon,
-//! zero inside it), in f64.
+//! The outline is checked with geo (a simple polygon). Which points lie
+//! inside it or near it is found by hand, in f64, in time linear in the
+//! rows times the edges plus the perimeter in spacings: rows filled
+//! between the outline's crossings (even–odd), then each edge marks the
+//! points within half a spacing of it. geo answers one point at a time
+//! against every edge, which for a 4096² lattice and a finely flattened
+//! outline is 10¹¹ tests.
 
-use geo::{Distance, Euclidean, LineString, Point, Polygon, Validation};
+use geo::{LineString, Polygon, Validation};
 
 use crate::error::{SpecError, SpecResult};
 use crate::spec::FabricSpec;
 
 /// Most vertices an outline may have (a flattened sleeve cap has a few
 /// hundred).
-pub const MAX_OUTLINE_POINTS: usize = 1 << 16;
+pub const MAX_OUTLINE_POINTS: usize = 8192;
 
 /// The outline as a geo polygon.
 fn polygon(outline: &[[f32; 2]]) -> Polygon<f64> {
@@ -80,17 +85,131 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<()> {
 /// the fabric has no outline (every point exists).
 pub fn present_points(spec: &FabricSpec) -> Option<Vec<bool>> {
     let outline = spec.outline.as_ref()?;
-    let polygon = polygon(outline);
-    let half = 0.5 * spec.warp_spacing_m.min(spec.weft_spacing_m) as f64;
+    let v: Vec<[f64; 2]> = (outline.iter())
+        .map(|p| [p[0] as f64, p[1] as f64])
+        .collect();
     let (ls, lt) = (spec.warp_spacing_m as f64, spec.weft_spacing_m as f64);
+    let half = 0.5 * ls.min(lt);
     let (m, n) = (spec.warp_count, spec.weft_count);
-    Some(
-        (0..n)
-            .flat_map(|t| (0..m).map(move |s| (s, t)))
-            .map(|(s, t)| {
-                let p = Point::new(s as f64 * ls, t as f64 * lt);
-                Euclidean.distance(&p, &polygon) < half
-            })
-            .collect(),
-    )
+    let mut present = vec![false; m * n];
+    let edges = || (0..v.len()).map(|i| (v[i], v[(i + 1) % v.len()]));
+    // Inside: each row between pairs of the outline's crossings of it.
+    let mut xs = Vec::new();
+    for t in 0..n {
+        let y = t as f64 * lt;
+        xs.clear();
+        for (a, b) in edges() {
+            if (a[1] > y) != (b[1] > y) {
+                xs.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+            }
+        }
+        xs.sort_by(f64::total_cmp);
+        for pair in xs.chunks_exact(2) {
+            let from = (pair[0] / ls).ceil().max(0.0) as usize;
+            let to = ((pair[1] / ls).floor() + 1.0).clamp(0.0, m as f64) as usize;
+            for s in from..to {
+                if (s as f64 * ls) > pair[0] && (s as f64 * ls) < pair[1] {
+                    present[t * m + s] = true;
+                }
+            }
+        }
+    }
+    // Near: the points within half a spacing of each edge, row by row
+    // over the stretch of the edge within half a spacing of the row (so an
+    // edge costs its length in spacings, not its bounding box).
+    let range = |lo: f64, hi: f64, l: f64, len: usize| {
+        let from = (lo / l).ceil().max(0.0);
+        let to = (hi / l).floor().min(len as f64 - 1.0);
+        (from as usize)..=(to.max(from - 1.0) as usize)
+    };
+    for (a, b) in edges() {
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let dd = d[0] * d[0] + d[1] * d[1];
+        let rows = range(a[1].min(b[1]) - half, a[1].max(b[1]) + half, lt, n);
+        if a[1].min(b[1]) - half > (n - 1) as f64 * lt || a[1].max(b[1]) + half < 0.0 {
+            continue;
+        }
+        for t in rows {
+            let y = t as f64 * lt;
+            // The edge's parameters with y within half a spacing of the row.
+            let (u0, u1) = if d[1].abs() > 0.0 {
+                let (p, q) = ((y - half - a[1]) / d[1], (y + half - a[1]) / d[1]);
+                (p.min(q).max(0.0), p.max(q).min(1.0))
+            } else {
+                (0.0, 1.0)
+            };
+            if u0 > u1 {
+                continue;
+            }
+            let (x0, x1) = (a[0] + u0 * d[0], a[0] + u1 * d[0]);
+            let cols = range(x0.min(x1) - half, x0.max(x1) + half, ls, m);
+            if x0.min(x1) - half > (m - 1) as f64 * ls || x0.max(x1) + half < 0.0 {
+                continue;
+            }
+            for s in cols {
+                let p = [s as f64 * ls - a[0], t as f64 * lt - a[1]];
+                let u = if dd > 0.0 {
+                    ((p[0] * d[0] + p[1] * d[1]) / dd).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (ex, ey) = (p[0] - u * d[0], p[1] - u * d[1]);
+                if ex * ex + ey * ey < half * half {
+                    present[t * m + s] = true;
+                }
+            }
+        }
+    }
+    Some(present)
+}
+
+#[cfg(test)]
+mod tests {
+    use geo::{Distance, Euclidean, Point};
+
+    use super::*;
+    use crate::material::preset;
+
+    /// The rows-and-edges fill against geo, one point at a time: star
+    /// outlines of random radii over lattices of several spacings, some
+    /// reaching past the lattice.
+    #[test]
+    fn present_points_agree_with_geo_point_by_point() {
+        let mut seed = 7u64;
+        let mut random = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f64 / (1u64 << 24) as f64
+        };
+        for case in 0..24 {
+            let spacing = [2e-3, 5e-3, 7.3e-3][case % 3];
+            let (cx, cy) = (0.05 + 0.1 * random(), 0.05 + 0.1 * random());
+            let k = 5 + (case % 7) * 3;
+            let outline: Vec<[f32; 2]> = (0..k)
+                .map(|i| {
+                    let a = i as f64 / k as f64 * std::f64::consts::TAU;
+                    let r = 0.02 + 0.08 * random();
+                    [(cx + r * a.cos()) as f32, (cy + r * a.sin()) as f32]
+                })
+                .collect();
+            let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), 40, 33, spacing)
+                .with_outline(outline.clone());
+            let got = present_points(&spec).unwrap();
+            let poly = polygon(&outline);
+            let half = 0.5 * spacing as f64;
+            let mut differ = 0;
+            for t in 0..33 {
+                for s in 0..40 {
+                    let p = Point::new(s as f64 * spacing as f64, t as f64 * spacing as f64);
+                    let d = Euclidean.distance(&p, &poly);
+                    // Exactly at half a spacing either answer is right.
+                    if (d - half).abs() > 1e-9 && (d < half) != got[t * 40 + s] {
+                        differ += 1;
+                    }
+                }
+            }
+            assert_eq!(differ, 0, "case {case}: {differ} points differ from geo");
+        }
+    }
 }

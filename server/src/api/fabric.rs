@@ -178,6 +178,35 @@ pub(super) fn directional(
     })
 }
 
+/// `CreateFabric.outline`'s x, y pairs; `None` where empty. The polygon
+/// itself is checked with the spec (`twill_sim::clip`).
+fn outline(xy: &[f32]) -> ApiResult<Option<Vec<[f32; 2]>>> {
+    let field = "create_fabric.outline";
+    if xy.is_empty() {
+        return Ok(None);
+    }
+    if xy.len() % 2 != 0 {
+        return Err(ApiError::invalid(
+            field,
+            format!("{} values: x, y pairs", xy.len()),
+        ));
+    }
+    let most = twill_sim::clip::MAX_OUTLINE_POINTS;
+    if xy.len() > 2 * most {
+        return Err(ApiError::range(
+            field,
+            format!("{} points; at most {most}", xy.len() / 2),
+        ));
+    }
+    if let Some(i) = xy.iter().position(|v| !(v.is_finite() && v.abs() <= 100.0)) {
+        return Err(ApiError::range(
+            field,
+            format!("value {i} is {}: not a length within 100 m", xy[i]),
+        ));
+    }
+    Ok(Some(xy.chunks_exact(2).map(|p| [p[0], p[1]]).collect()))
+}
+
 pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
     let preset_name = if c.preset.is_empty() {
         "cotton-plain"
@@ -252,6 +281,7 @@ pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
         pb::Model::Single => Model::Single,
         _ => Model::Pair,
     };
+    spec.outline = outline(&c.outline)?;
     spec.validate()
         .map_err(|e| ApiError::invalid(format!("create_fabric.{}", e.field), e.message))?;
     Ok(CreateCmd {

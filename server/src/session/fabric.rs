@@ -89,6 +89,7 @@ impl SessionFabric {
                 spec.warp_count,
             )),
             contact: api::contact_to_proto(self.solver.contact()),
+            outline: (spec.outline.iter().flatten()).flat_map(|p| *p).collect(),
         }
     }
 

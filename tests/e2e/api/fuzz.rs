@@ -163,9 +163,15 @@ fn create_command() -> impl Strategy<Value = Command> {
         ),
         0i32..4,
         0i32..6,
+        // An outline: none, a triangle, or hostile values.
+        prop_oneof![
+            Just(Vec::new()),
+            Just(vec![0.0, 0.0, 0.05, 0.0, 0.0, 0.05]),
+            prop::collection::vec(hostile_f32(), 0..9),
+        ],
     )
         .prop_map(
-            |(name, m, n, preset, weave, spacing_m, placement, model, pin_edge)| {
+            |(name, m, n, preset, weave, spacing_m, placement, model, pin_edge, outline)| {
                 Command::CreateFabric(pb::CreateFabric {
                     name,
                     warp_count: m,
@@ -178,6 +184,7 @@ fn create_command() -> impl Strategy<Value = Command> {
                     model,
                     pin_edge,
                     contact: None,
+                    outline,
                 })
             },
         )
