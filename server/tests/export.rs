@@ -335,3 +335,60 @@ create_fabric = { name = "square", warp_count = 16, weft_count = 16, spacing_m =
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `twill pattern --out` writes the pattern's panels flat where it places
+/// them, each cut to its outline: the Khronos validator finds nothing
+/// wrong, and there are two triangles for each intact cell of the panels'
+/// lattices (the skirt's curved waist followed, nothing past it drawn).
+#[test]
+fn pattern_panels_export_cut_to_their_outlines() {
+    let skirt = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/sim/tests/data/patterns/skirt.json"
+    );
+    let dir = std::env::temp_dir().join(format!("twill-panels-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("skirt.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args(["pattern", skirt, "--spacing-mm", "5", "--out"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = json_lines(
+        Command::new("node")
+            .arg(checks_dir().join("validate.mjs"))
+            .arg(&path),
+        "node (gltf-validator)",
+    );
+    let r = &report[0];
+    assert_eq!(
+        (r["numErrors"].as_u64(), r["numWarnings"].as_u64()),
+        (Some(0), Some(0)),
+        "{r}"
+    );
+    let pattern =
+        twill_sim::pattern::parse_pattern(&std::fs::read_to_string(skirt).unwrap()).unwrap();
+    let cotton = twill_sim::preset("cotton-plain").unwrap();
+    let cells: u64 = (pattern.panels.iter())
+        .map(|p| {
+            let spec = p.fabric(pattern.units_in_meter, &cotton, 5e-3).unwrap();
+            let (m, n) = (spec.warp_count, spec.weft_count);
+            let solver =
+                twill_sim::CpuSolver::new(spec, twill_sim::Model::Pair, Default::default())
+                    .unwrap();
+            let conn = twill_sim::Solver::connectivity(&solver);
+            (0..n - 1)
+                .flat_map(|t| (0..m - 1).map(move |s| (s, t)))
+                .filter(|&(s, t)| conn.cell_intact(s, t))
+                .count() as u64
+        })
+        .sum();
+    assert!(cells > 0 && cells < 2 * 100 * 120, "{cells} cells");
+    assert_eq!(r["totalTriangleCount"].as_u64(), Some(2 * cells), "{r}");
+    std::fs::remove_dir_all(&dir).ok();
+}

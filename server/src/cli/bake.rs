@@ -91,9 +91,13 @@ pub fn run_scenario(
 
 /// Every fabric's geometry at `scale`, as one.
 pub fn geometry(offline: &Offline, scale: Scale) -> Geometry {
+    merged((offline.solvers().into_iter()).map(|(_, solver)| export::geometry_of(solver, scale)))
+}
+
+/// `parts` in one geometry, each one's indices past the ones before.
+pub fn merged(parts: impl IntoIterator<Item = Geometry>) -> Geometry {
     let mut all = Geometry::default();
-    for (_, solver) in offline.solvers() {
-        let g = export::geometry_of(solver, scale);
+    for g in parts {
         let base = all.triangles.positions.len() as u32;
         all.triangles
             .indices

@@ -23,6 +23,10 @@ pub struct PatternArgs {
     /// The fabric the lattices are cut from.
     #[arg(long, default_value = "cotton-plain")]
     pub preset: String,
+    /// Also write the panels, flat and unsewn where the pattern places
+    /// them, cut to their outlines, as `.glb` or `.obj` (panel scale).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -112,6 +116,9 @@ pub fn run(args: PatternArgs) -> Result<()> {
     let preset = twill_sim::preset(&args.preset)
         .ok_or_else(|| anyhow!("--preset: no preset {:?}", args.preset))?;
     let s = summary(&pattern, &preset, args.spacing_mm * 1e-3)?;
+    if let Some(out) = &args.out {
+        write_panels(&pattern, &preset, args.spacing_mm * 1e-3, out)?;
+    }
     if args.json {
         println!("{}", serde_json::to_string(&s)?);
         return Ok(());
@@ -148,5 +155,40 @@ pub fn run(args: PatternArgs) -> Result<()> {
             st.b_length_m
         );
     }
+    Ok(())
+}
+
+/// Every panel as its fabric at rest, tessellated at panel scale, in one
+/// file at `out`.
+fn write_panels(
+    pattern: &Pattern,
+    preset: &twill_sim::Preset,
+    spacing_m: f32,
+    out: &std::path::Path,
+) -> Result<()> {
+    let parts = (pattern.panels.iter())
+        .map(|panel| {
+            let spec = panel
+                .fabric(pattern.units_in_meter, preset, spacing_m)
+                .map_err(|e| anyhow!("{}: {}", e.field, e.message))?;
+            let solver = twill_sim::CpuSolver::new(
+                spec,
+                twill_sim::Model::Pair,
+                twill_sim::SimParams::default(),
+            )?;
+            Ok(super::export::geometry_of(
+                &solver,
+                twill_sim::tessellate::Scale::Panel,
+            ))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let geometry = super::bake::merged(parts);
+    super::export::write(&geometry, out)?;
+    eprintln!(
+        "wrote {}: {} triangles, {} vertices",
+        out.display(),
+        geometry.triangles.indices.len() / 3,
+        geometry.vertex_count()
+    );
     Ok(())
 }
