@@ -57,7 +57,7 @@ fn sdf(c: Collider, p: vec3<f32>) -> vec4<f32> {
 fn collide(@builtin(global_invocation_id) id: vec3<u32>) {
     let s = id.x;
     let t = id.y;
-    if s >= sub.m || t >= sub.n {
+    if s >= sub.m || t >= sub.n || absent(s, t) {
         return;
     }
     var centre = vec3<f32>(0.0);

@@ -185,8 +185,14 @@ fn gain_of(g: u32, s: u32, t: u32) -> f32 {
     return fabric[static_at(g, s, t) + sub.m];
 }
 
+// A weave point outside a panel's outline has −1 here (the CPU: 0 and
+// `Lattice::absent`): it weighs nothing, and `absent` says so.
 fn inv_mass(s: u32, t: u32, sp: u32) -> f32 {
-    return fabric[sub.inv_mass_at + (t * sub.species + sp) * sub.m + s];
+    return max(fabric[sub.inv_mass_at + (t * sub.species + sp) * sub.m + s], 0.0);
+}
+
+fn absent(s: u32, t: u32) -> bool {
+    return fabric[sub.inv_mass_at + t * sub.species * sub.m + s] < 0.0;
 }
 
 // Midpoint (what = 0) or displacement (what = 3) of weave point (s,t).

@@ -613,3 +613,78 @@ fn the_gpu_backend_refuses_the_faithful_method_by_name() {
     solver.tick(&Scene::default());
     assert!(solver.particles().is_finite());
 }
+
+/// A panel cut to an outline (a 30 cm disc from a pattern file at 1 cm)
+/// on both backends, flat, clamped at its centre, with a sphere over a
+/// corner of its square where there is no fabric: one substep within
+/// 1e-6 relative and 600 calm substeps within 1e-4, and on the GPU too
+/// nothing outside the outline moves by a bit.
+#[test]
+fn a_panel_cut_to_an_outline_agrees_and_its_absent_points_stay() {
+    let Some(ctx) = gpu() else { return };
+    let p = twill_sim::pattern::parse_pattern(include_str!("data/patterns/disc.json")).unwrap();
+    let spec = p
+        .panel("disc")
+        .unwrap()
+        .fabric(p.units_in_meter, &preset("cotton-plain").unwrap(), 0.01)
+        .unwrap();
+    let (m, n) = (spec.warp_count, spec.weft_count);
+    let present = twill_sim::clip::present_points(&spec).unwrap();
+    for substeps in [1, 8] {
+        let params = SimParams {
+            substeps,
+            ..SimParams::default()
+        };
+        let mut cpu = CpuSolver::new(spec.clone(), Model::Pair, params).unwrap();
+        let mut gpu = GpuSolver::new(Arc::clone(&ctx), spec.clone(), Model::Pair, params).unwrap();
+        let rest = cpu.particles();
+        for s in [&mut cpu as &mut dyn Solver, &mut gpu] {
+            for t in n / 2 - 2..=n / 2 + 2 {
+                for k in m / 2 - 2..=m / 2 + 2 {
+                    s.pin(Pin::at(k, t)).unwrap();
+                }
+            }
+        }
+        let scene = Scene {
+            colliders: vec![Collider::new(Shape::Sphere {
+                center: rest.point(0, 0),
+                radius: 0.04,
+            })],
+            ..Scene::default()
+        };
+        let ticks = if substeps == 1 {
+            1
+        } else {
+            600 / substeps as usize
+        };
+        let mut worst = 0.0f64;
+        for _ in 0..ticks {
+            cpu.tick(&scene);
+            gpu.tick(&scene);
+            worst = worst.max(relative_gap(&cpu.particles(), &gpu.particles()));
+        }
+        let bound = if substeps == 1 { 1e-6 } else { 1e-4 };
+        eprintln!(
+            "disc panel, {ticks} ticks of {substeps} substeps: worst relative gap {worst:.2e}"
+        );
+        assert!(
+            worst <= bound,
+            "{worst:e} apart after {ticks} ticks of {substeps}"
+        );
+        let now = gpu.particles();
+        for i in (0..m * n).filter(|&i| !present[i]) {
+            assert_eq!(
+                now.weft[i], rest.weft[i],
+                "absent point {i} moved on the GPU"
+            );
+            assert_eq!(
+                now.warp[i], rest.warp[i],
+                "absent point {i} moved on the GPU"
+            );
+        }
+        if ticks > 1 {
+            let fell = rest.point(0, n / 2).y - now.point(0, n / 2).y;
+            assert!(fell > 0.05, "the disc's rim fell {fell} m");
+        }
+    }
+}

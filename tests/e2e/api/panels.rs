@@ -1,7 +1,7 @@
 //! A panel cut to an outline over the wire (`CreateFabric.outline`): what
 //! lies outside it reads as torn, takes no pin and no mend, and stays put
 //! while the rest flutters; a reset keeps the cut; bad outlines are
-//! refused naming the field. On a GPU backend too it runs on the CPU.
+//! refused naming the field.
 
 use anyhow::Result;
 use twill_client::Command;
@@ -30,7 +30,7 @@ fn panel(outline: &[f32]) -> Command {
 async fn a_panel_cut_to_an_outline_keeps_only_what_is_inside() -> Result<()> {
     within(120, async {
         let mut config = config();
-        // Where a GPU is found, a panel still lands on the CPU.
+        // On the GPU where one is found (llvmpipe counts where allowed).
         config.backend = twill_server::backend::BackendKind::Auto;
         let server = start(config).await?;
         let mut c = editor(&server, "cutter").await?;

@@ -57,12 +57,6 @@ impl GpuSolver {
         params: SimParams,
     ) -> SpecResult<GpuSolver> {
         refuse_faithful(&params).map_err(|e| SpecError::field("params.method", e))?;
-        if spec.outline.is_some() {
-            return Err(SpecError::field(
-                "outline",
-                "a panel cut to an outline runs on the CPU backend: the WGSL collide pass does not skip its absent weave points yet",
-            ));
-        }
         let host = CpuSolver::new(spec, model, params)?;
         let dims = host.lattice().dims;
         let (m, n, species) = (dims.m, dims.n, dims.species);

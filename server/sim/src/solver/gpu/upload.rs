@@ -40,10 +40,21 @@ impl GpuSolver {
             }
         }
         if self.inv_mass_dirty {
+            // A point outside the outline is −1 to the shaders (`absent`).
+            let mut w = std::borrow::Cow::Borrowed(&lattice.inv_mass[..]);
+            if !lattice.absent.is_empty() {
+                let (m, species) = (lattice.dims.m, lattice.dims.species);
+                let w = w.to_mut();
+                for (i, _) in lattice.absent.iter().enumerate().filter(|(_, a)| **a) {
+                    for sp in 0..species {
+                        w[((i / m) * species + sp) * m + i % m] = -1.0;
+                    }
+                }
+            }
             q.write_buffer(
                 &self.bufs.fabric,
                 (self.offsets.inv_mass * 4) as u64,
-                bytemuck::cast_slice(&lattice.inv_mass),
+                bytemuck::cast_slice(&w),
             );
             self.inv_mass_dirty = false;
         }
