@@ -229,6 +229,79 @@ async fn a_placed_body_is_drawn_by_the_viewer_at_rest_and_posed() -> Result<()> 
     server.shutdown().await
 }
 
+/// A panel cut to an outline (an upside-down house, its gable's corners
+/// outside) with one real tear: the viewer's page draws exactly its intact
+/// cells, as this client counts them from the links it knows torn, and of
+/// its severed links only the tear.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_panel_is_drawn_cut_to_its_outline() -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let mut config = config();
+    config.limits.idle_timeout_s = 900.0;
+    let server = start(config).await?;
+    let mut c = editor(&server, "cutter").await?;
+    let m = 24u32;
+    let house = vec![0.0, 0.0, 0.23, 0.0, 0.23, 0.12, 0.115, 0.23, 0.0, 0.12];
+    let id = c
+        .ok(twill_client::Command::CreateFabric(pb::CreateFabric {
+            name: "house".into(),
+            spacing_m: 0.01,
+            outline: house,
+            ..cmd::hanging(m, [0.3, 1.5, 0.0])
+        }))
+        .await?
+        .outcome
+        .context("fabric id")?
+        .fabric_id;
+    let weft = |s: u32, t: u32| t * (m - 1) + s;
+    c.ok(twill_client::Command::Tear(pb::Tear {
+        fabric_id: id,
+        how: Some(pb::tear::How::Links(pb::Links {
+            weft: vec![weft(5, 5)],
+            warp: vec![],
+        })),
+    }))
+    .await?;
+    c.ok(cmd::subscribe_all(0.0)).await?;
+    let t0 = c.next_frame(id).await?;
+    c.frame_at(id, t0 + 2).await?;
+    let f = &c.fabrics[&id];
+    let intact = |s: u32, t: u32| {
+        !f.torn_weft.contains(&weft(s, t))
+            && !f.torn_weft.contains(&weft(s, t + 1))
+            && !f.torn_warp.contains(&(t * m + s))
+            && !f.torn_warp.contains(&(t * m + s + 1))
+    };
+    let cells = (0..m - 1)
+        .flat_map(|t| (0..m - 1).map(move |s| (s, t)))
+        .filter(|&(s, t)| intact(s, t))
+        .count() as u64;
+    let severed = (f.torn_weft.len() + f.torn_warp.len()) as u64;
+    assert!(
+        severed > 20 && cells < 23 * 23,
+        "{severed} severed, {cells} cells"
+    );
+    let shots = root.join("docs/screenshots");
+    std::fs::create_dir_all(&shots)?;
+    let r = node(
+        &root.join("tests/web/panel.mjs"),
+        &[
+            ("TWILL_HTTP", format!("http://{}", server.addr)),
+            ("TWILL_VIEWER", VIEWER.into()),
+            ("TWILL_PANEL", id.to_string()),
+            ("TWILL_SHOTS", shots.display().to_string()),
+        ],
+    )
+    .await?;
+    assert_eq!(r["triangles"].as_u64(), Some(2 * cells), "{r}");
+    assert_eq!(
+        r["tears"].as_u64(),
+        Some(1),
+        "only the real tear drawn: {r}"
+    );
+    server.shutdown().await
+}
+
 /// Every command the designer's controls send, in the order the script
 /// uses them.
 const DESIGNER_SENT: [&str; 11] = [

@@ -45,6 +45,8 @@ export const hooks = {
   zoom: (_keep: number) => {},
   /** The bodies drawn now (colliders placing them, their meshes loaded). */
   bodies: (): DrawnBody[] => [],
+  /** Each fabric drawn: triangles of its panel mesh, torn links drawn. */
+  fabrics: (): { id: number; triangles: number; tears: number }[] => [],
 };
 
 /** The joined session as the page's parts use it. */

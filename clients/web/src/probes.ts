@@ -28,6 +28,7 @@ export function installProbes({ s, view, firstFabric }: Page) {
   };
   hooks.zoom = (keep) => view.zoom(keep);
   hooks.bodies = () => view.drawnBodies();
+  hooks.fabrics = () => view.drawnFabrics();
   hooks.screenOf = (ps, pt) => {
     const f = firstFabric();
     if (!f?.positions) return null;

@@ -71,6 +71,37 @@ function pointColour(d: Draft | undefined, s: number, t: number): [number, numbe
   return [0, 1, 2].map((k) => 0.6 * top[k] + 0.4 * under[k]) as [number, number, number];
 }
 
+/**
+ * Per weave point, 1 where it lies outside a panel's outline (`FabricInfo.outline`,
+ * x, y pairs in the fabric's plane) by half a spacing or more: the server's rule
+ * (`twill_sim::clip`), point by point; null without an outline.
+ */
+export function absentPoints(outline: number[], m: number, n: number, ls: number, lt: number): Uint8Array | null {
+  if (outline.length < 6) return null;
+  const k = outline.length / 2;
+  const half = 0.5 * Math.min(ls, lt);
+  const out = new Uint8Array(m * n);
+  for (let t = 0; t < n; t++) {
+    for (let s = 0; s < m; s++) {
+      const [px, py] = [s * ls, t * lt];
+      let inside = false;
+      let near = false;
+      for (let e = 0; e < k && !near; e++) {
+        const [ax, ay] = [outline[2 * e], outline[2 * e + 1]];
+        const f = ((e + 1) % k) * 2;
+        const [bx, by] = [outline[f], outline[f + 1]];
+        if (ay > py !== by > py && px < ax + ((py - ay) / (by - ay)) * (bx - ax)) inside = !inside;
+        const [dx, dy] = [bx - ax, by - ay];
+        const dd = dx * dx + dy * dy;
+        const u = dd > 0 ? Math.min(1, Math.max(0, ((px - ax) * dx + (py - ay) * dy) / dd)) : 0;
+        near = (ax + u * dx - px) ** 2 + (ay + u * dy - py) ** 2 < half * half;
+      }
+      if (!inside && !near) out[t * m + s] = 1;
+    }
+  }
+  return out;
+}
+
 class FabricDrawing {
   readonly group = new THREE.Group();
   readonly mesh: THREE.Mesh;
@@ -79,11 +110,14 @@ class FabricDrawing {
   private topology = -1;
   private m: number;
   private n: number;
+  /** Weave points outside the panel's outline (their links are not tears); null: none. */
+  private absent: Uint8Array | null;
 
   constructor(public fabric: FabricState) {
     const { warpCount: m, weftCount: n } = fabric.info;
     this.m = m;
     this.n = n;
+    this.absent = absentPoints(fabric.info.outline, m, n, fabric.info.warpSpacingM, fabric.info.weftSpacingM);
     const mid = new THREE.BufferGeometry();
     mid.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));
     mid.setAttribute("color", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));
@@ -162,15 +196,17 @@ class FabricDrawing {
     (yp.array as Float32Array).set(p.subarray(0, yp.array.length));
     yp.needsUpdate = true;
     this.yarns.geometry.computeBoundingSphere();
-    // Torn links in red, between their two weave points.
+    // Torn links in red, between their two weave points (not the severed
+    // links of points outside a panel's outline).
     const tp: number[] = [];
     const at = (i: number) => [arr[3 * i], arr[3 * i + 1], arr[3 * i + 2]];
+    const out = (i: number) => this.absent !== null && this.absent[i] === 1;
     for (const l of f.tornWeft) {
       const t = Math.floor(l / (m - 1));
-      const s = l % (m - 1);
-      tp.push(...at(t * m + s), ...at(t * m + s + 1));
+      const i = t * m + (l % (m - 1));
+      if (!out(i) && !out(i + 1)) tp.push(...at(i), ...at(i + 1));
     }
-    for (const l of f.tornWarp) tp.push(...at(l), ...at(l + m));
+    for (const l of f.tornWarp) if (!out(l) && !out(l + m)) tp.push(...at(l), ...at(l + m));
     this.tears.geometry.setAttribute("position", new THREE.Float32BufferAttribute(tp, 3));
   }
 
@@ -457,6 +493,15 @@ export class View {
       }
     }
     return out;
+  }
+
+  /** Each fabric drawn: its id, the triangles of its panel mesh and the torn links drawn. */
+  drawnFabrics(): { id: number; triangles: number; tears: number }[] {
+    return [...this.drawings.entries()].map(([id, d]) => ({
+      id,
+      triangles: (d.mesh.geometry.index?.count ?? 0) / 3,
+      tears: (d.tears.geometry.getAttribute("position")?.count ?? 0) / 2,
+    }));
   }
 
   /** Moves the camera toward its target, keeping `keep` of the distance. */

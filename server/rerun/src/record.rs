@@ -35,6 +35,9 @@ pub struct FabricRecord {
     pub name: String,
     pub particles: Particles,
     pub connectivity: Connectivity,
+    /// Weave points outside the fabric's outline (`Solver::absent_points`):
+    /// their severed links are not tears.
+    pub absent: Vec<bool>,
     pub draft: Draft,
     /// Rest distance between neighbouring warp yarns / weft yarns, m.
     pub spacing_m: (f32, f32),
@@ -71,6 +74,7 @@ impl FabricRecord {
             id,
             name: name.to_owned(),
             connectivity: solver.connectivity().clone(),
+            absent: solver.absent_points().to_vec(),
             draft: spec.draft.clone(),
             spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
             yarn_diameter_m: spec.yarn_diameter_m,

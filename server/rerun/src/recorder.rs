@@ -504,10 +504,16 @@ fn log_pins_and_tears(
             .with_radii([radius * 3.0])
             .with_colors([rerun::Color::from_rgb(255, 80, 200)]),
     )?;
+    let m = f.particles.m;
+    let absent = |(s, t): (usize, usize)| f.absent.get(t * m + s).copied().unwrap_or(false);
     let torn: Vec<[[f32; 3]; 2]> = f
         .connectivity
         .broken()
         .into_iter()
+        .filter(|link| {
+            let (a, b) = link.ends();
+            !absent(a) && !absent(b)
+        })
         .map(|link| {
             let ((s0, t0), (s1, t1)) = link.ends();
             let species = match link.dir {
@@ -515,7 +521,6 @@ fn log_pins_and_tears(
                 LinkDir::Warp if pair => &f.particles.warp,
                 LinkDir::Warp => &f.particles.weft,
             };
-            let m = f.particles.m;
             [
                 species[t0 * m + s0].to_array(),
                 species[t1 * m + s1].to_array(),

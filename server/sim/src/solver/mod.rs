@@ -213,6 +213,10 @@ pub trait Solver: Send {
     /// Restore links by id (an explicit mend); returns those that were torn.
     fn mend_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>>;
     fn connectivity(&self) -> &Connectivity;
+    /// Per weave point (row-major), outside the fabric's outline
+    /// (`crate::clip`): its links are severed but it was never torn.
+    /// Empty where the fabric has no outline.
+    fn absent_points(&self) -> &[bool];
 
     /// Replace the weave (same repeat or any other): interlace classes and
     /// crimp offsets update in place, the particles stay where they are.

@@ -678,6 +678,10 @@ impl Solver for CpuSolver {
         &self.conn
     }
 
+    fn absent_points(&self) -> &[bool] {
+        &self.lattice.absent
+    }
+
     fn set_draft(&mut self, draft: Draft) -> CommandResult<()> {
         // A draft is valid by construction; re-check through the spec path.
         let mut spec = self.spec.clone();

@@ -273,6 +273,10 @@ impl Solver for GpuSolver {
         self.host.connectivity()
     }
 
+    fn absent_points(&self) -> &[bool] {
+        self.host.absent_points()
+    }
+
     fn set_draft(&mut self, draft: Draft) -> CommandResult<()> {
         self.host.set_draft(draft)?;
         self.dirty_rows = Some((0, self.host.lattice().dims.n));
