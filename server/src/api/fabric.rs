@@ -185,7 +185,7 @@ fn outline(xy: &[f32]) -> ApiResult<Option<Vec<[f32; 2]>>> {
     if xy.is_empty() {
         return Ok(None);
     }
-    if xy.len() % 2 != 0 {
+    if !xy.len().is_multiple_of(2) {
         return Err(ApiError::invalid(
             field,
             format!("{} values: x, y pairs", xy.len()),

@@ -91,7 +91,11 @@ pub fn run_scenario(
 
 /// Every fabric's geometry at `scale`, as one.
 pub fn geometry(offline: &Offline, scale: Scale) -> Geometry {
-    merged((offline.solvers().into_iter()).map(|(_, solver)| export::geometry_of(solver, scale)))
+    merged(
+        offline
+            .solvers()
+            .map(|(_, solver)| export::geometry_of(solver, scale)),
+    )
 }
 
 /// `parts` in one geometry, each one's indices past the ones before.
