@@ -9,6 +9,21 @@ fn checks_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/export")
 }
 
+/// The Khronos validator's report on the `.glb` at `path`, which must have
+/// neither error nor warning.
+fn validated(path: &std::path::Path) -> serde_json::Value {
+    let report = json_lines(
+        Command::new("node")
+            .arg(checks_dir().join("validate.mjs"))
+            .arg(path),
+        "node (gltf-validator)",
+    );
+    let r = report[0].clone();
+    assert_eq!(r["numErrors"], 0, "{r}");
+    assert_eq!(r["numWarnings"], 0, "{r}");
+    r
+}
+
 /// Run `twill export` and return (triangles, strips, vertices) it reports.
 fn export(scale: &str, out: &std::path::Path) -> (usize, usize, usize) {
     let output = Command::new(env!("CARGO_BIN_EXE_twill"))
@@ -267,15 +282,7 @@ fn the_skinned_mannequin_passes_the_khronos_validator() {
     );
     let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(info["joints"].as_array().unwrap().len(), 17, "{info}");
-    let report = json_lines(
-        Command::new("node")
-            .arg(checks_dir().join("validate.mjs"))
-            .arg(&path),
-        "node (gltf-validator)",
-    );
-    let r = &report[0];
-    assert_eq!(r["numErrors"], 0, "{r}");
-    assert_eq!(r["numWarnings"], 0, "{r}");
+    validated(&path);
     // Read back, it is skinned with the same joints.
     let (_, _, _, skin) =
         twill_server::body::read_skinned_body(&std::fs::read(&path).unwrap()).unwrap();
@@ -359,18 +366,7 @@ fn pattern_panels_export_cut_to_their_outlines() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let report = json_lines(
-        Command::new("node")
-            .arg(checks_dir().join("validate.mjs"))
-            .arg(&path),
-        "node (gltf-validator)",
-    );
-    let r = &report[0];
-    assert_eq!(
-        (r["numErrors"].as_u64(), r["numWarnings"].as_u64()),
-        (Some(0), Some(0)),
-        "{r}"
-    );
+    let r = validated(&path);
     let pattern =
         twill_sim::pattern::parse_pattern(&std::fs::read_to_string(skirt).unwrap()).unwrap();
     let cotton = twill_sim::preset("cotton-plain").unwrap();

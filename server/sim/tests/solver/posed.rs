@@ -123,13 +123,9 @@ fn a_draped_square_stays_out_of_an_arm_raised_90_degrees() {
     );
 }
 
-/// A body moved rigidly and posed in the same tick: the box (its pose
-/// held) rises 6 cm in one tick through the weightless square 3 cm above
-/// it. The nearest-triangle search stands at the end placement, where the
-/// square is 3 cm inside; it widens by how far the motion carries each
-/// point, so the square is pushed up with the top, not left inside.
-#[test]
-fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
+/// A 40 cm box with its top at y = 1 m (its rest vertices too), and a
+/// weightless 16² cotton square flat 3 cm above it, 1 cm weave points.
+fn box_under_a_square() -> (Arc<twill_sim::body::Body>, Arc<[Vec3]>, CpuSolver) {
     let mesh =
         twill_sim::body::BodyMesh::cuboid(Vec3::new(-0.2, 0.6, -0.2), Vec3::new(0.2, 1.0, 0.2))
             .unwrap();
@@ -141,7 +137,21 @@ fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
         gravity: Vec3::ZERO,
         ..SimParams::default()
     };
-    let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
+    (
+        body,
+        rest,
+        CpuSolver::new(spec, Model::Pair, params).unwrap(),
+    )
+}
+
+/// A body moved rigidly and posed in the same tick: the box (its pose
+/// held) rises 6 cm in one tick through the weightless square 3 cm above
+/// it. The nearest-triangle search stands at the end placement, where the
+/// square is 3 cm inside; it widens by how far the motion carries each
+/// point, so the square is pushed up with the top, not left inside.
+#[test]
+fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
+    let (body, rest, mut solver) = box_under_a_square();
     let at = |y: f32| Shape::Mesh {
         body: body.clone(),
         translation: Vec3::Y * y,
@@ -177,26 +187,12 @@ fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
 /// up with the face, not left inside the box.
 #[test]
 fn a_pose_that_jumps_still_pushes_what_it_sweeps_through() {
-    let mesh =
-        twill_sim::body::BodyMesh::cuboid(Vec3::new(-0.2, 0.6, -0.2), Vec3::new(0.2, 1.0, 0.2))
-            .unwrap();
-    let body = Arc::new(twill_sim::body::Body::new("box", mesh, 0.02).unwrap());
-    let rest: Arc<[Vec3]> = body.mesh().positions.clone().into();
+    let (body, rest, mut solver) = box_under_a_square();
     let top_up = |dy: f32| -> Arc<[Vec3]> {
         rest.iter()
             .map(|p| if p.y > 0.9 { *p + Vec3::Y * dy } else { *p })
             .collect()
     };
-    let n = 16;
-    let spacing = 0.01;
-    let corner = Vec3::new(-0.075, 1.03, 0.075);
-    let spec = FabricSpec::panel(&preset("cotton-plain").unwrap(), n, n, spacing)
-        .with_placement(Placement::flat(corner));
-    let params = SimParams {
-        gravity: Vec3::ZERO,
-        ..SimParams::default()
-    };
-    let mut solver = CpuSolver::new(spec, Model::Pair, params).unwrap();
     let mut scene = Scene {
         colliders: vec![Collider::new(Shape::Mesh {
             body: body.clone(),

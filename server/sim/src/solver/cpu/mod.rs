@@ -1,6 +1,7 @@
 //! The CPU solver: the reference implementation of [`Solver`], parallel over
 //! rows with rayon (in whatever rayon pool the caller runs it).
 
+mod clip;
 mod contact;
 mod host;
 #[cfg(feature = "gpu")]
@@ -230,39 +231,6 @@ impl CpuSolver {
             }
         }
         self.lattice.prev.clone_from(&self.lattice.pos);
-    }
-
-    /// Severs every link to a weave point outside the outline, for good.
-    fn clip_links(&mut self) {
-        let dims = self.dims();
-        for (i, _) in self.lattice.absent.iter().enumerate().filter(|(_, a)| **a) {
-            let (s, t) = (i % dims.m, i / dims.m);
-            let touching = [
-                LinkId::weft(s, t),
-                LinkId::warp(s, t),
-                LinkId::weft(s.wrapping_sub(1), t),
-                LinkId::warp(s, t.wrapping_sub(1)),
-            ];
-            for link in touching {
-                self.conn.set(link, false);
-            }
-        }
-    }
-
-    /// Whether weave point `(s,t)` is outside the outline.
-    pub(super) fn absent(&self, s: usize, t: usize) -> bool {
-        let a = &self.lattice.absent;
-        !a.is_empty() && a[t * self.dims().m + s]
-    }
-
-    /// Refuses weave point `(s,t)` where it is outside the outline.
-    fn present(&self, s: usize, t: usize) -> CommandResult<()> {
-        if self.absent(s, t) {
-            return Err(CommandError::Absent {
-                what: format!("weave point ({s},{t})"),
-            });
-        }
-        Ok(())
     }
 
     fn rebuild_inv_mass(&mut self) {
@@ -662,15 +630,7 @@ impl Solver for CpuSolver {
     }
 
     fn mend_links(&mut self, links: &[LinkId]) -> CommandResult<Vec<LinkId>> {
-        for &link in links {
-            self.conn.check(link)?;
-            let (a, b) = link.ends();
-            if self.absent(a.0, a.1) || self.absent(b.0, b.1) {
-                return Err(CommandError::Absent {
-                    what: format!("link {link}"),
-                });
-            }
-        }
+        self.mendable(links)?;
         self.set_links(links, true)
     }
 
