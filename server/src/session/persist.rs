@@ -609,14 +609,9 @@ mod tests {
                 deepest = deepest.max(-d);
             }
         }
-        assert!(
-            closest < 3e-3,
-            "the cube never touched the curtain: {closest} m"
-        );
-        assert!(
-            deepest < 1e-3,
-            "a weave point went {deepest} m into the cube"
-        );
+        // It touched the curtain and no weave point went into it.
+        let (near, depth) = (closest < 3e-3, deepest < 1e-3);
+        assert!(near && depth, "closest {closest} m, deepest {deepest} m in");
         // Refusals: a collider that places no body, a pose of the wrong
         // size, joints for a body without a skin.
         let refused = |s: &mut Session, c: pb::PoseBody| {
