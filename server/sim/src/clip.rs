@@ -39,10 +39,10 @@ fn polygon(outline: &[[f32; 2]]) -> Polygon<f64> {
 /// Checks `spec`'s outline: at least three finite points, at most
 /// [`MAX_OUTLINE_POINTS`], a simple polygon (closed by its last edge back to
 /// the first point, not crossing itself), holding at least one cell of
-/// four present weave points.
-pub fn check_outline(spec: &FabricSpec) -> SpecResult<()> {
+/// four present weave points. Returns [`present_points`], which it needs.
+pub fn check_outline(spec: &FabricSpec) -> SpecResult<Option<Vec<bool>>> {
     let Some(outline) = &spec.outline else {
-        return Ok(());
+        return Ok(None);
     };
     let bad = |m: String| Err(SpecError::field("outline", m));
     if outline.len() < 3 {
@@ -77,7 +77,7 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<()> {
             "it holds no cell of the lattice: no weave point, or too few to form one".into(),
         );
     }
-    Ok(())
+    Ok(Some(present))
 }
 
 /// Per weave point, row-major (`t·m + s`), whether it exists: inside the

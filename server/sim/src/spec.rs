@@ -131,6 +131,12 @@ impl FabricSpec {
     }
 
     pub fn validate(&self) -> SpecResult<()> {
+        self.validate_present().map(drop)
+    }
+
+    /// [`FabricSpec::validate`], answering which weave points exist
+    /// ([`crate::clip::present_points`], computed once for both).
+    pub fn validate_present(&self) -> SpecResult<Option<Vec<bool>>> {
         for (field, count) in [
             ("warp_count", self.warp_count),
             ("weft_count", self.weft_count),

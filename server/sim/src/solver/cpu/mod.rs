@@ -164,7 +164,7 @@ fn layout_point(spec: &FabricSpec, model: Model, s: usize, t: usize, sp: usize) 
 
 impl CpuSolver {
     pub fn new(spec: FabricSpec, model: Model, params: SimParams) -> SpecResult<CpuSolver> {
-        spec.validate()?;
+        let present = spec.validate_present()?;
         params.validate()?;
         let coeff = Coefficients::new(&spec, &params);
         let dims = Dims {
@@ -179,7 +179,7 @@ impl CpuSolver {
         lattice.slide = spec.material.interlace.slide_ratio;
         lattice.rest_spacing = [spec.warp_spacing_m, spec.weft_spacing_m];
         lattice.faithful = faithful(&coeff, &params);
-        lattice.absent = crate::clip::present_points(&spec)
+        lattice.absent = present
             .map(|present| present.iter().map(|p| !p).collect())
             .unwrap_or_default();
         let mut solver = CpuSolver {
@@ -643,11 +643,9 @@ impl Solver for CpuSolver {
     }
 
     fn set_draft(&mut self, draft: Draft) -> CommandResult<()> {
-        // A draft is valid by construction; re-check through the spec path.
-        let mut spec = self.spec.clone();
-        spec.draft = draft;
-        spec.validate()?;
-        self.spec = spec;
+        // A draft is valid by construction, and nothing else of the spec
+        // changes (the spec's checks read no draft).
+        self.spec.draft = draft;
         self.rebuild_links();
         Ok(())
     }
