@@ -64,9 +64,10 @@ pub enum CommandError {
     PointOutOfRange { s: i64, t: i64, m: usize, n: usize },
     #[error("link {link} is outside the fabric")]
     LinkOutOfRange { link: String },
-    /// A weave point (or a link to one) outside a panel's outline.
+    /// A weave point (or a link to one) outside a panel's outline; `field`:
+    /// the command's field that named it.
     #[error("{what} lies outside the panel's outline: it does not exist")]
-    Absent { what: String },
+    Absent { what: String, field: &'static str },
     #[error("{field} is not finite")]
     NotFinite { field: &'static str },
     #[error("{field} is out of range: {message}")]

@@ -69,7 +69,7 @@ impl From<twill_sim::CommandError> for ApiError {
         match e {
             E::PointOutOfRange { .. } => ApiError::range("s,t", message),
             E::LinkOutOfRange { .. } => ApiError::range("links", message),
-            E::Absent { .. } => ApiError::range("s,t", message),
+            E::Absent { field, .. } => ApiError::range(field, message),
             E::NotFinite { field } => ApiError::invalid(field, message),
             E::OutOfRange { field, .. } => ApiError::range(field, message),
             E::UnknownPin(_) => ApiError::not_found("pin_id", message),

@@ -33,6 +33,7 @@ impl CpuSolver {
         if self.absent(s, t) {
             return Err(CommandError::Absent {
                 what: format!("weave point ({s},{t})"),
+                field: "s,t",
             });
         }
         Ok(())
@@ -46,6 +47,7 @@ impl CpuSolver {
             if self.absent(a.0, a.1) || self.absent(b.0, b.1) {
                 return Err(CommandError::Absent {
                     what: format!("link {link}"),
+                    field: "links",
                 });
             }
         }
