@@ -42,6 +42,31 @@ pub fn body_geometry(mesh: &BodyMesh) -> Geometry {
     }
 }
 
+/// The one buffer, holding `bin` (the GLB's binary chunk).
+fn push_buffer(root: &mut json::Root, bin: &Bin) {
+    root.push(json::Buffer {
+        name: None,
+        byte_length: USize64::from(bin.bytes.len()),
+        extensions: Default::default(),
+        extras: Default::default(),
+        uri: None,
+    });
+}
+
+/// A mesh of `primitives`.
+fn push_mesh(
+    root: &mut json::Root,
+    primitives: Vec<json::mesh::Primitive>,
+) -> json::Index<json::Mesh> {
+    root.push(json::Mesh {
+        name: None,
+        extensions: Default::default(),
+        extras: Default::default(),
+        primitives,
+        weights: None,
+    })
+}
+
 /// A body's mesh as GLB bytes.
 pub fn body_glb(mesh: &BodyMesh) -> Result<Vec<u8>> {
     glb(&body_geometry(mesh))
@@ -94,20 +119,8 @@ pub fn skinned_body_glb(mesh: &BodyMesh, skin: &Skin) -> Result<Vec<u8>> {
     let v = bin.push(&mut root, &matrices, Target::ArrayBuffer);
     root.buffer_views[v.value()].target = None;
     let ibm = accessor(&mut root, v, matrices.len(), C::F32, T::Mat4, false, None);
-    root.push(json::Buffer {
-        name: None,
-        byte_length: USize64::from(bin.bytes.len()),
-        extensions: Default::default(),
-        extras: Default::default(),
-        uri: None,
-    });
-    let mesh_index = root.push(json::Mesh {
-        name: None,
-        extensions: Default::default(),
-        extras: Default::default(),
-        primitives: vec![primitive],
-        weights: None,
-    });
+    push_buffer(&mut root, &bin);
+    let mesh_index = push_mesh(&mut root, vec![primitive]);
     // Node 0 is the body; joint k is node 1 + k.
     let node = |k: usize| json::Index::<json::Node>::new(1 + k as u32);
     let body = root.push(json::Node {
@@ -261,33 +274,15 @@ pub fn glb_with(geometry: &Geometry, placed: &[Placed]) -> Result<Vec<u8>> {
         .iter()
         .map(|p| triangle_primitive(&mut root, &mut bin, &p.geometry.triangles))
         .collect();
-    root.push(json::Buffer {
-        name: None,
-        byte_length: USize64::from(bin.bytes.len()),
-        extensions: Default::default(),
-        extras: Default::default(),
-        uri: None,
-    });
-    let mesh = root.push(json::Mesh {
-        name: None,
-        extensions: Default::default(),
-        extras: Default::default(),
-        primitives,
-        weights: None,
-    });
+    push_buffer(&mut root, &bin);
+    let mesh = push_mesh(&mut root, primitives);
     let mut nodes = vec![root.push(json::Node {
         mesh: Some(mesh),
         name: Some("fabrics".into()),
         ..Default::default()
     })];
     for (p, primitive) in placed.iter().zip(others) {
-        let mesh = root.push(json::Mesh {
-            name: None,
-            extensions: Default::default(),
-            extras: Default::default(),
-            primitives: vec![primitive],
-            weights: None,
-        });
+        let mesh = push_mesh(&mut root, vec![primitive]);
         nodes.push(root.push(json::Node {
             mesh: Some(mesh),
             name: Some(p.name.clone()),

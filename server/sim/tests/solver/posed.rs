@@ -144,6 +144,20 @@ fn box_under_a_square() -> (Arc<twill_sim::body::Body>, Arc<[Vec3]>, CpuSolver) 
     )
 }
 
+/// No weave point of `solver` is more than 1 mm under the box's top
+/// raised 6 cm (y = 1.06 m).
+fn assert_over_the_raised_top(solver: &CpuSolver) {
+    let lowest = midpoints(solver)
+        .iter()
+        .map(|p| p.y)
+        .fold(f32::INFINITY, f32::min);
+    assert!(
+        lowest > 1.06 - 1e-3,
+        "a weave point was left {} mm under the raised top",
+        (1.06 - lowest) * 1e3
+    );
+}
+
 /// A body moved rigidly and posed in the same tick: the box (its pose
 /// held) rises 6 cm in one tick through the weightless square 3 cm above
 /// it. The nearest-triangle search stands at the end placement, where the
@@ -169,15 +183,7 @@ fn a_body_moved_and_posed_in_one_tick_pushes_what_it_sweeps_through() {
     for _ in 0..5 {
         solver.tick(&scene);
     }
-    let lowest = midpoints(&solver)
-        .iter()
-        .map(|p| p.y)
-        .fold(f32::INFINITY, f32::min);
-    assert!(
-        lowest > 1.06 - 1e-3,
-        "a weave point was left {} mm under the raised top",
-        (1.06 - lowest) * 1e3
-    );
+    assert_over_the_raised_top(&solver);
 }
 
 /// A pose that jumps (a client posing slower than the tick): a box's top
@@ -210,13 +216,5 @@ fn a_pose_that_jumps_still_pushes_what_it_sweeps_through() {
     for _ in 0..5 {
         solver.tick(&scene);
     }
-    let lowest = midpoints(&solver)
-        .iter()
-        .map(|p| p.y)
-        .fold(f32::INFINITY, f32::min);
-    assert!(
-        lowest > 1.06 - 1e-3,
-        "a weave point was left {} mm under the raised top",
-        (1.06 - lowest) * 1e3
-    );
+    assert_over_the_raised_top(&solver);
 }
