@@ -357,7 +357,10 @@ export class View {
   }
 
   private setColliders(list: ColliderState[]) {
-    const key = JSON.stringify(list, (_k, v) => (typeof v === "bigint" ? v.toString() : v));
+    // A new pose of a posed body rewrites its mesh in place; only a change
+    // of collider, place or posed-or-not rebuilds them.
+    for (const c of list) if (c.pose) this.wantPose(c.colliderId, c.pose);
+    const key = JSON.stringify(list, (k, v) => (k === "pose" ? v !== 0 : typeof v === "bigint" ? v.toString() : v));
     if (key === this.colliderKey) return;
     this.colliderKey = key;
     this.colliders.clear();
@@ -390,7 +393,7 @@ export class View {
         placed.name = `body-${sh.value.body}`;
         const id = c.colliderId;
         const tag = c.pose;
-        placed.userData = { pose: tag };
+        placed.userData = { colliderId: id, posed: tag !== 0 };
         void this.body(sh.value.body).then((g) => {
           if (g) placed.add(new THREE.Mesh(tag ? this.posedGeometry(id, tag, g) : g, this.bodyMaterial));
         });
@@ -436,9 +439,16 @@ export class View {
       p = { rest, geometry: rest.clone(), shown: 0, wanted: tag, fetching: false };
       this.posed.set(id, p);
     }
+    this.wantPose(id, tag);
+    return p.geometry;
+  }
+
+  /** Collider `id`'s posed copy is to show pose `tag`: fetched unless shown or on its way. */
+  private wantPose(id: number, tag: number) {
+    const p = this.posed.get(id);
+    if (!p) return;
     p.wanted = tag;
     if (p.shown !== tag && !p.fetching) void this.fetchPose(id, p);
-    return p.geometry;
   }
 
   /** Fetches collider `id`'s pose (`GET …/colliders/{id}/pose`) until it shows the one wanted. */
@@ -487,8 +497,9 @@ export class View {
         const g = m.geometry as THREE.BufferGeometry;
         g.computeBoundingBox();
         const b = g.boundingBox ?? new THREE.Box3();
-        const pose = (c.userData as { pose?: number }).pose ?? 0;
-        const shown = pose ? [...this.posed.values()].find((p) => p.geometry === g)?.shown ?? 0 : 0;
+        const u = c.userData as { colliderId: number; posed: boolean };
+        const p = u.posed ? this.posed.get(u.colliderId) : undefined;
+        const [pose, shown] = p ? [p.wanted, p.shown] : [0, 0];
         out.push({ name: c.name.slice(5), triangles: (g.index?.count ?? 0) / 3, pose, shown, min: b.min.toArray(), max: b.max.toArray() });
       }
     }
