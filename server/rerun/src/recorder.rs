@@ -511,13 +511,13 @@ fn log_pins_and_tears(
         .broken()
         .into_iter()
         .filter(|link| {
-            let (a, b) = link.ends();
+            let (a, b) = f.connectivity.ends(*link);
             !absent(a) && !absent(b)
         })
         .map(|link| {
-            let ((s0, t0), (s1, t1)) = link.ends();
+            let ((s0, t0), (s1, t1)) = f.connectivity.ends(link);
             let species = match link.dir {
-                LinkDir::Weft => &f.particles.weft,
+                LinkDir::Weft | LinkDir::Seam => &f.particles.weft,
                 LinkDir::Warp if pair => &f.particles.warp,
                 LinkDir::Warp => &f.particles.weft,
             };

@@ -44,7 +44,33 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<Option<Vec<bool>>> {
     let Some(outline) = &spec.outline else {
         return Ok(None);
     };
-    let bad = |m: String| Err(SpecError::field("outline", m));
+    let lattice = Region::of(spec, spec.warp_count);
+    check_ring("outline", outline, lattice).map(Some)
+}
+
+/// The part of a lattice an outline clips: `m×n` weave points with the
+/// spacings of `spec` (a garment panel's columns, or the whole fabric).
+#[derive(Clone, Copy, Debug)]
+pub struct Region {
+    pub m: usize,
+    pub n: usize,
+    pub spacing: [f64; 2],
+}
+
+impl Region {
+    pub fn of(spec: &FabricSpec, m: usize) -> Region {
+        Region {
+            m,
+            n: spec.weft_count,
+            spacing: [spec.warp_spacing_m as f64, spec.weft_spacing_m as f64],
+        }
+    }
+}
+
+/// [`check_outline`] for one outline over `region`, refused under `field`;
+/// answers [`present_in`].
+pub fn check_ring(field: &str, outline: &[[f32; 2]], region: Region) -> SpecResult<Vec<bool>> {
+    let bad = |m: String| Err(SpecError::field(field, m));
     if outline.len() < 3 {
         return bad(format!(
             "{} points: an outline needs at least 3",
@@ -63,8 +89,8 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<Option<Vec<bool>>> {
     if let Err(e) = polygon(outline).check_validation() {
         return bad(format!("not a simple polygon: {e}"));
     }
-    let present = present_points(spec).unwrap_or_default();
-    let (m, n) = (spec.warp_count, spec.weft_count);
+    let present = present_in(outline, region);
+    let (m, n) = (region.m, region.n);
     let cell = (0..n - 1).any(|t| {
         (0..m - 1).any(|s| {
             [(s, t), (s + 1, t), (s, t + 1), (s + 1, t + 1)]
@@ -77,7 +103,7 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<Option<Vec<bool>>> {
             "it holds no cell of the lattice: no weave point, or too few to form one".into(),
         );
     }
-    Ok(Some(present))
+    Ok(present)
 }
 
 /// Per weave point, row-major (`t·m + s`), whether it exists: inside the
@@ -85,12 +111,17 @@ pub fn check_outline(spec: &FabricSpec) -> SpecResult<Option<Vec<bool>>> {
 /// the fabric has no outline (every point exists).
 pub fn present_points(spec: &FabricSpec) -> Option<Vec<bool>> {
     let outline = spec.outline.as_ref()?;
+    Some(present_in(outline, Region::of(spec, spec.warp_count)))
+}
+
+/// [`present_points`] of one outline over `region`, row-major `t·m + s`.
+pub fn present_in(outline: &[[f32; 2]], region: Region) -> Vec<bool> {
     let v: Vec<[f64; 2]> = (outline.iter())
         .map(|p| [p[0] as f64, p[1] as f64])
         .collect();
-    let (ls, lt) = (spec.warp_spacing_m as f64, spec.weft_spacing_m as f64);
+    let [ls, lt] = region.spacing;
     let half = 0.5 * ls.min(lt);
-    let (m, n) = (spec.warp_count, spec.weft_count);
+    let (m, n) = (region.m, region.n);
     let mut present = vec![false; m * n];
     let edges = || (0..v.len()).map(|i| (v[i], v[(i + 1) % v.len()]));
     // Inside: each row between pairs of the outline's crossings of it.
@@ -160,7 +191,7 @@ pub fn present_points(spec: &FabricSpec) -> Option<Vec<bool>> {
             }
         }
     }
-    Some(present)
+    present
 }
 
 #[cfg(test)]

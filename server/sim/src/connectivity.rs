@@ -12,6 +12,8 @@ pub enum LinkDir {
     Weft = 0,
     /// Along a warp yarn: `(s,t)`–`(s,t+1)`, matrix `Cr`, `m×(n−1)`.
     Warp = 1,
+    /// A garment's stitch ([`crate::garment`]), `s` its number, `t` 0.
+    Seam = 2,
 }
 
 /// One stretch link, named by its direction and its lower weave point.
@@ -39,12 +41,11 @@ impl LinkId {
         }
     }
 
-    /// The two weave points it joins.
-    pub fn ends(&self) -> ((usize, usize), (usize, usize)) {
-        let (s, t) = (self.s as usize, self.t as usize);
-        match self.dir {
-            LinkDir::Weft => ((s, t), (s + 1, t)),
-            LinkDir::Warp => ((s, t), (s, t + 1)),
+    pub fn seam(k: usize) -> LinkId {
+        LinkId {
+            dir: LinkDir::Seam,
+            s: k as u32,
+            t: 0,
         }
     }
 }
@@ -56,13 +57,16 @@ impl std::fmt::Display for LinkId {
 }
 
 /// Both matrices, stored `m×n` each (the last column of `Cw` and the last row
-/// of `Cr` are unused and always 0).
+/// of `Cr` are unused and always 0), and a garment's stitches: the weave
+/// points each joins (row-major) and whether it holds.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Connectivity {
     m: usize,
     n: usize,
     weft: Vec<u8>,
     warp: Vec<u8>,
+    seam_ends: Vec<[u32; 2]>,
+    seam: Vec<u8>,
 }
 
 impl Connectivity {
@@ -73,6 +77,8 @@ impl Connectivity {
             n,
             weft: vec![0; m * n],
             warp: vec![0; m * n],
+            seam_ends: Vec::new(),
+            seam: Vec::new(),
         };
         for t in 0..n {
             for s in 0..m {
@@ -83,8 +89,60 @@ impl Connectivity {
         c
     }
 
+    /// Everything connected, with these stitches ([`crate::Garment::stitches`]).
+    pub fn with_seams(m: usize, n: usize, stitches: Vec<[u32; 2]>) -> Connectivity {
+        Connectivity {
+            seam: vec![1; stitches.len()],
+            seam_ends: stitches,
+            ..Connectivity::new(m, n)
+        }
+    }
+
+    /// Matrices of `m×n` without stitches, as snapshots made before
+    /// garments hold them.
+    pub fn from_matrices(m: usize, n: usize, weft: Vec<u8>, warp: Vec<u8>) -> Connectivity {
+        Connectivity {
+            m,
+            n,
+            weft,
+            warp,
+            seam_ends: Vec::new(),
+            seam: Vec::new(),
+        }
+    }
+
     pub fn size(&self) -> (usize, usize) {
         (self.m, self.n)
+    }
+
+    /// Number of stitches (seam links).
+    pub fn seam_count(&self) -> usize {
+        self.seam.len()
+    }
+
+    /// Stitch `k` holds; false past the last.
+    #[inline]
+    pub fn seam(&self, k: usize) -> bool {
+        self.seam.get(k).is_some_and(|&c| c != 0)
+    }
+
+    /// The weave points (row-major) stitch `k` joins.
+    pub fn seam_ends(&self) -> &[[u32; 2]] {
+        &self.seam_ends
+    }
+
+    /// The two weave points a link joins (it must be [`Self::contains`]ed).
+    pub fn ends(&self, link: LinkId) -> ((usize, usize), (usize, usize)) {
+        let (s, t) = (link.s as usize, link.t as usize);
+        let at = |i: u32| (i as usize % self.m, i as usize / self.m);
+        match link.dir {
+            LinkDir::Weft => ((s, t), (s + 1, t)),
+            LinkDir::Warp => ((s, t), (s, t + 1)),
+            LinkDir::Seam => {
+                let [a, b] = self.seam_ends[s];
+                (at(a), at(b))
+            }
+        }
     }
 
     /// `cw(s,t)`; false outside the matrix.
@@ -103,6 +161,7 @@ impl Connectivity {
         match link.dir {
             LinkDir::Weft => self.weft(link.s as usize, link.t as usize),
             LinkDir::Warp => self.warp(link.s as usize, link.t as usize),
+            LinkDir::Seam => link.t == 0 && self.seam(link.s as usize),
         }
     }
 
@@ -112,6 +171,7 @@ impl Connectivity {
         match link.dir {
             LinkDir::Weft => s + 1 < self.m && t < self.n,
             LinkDir::Warp => s < self.m && t + 1 < self.n,
+            LinkDir::Seam => s < self.seam.len() && t == 0,
         }
     }
 
@@ -134,6 +194,7 @@ impl Connectivity {
         let cell = match link.dir {
             LinkDir::Weft => &mut self.weft[i],
             LinkDir::Warp => &mut self.warp[i],
+            LinkDir::Seam => &mut self.seam[link.s as usize],
         };
         let old = *cell != 0;
         *cell = u8::from(connected);
@@ -147,7 +208,8 @@ impl Connectivity {
         self.weft(s, t) && self.weft(s, t + 1) && self.warp(s, t) && self.warp(s + 1, t)
     }
 
-    /// Every torn link, weft first, each in row-major order.
+    /// Every torn link, weft first, each in row-major order, then the torn
+    /// stitches.
     pub fn broken(&self) -> Vec<LinkId> {
         let mut out = Vec::new();
         for t in 0..self.n {
@@ -164,10 +226,16 @@ impl Connectivity {
                 }
             }
         }
+        out.extend(
+            (0..self.seam.len())
+                .filter(|&k| !self.seam(k))
+                .map(LinkId::seam),
+        );
         out
     }
 
-    /// Connected components of weave points joined by intact links, as a
+    /// Connected components of weave points joined by intact links and
+    /// stitches, as a
     /// label per point (row-major), labels numbered from 0 in order of first
     /// appearance. A pair's two particles always share a component (the
     /// interlace never tears).
@@ -176,6 +244,17 @@ impl Connectivity {
         let mut label = vec![u32::MAX; m * n];
         let mut count = 0u32;
         let mut stack = Vec::new();
+        // Each point's holding stitches' other ends.
+        let mut sewn: Vec<Vec<usize>> = Vec::new();
+        if !self.seam.is_empty() {
+            sewn = vec![Vec::new(); m * n];
+            for (k, &[a, b]) in self.seam_ends.iter().enumerate() {
+                if self.seam(k) {
+                    sewn[a as usize].push(b as usize);
+                    sewn[b as usize].push(a as usize);
+                }
+            }
+        }
         for start in 0..m * n {
             if label[start] != u32::MAX {
                 continue;
@@ -201,6 +280,9 @@ impl Connectivity {
                 }
                 if t > 0 && self.warp(s, t - 1) {
                     visit(i - m);
+                }
+                for &j in sewn.get(i).into_iter().flatten() {
+                    visit(j);
                 }
             }
             count += 1;

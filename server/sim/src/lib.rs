@@ -70,6 +70,7 @@ pub mod contact;
 pub mod cut;
 pub mod draft;
 pub mod error;
+pub mod garment;
 pub mod interlace;
 pub mod lab;
 pub mod material;
@@ -88,6 +89,7 @@ pub use contact::{Contact, Surface};
 pub use cut::Cut;
 pub use draft::{Draft, Rgb, TwillDirection};
 pub use error::{CommandError, CommandResult, SpecError, SpecResult, WifError, WifResult};
+pub use garment::{Garment, GarmentPanel, Seam};
 pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
 pub use material::{
     DirectionalMaterial, InterlaceMaterial, Material, PRESET_NAMES, Preset, preset,

@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::draft::Draft;
 use crate::error::{SpecError, SpecResult};
+use crate::garment::Garment;
 use crate::material::{Material, Preset, check_range};
-use crate::params::{MAX_COORDINATE_M, SimParams};
+use crate::params::SimParams;
 
 /// Most yarns in one direction of one fabric. 4096² pairs is 33 M particles,
 /// past what one GPU steps at 60 Hz; the server sets lower per-session limits.
@@ -77,6 +78,10 @@ pub struct FabricSpec {
     /// rectangle.
     #[serde(default)]
     pub outline: Option<Vec<[f32; 2]>>,
+    /// A garment's panels and seams on this one lattice
+    /// ([`crate::garment`]); with it, `outline` is `None`.
+    #[serde(default)]
+    pub garment: Option<Garment>,
 }
 
 impl FabricSpec {
@@ -92,6 +97,7 @@ impl FabricSpec {
             draft: preset.draft.clone(),
             placement: Placement::default(),
             outline: None,
+            garment: None,
         }
     }
 
@@ -158,23 +164,15 @@ impl FabricSpec {
             ));
         }
         self.material.validate()?;
-        if !self.placement.translation.is_finite()
-            || self.placement.translation.abs().max_element() > MAX_COORDINATE_M
-        {
-            return Err(SpecError::field(
-                "placement.translation",
-                "must be finite and within 10 km of the origin",
-            ));
+        crate::garment::check_placement(&self.placement, "placement")?;
+        match &self.garment {
+            None => crate::clip::check_outline(self),
+            Some(_) if self.outline.is_some() => Err(SpecError::field(
+                "outline",
+                "a garment's outlines are its panels'",
+            )),
+            Some(g) => g.check(self).map(Some),
         }
-        if !self.placement.rotation.is_finite()
-            || (self.placement.rotation.length() - 1.0).abs() > 1e-3
-        {
-            return Err(SpecError::field(
-                "placement.rotation",
-                "must be a unit quaternion",
-            ));
-        }
-        crate::clip::check_outline(self)
     }
 
     /// The effective spring constants against the material's real ones, for

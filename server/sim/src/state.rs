@@ -29,6 +29,10 @@ pub struct FabricState {
     /// Links past their tear strain, with the ticks in a row they have been
     /// (they tear at `TEAR_TICKS`).
     pub overloaded: Vec<(LinkId, u32)>,
+    /// When a garment's seams began to close (its layout, or its last
+    /// reset), s of `time_s`.
+    #[serde(default)]
+    pub sewing_from_s: f64,
 }
 
 /// A pin as the solver holds it: where its target is now and where it was at

@@ -69,6 +69,7 @@ pub enum WeaveEdit {
 pub struct LinkIndices {
     pub weft: Vec<u32>,
     pub warp: Vec<u32>,
+    pub seam: Vec<u32>,
 }
 
 /// A geometry subscription's level-of-detail settings, checked.

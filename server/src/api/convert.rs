@@ -106,20 +106,22 @@ pub fn link_indices(links: &[LinkId], m: usize) -> pb::Links {
         match l.dir {
             LinkDir::Weft => out.weft.push(l.t * (m as u32 - 1) + l.s),
             LinkDir::Warp => out.warp.push(l.t * m as u32 + l.s),
+            LinkDir::Seam => out.seam.push(l.s),
         }
     }
     out
 }
 
-/// Wire link indices as links of an `m`×`n` fabric.
+/// Wire link indices as links of an `m`×`n` fabric with `seams` stitches.
 pub fn links_from_indices(
     links: &LinkIndices,
     m: usize,
     n: usize,
+    seams: usize,
     field: &str,
 ) -> ApiResult<Vec<LinkId>> {
     let (m32, n32) = (m as u32, n as u32);
-    let mut out = Vec::with_capacity(links.weft.len() + links.warp.len());
+    let mut out = Vec::with_capacity(links.weft.len() + links.warp.len() + links.seam.len());
     for &i in &links.weft {
         let (s, t) = (i % (m32 - 1), i / (m32 - 1));
         if t >= n32 {
@@ -153,6 +155,15 @@ pub fn links_from_indices(
             s,
             t,
         });
+    }
+    for &k in &links.seam {
+        if k as usize >= seams {
+            return Err(ApiError::range(
+                format!("{field}.seam"),
+                format!("seam link {k} is outside the fabric's {seams} stitches"),
+            ));
+        }
+        out.push(LinkId::seam(k as usize));
     }
     Ok(out)
 }

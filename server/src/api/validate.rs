@@ -68,7 +68,7 @@ pub(super) fn links(l: Option<&pb::Links>, field: &str) -> ApiResult<LinkIndices
         return Err(ApiError::missing(format!("{field}.weft")));
     }
     const MAX: usize = 1 << 22;
-    if l.weft.len() + l.warp.len() > MAX {
+    if l.weft.len() + l.warp.len() + l.seam.len() > MAX {
         return Err(ApiError::new(
             ErrorCode::TooLarge,
             field,
@@ -78,6 +78,7 @@ pub(super) fn links(l: Option<&pb::Links>, field: &str) -> ApiResult<LinkIndices
     Ok(LinkIndices {
         weft: l.weft.clone(),
         warp: l.warp.clone(),
+        seam: l.seam.clone(),
     })
 }
 

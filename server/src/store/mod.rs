@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use twill_proto::v1 as pb;
 use twill_sim::{Collider, Edge, FabricState, Shape, SimParams, Wind};
 
-pub const SNAPSHOT_VERSION: u32 = 6;
+pub const SNAPSHOT_VERSION: u32 = 7;
 
 const SNAPSHOT_TAG: &[u8; 4] = b"TWS2";
 const JOURNAL_TAG: &[u8; 8] = b"TWJRNL02";
@@ -492,6 +492,10 @@ fn read_snapshot(bytes: &[u8]) -> Result<(SessionSnapshot, u64), String> {
         postcard::from_bytes::<v5::Session>(body)
             .map_err(|e| e.to_string())?
             .into()
+    } else if version == v6::VERSION {
+        postcard::from_bytes::<v6::Session>(body)
+            .map_err(|e| e.to_string())?
+            .into()
     } else {
         postcard::from_bytes(body).map_err(|e| e.to_string())?
     };
@@ -599,3 +603,4 @@ mod v2;
 mod v3;
 mod v4;
 mod v5;
+mod v6;

@@ -8,9 +8,7 @@
 use glam::Vec3;
 use serde::Deserialize;
 use twill_sim::state::PinState;
-use twill_sim::{
-    Collider, Connectivity, Edge, FabricState, LinkId, Method, Model, PinId, SimParams, Wind,
-};
+use twill_sim::{Collider, Edge, FabricState, LinkId, Method, Model, PinId, SimParams, Wind};
 
 use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
 
@@ -68,7 +66,7 @@ struct State {
     time_s: f64,
     positions: Vec<f32>,
     previous: Vec<f32>,
-    connectivity: Connectivity,
+    connectivity: super::v6::Conn,
     pins: Vec<(PinId, PinState)>,
     next_pin_id: PinId,
     overloaded: Vec<(LinkId, u32)>,
@@ -131,10 +129,11 @@ impl From<Session> for SessionSnapshot {
                         time_s: f.state.time_s,
                         positions: f.state.positions,
                         previous: f.state.previous,
-                        connectivity: f.state.connectivity,
+                        connectivity: f.state.connectivity.into(),
                         pins: f.state.pins,
                         next_pin_id: f.state.next_pin_id,
                         overloaded: f.state.overloaded,
+                        sewing_from_s: 0.0,
                     },
                 })
                 .collect(),

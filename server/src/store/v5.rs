@@ -1,16 +1,12 @@
 //! Snapshots of format version 5, from builds before panels had outlines:
 //! the same shapes as format 6 with each fabric's spec lacking `outline`.
 //! Postcard has no field names or defaults, so they are read through this
-//! mirror; the fabrics of formats 1 to 4, which are these too, come
-//! through it as well (`Spec`, `Fabric`). Each restores as the whole
-//! rectangle it was.
+//! mirror (and format 6's, `super::v6`); the fabrics of formats 2 to 4,
+//! which are these too, come through it as well (`Spec`, `Fabric`). Each
+//! restores as the whole rectangle it was.
 
 use serde::Deserialize;
-use twill_sim::state::PinState;
-use twill_sim::{
-    Collider, Connectivity, Draft, Edge, FabricSpec, FabricState, LinkId, Material, Model, PinId,
-    Placement, Shape, SimParams, Wind,
-};
+use twill_sim::{Collider, Draft, FabricSpec, Material, Placement, Shape, SimParams, Wind};
 
 use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
 
@@ -42,64 +38,17 @@ impl From<Spec> for FabricSpec {
             draft: s.draft,
             placement: s.placement,
             outline: None,
+            garment: None,
         }
     }
 }
 
-#[derive(Deserialize)]
-struct State {
-    version: u32,
-    model: Model,
-    spec: Spec,
-    params: SimParams,
-    tick: u64,
-    time_s: f64,
-    positions: Vec<f32>,
-    previous: Vec<f32>,
-    connectivity: Connectivity,
-    pins: Vec<(PinId, PinState)>,
-    next_pin_id: PinId,
-    overloaded: Vec<(LinkId, u32)>,
-}
-
-#[derive(Deserialize)]
-pub(super) struct Fabric {
-    id: u32,
-    name: String,
-    preset: String,
-    pin_edge: Option<Edge>,
-    state: State,
-}
-
-impl From<Fabric> for FabricSnapshot {
-    fn from(f: Fabric) -> FabricSnapshot {
-        let s = f.state;
-        FabricSnapshot {
-            id: f.id,
-            name: f.name,
-            preset: f.preset,
-            pin_edge: f.pin_edge,
-            state: FabricState {
-                version: s.version,
-                model: s.model,
-                spec: s.spec.into(),
-                params: s.params,
-                tick: s.tick,
-                time_s: s.time_s,
-                positions: s.positions,
-                previous: s.previous,
-                connectivity: s.connectivity,
-                pins: s.pins,
-                next_pin_id: s.next_pin_id,
-                overloaded: s.overloaded,
-            },
-        }
-    }
-}
+/// A fabric of formats 2 to 5.
+pub(super) type Fabric = super::v6::Fabric<Spec>;
 
 /// Fabrics of formats 2 to 5.
 pub(super) fn fabrics(f: Vec<Fabric>) -> Vec<FabricSnapshot> {
-    f.into_iter().map(Into::into).collect()
+    super::v6::fabrics(f)
 }
 
 #[derive(Deserialize)]

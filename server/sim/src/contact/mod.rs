@@ -116,9 +116,30 @@ pub struct Surface {
     /// Per point, outside its panel's outline (no cell, meets nothing);
     /// empty where the fabric has no outline.
     pub absent: Vec<bool>,
+    /// Per point, the other ends of its holding stitches (`u32::MAX` for
+    /// none; a garment's first [`SEWN_PER_POINT`]); empty without seams.
+    pub sewn: Vec<[u32; SEWN_PER_POINT]>,
 }
 
+/// Stitches per point whose other ends its own contact passes by.
+pub const SEWN_PER_POINT: usize = 4;
+
 impl Surface {
+    /// Whether weave points `j` and `i` of this surface are neighbours its
+    /// own contact passes by: within [`EXCLUDE_STEPS`] of each other on the
+    /// lattice, or of a point `i` is sewn to (the seam holds them).
+    #[inline]
+    pub fn kin(&self, j: u32, i: u32) -> bool {
+        let near = |j: u32, i: u32| {
+            let (j, i, m) = (j as usize, i as usize, self.m);
+            let k = EXCLUDE_STEPS;
+            (j % m).abs_diff(i % m) <= k && (j / m).abs_diff(i / m) <= k
+        };
+        near(j, i)
+            || (self.sewn.get(i as usize))
+                .is_some_and(|to| to.iter().any(|&p| p != u32::MAX && near(j, p)))
+    }
+
     /// The surface of a fabric with weave points `points` (row-major) and
     /// links `conn`, each point having moved by `motion` in the last tick
     /// and falling by up to `fall` under gravity in the next.
@@ -154,7 +175,21 @@ impl Surface {
             grid: BoxGrid::default(),
             edge_grid: BoxGrid::default(),
             absent: Vec::new(),
+            sewn: Vec::new(),
         };
+        if conn.seam_count() > 0 {
+            surface.sewn = vec![[u32::MAX; SEWN_PER_POINT]; m * n];
+            for (k, &[a, b]) in conn.seam_ends().iter().enumerate() {
+                if conn.seam(k) {
+                    for (p, q) in [(a, b), (b, a)] {
+                        let slots = &mut surface.sewn[p as usize];
+                        if let Some(free) = slots.iter_mut().find(|x| **x == u32::MAX) {
+                            *free = q;
+                        }
+                    }
+                }
+            }
+        }
         // The fall once, on this side: of two touching, one may be held up
         // while the other falls, not both.
         let grow = contact.thickness_m + surface.fall_m;

@@ -16,8 +16,10 @@
 //! `stitches[1][0].edge`.
 
 mod fabric;
+mod garment;
 mod geometry;
 
+pub use garment::SEW_SECONDS;
 pub use geometry::{MAX_STITCH_RATIO, Outline};
 
 use serde_json::Value;

@@ -115,7 +115,7 @@ fn check_cut(points: &[(f64, f64)]) {
                 if !Connectivity::new(20, 16).contains(link) {
                     continue;
                 }
-                let ((s0, t0), (s1, t1)) = link.ends();
+                let ((s0, t0), (s1, t1)) = Connectivity::new(20, 16).ends(link);
                 let (p, q) = (
                     (s0 as f64 * l, t0 as f64 * l),
                     (s1 as f64 * l, t1 as f64 * l),

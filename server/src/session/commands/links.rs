@@ -79,6 +79,7 @@ impl Session {
             links,
             spec.warp_count,
             spec.weft_count,
+            spec.garment.as_ref().map_or(0, |g| g.stitch_count()),
             &format!("{field}.links"),
         )?;
         let changed = if tear {

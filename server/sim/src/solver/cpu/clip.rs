@@ -43,7 +43,7 @@ impl CpuSolver {
     pub(super) fn mendable(&self, links: &[LinkId]) -> CommandResult<()> {
         for &link in links {
             self.conn.check(link)?;
-            let (a, b) = link.ends();
+            let (a, b) = self.conn.ends(link);
             if self.absent(a.0, a.1) || self.absent(b.0, b.1) {
                 return Err(CommandError::Absent {
                     what: format!("link {link}"),

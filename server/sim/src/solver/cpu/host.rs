@@ -40,8 +40,9 @@ impl CpuSolver {
                             -self.spec.yarn_diameter_m
                         }
                     } else {
-                        let a = layout_point(&self.spec, self.model, s, t, group.from);
-                        let b = layout_point(
+                        let a =
+                            super::layout::local_point(&self.spec, self.model, s, t, group.from);
+                        let b = super::layout::local_point(
                             &self.spec,
                             self.model,
                             (s as isize + group.ds) as usize,
@@ -79,6 +80,9 @@ impl CpuSolver {
 
     pub(super) fn refresh_gains_around(&mut self, link: LinkId) {
         self.tethers_stale = true;
+        if link.dir == crate::connectivity::LinkDir::Seam {
+            return;
+        }
         let (s, t) = (link.s as usize, link.t as usize);
         self.refresh_gains(s.saturating_sub(2), s + 3, t.saturating_sub(2), t + 3);
     }

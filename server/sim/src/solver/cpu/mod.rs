@@ -4,25 +4,27 @@
 mod clip;
 mod contact;
 mod host;
+mod layout;
 #[cfg(feature = "gpu")]
 mod mirror;
+mod state;
 
 use std::collections::BTreeMap;
 
 use glam::Vec3;
 
 use super::coefficients::Coefficients;
-use super::lattice::{Dims, Faithful, Group, GroupKind, Lattice, StepCtx, TetherPlan};
+use super::lattice::{Dims, Faithful, Group, GroupKind, Lattice, SeamPlan, StepCtx, TetherPlan};
 use super::{Edge, Energy, Model, Particles, Pin, PinId, PinWhich, Solver, StepReport};
 use crate::connectivity::{Connectivity, LinkDir, LinkId, Tethers};
 use crate::cut::{Blade, Cut};
 use crate::draft::Draft;
 use crate::error::{CommandError, CommandResult, SpecResult};
 use crate::interlace::{class_of_code, code};
-use crate::params::{MAX_COORDINATE_M, MAX_STATE_COORDINATE_M, SimParams};
+use crate::params::{MAX_COORDINATE_M, SimParams};
 use crate::scene::{Scene, Wind};
 use crate::spec::FabricSpec;
-use crate::state::{FabricState, PinState, STATE_VERSION};
+use crate::state::{FabricState, PinState};
 
 #[cfg(feature = "gpu")]
 pub(super) use host::TickInputs;
@@ -65,6 +67,10 @@ pub struct CpuSolver {
     contact: Option<crate::Contact>,
     /// The other fabrics' surfaces, as their ticks began.
     neighbours: Vec<std::sync::Arc<crate::Surface>>,
+    /// A garment's stitches as the seam pass reads them.
+    seams: SeamPlan,
+    /// When the seams began to close, s.
+    sewing_from_s: f64,
 }
 
 /// The spring groups of a model, in the order the passes visit them.
@@ -144,24 +150,6 @@ fn faithful(coeff: &Coefficients, params: &SimParams) -> Option<Faithful> {
     })
 }
 
-/// Rest position of particle `sp` of `(s,t)` in the fabric's own frame: the
-/// pair straddles the midplane by the crimp height, the weft on top (+z)
-/// where the draft says `W = 0`.
-fn layout_point(spec: &FabricSpec, model: Model, s: usize, t: usize, sp: usize) -> Vec3 {
-    let mut z = 0.0;
-    if model == Model::Pair {
-        let half = 0.5 * spec.yarn_diameter_m;
-        let warp_up = spec.draft.get(s as i64, t as i64);
-        let weft_z = if warp_up { -half } else { half };
-        z = if sp == 0 { weft_z } else { -weft_z };
-    }
-    Vec3::new(
-        s as f32 * spec.warp_spacing_m,
-        t as f32 * spec.weft_spacing_m,
-        z,
-    )
-}
-
 impl CpuSolver {
     pub fn new(spec: FabricSpec, model: Model, params: SimParams) -> SpecResult<CpuSolver> {
         let present = spec.validate_present()?;
@@ -184,7 +172,7 @@ impl CpuSolver {
             .unwrap_or_default();
         let mut solver = CpuSolver {
             model,
-            conn: Connectivity::new(dims.m, dims.n),
+            conn: layout::connected(&spec),
             spec,
             params,
             lattice,
@@ -204,6 +192,8 @@ impl CpuSolver {
             tether_plan_generation: 0,
             contact: None,
             neighbours: Vec::new(),
+            seams: SeamPlan::default(),
+            sewing_from_s: 0.0,
         };
         solver.clip_links();
         solver.lay_out();
@@ -214,23 +204,6 @@ impl CpuSolver {
 
     fn dims(&self) -> Dims {
         self.lattice.dims
-    }
-
-    /// Particles at their rest layout, at rest.
-    pub(super) fn lay_out(&mut self) {
-        let dims = self.dims();
-        for t in 0..dims.n {
-            for s in 0..dims.m {
-                for sp in 0..dims.species {
-                    let p = self
-                        .spec
-                        .placement
-                        .world_from_fabric(layout_point(&self.spec, self.model, s, t, sp));
-                    Lattice::set_position(&mut self.lattice.pos, dims, s, t, sp, p);
-                }
-            }
-        }
-        self.lattice.prev.clone_from(&self.lattice.pos);
     }
 
     fn rebuild_inv_mass(&mut self) {
@@ -336,7 +309,7 @@ impl CpuSolver {
             (Model::Pair, LinkDir::Warp) => 1,
             _ => 0,
         };
-        let ((s0, t0), (s1, t1)) = link.ends();
+        let ((s0, t0), (s1, t1)) = self.conn.ends(link);
         (self.particle(s0, t0, sp), self.particle(s1, t1, sp))
     }
 
@@ -361,7 +334,13 @@ impl CpuSolver {
         StepCtx {
             tau: self.params.substep_s(),
             damping: self.params.damping,
-            gravity: self.params.gravity,
+            // A garment is weightless while it is sewn (from the tick its
+            // seams close on, it falls onto the body whole).
+            gravity: if self.closing(self.time_s) > 0.0 {
+                Vec3::ZERO
+            } else {
+                self.params.gravity
+            },
             strain_limit: self.params.strain_limit,
             time_s: self.time_s as f32,
             wind: scene_wind,
@@ -441,6 +420,7 @@ impl Solver for CpuSolver {
                 // sudden load (a gust on a hanging curtain).
                 self.apply_tethers(fraction);
             }
+            self.sew(ctx.time_s as f64, ctx.tau);
             let placed = inputs.placed(fraction);
             self.lattice
                 .collide(&placed, inputs.clearance, inputs.friction);
@@ -466,6 +446,7 @@ impl Solver for CpuSolver {
             }
             self.lattice.advance();
         }
+        broken.extend(self.seams_past_tear(inputs.tear));
         self.register_overloads(broken, &mut report);
         match self.finish_tick(&mut report, finite, !self.checkpoint.is_empty()) {
             TickEnd::Fine { checkpoint } => {
@@ -618,6 +599,8 @@ impl Solver for CpuSolver {
                 }
             }
         }
+        let stitches = self.stitches_cut_with(&severed);
+        severed.extend(stitches);
         for &link in &severed {
             self.conn.set(link, false);
             self.refresh_gains_around(link);
@@ -651,7 +634,7 @@ impl Solver for CpuSolver {
     }
 
     fn reset(&mut self) {
-        self.conn = Connectivity::new(self.dims().m, self.dims().n);
+        self.conn = layout::connected(&self.spec);
         self.clip_links();
         self.overloaded.clear();
         self.pins.clear();
@@ -713,86 +696,10 @@ impl Solver for CpuSolver {
     }
 
     fn save(&self) -> FabricState {
-        FabricState {
-            version: STATE_VERSION,
-            model: self.model,
-            spec: self.spec.clone(),
-            params: self.params,
-            tick: self.tick,
-            time_s: self.time_s,
-            positions: self.lattice.pos.clone(),
-            previous: self.lattice.prev.clone(),
-            connectivity: self.conn.clone(),
-            pins: self.pins.iter().map(|(&id, p)| (id, p.clone())).collect(),
-            next_pin_id: self.next_pin_id,
-            overloaded: self.overloaded.iter().map(|(&l, &n)| (l, n)).collect(),
-        }
+        self.save_state()
     }
 
     fn load(&mut self, state: &FabricState) -> CommandResult<()> {
-        if state.version != STATE_VERSION {
-            return Err(CommandError::StateMismatch(format!(
-                "version {} (this build reads {STATE_VERSION})",
-                state.version
-            )));
-        }
-        let mut fresh = CpuSolver::new(state.spec.clone(), state.model, state.params)?;
-        let dims = fresh.dims();
-        if state.positions.len() != dims.len() || state.previous.len() != dims.len() {
-            return Err(CommandError::StateMismatch(
-                "position buffers do not match the spec's size".into(),
-            ));
-        }
-        // Positions the tick can step: a coordinate that is not a number,
-        // or so far out that the tick overflows, would roll every tick
-        // back, a frozen fabric.
-        let steppable = |v: &f32| v.is_finite() && v.abs() < MAX_STATE_COORDINATE_M;
-        let bad = |buf: &[f32]| buf.iter().position(|v| !steppable(v));
-        if let Some(i) = bad(&state.positions).or(bad(&state.previous)) {
-            return Err(CommandError::OutOfRange {
-                field: "state.positions",
-                message: format!(
-                    "component {i} is {} (previous {}): every coordinate must be finite and within ±{MAX_STATE_COORDINATE_M} m",
-                    state.positions[i], state.previous[i]
-                ),
-            });
-        }
-        if !state.time_s.is_finite() || state.time_s < 0.0 {
-            return Err(CommandError::OutOfRange {
-                field: "state.time_s",
-                message: format!("{} is not a time", state.time_s),
-            });
-        }
-        if state.connectivity.size() != (dims.m, dims.n) {
-            return Err(CommandError::StateMismatch(
-                "connectivity does not match the spec's size".into(),
-            ));
-        }
-        for (id, pin) in &state.pins {
-            fresh.point_in_range(pin.pin.s, pin.pin.t)?;
-            if pin.offsets.iter().any(|&(sp, _)| sp >= dims.species) || *id >= state.next_pin_id {
-                return Err(CommandError::StateMismatch(format!(
-                    "pin {id} does not fit"
-                )));
-            }
-        }
-        fresh.lattice.pos.clone_from(&state.positions);
-        fresh.lattice.prev.clone_from(&state.previous);
-        fresh.conn = state.connectivity.clone();
-        fresh.pins = state.pins.iter().cloned().collect();
-        fresh.next_pin_id = state.next_pin_id;
-        for &(link, _) in &state.overloaded {
-            fresh.conn.check(link)?;
-        }
-        fresh.overloaded = state.overloaded.iter().copied().collect();
-        fresh.tick = state.tick;
-        fresh.time_s = state.time_s;
-        fresh.refresh_gains(0, dims.m, 0, dims.n);
-        fresh.rebuild_inv_mass();
-        // Contact is this solver's setting, not the state's.
-        fresh.contact = self.contact;
-        fresh.neighbours = std::mem::take(&mut self.neighbours);
-        *self = fresh;
-        Ok(())
+        self.load_state(state)
     }
 }

@@ -57,6 +57,12 @@ impl GpuSolver {
         params: SimParams,
     ) -> SpecResult<GpuSolver> {
         refuse_faithful(&params).map_err(|e| SpecError::field("params.method", e))?;
+        if spec.garment.is_some() {
+            return Err(SpecError::field(
+                "garment",
+                "garments run on the CPU backend: the WGSL solver has no seam pass yet",
+            ));
+        }
         let host = CpuSolver::new(spec, model, params)?;
         let dims = host.lattice().dims;
         let (m, n, species) = (dims.m, dims.n, dims.species);

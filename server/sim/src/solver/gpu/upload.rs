@@ -143,6 +143,9 @@ impl GpuSolver {
                 GroupKind::Bend(LinkDir::Warp) => 3.0,
                 GroupKind::Shear => 4.0,
                 GroupKind::Interlace => 5.0,
+                GroupKind::Stretch(LinkDir::Seam) | GroupKind::Bend(LinkDir::Seam) => {
+                    unreachable!("no spring group runs along a seam")
+                }
             };
             geom[i] = [g.from as i32, g.to as i32, g.ds as i32, g.dt as i32];
             coeff[i] = [

@@ -9,7 +9,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::*;
-use crate::contact::{EXCLUDE_STEPS, Surface, closest_on_segments, project};
+use crate::contact::{Surface, closest_on_segments, project};
 
 /// Weights below this (outside the triangle by a sliver) still count, so
 /// that a point over the seam of two cells is held by both.
@@ -304,7 +304,6 @@ impl View<'_> {
 /// onto (at the tick's start or where both are foreseen at its end) and
 /// may come within the thickness of, or cross, in the tick.
 fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
-    let m = own.m;
     (0..own.points.len())
         .into_par_iter()
         .with_min_len(256)
@@ -320,7 +319,7 @@ fn point_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
                 let (lo, hi) = own.swept(&this, thickness - surf.contact.thickness_m);
                 surf.grid.overlapping(lo, hi, |k| {
                     let v = surf.triangles[k as usize];
-                    if surface == 0 && v.iter().any(|&j| near_on_lattice(j, i as u32, m)) {
+                    if surface == 0 && v.iter().any(|&j| own.kin(j, i as u32)) {
                         return;
                     }
                     let start = v.map(|j| surf.points[j as usize]);
@@ -362,7 +361,6 @@ fn near(sd0: f32, sd1: f32, margin: f32) -> bool {
 /// may come within the thickness, or cross, in the tick (an edge of its
 /// own fabric against those after it only, each pair once).
 fn edge_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
-    let m = own.m;
     (0..own.edges.len())
         .into_par_iter()
         .with_min_len(256)
@@ -379,10 +377,7 @@ fn edge_pairs(own: &Surface, surfaces: &[(u32, &Surface)]) -> Vec<Pair> {
                 let first = if surface == 0 { e as u32 + 1 } else { 0 };
                 surf.edge_grid.overlapping_after(lo, hi, first, |k| {
                     let b = surf.edges[k as usize];
-                    let close = |b: [u32; 2]| {
-                        b.iter()
-                            .any(|&j| a.iter().any(|&i| near_on_lattice(j, i, m)))
-                    };
+                    let close = |b: [u32; 2]| b.iter().any(|&j| a.iter().any(|&i| own.kin(j, i)));
                     if surface == 0 && close(b) {
                         return;
                     }
@@ -418,13 +413,4 @@ fn apart(a: [Vec3; 2], b: [Vec3; 2]) -> Option<(Vec3, f32, bool)> {
     let n = (a[1] - a[0]).cross(b[1] - b[0]).try_normalize()?;
     let sd = (a[0].lerp(a[1], s) - b[0].lerp(b[1], t)).dot(n);
     Some((n, sd, s > 0.0 && s < 1.0 && t > 0.0 && t < 1.0))
-}
-
-/// Whether weave points `j` and `i` (row-major, `m` a row) lie within
-/// [`EXCLUDE_STEPS`] of each other in both directions.
-#[inline]
-fn near_on_lattice(j: u32, i: u32, m: usize) -> bool {
-    let (j, i) = (j as usize, i as usize);
-    let k = EXCLUDE_STEPS;
-    (j % m).abs_diff(i % m) <= k && (j / m).abs_diff(i / m) <= k
 }

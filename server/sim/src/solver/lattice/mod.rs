@@ -35,6 +35,7 @@ mod integrate;
 mod interlace;
 mod measure;
 mod mids;
+mod seams;
 mod simd;
 mod strain;
 #[cfg(test)]
@@ -60,6 +61,7 @@ use wind::*;
 pub(crate) use contact::ContactPlan;
 pub(crate) use faithful::Faithful;
 use faithful::FaithfulScratch;
+pub(crate) use seams::SeamPlan;
 pub(crate) use tethers::TetherPlan;
 pub(crate) use wind::WIND_GRID;
 
@@ -152,6 +154,8 @@ impl Group {
                 conn.cell_intact(cs, t)
             }
             GroupKind::Interlace => true,
+            // Stitches are their own pass (`seams.rs`), no spring group.
+            GroupKind::Stretch(LinkDir::Seam) | GroupKind::Bend(LinkDir::Seam) => false,
         }
     }
 }
