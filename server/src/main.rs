@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{bake, bench, body, demo, export, lab, pattern, render, wif};
+use cli::{bake, bench, body, demo, drape, export, lab, pattern, render, wif};
 
 #[derive(Parser)]
 #[command(
@@ -43,6 +43,9 @@ enum Command {
     /// Read a sewing pattern (GarmentCode JSON) as the server would: its
     /// panels, their areas and placements, its stitches.
     Pattern(pattern::PatternArgs),
+    /// Sew a sewing pattern (GarmentCode JSON) onto a body and settle it
+    /// offline: the fit figures, and the draped garment as `.glb`.
+    Drape(drape::DrapeArgs),
     /// Read a WIF file as the server would: its drawdown, how its picks
     /// are driven, and each liberty it takes with the format.
     Wif(wif::WifArgs),
@@ -66,6 +69,7 @@ fn main() -> Result<()> {
         Command::Bake(args) => bake::run(args),
         Command::Wif(args) => wif::run(args),
         Command::Pattern(args) => pattern::run(args),
+        Command::Drape(args) => drape::run(args),
         Command::Body(args) => body::run(args),
     }
 }

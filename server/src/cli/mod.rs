@@ -6,6 +6,7 @@
 //!   `bench_contact.rs` its contact rows (`--contact`);
 //! - `body.rs`: `twill body`, a body file read and built as a collider;
 //! - `demo.rs`: `twill demo`, the demo fabric stepped headless;
+//! - `drape.rs`: `twill drape`, a sewing pattern sewn onto a body offline;
 //! - `export.rs`: `twill export`, a fabric or scenario to `.glb` / `.obj`;
 //! - `lab.rs`: `twill lab`, the fabric lab's standard tests per preset;
 //!   `lab_plot.rs` draws its results (`--plot`);
@@ -18,6 +19,7 @@ pub mod bench;
 pub mod bench_contact;
 pub mod body;
 pub mod demo;
+pub mod drape;
 pub mod export;
 pub mod lab;
 pub mod lab_plot;

@@ -127,7 +127,11 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let wall = t0.elapsed().as_secs_f32();
     let points = midpoints(&solver);
     let worn = present(&points);
-    let gap = solver.seam_gaps().into_iter().fold(0.0, f32::max);
+    let gaps = solver.seam_gaps();
+    let gap = gaps.iter().cloned().fold(0.0, f32::max);
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f32::total_cmp);
+    let median = sorted[sorted.len() / 2];
     let mesh = body.mesh();
     let deepest = trimesh_deepest(&mesh.positions, &mesh.triangles, &worn);
     // Where it should rest: lowered until its girth (both panels' widths,
@@ -230,10 +234,11 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
         .filter(|p| body.exact_distance(**p).0 < 0.01)
         .count();
     eprintln!(
-        "skirt: {} weave points, {} stitches; 5 s in {wall:.1} s wall; seam gap max {:.2} mm; deepest {:.2} mm (trimesh); centroid {resting:.3} (placed {placed:.3}, expected {expected:.3}: lowered {:.1} cm to meet the body); {crossings} front–back crossings; warp {:.2}° and {:.2}° off grain; {near_body} points within 1 cm of the body; KE {:.1e} J",
+        "skirt: {} weave points, {} stitches; 5 s in {wall:.1} s wall; seam gap max {:.2} mm (median {:.3}); deepest {:.2} mm (trimesh); centroid {resting:.3} (placed {placed:.3}, expected {expected:.3}: lowered {:.1} cm to meet the body); {crossings} front–back crossings; warp {:.2}° and {:.2}° off grain; {near_body} points within 1 cm of the body; KE {:.1e} J",
         worn.len(),
         garment.stitch_count(),
         1e3 * gap,
+        1e3 * median,
         1e3 * deepest,
         100.0 * drop,
         grain[0],
@@ -255,4 +260,254 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
         "warp off grain: {grain:?}°"
     );
     assert!(near_body > 200, "{near_body} points rest on the body");
+}
+
+/// Two 10 cm squares side by side in the x–y plane, `gap` cm apart, the
+/// left's right edge sewn to the right's left edge (`right_wrong`: start
+/// to start).
+fn two_squares(gap: f64, right_wrong: bool) -> Pattern {
+    let square = |x: f64| {
+        serde_json::json!({
+            "vertices": [[0, 0], [10, 0], [10, 10], [0, 10]],
+            "edges": [{"endpoints": [0, 1]}, {"endpoints": [1, 2]}, {"endpoints": [2, 3]}, {"endpoints": [3, 0]}],
+            "translation": [x, 100, 0],
+            "rotation": [0, 0, 0]
+        })
+    };
+    let mut stitch =
+        serde_json::json!([{"panel": "left", "edge": 1}, {"panel": "right", "edge": 3}]);
+    if right_wrong {
+        stitch.as_array_mut().unwrap().push("right_wrong".into());
+    }
+    let text = serde_json::json!({
+        "pattern": {
+            "panels": {"left": square(0.0), "right": square(10.0 + gap)},
+            "panel_order": ["left", "right"],
+            "stitches": [stitch]
+        },
+        "properties": {"units_in_meter": 100}
+    });
+    parse_pattern(&text.to_string()).unwrap()
+}
+
+fn squares_solver(gap: f64, right_wrong: bool) -> CpuSolver {
+    let spec = two_squares(gap, right_wrong)
+        .garment(&preset("cotton-plain").unwrap(), 0.01)
+        .unwrap();
+    CpuSolver::new(spec, Model::Pair, SimParams::faithful()).unwrap()
+}
+
+/// Where each stitch's two points start, by number.
+fn stitch_ends(solver: &CpuSolver) -> Vec<[Vec3; 2]> {
+    let points = midpoints(solver);
+    (solver.connectivity().seam_ends().iter())
+        .map(|st| st.map(|i| points[i as usize]))
+        .collect()
+}
+
+#[test]
+fn a_seam_pairs_its_edges_by_arc_length_in_either_direction_and_closes() {
+    // 10 cm edges at 1 cm: a stitch per weave point along them, 11.
+    for right_wrong in [false, true] {
+        let mut solver = squares_solver(4.0, right_wrong);
+        let ends = stitch_ends(&solver);
+        assert_eq!(ends.len(), 11, "right_wrong {right_wrong}");
+        for (k, [a, b]) in ends.iter().enumerate() {
+            // Each end on its own edge: x = 0.10 m and x = 0.14 m.
+            assert!(
+                (a.x - 0.10).abs() < 1e-3 && (b.x - 0.14).abs() < 1e-3,
+                "{a} {b}"
+            );
+            // By arc length: the default meets the end of the left's edge
+            // (its top) with the start of the right's (its top, the edge
+            // runs down); `right_wrong` meets start with start.
+            let up = 1.0 + 0.01 * k as f32;
+            let down = 1.1 - 0.01 * k as f32;
+            let (ya, yb) = (up, if right_wrong { down } else { up });
+            assert!(
+                (a.y - ya).abs() < 1e-4 && (b.y - yb).abs() < 1e-4,
+                "stitch {k}: {a} {b}"
+            );
+        }
+        // Weightless while sewing, closed by the sewing time's end.
+        let sew = (two_squares(4.0, right_wrong).garment(&preset("cotton-plain").unwrap(), 0.01))
+            .unwrap()
+            .garment
+            .unwrap()
+            .sew_seconds;
+        let ticks = (sew * SimParams::faithful().rate_hz).ceil() as usize;
+        let scene = Scene::default();
+        let before = midpoints(&solver);
+        for _ in 0..ticks {
+            assert!(!solver.tick(&scene).restored);
+        }
+        let after = midpoints(&solver);
+        let sag = (before.iter().zip(&after))
+            .map(|(a, b)| (a.y - b.y).abs())
+            .fold(0.0f32, f32::max);
+        for _ in 0..6 {
+            assert!(!solver.tick(&scene).restored);
+        }
+        let gap = solver.seam_gaps().into_iter().fold(0.0, f32::max);
+        if right_wrong {
+            // Twisted: the right square turns over to meet the left.
+            assert!(gap < 5e-3, "twisted seam still {gap} m open");
+        } else {
+            assert!(gap < 1e-4, "seam still {gap} m open");
+            assert!(sag < 1e-3, "fell {sag} m while sewn");
+        }
+    }
+}
+
+#[test]
+fn stitches_tear_cut_mend_and_restore_as_links() {
+    let scene = Scene::default();
+    let mut solver = squares_solver(2.0, false);
+    let seams = solver.connectivity().seam_count();
+    // Half sewn, saved, and run on beside its restored copy: the same bits.
+    for _ in 0..30 {
+        solver.tick(&scene);
+    }
+    let state = solver.save();
+    assert!(state.sewing_from_s == 0.0 && state.time_s > 0.4);
+    let mut copy = squares_solver(2.0, false);
+    copy.load(&state).unwrap();
+    for _ in 0..60 {
+        solver.tick(&scene);
+        copy.tick(&scene);
+    }
+    assert_eq!(
+        solver.save(),
+        copy.save(),
+        "restored mid-sewing, it ran apart"
+    );
+    // Torn by number, the panels part under gravity at the seam.
+    let all: Vec<LinkId> = (0..seams).map(LinkId::seam).collect();
+    assert_eq!(solver.tear_links(&all).unwrap().len(), seams);
+    assert_eq!(
+        solver.connectivity().broken().len(),
+        all.len() + {
+            let mut fresh = squares_solver(2.0, false);
+            fresh.tear_links(&[]).unwrap();
+            fresh.connectivity().broken().len()
+        }
+    );
+    let pin = |solver: &mut CpuSolver| {
+        // The left square held by its top row.
+        let m = solver.spec().warp_count;
+        for s in 0..m {
+            let left = solver.spec().garment.as_ref().unwrap().panel_of(s).name == "left";
+            if left && !solver.absent_points()[10 * m + s] {
+                solver.pin(Pin::at(s, 10)).unwrap();
+            }
+        }
+    };
+    pin(&mut solver);
+    for _ in 0..30 {
+        solver.tick(&scene);
+    }
+    let open = solver.seam_gaps().into_iter().fold(0.0, f32::max);
+    assert!(open > 0.03, "torn, the right square hung on: {open} m");
+    // Mended, they hold again; a cut across the seam cuts its stitches.
+    assert_eq!(solver.mend_links(&all).unwrap().len(), seams);
+    let cut = Cut {
+        points: vec![Vec3::new(0.05, 1.055, 0.0), Vec3::new(0.17, 1.055, 0.0)],
+        direction: Some(Vec3::Z),
+        max_work: None,
+    };
+    let mut fresh = squares_solver(2.0, false);
+    // Sewn, not yet fallen (weightless until the tick after).
+    for _ in 0..60 {
+        fresh.tick(&scene);
+    }
+    let severed = fresh.cut(&cut).unwrap();
+    let stitches: Vec<&LinkId> = severed.iter().filter(|l| l.dir == LinkDir::Seam).collect();
+    assert!(
+        !stitches.is_empty() && stitches.len() <= 2,
+        "a cut across the seam cut {} stitches",
+        stitches.len()
+    );
+    assert!(severed.iter().any(|l| l.dir != LinkDir::Seam));
+}
+
+#[test]
+fn bad_garments_are_refused_naming_the_field() {
+    let spec = two_squares(4.0, false)
+        .garment(&preset("cotton-plain").unwrap(), 0.01)
+        .unwrap();
+    let refused = |edit: &dyn Fn(&mut Garment)| {
+        let mut bad = spec.clone();
+        edit(bad.garment.as_mut().unwrap());
+        CpuSolver::new(bad, Model::Pair, SimParams::faithful())
+            .err()
+            .expect("refused")
+            .field
+    };
+    let m = spec.warp_count as u32;
+    // Column 11 and 12 lie between the squares: no weave point there.
+    assert_eq!(
+        refused(&|g| g.seams[0].stitches[0] = [0, 11]),
+        "garment.seams.left.edges[1]–right.edges[3].stitches[0]"
+    );
+    assert_eq!(
+        refused(&|g| g.seams[0].stitches[0] = [0, m * 99]),
+        "garment.seams.left.edges[1]–right.edges[3].stitches[0]"
+    );
+    assert_eq!(
+        refused(&|g| g.panels[1].first_column = 5),
+        "garment.panels.right.columns"
+    );
+    assert_eq!(
+        refused(&|g| g.panels[0].outline[1][0] = f32::NAN),
+        "garment.panels.left.outline"
+    );
+    assert_eq!(refused(&|g| g.sew_seconds = -1.0), "garment.sew_seconds");
+    assert_eq!(
+        refused(&|g| g.seam_stiffness_n_per_m = 0.0),
+        "garment.seam_stiffness_n_per_m"
+    );
+    let mut both = spec.clone();
+    both.outline = Some(vec![[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]]);
+    assert_eq!(both.validate().unwrap_err().field, "outline");
+}
+
+#[test]
+fn a_seam_pulled_apart_tears_at_its_stitches() {
+    let scene = Scene::default();
+    let mut solver = squares_solver(2.0, false);
+    for _ in 0..60 {
+        solver.tick(&scene);
+    }
+    let m = solver.spec().warp_count;
+    let g = solver.spec().garment.clone().unwrap();
+    let absent = solver.absent_points().to_vec();
+    let mut pulled = Vec::new();
+    for t in 0..solver.spec().weft_count {
+        for s in 0..m {
+            let edge = s == 0 || s + 1 == m;
+            if edge && !absent[t * m + s] {
+                let id = solver.pin(Pin::at(s, t)).unwrap();
+                if g.panel_of(s).name == "right" {
+                    pulled.push((
+                        id,
+                        solver.pins().iter().find(|p| p.0 == id).unwrap().1.target,
+                    ));
+                }
+            }
+        }
+    }
+    let mut torn = Vec::new();
+    for k in 1..=60 {
+        for (id, at) in &pulled {
+            let at = at.unwrap() + Vec3::X * (0.002 * k as f32);
+            solver.move_pin(*id, at).unwrap();
+        }
+        torn.extend(solver.tick(&scene).torn);
+    }
+    let stitches = torn.iter().filter(|l| l.dir == LinkDir::Seam).count();
+    eprintln!(
+        "pulled 12 cm apart: {stitches} stitches and {} links tore",
+        torn.len() - stitches
+    );
+    assert_eq!(stitches, g.stitch_count(), "every stitch tears: {torn:?}");
 }

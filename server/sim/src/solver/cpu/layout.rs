@@ -9,6 +9,11 @@ use crate::solver::Model;
 use crate::solver::lattice::{Lattice, SeamPlan};
 use crate::spec::FabricSpec;
 
+/// A seam's strength over its fabric's (a plain seam in a woven fabric
+/// holds less than the cloth beside it, which is why seams part first):
+/// a chosen figure, not a measured one.
+pub const SEAM_EFFICIENCY: f32 = 0.8;
+
 /// Rest position of particle `sp` of `(s,t)` in the fabric's own frame: the
 /// pair straddles the midplane by the crimp height, the weft on top (+z)
 /// where the draft says `W = 0`. Rest lengths are measured here: a
@@ -106,11 +111,13 @@ impl CpuSolver {
         self.lattice.sew(&self.seams, &holds, closing, alpha);
     }
 
-    /// Sewn stitches open wider than a link of the fabric stretches before
-    /// it tears (its spacing times the lower tear strain), by number: they
-    /// tear as links do, after a short hold.
+    /// Sewn stitches open wider than [`SEAM_EFFICIENCY`] of what a link of
+    /// the fabric stretches before it tears (its spacing times the lower
+    /// tear strain), by number: they tear as links do, after a short hold.
     pub(super) fn seams_past_tear(&self, tear: [f32; 2]) -> Vec<LinkId> {
-        let limit = tear[0].min(tear[1]) * self.spec.warp_spacing_m.min(self.spec.weft_spacing_m);
+        let limit = SEAM_EFFICIENCY
+            * tear[0].min(tear[1])
+            * self.spec.warp_spacing_m.min(self.spec.weft_spacing_m);
         if self.seams.ends.is_empty() || !limit.is_finite() || self.closing(self.time_s) > 0.0 {
             return Vec::new();
         }

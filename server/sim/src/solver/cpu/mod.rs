@@ -408,6 +408,10 @@ impl Solver for CpuSolver {
 
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
+            // Seams before the fabric's own projections, so what the fabric
+            // cannot give shows as a stitch opening (and tears it), not as a
+            // link beside it stretched past its strength.
+            self.sew(ctx.time_s as f64, ctx.tau);
             self.lattice.project_faithful(ctx.tau, ctx.gravity);
             if self.params.strain_limit.is_finite() {
                 self.lattice.limit_strain(
@@ -420,7 +424,6 @@ impl Solver for CpuSolver {
                 // sudden load (a gust on a hanging curtain).
                 self.apply_tethers(fraction);
             }
-            self.sew(ctx.time_s as f64, ctx.tau);
             let placed = inputs.placed(fraction);
             self.lattice
                 .collide(&placed, inputs.clearance, inputs.friction);
