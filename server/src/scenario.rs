@@ -78,6 +78,9 @@ pub struct Timed {
     /// Simulated time it is applied at, s (before that tick is stepped).
     pub at_s: f64,
     pub message: pb::ClientMessage,
+    /// A `create_garment`'s `pattern_file` (relative to the scenario file),
+    /// read into its `pattern_json` when the scenario loads.
+    pub pattern_file: Option<PathBuf>,
 }
 
 /// By hand rather than `#[serde(flatten)]`: a flattened struct silently
@@ -92,9 +95,26 @@ impl<'de> Deserialize<'de> for Timed {
                 .as_f64()
                 .ok_or_else(|| D::Error::custom(format!("at_s = {v}: expected seconds")))?,
         };
+        let pattern_file = match map
+            .get_mut("create_garment")
+            .and_then(|g| g.as_object_mut())
+            .and_then(|g| g.remove("pattern_file"))
+        {
+            None => None,
+            Some(serde_json::Value::String(p)) => Some(PathBuf::from(p)),
+            Some(v) => {
+                return Err(D::Error::custom(format!(
+                    "create_garment.pattern_file = {v}: expected a path"
+                )));
+            }
+        };
         let message = pb::ClientMessage::deserialize(serde_json::Value::Object(map))
             .map_err(D::Error::custom)?;
-        Ok(Timed { at_s, message })
+        Ok(Timed {
+            at_s,
+            message,
+            pattern_file,
+        })
     }
 }
 
@@ -114,6 +134,16 @@ impl Scenario {
         };
         let mut scenario = scenario;
         scenario.base = path.parent().map(Path::to_owned).unwrap_or_default();
+        for (i, c) in scenario.commands.iter_mut().enumerate() {
+            if let (Some(file), Some(pb::client_message::Command::CreateGarment(g))) =
+                (&c.pattern_file, &mut c.message.command)
+            {
+                let at = scenario.base.join(file);
+                g.pattern_json = std::fs::read_to_string(&at).with_context(|| {
+                    format!("command[{i}]: create_garment.pattern_file {}", at.display())
+                })?;
+            }
+        }
         scenario
             .validate()
             .with_context(|| format!("in {}", path.display()))?;

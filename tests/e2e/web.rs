@@ -259,6 +259,7 @@ async fn a_panel_is_drawn_cut_to_its_outline() -> Result<()> {
         how: Some(pb::tear::How::Links(pb::Links {
             weft: vec![weft(5, 5)],
             warp: vec![],
+            seam: vec![],
         })),
     }))
     .await?;

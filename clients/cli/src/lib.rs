@@ -29,6 +29,8 @@ pub struct FabricView {
     pub info: pb::FabricInfo,
     pub torn_weft: BTreeSet<u32>,
     pub torn_warp: BTreeSet<u32>,
+    /// A garment's torn stitches (seam links).
+    pub torn_seam: BTreeSet<u32>,
     /// Positions of the last decoded frame (weft particles, then warp).
     pub positions: Vec<[f32; 3]>,
     pub last_frame: Option<pb::Frame>,
@@ -44,6 +46,7 @@ impl FabricView {
         if let Some(t) = v.info.torn.take() {
             v.torn_weft = t.weft.into_iter().collect();
             v.torn_warp = t.warp.into_iter().collect();
+            v.torn_seam = t.seam.into_iter().collect();
         }
         v
     }
@@ -367,18 +370,23 @@ impl Client {
                     if l.reset {
                         v.torn_weft.clear();
                         v.torn_warp.clear();
+                        v.torn_seam.clear();
                     }
                     if let Some(t) = &l.torn {
                         v.torn_weft.extend(&t.weft);
                         v.torn_warp.extend(&t.warp);
+                        v.torn_seam.extend(&t.seam);
                     }
                     if let Some(m) = &l.mended {
-                        m.weft.iter().for_each(|i| {
-                            v.torn_weft.remove(i);
-                        });
-                        m.warp.iter().for_each(|i| {
-                            v.torn_warp.remove(i);
-                        });
+                        for (set, ids) in [
+                            (&mut v.torn_weft, &m.weft),
+                            (&mut v.torn_warp, &m.warp),
+                            (&mut v.torn_seam, &m.seam),
+                        ] {
+                            ids.iter().for_each(|i| {
+                                set.remove(i);
+                            });
+                        }
                     }
                 }
             }

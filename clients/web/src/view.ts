@@ -7,7 +7,7 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
-import type { ColliderState, Draft } from "./net";
+import type { ColliderState, Draft, FabricInfo } from "./net";
 import { FabricState, GeometryState } from "./net";
 
 /** panel / yarn: drawn here from particles; server: tessellated by the server by LOD. */
@@ -102,6 +102,27 @@ export function absentPoints(outline: number[], m: number, n: number, ls: number
   return out;
 }
 
+/**
+ * A garment's absent weave points (`FabricInfo.garment`): each panel's outline
+ * over its own columns by the rule of `absentPoints`, the columns between
+ * panels absent; null for a fabric that is not a garment.
+ */
+export function garmentAbsent(info: FabricInfo): Uint8Array | null {
+  const g = info.garment;
+  if (!g) return null;
+  const { warpCount: m, weftCount: n, warpSpacingM: ls, weftSpacingM: lt } = info;
+  const out = new Uint8Array(m * n).fill(1);
+  for (const p of g.panels) {
+    const own = absentPoints(p.outline, p.columns, n, ls, lt);
+    for (let t = 0; t < n; t++) {
+      for (let s = 0; s < p.columns; s++) {
+        out[t * m + p.firstColumn + s] = own ? own[t * p.columns + s] : 0;
+      }
+    }
+  }
+  return out;
+}
+
 class FabricDrawing {
   readonly group = new THREE.Group();
   readonly mesh: THREE.Mesh;
@@ -117,7 +138,8 @@ class FabricDrawing {
     const { warpCount: m, weftCount: n } = fabric.info;
     this.m = m;
     this.n = n;
-    this.absent = absentPoints(fabric.info.outline, m, n, fabric.info.warpSpacingM, fabric.info.weftSpacingM);
+    this.absent =
+      garmentAbsent(fabric.info) ?? absentPoints(fabric.info.outline, m, n, fabric.info.warpSpacingM, fabric.info.weftSpacingM);
     const mid = new THREE.BufferGeometry();
     mid.setAttribute("position", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));
     mid.setAttribute("color", new THREE.BufferAttribute(new Float32Array(3 * m * n), 3));

@@ -20,6 +20,7 @@ mod convert;
 mod error;
 mod fabric;
 mod fields;
+mod garment;
 mod pose;
 mod scene;
 #[cfg(test)]
@@ -41,6 +42,7 @@ pub use convert::{
 };
 pub use error::{ApiError, ApiResult};
 pub use fabric::{draft_from_proto, weave, weave_read};
+pub use garment::{GARMENT_SPACING_M, garment_info};
 pub use pose::{MAX_POSE_VERTICES, PoseSpec, encode_vertices, vertex_bytes};
 pub use scene::{collider, collider_spec, wind};
 pub use validate::{MAX_VERTEX_BUDGET, validate};

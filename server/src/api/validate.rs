@@ -64,7 +64,7 @@ pub(super) fn geometry_sub(g: Option<&pb::GeometryOptions>) -> ApiResult<Geometr
 
 pub(super) fn links(l: Option<&pb::Links>, field: &str) -> ApiResult<LinkIndices> {
     let l = l.ok_or_else(|| ApiError::missing(field))?;
-    if l.weft.is_empty() && l.warp.is_empty() {
+    if l.weft.is_empty() && l.warp.is_empty() && l.seam.is_empty() {
         return Err(ApiError::missing(format!("{field}.weft")));
     }
     const MAX: usize = 1 << 22;
@@ -309,6 +309,7 @@ pub fn validate(msg: &pb::ClientMessage) -> ApiResult<Command> {
             contact: super::contact(c.contact.as_ref(), "set_contact.contact")?,
         },
         Pb::PoseBody(c) => super::pose::pose_body(c)?,
+        Pb::CreateGarment(c) => Command::CreateFabric(Box::new(super::garment::create_garment(c)?)),
     })
 }
 

@@ -38,6 +38,9 @@ pub struct DrapeArgs {
     /// Simulated seconds (sewing included).
     #[arg(long, default_value_t = 5.0)]
     pub seconds: f32,
+    /// The solver: `faithful` (real stiffness) or `capped`.
+    #[arg(long, default_value = "faithful")]
+    pub method: String,
     /// Solver threads (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -98,7 +101,11 @@ pub fn run(args: DrapeArgs) -> Result<()> {
             Body::new("body", mesh, DEFAULT_CELL_M)?
         }
     });
-    let params = SimParams::faithful();
+    let params = match args.method.as_str() {
+        "faithful" => SimParams::faithful(),
+        "capped" => SimParams::default(),
+        other => bail!("--method: {other:?} is not faithful or capped"),
+    };
     let mut solver = CpuSolver::new(spec.clone(), Model::Pair, params)?;
     solver.set_contact(Some(Contact::for_fabric(
         spec.yarn_diameter_m,

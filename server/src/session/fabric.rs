@@ -90,6 +90,7 @@ impl SessionFabric {
             )),
             contact: api::contact_to_proto(self.solver.contact()),
             outline: (spec.outline.iter().flatten()).flat_map(|p| *p).collect(),
+            garment: crate::api::garment_info(spec),
         }
     }
 

@@ -287,6 +287,7 @@ mod tests {
                 how: Some(pb::tear::How::Links(pb::Links {
                     weft: vec![5, 6, 7],
                     warp: vec![],
+                    seam: vec![],
                 })),
             }),
         );

@@ -140,6 +140,7 @@ async fn bad_fields_are_refused_by_name(c: &mut Client, demo: u32) -> Result<()>
             how: Some(pb::tear::How::Links(pb::Links {
                 weft: vec![15 * 16],
                 warp: vec![],
+                seam: vec![],
             })),
         }),
     )

@@ -226,6 +226,7 @@ async fn cut_and_reset(config: twill_server::config::Config) -> Result<()> {
                 how: Some(pb::tear::How::Links(pb::Links {
                     weft: vec![0, 1],
                     warp: vec![],
+                    seam: vec![],
                 })),
             }))
             .await?;
@@ -236,6 +237,7 @@ async fn cut_and_reset(config: twill_server::config::Config) -> Result<()> {
                 links: Some(pb::Links {
                     weft: vec![1],
                     warp: vec![],
+                    seam: vec![],
                 }),
             }))
             .await?;

@@ -62,7 +62,11 @@ fn links() -> impl Strategy<Value = Option<pb::Links>> {
             prop::collection::vec(index(), 0..8),
             prop::collection::vec(index(), 0..8),
         )
-            .prop_map(|(weft, warp)| pb::Links { weft, warp }),
+            .prop_map(|(weft, warp)| pb::Links {
+                weft,
+                warp,
+                seam: vec![],
+            }),
     )
 }
 

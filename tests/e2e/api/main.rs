@@ -1,12 +1,13 @@
 //! The API end to end: the real server on 127.0.0.1:0, real WebSocket
 //! clients, every command's ack and effect, events, late join, roles, the
 //! handshake, and bad input. One test binary; a file per concern:
-//! `fabrics.rs`, `panels.rs`, `scene.rs`, `clients.rs`, `bad_input.rs`, `streams.rs`, `fuzz.rs`.
+//! `fabrics.rs`, `panels.rs`, `garments.rs`, `scene.rs`, `clients.rs`, `bad_input.rs`, `streams.rs`, `fuzz.rs`.
 
 mod bad_input;
 mod clients;
 mod fabrics;
 mod fuzz;
+mod garments;
 mod panels;
 mod scene;
 mod streams;

@@ -93,6 +93,7 @@ async fn a_panel_cut_to_an_outline_keeps_only_what_is_inside() -> Result<()> {
                 links: Some(pb::Links {
                     weft: vec![weft(0, M - 1)],
                     warp: vec![],
+                    seam: vec![],
                 }),
             }),
         )

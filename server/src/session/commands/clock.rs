@@ -41,7 +41,12 @@ impl Session {
         };
         params.validate()?;
         for f in self.fabrics.values_mut() {
-            f.solver.set_params(params)?;
+            // A garment keeps its own solver settings (`create_fabric`).
+            let own = SimParams {
+                rate_hz,
+                ..*f.solver.params()
+            };
+            f.solver.set_params(own)?;
         }
         self.params = params;
         Ok(None)

@@ -1,6 +1,7 @@
 //! Creating, removing and resetting fabrics.
 
 use twill_proto::v1 as pb;
+use twill_sim::SimParams;
 
 use super::{Applied, outcome};
 use crate::api::{ApiError, CreateCmd};
@@ -47,13 +48,24 @@ impl Session {
             )
         })?;
         // A refusal from here drops the budget, which gives it back.
+        // A garment holds its seams against the fabric's real stiffness: on
+        // the capped solver the soft cloth beside a stitch tears instead.
+        let params = if c.spec.garment.is_some() {
+            SimParams {
+                rate_hz: self.params.rate_hz,
+                gravity: self.params.gravity,
+                ..SimParams::faithful()
+            }
+        } else {
+            self.params
+        };
         let mut solver = self
             .ctx
             .backend
             .solver(
                 c.spec,
                 c.model,
-                self.params,
+                params,
                 self.places_bodies() || c.contact.is_some(),
             )
             .map_err(ApiError::from)?;
