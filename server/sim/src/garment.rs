@@ -11,7 +11,13 @@
 //! connectivity (`LinkDir::Seam`, numbered by its place in the garment's
 //! seams): it starts open, at the gap the placements leave, closes over
 //! [`Garment::sew_seconds`] and then holds its points together with
-//! [`Garment::seam_stiffness_n_per_m`] (`solver/lattice/seams.rs`).
+//! [`Garment::seam_stiffness_n_per_m`] (`solver/lattice/seams.rs`) until
+//! its force passes [`Garment::seam_strength_n`].
+
+/// A seam's strength over its fabric's, per stitch against per link (a
+/// plain seam in a woven fabric holds less than the cloth beside it, so
+/// seams part first): a chosen figure, not a measured one.
+pub const SEAM_EFFICIENCY: f32 = 0.8;
 
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +45,8 @@ pub struct Garment {
     pub sew_seconds: f32,
     /// A closed stitch's stiffness, N/m (a stretch link's, by default).
     pub seam_stiffness_n_per_m: f32,
+    /// The force a sewn stitch breaks at, N (infinite: it never tears).
+    pub seam_strength_n: f32,
 }
 
 /// One pattern piece: columns `first_column..first_column + columns` of the
@@ -117,6 +125,13 @@ impl Garment {
             return Err(SpecError::field(
                 "garment.seam_stiffness_n_per_m",
                 format!("{k} is not a stiffness"),
+            ));
+        }
+        let f = self.seam_strength_n;
+        if f.is_nan() || f <= 0.0 {
+            return Err(SpecError::field(
+                "garment.seam_strength_n",
+                format!("{f} is not a breaking force"),
             ));
         }
         let mut present = vec![false; m * n];

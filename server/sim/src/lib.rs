@@ -70,6 +70,7 @@ pub mod contact;
 pub mod cut;
 pub mod draft;
 pub mod error;
+pub mod fit;
 pub mod garment;
 pub mod interlace;
 pub mod lab;
@@ -89,6 +90,7 @@ pub use contact::{Contact, Surface};
 pub use cut::Cut;
 pub use draft::{Draft, Rgb, TwillDirection};
 pub use error::{CommandError, CommandResult, SpecError, SpecResult, WifError, WifResult};
+pub use fit::FitMap;
 pub use garment::{Garment, GarmentPanel, Seam};
 pub use interlace::{InterlaceClass, InterlaceMultipliers, class_of_code};
 pub use material::{

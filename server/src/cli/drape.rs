@@ -17,8 +17,10 @@ use twill_sim::{Collider, Contact, CpuSolver, Model, Scene, Shape, SimParams, So
 
 use super::export::{Placed, glb_with};
 
-/// Kinetic energy under which a garment counts as at rest, J.
+/// Kinetic energy under which a garment counts as at rest, J, for this
+/// many ticks in a row.
 pub const REST_J: f64 = 1e-3;
+pub const REST_TICKS: u32 = 30;
 
 #[derive(Args, Debug)]
 pub struct DrapeArgs {
@@ -61,8 +63,9 @@ struct Figures {
     weave_points: usize,
     seconds_simulated: f64,
     wall_s: f64,
-    /// Simulated seconds until the kinetic energy fell under [`REST_J`]
-    /// after the seams closed, and the wall time to get there.
+    /// Simulated seconds until the kinetic energy fell under [`REST_J`] to
+    /// stay there [`REST_TICKS`] ticks, after the seams closed, and the
+    /// wall time to get there.
     rest_s: Option<f64>,
     rest_wall_s: Option<f64>,
     seam_gap_max_m: f32,
@@ -87,20 +90,7 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         .garment(&preset, spacing)
         .map_err(|e| anyhow!("{}: {}: {}", args.pattern.display(), e.field, e.message))?;
     let garment = spec.garment.clone().expect("a garment");
-    let body = Arc::new(match &args.body {
-        None => Body::new(
-            "mannequin",
-            mannequin::mesh(mannequin::CELL_M)?,
-            DEFAULT_CELL_M,
-        )?,
-        Some(path) => {
-            let bytes =
-                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-            let (mesh, _, _, _) = twill_server::body::read_skinned_body(&bytes)
-                .with_context(|| format!("{}", path.display()))?;
-            Body::new("body", mesh, DEFAULT_CELL_M)?
-        }
-    });
+    let body = Arc::new(load_body(args.body.as_deref())?);
     let params = match args.method.as_str() {
         "faithful" => SimParams::faithful(),
         "capped" => SimParams::default(),
@@ -141,13 +131,22 @@ pub fn run(args: DrapeArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut last = twill_sim::StepReport::default();
     let (mut rest_s, mut rest_wall_s, mut torn) = (None, None, 0);
+    let mut calm: Option<(f64, f64, u32)> = None;
     pool.install(|| {
         for k in 1..=ticks {
             last = solver.tick(&scene);
             torn += last.torn.len();
-            if rest_s.is_none() && k > sewn_tick && last.kinetic_energy_j < REST_J {
-                rest_s = Some(last.time_s);
-                rest_wall_s = Some(t0.elapsed().as_secs_f64());
+            // At rest once it stays under REST_J for REST_TICKS ticks (the
+            // tick gravity comes on, a sewn garment has not yet moved).
+            if k <= sewn_tick || last.kinetic_energy_j >= REST_J {
+                calm = None;
+            } else if rest_s.is_none() {
+                let (since, wall, ticks) =
+                    calm.unwrap_or((last.time_s, t0.elapsed().as_secs_f64(), 0));
+                calm = Some((since, wall, ticks + 1));
+                if ticks + 1 >= REST_TICKS {
+                    (rest_s, rest_wall_s) = (Some(since), Some(wall));
+                }
             }
             bar.inc(1);
         }
@@ -198,7 +197,11 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&figures)?);
         return Ok(());
     }
-    let f = &figures;
+    print(&figures);
+    Ok(())
+}
+
+fn print(f: &Figures) {
     println!(
         "{} panels, {} seams ({} stitches), {} weave points; {:.2} s simulated in {:.1} s wall ({:.1} ticks/s)",
         f.panels, f.seams, f.stitches, f.weave_points, f.seconds_simulated, f.wall_s, f.ticks_per_s
@@ -216,5 +219,22 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         f.kinetic_energy_j,
         f.torn
     );
-    Ok(())
+}
+
+/// The body file at `path` (the mannequin where there is none).
+fn load_body(path: Option<&std::path::Path>) -> Result<Body> {
+    Ok(match path {
+        None => Body::new(
+            "mannequin",
+            mannequin::mesh(mannequin::CELL_M)?,
+            DEFAULT_CELL_M,
+        )?,
+        Some(path) => {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let (mesh, _, _, _) = twill_server::body::read_skinned_body(&bytes)
+                .with_context(|| format!("{}", path.display()))?;
+            Body::new("body", mesh, DEFAULT_CELL_M)?
+        }
+    })
 }

@@ -5,7 +5,7 @@
 
 use super::{Pattern, Stitch, fabric::Region};
 use crate::error::{SpecError, SpecResult};
-use crate::garment::{Garment, GarmentPanel, PANEL_GAP, Seam};
+use crate::garment::{Garment, GarmentPanel, PANEL_GAP, SEAM_EFFICIENCY, Seam};
 use crate::material::Preset;
 use crate::spec::{FabricSpec, MAX_YARNS};
 
@@ -18,7 +18,8 @@ const REACH: i64 = 3;
 
 impl Pattern {
     /// The pattern in `preset` with weave points `spacing_m` apart, its
-    /// seams closing over [`SEW_SECONDS`] and as stiff as a weft link.
+    /// seams closing over [`SEW_SECONDS`], as stiff as a weft link and
+    /// breaking at [`SEAM_EFFICIENCY`] of what a link breaks at.
     pub fn garment(&self, preset: &Preset, spacing_m: f32) -> SpecResult<FabricSpec> {
         let regions = (self.panels.iter())
             .map(|p| p.region(self.units_in_meter, spacing_m))
@@ -50,11 +51,18 @@ impl Pattern {
             })
             .collect();
         let mut spec = FabricSpec::panel(preset, m, n, spacing_m);
+        // A link of the weaker direction breaks at its tensile stiffness ×
+        // tear strain × spacing; a stitch at SEAM_EFFICIENCY of that.
+        let (weft, warp) = (&preset.material.weft, &preset.material.warp);
+        let link_breaks = (weft.tensile_stiffness_n_per_m * weft.tear_strain)
+            .min(warp.tensile_stiffness_n_per_m * warp.tear_strain)
+            * spacing_m;
         spec.garment = Some(Garment {
             panels,
             seams: Vec::new(),
             sew_seconds: SEW_SECONDS,
-            seam_stiffness_n_per_m: preset.material.weft.tensile_stiffness_n_per_m,
+            seam_stiffness_n_per_m: weft.tensile_stiffness_n_per_m,
+            seam_strength_n: SEAM_EFFICIENCY * link_breaks,
         });
         let present = spec.validate_present()?.expect("a garment has a mask");
         let lattice = Lattice {

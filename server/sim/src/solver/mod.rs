@@ -218,6 +218,13 @@ pub trait Solver: Send {
     /// Empty where the fabric has no outline.
     fn absent_points(&self) -> &[bool];
 
+    /// A garment's fit map now ([`crate::FitMap`]), gaps to `scene`'s
+    /// colliders; `None` where the backend does not measure one.
+    fn fit_map(&self, scene: &crate::Scene) -> Option<crate::FitMap> {
+        let _ = scene;
+        None
+    }
+
     /// Replace the weave (same repeat or any other): interlace classes and
     /// crimp offsets update in place, the particles stay where they are.
     fn set_draft(&mut self, draft: Draft) -> CommandResult<()>;

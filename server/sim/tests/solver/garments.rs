@@ -95,8 +95,6 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let scene = on_the_mannequin();
     let body = mannequin_body();
     let absent = solver.absent_points().to_vec();
-    let m = spec.warp_count;
-    let panel_of = |i: usize| garment.panel_of(i % m).name.clone();
     let present = |pts: &[Vec3]| -> Vec<Vec3> {
         (pts.iter().zip(&absent))
             .filter(|(_, a)| !**a)
@@ -134,11 +132,49 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let median = sorted[sorted.len() / 2];
     let mesh = body.mesh();
     let deepest = trimesh_deepest(&mesh.positions, &mesh.triangles, &worn);
-    // Where it should rest: lowered until its girth (both panels' widths,
-    // as cut) at some height first meets the body's there, the body grown
-    // by what the fabric keeps off it (the collider's thickness and the
-    // pair's clearance; a convex section's girth grows by 2π per metre).
     let keep_off = scene.colliders[0].thickness_m + spec.yarn_diameter_m;
+    let drop = resting_drop(&pattern, mesh, keep_off);
+    let expected = Vec3::new(0.0, placed.y - drop, 0.0);
+    let resting = centroid(&worn);
+    let crossings = side_crossings(&solver, &points);
+    let grain = grain_off(&solver, &points);
+    let near_body = (worn.iter())
+        .filter(|p| body.exact_distance(**p).0 < 0.01)
+        .count();
+    eprintln!(
+        "skirt: {} weave points, {} stitches; 5 s in {wall:.1} s wall; seam gap max {:.2} mm (median {:.3}); deepest {:.2} mm (trimesh); centroid {resting:.3} (placed {placed:.3}, expected {expected:.3}: lowered {:.1} cm to meet the body); {crossings} front–back crossings; warp {:.2}° and {:.2}° off grain; {near_body} points within 1 cm of the body; KE {:.1e} J",
+        worn.len(),
+        garment.stitch_count(),
+        1e3 * gap,
+        1e3 * median,
+        1e3 * deepest,
+        100.0 * drop,
+        grain[0],
+        grain[1],
+        last.kinetic_energy_j
+    );
+    assert!(gap <= 2e-3, "a seam is {gap} m open");
+    assert!(
+        deepest <= 1e-3,
+        "a weave point is {deepest} m inside the body"
+    );
+    assert!(
+        resting.distance(expected) <= 0.02,
+        "rests at {resting}, expected {expected}"
+    );
+    assert_eq!(crossings, 0, "front and back cross at the sides");
+    assert!(
+        grain.iter().all(|&g| g <= 2.0),
+        "warp off grain: {grain:?}°"
+    );
+    assert!(near_body > 200, "{near_body} points rest on the body");
+}
+
+/// How far the skirt should sink from where it is placed: until its girth
+/// (both panels' widths, as cut) at some height first meets the body's
+/// there, the body grown by what the fabric keeps off it (`keep_off`: a
+/// convex section's girth grows by 2π per metre).
+fn resting_drop(pattern: &Pattern, mesh: &twill_sim::BodyMesh, keep_off: f32) -> f32 {
     let body_girth = |y: f32| girth(mesh, y) + std::f32::consts::TAU * keep_off;
     let width = |panel: &str, h: f64| {
         let ring = (pattern
@@ -159,7 +195,7 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let (hem, waist) = (0.46f32, 1.06f32);
     let skirt_girth =
         |y: f32| (width("front", (y - hem) as f64) + width("back", (y - hem) as f64)) as f32;
-    let drop = (0..=300)
+    (0..=300)
         .map(|k| k as f32 * 5e-4)
         .find(|&d| {
             (0..100).any(|j| {
@@ -167,11 +203,17 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
                 y + d < waist && skirt_girth(y + d) <= body_girth(y)
             })
         })
-        .expect("the skirt catches within 15 cm");
-    let expected = Vec3::new(0.0, placed.y - drop, 0.0);
-    let resting = centroid(&worn);
-    // Front against back near the sides: no link of one crosses a cell of
-    // the other (those touching a sewn point excepted).
+        .expect("the skirt catches within 15 cm")
+}
+
+/// Front against back near the sides: the links of one that cross a cell
+/// of the other (those touching a sewn point excepted).
+fn side_crossings(solver: &CpuSolver, points: &[Vec3]) -> usize {
+    let spec = solver.spec();
+    let garment = spec.garment.as_ref().unwrap();
+    let m = spec.warp_count;
+    let absent = solver.absent_points();
+    let panel_of = |i: usize| garment.panel_of(i % m).name.clone();
     let sewn: std::collections::BTreeSet<u32> = garment.stitches().flatten().collect();
     let conn = solver.connectivity();
     let near_seam = |i: usize| {
@@ -218,8 +260,16 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
             }
         }
     }
-    // The grain hangs plumb: each panel's warp, summed and seen from the
-    // front (in the x–y plane it was placed in), against the vertical.
+    crossings
+}
+
+/// Each panel's warp, summed and seen from the front (in the x–y plane it
+/// was placed in), against the vertical, degrees: the grain hangs plumb.
+fn grain_off(solver: &CpuSolver, points: &[Vec3]) -> [f32; 2] {
+    let spec = solver.spec();
+    let garment = spec.garment.as_ref().unwrap();
+    let m = spec.warp_count;
+    let conn = solver.connectivity();
     let mut warp = [Vec3::ZERO; 2];
     for t in 0..spec.weft_count - 1 {
         for s in 0..m {
@@ -229,37 +279,7 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
             }
         }
     }
-    let grain = warp.map(|w| w.x.abs().atan2(w.y.abs()).to_degrees());
-    let near_body = (worn.iter())
-        .filter(|p| body.exact_distance(**p).0 < 0.01)
-        .count();
-    eprintln!(
-        "skirt: {} weave points, {} stitches; 5 s in {wall:.1} s wall; seam gap max {:.2} mm (median {:.3}); deepest {:.2} mm (trimesh); centroid {resting:.3} (placed {placed:.3}, expected {expected:.3}: lowered {:.1} cm to meet the body); {crossings} front–back crossings; warp {:.2}° and {:.2}° off grain; {near_body} points within 1 cm of the body; KE {:.1e} J",
-        worn.len(),
-        garment.stitch_count(),
-        1e3 * gap,
-        1e3 * median,
-        1e3 * deepest,
-        100.0 * drop,
-        grain[0],
-        grain[1],
-        last.kinetic_energy_j
-    );
-    assert!(gap <= 2e-3, "a seam is {gap} m open");
-    assert!(
-        deepest <= 1e-3,
-        "a weave point is {deepest} m inside the body"
-    );
-    assert!(
-        resting.distance(expected) <= 0.02,
-        "rests at {resting}, expected {expected}"
-    );
-    assert_eq!(crossings, 0, "front and back cross at the sides");
-    assert!(
-        grain.iter().all(|&g| g <= 2.0),
-        "warp off grain: {grain:?}°"
-    );
-    assert!(near_body > 200, "{near_body} points rest on the body");
+    warp.map(|w| w.x.abs().atan2(w.y.abs()).to_degrees())
 }
 
 /// Two 10 cm squares side by side in the x–y plane, `gap` cm apart, the
@@ -439,8 +459,7 @@ fn bad_garments_are_refused_naming_the_field() {
         let mut bad = spec.clone();
         edit(bad.garment.as_mut().unwrap());
         CpuSolver::new(bad, Model::Pair, SimParams::faithful())
-            .err()
-            .expect("refused")
+            .expect_err("refused")
             .field
     };
     let m = spec.warp_count as u32;
@@ -466,6 +485,10 @@ fn bad_garments_are_refused_naming_the_field() {
         refused(&|g| g.seam_stiffness_n_per_m = 0.0),
         "garment.seam_stiffness_n_per_m"
     );
+    assert_eq!(
+        refused(&|g| g.seam_strength_n = f32::NAN),
+        "garment.seam_strength_n"
+    );
     let mut both = spec.clone();
     both.outline = Some(vec![[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]]);
     assert_eq!(both.validate().unwrap_err().field, "outline");
@@ -474,7 +497,12 @@ fn bad_garments_are_refused_naming_the_field() {
 #[test]
 fn a_seam_pulled_apart_tears_at_its_stitches() {
     let scene = Scene::default();
-    let mut solver = squares_solver(2.0, false);
+    // A basting seam: its stitches break at 2 N, far under the cloth.
+    let mut spec = two_squares(2.0, false)
+        .garment(&preset("cotton-plain").unwrap(), 0.01)
+        .unwrap();
+    spec.garment.as_mut().unwrap().seam_strength_n = 2.0;
+    let mut solver = CpuSolver::new(spec, Model::Pair, SimParams::faithful()).unwrap();
     for _ in 0..60 {
         solver.tick(&scene);
     }

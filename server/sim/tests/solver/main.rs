@@ -11,6 +11,7 @@
 mod bodies;
 mod contact;
 mod faithful;
+mod fit;
 mod garments;
 mod hostile;
 mod lab;

@@ -6,13 +6,8 @@ use glam::Vec3;
 use super::CpuSolver;
 use crate::connectivity::{Connectivity, LinkId};
 use crate::solver::Model;
-use crate::solver::lattice::{Lattice, SeamPlan};
+use crate::solver::lattice::{Lattice, SeamPlan, Sewing};
 use crate::spec::FabricSpec;
-
-/// A seam's strength over its fabric's (a plain seam in a woven fabric
-/// holds less than the cloth beside it, which is why seams part first):
-/// a chosen figure, not a measured one.
-pub const SEAM_EFFICIENCY: f32 = 0.8;
 
 /// Rest position of particle `sp` of `(s,t)` in the fabric's own frame: the
 /// pair straddles the midplane by the crimp height, the weft on top (+z)
@@ -95,35 +90,46 @@ impl CpuSolver {
         (1.0 - (time_s - self.sewing_from_s) / sew).clamp(0.0, 1.0) as f32
     }
 
-    /// One projection of the seams in the substep at `time_s`.
-    pub(super) fn sew(&mut self, time_s: f64, tau: f32) {
-        let Some(g) = &self.spec.garment else {
+    /// The substep's projections at `time_s`: the faithful solver's, with
+    /// a garment's seams in each of its iterations (once without it).
+    pub(super) fn project(&mut self, time_s: f64, tau: f32, gravity: glam::Vec3) {
+        let seam_k = (self.spec.garment.as_ref()).map(|g| g.seam_stiffness_n_per_m);
+        let (Some(k), false) = (seam_k, self.seams.ends.is_empty()) else {
+            self.lattice.project_faithful(tau, gravity, None);
             return;
         };
-        if self.seams.ends.is_empty() {
-            return;
-        }
-        let alpha = 1.0 / (g.seam_stiffness_n_per_m * tau * tau);
         let holds: Vec<bool> = (0..self.conn.seam_count())
             .map(|k| self.conn.seam(k))
             .collect();
         let closing = self.closing(time_s);
-        self.lattice.sew(&self.seams, &holds, closing, alpha);
+        self.seams.begin_substep();
+        let mut sewing = Sewing {
+            plan: &mut self.seams,
+            holds: &holds,
+            closing,
+            alpha: 1.0 / (k * tau * tau),
+        };
+        self.lattice
+            .project_faithful(tau, gravity, Some(&mut sewing));
     }
 
-    /// Sewn stitches open wider than [`SEAM_EFFICIENCY`] of what a link of
-    /// the fabric stretches before it tears (its spacing times the lower
-    /// tear strain), by number: they tear as links do, after a short hold.
-    pub(super) fn seams_past_tear(&self, tear: [f32; 2]) -> Vec<LinkId> {
-        let limit = SEAM_EFFICIENCY
-            * tear[0].min(tear[1])
-            * self.spec.warp_spacing_m.min(self.spec.weft_spacing_m);
-        if self.seams.ends.is_empty() || !limit.is_finite() || self.closing(self.time_s) > 0.0 {
+    /// Sewn stitches whose force, their stiffness times their opening at
+    /// the tick's end, passes the garment's `seam_strength_n`, by number:
+    /// they tear as links do, after a short hold. (Their XPBD multipliers
+    /// over τ² would be the force of a converged solve; the faithful
+    /// solver's two iterations leave them far below it: a seam pulled 6 cm
+    /// open read 0.5 N.)
+    pub(super) fn seams_past_tear(&self) -> Vec<LinkId> {
+        let Some(g) = &self.spec.garment else {
+            return Vec::new();
+        };
+        let opens = g.seam_strength_n / g.seam_stiffness_n_per_m;
+        if self.seams.ends.is_empty() || !opens.is_finite() || self.closing(self.time_s) > 0.0 {
             return Vec::new();
         }
         let gaps = self.lattice.seam_gaps(&self.lattice.pos, &self.seams);
         (gaps.iter().enumerate())
-            .filter(|&(k, &gap)| self.conn.seam(k) && gap > limit)
+            .filter(|&(k, &gap)| self.conn.seam(k) && gap > opens)
             .map(|(k, _)| LinkId::seam(k))
             .collect()
     }

@@ -3,6 +3,7 @@
 
 mod clip;
 mod contact;
+mod fit;
 mod host;
 mod layout;
 #[cfg(feature = "gpu")]
@@ -408,11 +409,7 @@ impl Solver for CpuSolver {
 
             let fraction = (k + 1) as f32 / substeps as f32;
             self.apply_pins(fraction);
-            // Seams before the fabric's own projections, so what the fabric
-            // cannot give shows as a stitch opening (and tears it), not as a
-            // link beside it stretched past its strength.
-            self.sew(ctx.time_s as f64, ctx.tau);
-            self.lattice.project_faithful(ctx.tau, ctx.gravity);
+            self.project(ctx.time_s as f64, ctx.tau, ctx.gravity);
             if self.params.strain_limit.is_finite() {
                 self.lattice.limit_strain(
                     ctx.strain_limit,
@@ -449,7 +446,7 @@ impl Solver for CpuSolver {
             }
             self.lattice.advance();
         }
-        broken.extend(self.seams_past_tear(inputs.tear));
+        broken.extend(self.seams_past_tear());
         self.register_overloads(broken, &mut report);
         match self.finish_tick(&mut report, finite, !self.checkpoint.is_empty()) {
             TickEnd::Fine { checkpoint } => {
@@ -622,6 +619,10 @@ impl Solver for CpuSolver {
 
     fn connectivity(&self) -> &Connectivity {
         &self.conn
+    }
+
+    fn fit_map(&self, scene: &Scene) -> Option<crate::FitMap> {
+        Some(self.fit(scene))
     }
 
     fn absent_points(&self) -> &[bool] {

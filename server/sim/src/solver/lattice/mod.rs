@@ -61,7 +61,7 @@ use wind::*;
 pub(crate) use contact::ContactPlan;
 pub(crate) use faithful::Faithful;
 use faithful::FaithfulScratch;
-pub(crate) use seams::SeamPlan;
+pub(crate) use seams::{SeamPlan, Sewing};
 pub(crate) use tethers::TetherPlan;
 pub(crate) use wind::WIND_GRID;
 

@@ -25,6 +25,9 @@ pub struct SeamPlan {
     pub open: Vec<f32>,
     /// Where each colour starts in `ends`, and where the last ends.
     pub colours: Vec<u32>,
+    /// Each stitch's pull this substep so far (its XPBD multiplier, kg·m):
+    /// its force is this over τ².
+    pub pull: Vec<f32>,
 }
 
 impl SeamPlan {
@@ -56,20 +59,37 @@ impl SeamPlan {
                 .push(points[a as usize].distance(points[b as usize]));
         }
         plan.colours.push(plan.ends.len() as u32);
+        plan.pull = vec![0.0; plan.ends.len()];
         plan
+    }
+
+    /// A new substep: every multiplier from zero.
+    pub fn begin_substep(&mut self) {
+        self.pull.fill(0.0);
     }
 }
 
+/// One substep's seam projection as the passes hand it on: the plan,
+/// which stitches hold (by number), how open their targets stand, and the
+/// compliance over τ².
+pub struct Sewing<'a> {
+    pub plan: &'a mut SeamPlan,
+    pub holds: &'a [bool],
+    pub closing: f32,
+    pub alpha: f32,
+}
+
 impl Lattice {
-    /// One projection of every holding stitch of `plan` on `next`: its
-    /// target gap is its open gap times `closing` (1 unsewn, 0 sewn); it
-    /// pulls (never pushes) its points to it with compliance `alpha`
-    /// (`1/(k·τ²)`, per substep).
-    pub fn sew(&mut self, plan: &SeamPlan, holds: &[bool], closing: f32, alpha: f32) {
+    /// One projection of every holding stitch on `next`: its target gap is
+    /// its open gap times `closing` (1 unsewn, 0 sewn); it pulls (never
+    /// pushes) its points toward it with compliance `alpha` (`1/(k·τ²)`),
+    /// its multiplier carried over the substep's iterations (XPBD).
+    pub fn sew(&mut self, sewing: &mut Sewing) {
         let dims = self.dims;
         let species = dims.species;
+        let plan = &mut *sewing.plan;
         for (j, &[a, b]) in plan.ends.iter().enumerate() {
-            if !holds[plan.index[j] as usize] {
+            if !sewing.holds[plan.index[j] as usize] {
                 continue;
             }
             let (a, b) = (a as usize, b as usize);
@@ -77,12 +97,15 @@ impl Lattice {
             let (wb, pb) = self.seam_point(b);
             let d = pb - pa;
             let len = d.length();
-            let c = len - plan.open[j] * closing;
             let w = wa + wb;
-            if c <= 0.0 || w <= 0.0 {
+            if len <= 0.0 || w <= 0.0 {
                 continue;
             }
-            let step = d * (c / (len * (w + alpha)));
+            let c = len - plan.open[j] * sewing.closing;
+            let pull = plan.pull[j];
+            let next = (pull + (c - sewing.alpha * pull) / (w + sewing.alpha)).max(0.0);
+            plan.pull[j] = next;
+            let step = d * ((next - pull) / len);
             for sp in 0..species {
                 self.nudge(a, sp, step * wa);
                 self.nudge(b, sp, -step * wb);

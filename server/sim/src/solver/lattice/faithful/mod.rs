@@ -215,9 +215,21 @@ impl Lattice {
         self.faithful_scratch = f;
     }
 
-    /// The faithful projection of one substep, on `next` (after the pins).
-    pub fn project_faithful(&mut self, tau: f32, gravity: Vec3) {
-        let Some(fa) = self.faithful else { return };
+    /// The faithful projection of one substep, on `next` (after the pins),
+    /// with a garment's seams (`sewing`) in each iteration; without the
+    /// faithful solver, the seams once.
+    pub fn project_faithful(
+        &mut self,
+        tau: f32,
+        gravity: Vec3,
+        mut sewing: Option<&mut super::seams::Sewing>,
+    ) {
+        let Some(fa) = self.faithful else {
+            if let Some(sewing) = sewing {
+                self.sew(sewing);
+            }
+            return;
+        };
         self.refresh_faithful_statics();
         let (m, n) = (self.dims.m, self.dims.n);
         let mut f = std::mem::take(&mut self.faithful_scratch);
@@ -240,6 +252,11 @@ impl Lattice {
             alpha: inv_tau2 / fa.cell_k,
         };
         for _ in 0..fa.iterations {
+            // A garment's seams in every iteration, first, so stitches and
+            // cloth share what the iterations leave unsolved.
+            if let Some(sewing) = sewing.as_deref_mut() {
+                self.sew(sewing);
+            }
             self.points_from_next(&mut f);
             let FaithfulScratch {
                 pts,
