@@ -258,11 +258,37 @@ pub fn glb(geometry: &Geometry) -> Result<Vec<u8>> {
 
 /// [`glb`], with each of `placed` as a further named node of its own mesh.
 pub fn glb_with(geometry: &Geometry, placed: &[Placed]) -> Result<Vec<u8>> {
+    glb_with_attributes(geometry, &[], placed)
+}
+
+/// [`glb_with`], the triangles carrying `attributes` too: one float per
+/// vertex each, as glTF application-specific attributes (`_NAME`).
+pub fn glb_with_attributes(
+    geometry: &Geometry,
+    attributes: &[(&str, &[f32])],
+    placed: &[Placed],
+) -> Result<Vec<u8>> {
+    use json::accessor::{ComponentType as C, Type as T};
     let mut root = json::Root::default();
     let mut bin = Bin { bytes: Vec::new() };
     let mut primitives = Vec::new();
     if !geometry.triangles.indices.is_empty() {
-        primitives.push(triangle_primitive(&mut root, &mut bin, &geometry.triangles));
+        let mut primitive = triangle_primitive(&mut root, &mut bin, &geometry.triangles);
+        for (name, values) in attributes {
+            if values.len() != geometry.triangles.positions.len() {
+                bail!(
+                    "attribute {name}: {} values for {} vertices",
+                    values.len(),
+                    geometry.triangles.positions.len()
+                );
+            }
+            let v = bin.push(&mut root, values, json::buffer::Target::ArrayBuffer);
+            let a = accessor(&mut root, v, values.len(), C::F32, T::Scalar, false, None);
+            primitive
+                .attributes
+                .insert(Valid(json::mesh::Semantic::Extras(name.to_string())), a);
+        }
+        primitives.push(primitive);
     }
     if !geometry.lines.positions.is_empty() {
         primitives.push(line_primitive(&mut root, &mut bin, &geometry.lines));

@@ -16,6 +16,7 @@ pub mod config;
 pub mod context;
 pub mod demo;
 pub mod fault;
+pub mod fit_out;
 pub mod geometry;
 pub mod gltf_out;
 pub mod metrics;

@@ -388,3 +388,92 @@ fn pattern_panels_export_cut_to_their_outlines() {
     assert_eq!(r["totalTriangleCount"].as_u64(), Some(2 * cells), "{r}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `twill drape` writes the sewn skirt with its fit map: the Khronos
+/// validator passes it (fit attributes and all), and reading it back with
+/// the gltf crate gives one value of each attribute per vertex, the same
+/// as the `--json` figures' extremes.
+#[test]
+fn a_draped_garment_exports_its_fit_map_as_vertex_attributes() {
+    let skirt = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../clients/patterns/skirt-2panel.json"
+    );
+    let dir = std::env::temp_dir().join(format!("twill-drape-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("skirt.glb");
+    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
+        .args([
+            "drape",
+            skirt,
+            "--mannequin",
+            "--seconds",
+            "1.5",
+            "--json",
+            "--out",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let figures: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "panels",
+        "seams",
+        "particles",
+        "seconds_simulated",
+        "wall_s",
+        "seam_gap_max_m",
+        "penetration_max_m",
+        "kinetic_energy_j",
+    ] {
+        assert!(figures[key].is_number(), "{key} missing: {figures}");
+    }
+    assert_eq!(
+        (figures["panels"].as_u64(), figures["seams"].as_u64()),
+        (Some(2), Some(4))
+    );
+    assert!(figures["penetration_max_m"].as_f64().unwrap() >= 0.0);
+    let r = validated(&path);
+    assert_eq!(r["numWarnings"].as_u64(), Some(0), "{r}");
+    let doc = gltf::Gltf::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let blob = doc.blob.clone().expect("a GLB's binary chunk");
+    let garment = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let vertices = garment.get(&gltf::Semantic::Positions).unwrap().count();
+    assert_eq!(vertices as u64, figures["weave_points"].as_u64().unwrap());
+    let read = |name: &str| -> Vec<f32> {
+        let a = garment
+            .get(&gltf::Semantic::Extras(name.into()))
+            .unwrap_or_else(|| panic!("no _{name}"));
+        let view = a.view().unwrap();
+        let bytes = &blob[view.offset() + a.offset()..][..4 * a.count()];
+        bytemuck::pod_collect_to_vec(bytes)
+    };
+    for name in [
+        "STRAIN_WARP",
+        "STRAIN_WEFT",
+        "STRAIN_BIAS",
+        "PRESSURE",
+        "GAP",
+    ] {
+        assert_eq!(read(name).len(), vertices, "_{name}");
+    }
+    let max = |v: Vec<f32>| v.into_iter().fold(0.0f32, f32::max) as f64;
+    let close =
+        |a: f64, b: &serde_json::Value| (a - b.as_f64().unwrap()).abs() < 1e-6 * a.abs().max(1.0);
+    assert!(close(max(read("STRAIN_WEFT")), &figures["strain_weft_max"]));
+    assert!(close(max(read("PRESSURE")), &figures["pressure_max_pa"]));
+    // Worn on the body: much of it touching, pressed where it touches.
+    let gap = read("GAP");
+    let touching = gap.iter().filter(|&&g| g < 1e-3).count();
+    assert!(
+        touching > vertices / 10,
+        "{touching} of {vertices} touch the body"
+    );
+    assert!(max(read("PRESSURE")) > 0.0);
+    std::fs::remove_dir_all(&dir).ok();
+}

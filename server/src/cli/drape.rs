@@ -12,10 +12,10 @@ use glam::{Quat, Vec3};
 use serde::Serialize;
 use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
 use twill_sim::pattern::parse_pattern;
-use twill_sim::tessellate::Scale;
 use twill_sim::{Collider, Contact, CpuSolver, Model, Scene, Shape, SimParams, Solver};
 
-use super::export::{Placed, glb_with};
+use super::export::Placed;
+use twill_server::gltf_out::glb_with_attributes;
 
 /// Kinetic energy under which a garment counts as at rest, J, for this
 /// many ticks in a row.
@@ -46,7 +46,9 @@ pub struct DrapeArgs {
     /// Solver threads (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Where to write the draped garment and the body (`.glb`).
+    /// Where to write the draped garment (its weave points, with the fit
+    /// map as `_STRAIN_WARP`, `_STRAIN_WEFT`, `_STRAIN_BIAS`, `_PRESSURE`,
+    /// `_GAP` per vertex) and the body (`.glb`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// One JSON object instead of lines, and no progress bar.
@@ -72,6 +74,10 @@ struct Figures {
     /// Deepest weave point (pair midpoint) inside the body, ≥ 0.
     penetration_max_m: f32,
     kinetic_energy_j: f64,
+    /// The fit map's extremes over the weave points.
+    strain_warp_max: f32,
+    strain_weft_max: f32,
+    pressure_max_pa: f32,
     torn: usize,
     ticks_per_s: f64,
 }
@@ -163,6 +169,7 @@ pub fn run(args: DrapeArgs) -> Result<()> {
     let penetration = (points.iter())
         .map(|&p| -body.exact_distance(p).0)
         .fold(0.0f32, f32::max);
+    let fit = solver.fit(&scene);
     let figures = Figures {
         panels: garment.panels.len(),
         seams: garment.seams.len(),
@@ -176,21 +183,31 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         seam_gap_max_m: solver.seam_gaps().into_iter().fold(0.0, f32::max),
         penetration_max_m: penetration,
         kinetic_energy_j: last.kinetic_energy_j,
+        strain_warp_max: fit.strain_warp.iter().cloned().fold(0.0, f32::max),
+        strain_weft_max: fit.strain_weft.iter().cloned().fold(0.0, f32::max),
+        pressure_max_pa: fit.pressure_pa.iter().cloned().fold(0.0, f32::max),
         torn,
         ticks_per_s: ticks as f64 / wall_s,
     };
     if let Some(out) = &args.out {
-        let geometry = super::export::geometry_of(&solver, Scale::Panel);
+        let (geometry, planes) = twill_server::fit_out::fit_mesh(&solver, &fit);
+        let attributes: Vec<(&str, &[f32])> = (twill_server::fit_out::FIT_ATTRIBUTES.iter())
+            .zip(&planes)
+            .map(|(name, plane)| (*name, plane.as_slice()))
+            .collect();
         let placed = Placed {
             name: body.name.clone(),
             geometry: twill_server::gltf_out::body_geometry(body.mesh()),
             translation: Vec3::ZERO,
             rotation: Quat::IDENTITY,
         };
-        std::fs::write(out, glb_with(&geometry, &[placed])?)
+        std::fs::write(out, glb_with_attributes(&geometry, &attributes, &[placed])?)
             .with_context(|| format!("writing {}", out.display()))?;
         if !args.json {
-            println!("wrote {}", out.display());
+            println!(
+                "wrote {} (the garment with its fit map, and the body)",
+                out.display()
+            );
         }
     }
     if args.json {
