@@ -207,21 +207,31 @@ fn outline(xy: &[f32]) -> ApiResult<Option<Vec<[f32; 2]>>> {
     Ok(Some(xy.chunks_exact(2).map(|p| [p[0], p[1]]).collect()))
 }
 
-pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
-    let preset_name = if c.preset.is_empty() {
+/// The preset a command names under `field` ("cotton-plain" where it
+/// names none), and the name.
+pub(super) fn preset_named<'a>(
+    name: &'a str,
+    field: &str,
+) -> ApiResult<(&'a str, twill_sim::Preset)> {
+    let name = if name.is_empty() {
         "cotton-plain"
     } else {
-        c.preset.as_str()
+        name
     };
-    let preset = twill_sim::preset(preset_name).ok_or_else(|| {
+    let preset = twill_sim::preset(name).ok_or_else(|| {
         ApiError::invalid(
-            "create_fabric.preset",
+            field,
             format!(
-                "unknown preset {preset_name:?}; known: {}",
+                "unknown preset {name:?}; known: {}",
                 twill_sim::PRESET_NAMES.join(", ")
             ),
         )
     })?;
+    Ok((name, preset))
+}
+
+pub(super) fn create(c: &pb::CreateFabric) -> ApiResult<CreateCmd> {
+    let (preset_name, preset) = preset_named(&c.preset, "create_fabric.preset")?;
     let m = count(c.warp_count, "create_fabric.warp_count")?;
     let n = count(c.weft_count, "create_fabric.weft_count")?;
     let spacing = if c.spacing_m == 0.0 {

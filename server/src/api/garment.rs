@@ -12,20 +12,7 @@ pub const GARMENT_SPACING_M: f32 = 0.01;
 
 pub(super) fn create_garment(c: &pb::CreateGarment) -> ApiResult<CreateCmd> {
     let field = |f: &str| format!("create_garment.{f}");
-    let preset_name = if c.preset.is_empty() {
-        "cotton-plain"
-    } else {
-        c.preset.as_str()
-    };
-    let preset = twill_sim::preset(preset_name).ok_or_else(|| {
-        ApiError::invalid(
-            field("preset"),
-            format!(
-                "unknown preset {preset_name:?}; known: {}",
-                twill_sim::PRESET_NAMES.join(", ")
-            ),
-        )
-    })?;
+    let (preset_name, preset) = super::fabric::preset_named(&c.preset, &field("preset"))?;
     let spacing = match c.spacing_m {
         0.0 => GARMENT_SPACING_M,
         v => number(v, &field("spacing_m"), 0.002..=0.05)?,

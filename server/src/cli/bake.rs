@@ -153,19 +153,7 @@ pub fn run(args: BakeArgs) -> Result<()> {
         options,
     )?;
     let ticks = scenario.ticks();
-    let bar = if args.quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(ticks)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} ticks, {elapsed} (eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_message(scenario.name.clone());
+    let bar = tick_bar(ticks, args.quiet, scenario.name.clone());
     let t0 = Instant::now();
     let mut offline = run_scenario(&scenario, Some(stream), |_| bar.inc(1))?;
     bar.finish_and_clear();
@@ -210,4 +198,23 @@ fn write_last(offline: &Offline, scale: Scale, path: &Path) -> Result<()> {
         g.vertex_count()
     );
     Ok(())
+}
+
+/// A progress bar over `ticks` ticks labelled `message` (hidden where
+/// `quiet`).
+pub fn tick_bar(ticks: u64, quiet: bool, message: String) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(ticks)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} ticks, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(message);
+    bar
 }

@@ -120,19 +120,7 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
     let ticks = (args.seconds * params.rate_hz).ceil() as u64;
-    let bar = if args.json {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(ticks)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} ticks, {elapsed} (eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_message("draping");
+    let bar = super::bake::tick_bar(ticks, args.json, "draping".into());
     let sewn_tick = (garment.sew_seconds * params.rate_hz).ceil() as u64;
     let t0 = Instant::now();
     let mut last = twill_sim::StepReport::default();

@@ -117,7 +117,7 @@ fn two_fabrics_dropped_on_each_other_rest_stacked() {
 
 /// Whether segment `p`–`q` passes through triangle `(a, b, c)` (its
 /// inside, ends excluded; Möller–Trumbore).
-fn segment_hits(p: Vec3, q: Vec3, [a, b, c]: [Vec3; 3]) -> bool {
+pub(super) fn segment_hits(p: Vec3, q: Vec3, [a, b, c]: [Vec3; 3]) -> bool {
     let dir = q - p;
     let (e1, e2) = (b - a, c - a);
     let h = dir.cross(e2);

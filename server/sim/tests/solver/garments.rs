@@ -10,6 +10,7 @@ use twill_sim::pattern::{Pattern, parse_pattern};
 use twill_sim::*;
 
 use super::bodies::{mannequin_body, trimesh_deepest};
+use super::contact::segment_hits;
 use super::midpoints;
 
 pub(super) fn pattern(name: &str) -> Pattern {
@@ -51,24 +52,6 @@ fn girth(mesh: &twill_sim::BodyMesh, y: f32) -> f32 {
         }
     }
     length
-}
-
-/// Whether segment `p`–`q` crosses triangle `abc` (Möller–Trumbore).
-fn crosses(p: Vec3, q: Vec3, [a, b, c]: [Vec3; 3]) -> bool {
-    let d = q - p;
-    let (e1, e2) = (b - a, c - a);
-    let h = d.cross(e2);
-    let det = e1.dot(h);
-    if det.abs() < 1e-12 {
-        return false;
-    }
-    let f = 1.0 / det;
-    let s = p - a;
-    let u = f * s.dot(h);
-    let qv = s.cross(e1);
-    let v = f * d.dot(qv);
-    let t = f * e2.dot(qv);
-    (0.0..=1.0).contains(&u) && v >= 0.0 && u + v <= 1.0 && (0.0..=1.0).contains(&t)
 }
 
 /// The two-panel skirt sewn onto the mannequin and settled for 5 s: every
@@ -254,7 +237,7 @@ fn side_crossings(solver: &CpuSolver, points: &[Vec3]) -> usize {
             for (j, linked) in [(i + 1, conn.weft(s, t)), (i + m, conn.warp(s, t))] {
                 if linked && !near_seam(j) {
                     crossings += (back_cells.iter())
-                        .filter(|tri| crosses(points[i], points[j], **tri))
+                        .filter(|tri| segment_hits(points[i], points[j], **tri))
                         .count();
                 }
             }
