@@ -303,6 +303,78 @@ async fn a_panel_is_drawn_cut_to_its_outline() -> Result<()> {
     server.shutdown().await
 }
 
+/// A garment sewn live (the authored two-panel skirt), paused once sewn:
+/// the page draws two triangles per intact cell of its panels and no
+/// tear, though every link of a point outside its panels reads as torn.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_garment_is_drawn_as_its_panels_without_tears() -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let mut config = config();
+    config.limits.idle_timeout_s = 900.0;
+    let server = start(config).await?;
+    let mut c = editor(&server, "tailor").await?;
+    let pattern = std::fs::read_to_string(root.join("clients/patterns/skirt-2panel.json"))?;
+    let outcome = c
+        .ok(twill_client::Command::CreateGarment(pb::CreateGarment {
+            name: "skirt".into(),
+            pattern_json: pattern,
+            ..Default::default()
+        }))
+        .await?
+        .outcome
+        .context("the garment's outcome")?;
+    let id = outcome.fabric_id;
+    c.ok(cmd::subscribe_all(0.0)).await?;
+    let t0 = c.next_frame(id).await?;
+    // Sewn in its first second (weightless), then held there.
+    c.frame_at(id, t0.max(66)).await?;
+    c.ok(twill_client::Command::Pause(pb::Pause {})).await?;
+    let f = &c.fabrics[&id];
+    let m = f.info.warp_count;
+    let n = f.info.weft_count;
+    let weft = |s: u32, t: u32| t * (m - 1) + s;
+    let intact = |s: u32, t: u32| {
+        !f.torn_weft.contains(&weft(s, t))
+            && !f.torn_weft.contains(&weft(s, t + 1))
+            && !f.torn_warp.contains(&(t * m + s))
+            && !f.torn_warp.contains(&(t * m + s + 1))
+    };
+    let cells = (0..n - 1)
+        .flat_map(|t| (0..m - 1).map(move |s| (s, t)))
+        .filter(|&(s, t)| intact(s, t))
+        .count() as u64;
+    assert!(
+        cells > 1000 && f.torn_weft.len() > 100,
+        "{cells} cells, {} severed weft links",
+        f.torn_weft.len()
+    );
+    // Where it hangs: the mean of the weave points at its cells' corners.
+    let drawn: Vec<[f32; 3]> = (0..n - 1)
+        .flat_map(|t| (0..m - 1).map(move |s| (s, t)))
+        .filter(|&(s, t)| intact(s, t))
+        .filter_map(|(s, t)| f.point(s, t))
+        .collect();
+    let at: Vec<String> = (0..3)
+        .map(|k| (drawn.iter().map(|p| p[k]).sum::<f32>() / drawn.len() as f32).to_string())
+        .collect();
+    let shots = root.join("docs/screenshots");
+    std::fs::create_dir_all(&shots)?;
+    let r = node(
+        &root.join("tests/web/garment.mjs"),
+        &[
+            ("TWILL_HTTP", format!("http://{}", server.addr)),
+            ("TWILL_VIEWER", VIEWER.into()),
+            ("TWILL_GARMENT", id.to_string()),
+            ("TWILL_AT", at.join(",")),
+            ("TWILL_SHOTS", shots.display().to_string()),
+        ],
+    )
+    .await?;
+    assert_eq!(r["triangles"].as_u64(), Some(2 * cells), "{r}");
+    assert_eq!(r["tears"].as_u64(), Some(0), "no tear drawn: {r}");
+    server.shutdown().await
+}
+
 /// Every command the designer's controls send, in the order the script
 /// uses them.
 const DESIGNER_SENT: [&str; 11] = [

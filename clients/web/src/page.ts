@@ -43,6 +43,7 @@ export const hooks = {
   tornLinks: (): { weft: number[]; warp: number[] } => ({ weft: [], warp: [] }),
   setScale: (_s: Scale) => {},
   zoom: (_keep: number) => {},
+  aim: (_x: number, _y: number, _z: number, _distance: number) => {},
   /** The bodies drawn now (colliders placing them, their meshes loaded). */
   bodies: (): DrawnBody[] => [],
   /** Each fabric drawn: triangles of its panel mesh, torn links drawn. */

@@ -27,6 +27,7 @@ export function installProbes({ s, view, firstFabric }: Page) {
     return f ? { weft: sorted(f.tornWeft), warp: sorted(f.tornWarp) } : { weft: [], warp: [] };
   };
   hooks.zoom = (keep) => view.zoom(keep);
+  hooks.aim = (x, y, z, distance) => view.aim(new THREE.Vector3(x, y, z), distance);
   hooks.bodies = () => view.drawnBodies();
   hooks.fabrics = () => view.drawnFabrics();
   hooks.screenOf = (ps, pt) => {

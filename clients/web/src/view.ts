@@ -542,6 +542,13 @@ export class View {
     this.camera.position.sub(this.controls.target).multiplyScalar(keep).add(this.controls.target);
   }
 
+  /** Look at `at` from `distance` in front of it and a little above. */
+  aim(at: THREE.Vector3, distance: number) {
+    this.controls.target.copy(at);
+    this.camera.position.set(at.x + 0.4 * distance, at.y + 0.3 * distance, at.z + distance);
+    this.controls.update();
+  }
+
   setScale(scale: Scale) {
     this.scale = scale;
     for (const d of this.drawings.values()) {
