@@ -532,6 +532,44 @@ impl FrameDecoder {
     }
 }
 
+/// Float planes (each of `plane_len` values, rows of `row`) quantized to
+/// 0..=65535 over each plane's own range and coded as frame data: the
+/// ranges (`min`, `max` per plane) and the data.
+pub fn encode_planes(planes: &[&[f32]], row: usize, level: u8) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
+    let (mut lo, mut hi, mut q) = (Vec::new(), Vec::new(), Vec::new());
+    for plane in planes {
+        let finite = plane.iter().copied().filter(|v| v.is_finite());
+        let (a, b) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        let (a, b) = if a <= b { (a, b) } else { (0.0, 0.0) };
+        let scale = if b > a { Q_MAX / (b - a) } else { 0.0 };
+        q.extend(plane.iter().map(|&v| {
+            let v = if v.is_finite() { v } else { a };
+            ((v - a) * scale).round().clamp(0.0, Q_MAX) as i32
+        }));
+        lo.push(a);
+        hi.push(b);
+    }
+    let plane_len = planes.first().map_or(1, |p| p.len());
+    (lo, hi, encode_values(&q, plane_len, row, PREDICTOR, level))
+}
+
+/// The inverse of [`encode_planes`]: `min.len()` planes of `plane_len`.
+pub fn decode_planes(
+    data: &[u8],
+    min: &[f32],
+    max: &[f32],
+    plane_len: usize,
+    row: usize,
+    predictor: u32,
+) -> Result<Vec<Vec<f32>>, CodecError> {
+    let v = decode_values(data, min.len() * plane_len, plane_len, row, predictor)?;
+    Ok((v.chunks(plane_len.max(1)).zip(min.iter().zip(max)))
+        .map(|(q, (&a, &b))| q.iter().map(|&x| a + (b - a) * x as f32 / Q_MAX).collect())
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

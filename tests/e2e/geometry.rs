@@ -86,6 +86,7 @@ fn geometry(id: u32, vertex_budget: u32, ribbons: bool) -> Command {
             d_meso: 400.0,
             ribbons,
         }),
+        fit_map: false,
     })
 }
 

@@ -318,6 +318,8 @@ async fn a_garment_is_drawn_as_its_panels_without_tears() -> Result<()> {
         .ok(twill_client::Command::CreateGarment(pb::CreateGarment {
             name: "skirt".into(),
             pattern_json: pattern,
+            // Coarse: the faithful solver shares two cores with the suite.
+            spacing_m: 0.02,
             ..Default::default()
         }))
         .await?
@@ -344,7 +346,7 @@ async fn a_garment_is_drawn_as_its_panels_without_tears() -> Result<()> {
         .filter(|&(s, t)| intact(s, t))
         .count() as u64;
     assert!(
-        cells > 1000 && f.torn_weft.len() > 100,
+        cells > 300 && f.torn_weft.len() > 30,
         "{cells} cells, {} severed weft links",
         f.torn_weft.len()
     );

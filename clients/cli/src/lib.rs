@@ -34,6 +34,9 @@ pub struct FabricView {
     /// Positions of the last decoded frame (weft particles, then warp).
     pub positions: Vec<[f32; 3]>,
     pub last_frame: Option<pb::Frame>,
+    /// A garment's last fit map (`Subscribe.fit_map`): its tick and its five
+    /// planes (warp, weft and bias strain, pressure in Pa, gap in m).
+    pub fit: Option<(u64, Vec<Vec<f32>>)>,
     decoder: FrameDecoder,
 }
 
@@ -410,6 +413,22 @@ impl Client {
                                 ..f.clone()
                             });
                         }
+                        Err(_) => self.undecodable_frames += 1,
+                    }
+                }
+            }
+            Some(Body::FitFrame(f)) => {
+                if let Some(v) = self.fabrics.get_mut(&f.fabric_id) {
+                    let decoded = twill_proto::codec::decode_planes(
+                        &f.data,
+                        &f.min,
+                        &f.max,
+                        f.point_count as usize,
+                        f.row_length as usize,
+                        f.predictor,
+                    );
+                    match decoded {
+                        Ok(planes) => v.fit = Some((f.tick, planes)),
                         Err(_) => self.undecodable_frames += 1,
                     }
                 }

@@ -128,6 +128,8 @@ pub enum Command {
         fabrics: Vec<u32>,
         rate_hz: f32,
         geometry: Option<GeometrySub>,
+        /// Garments' fit maps with their frames.
+        fit_map: bool,
     },
     Unsubscribe {
         fabrics: Vec<u32>,

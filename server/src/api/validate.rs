@@ -217,10 +217,17 @@ fn subscribe(c: &pb::Subscribe) -> ApiResult<Command> {
         pb::StreamKind::Geometry => Some(geometry_sub(c.geometry.as_ref())?),
         _ => None,
     };
+    if c.fit_map && geometry.is_some() {
+        return Err(ApiError::invalid(
+            "subscribe.fit_map",
+            "fit maps come with particle frames (kind PARTICLES), not geometry",
+        ));
+    }
     Ok(Command::Subscribe {
         fabrics: c.fabric_ids.clone(),
         rate_hz: number(c.rate_hz, "subscribe.rate_hz", 0.0..=240.0)?,
         geometry,
+        fit_map: c.fit_map,
     })
 }
 

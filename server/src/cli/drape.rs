@@ -178,19 +178,7 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         ticks_per_s: ticks as f64 / wall_s,
     };
     if let Some(out) = &args.out {
-        let (geometry, planes) = twill_server::fit_out::fit_mesh(&solver, &fit);
-        let attributes: Vec<(&str, &[f32])> = (twill_server::fit_out::FIT_ATTRIBUTES.iter())
-            .zip(&planes)
-            .map(|(name, plane)| (*name, plane.as_slice()))
-            .collect();
-        let placed = Placed {
-            name: body.name.clone(),
-            geometry: twill_server::gltf_out::body_geometry(body.mesh()),
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        };
-        std::fs::write(out, glb_with_attributes(&geometry, &attributes, &[placed])?)
-            .with_context(|| format!("writing {}", out.display()))?;
+        write_glb(&solver, &fit, &body, out)?;
         if !args.json {
             println!(
                 "wrote {} (the garment with its fit map, and the body)",
@@ -242,4 +230,26 @@ fn load_body(path: Option<&std::path::Path>) -> Result<Body> {
             Body::new("body", mesh, DEFAULT_CELL_M)?
         }
     })
+}
+
+/// The garment with its fit map per vertex, and the body, as `.glb`.
+fn write_glb(
+    solver: &CpuSolver,
+    fit: &twill_sim::FitMap,
+    body: &Body,
+    out: &std::path::Path,
+) -> Result<()> {
+    let (geometry, planes) = twill_server::fit_out::fit_mesh(solver, fit);
+    let attributes: Vec<(&str, &[f32])> = (twill_server::fit_out::FIT_ATTRIBUTES.iter())
+        .zip(&planes)
+        .map(|(name, plane)| (*name, plane.as_slice()))
+        .collect();
+    let placed = Placed {
+        name: body.name.clone(),
+        geometry: twill_server::gltf_out::body_geometry(body.mesh()),
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    };
+    std::fs::write(out, glb_with_attributes(&geometry, &attributes, &[placed])?)
+        .with_context(|| format!("writing {}", out.display()))
 }

@@ -23,6 +23,8 @@ pub(super) struct Subscription {
     pub(super) epoch: u64,
     /// `Some`: tessellated geometry instead of particle frames.
     pub(super) geometry: Option<api::GeometrySub>,
+    /// A garment's fit map after each of its particle frames.
+    pub(super) fit_map: bool,
 }
 
 impl Subscription {

@@ -25,6 +25,7 @@ mod clients;
 mod commands;
 mod fabric;
 mod failure;
+mod fit;
 mod geometry_worker;
 mod handle;
 mod inbox;

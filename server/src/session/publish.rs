@@ -51,6 +51,7 @@ impl Session {
             }
             if !particles.is_empty() {
                 self.publish_particles(id, &particles, &common);
+                self.publish_fit(id, &particles);
             }
         }
     }

@@ -290,13 +290,15 @@ fn subscribe_command() -> impl Strategy<Value = Command> {
                     }
                 }),
         ),
+        any::<bool>(),
     )
-        .prop_map(|(fabric_ids, rate_hz, kind, geometry)| {
+        .prop_map(|(fabric_ids, rate_hz, kind, geometry, fit_map)| {
             Command::Subscribe(pb::Subscribe {
                 fabric_ids,
                 rate_hz,
                 kind,
                 geometry,
+                fit_map,
             })
         })
 }

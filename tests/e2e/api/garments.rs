@@ -18,10 +18,13 @@ fn skirt_json() -> String {
     std::fs::read_to_string(path).unwrap()
 }
 
+/// The skirt at 2 cm weave points: a live garment runs the faithful
+/// solver, and these tests share two cores with the rest of the suite.
 fn garment(pattern_json: String) -> Command {
     Command::CreateGarment(pb::CreateGarment {
         name: "skirt".into(),
         pattern_json,
+        spacing_m: 0.02,
         ..Default::default()
     })
 }
@@ -44,7 +47,7 @@ async fn a_garment_is_sewn_live_and_its_stitches_tear_and_mend_by_number() -> Re
         let stitches: Vec<[u32; 2]> = (g.seams.iter())
             .flat_map(|s| s.ends.chunks_exact(2).map(|e| [e[0], e[1]]))
             .collect();
-        assert!(stitches.len() > 100, "{} stitches", stitches.len());
+        assert!(stitches.len() > 50, "{} stitches", stitches.len());
         assert!(info.torn.unwrap_or_default().seam.is_empty());
         // The stitches close in the frames, from ~20 cm apart.
         c.ok(cmd::subscribe_all(0.0)).await?;
@@ -167,6 +170,73 @@ async fn bad_patterns_are_refused_naming_the_panel_edge_or_stitch() -> Result<()
         }
         // The session goes on: a good one after them is acked.
         c.ok(garment(skirt_json())).await?;
+        Ok(())
+    })
+    .await
+}
+
+/// A subscriber asking for fit maps gets one after each of the garment's
+/// frames (and none of another fabric): five planes of a value per weave
+/// point, whose weft strain is what the client measures itself from the
+/// frame's decoded positions of the same tick.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_garments_fit_map_streams_with_its_frames() -> Result<()> {
+    within(240, async {
+        let server = start(config()).await?;
+        let mut c = editor(&server, "tailor").await?;
+        let outcome = c.ok(garment(skirt_json())).await?.outcome.unwrap();
+        let id = outcome.fabric_id;
+        let m = outcome.fabric.as_ref().unwrap().warp_count;
+        let spacing = outcome.fabric.as_ref().unwrap().warp_spacing_m;
+        c.ok(Command::Subscribe(pb::Subscribe {
+            rate_hz: 10.0,
+            fit_map: true,
+            ..Default::default()
+        }))
+        .await?;
+        // Sewn, then a fit map of the same tick as the last frame.
+        let t0 = c.next_frame(id).await?;
+        c.frame_at(id, t0.max(70)).await?;
+        let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs(60);
+        let (tick, planes) = loop {
+            tokio::time::timeout_at(deadline, c.next()).await??;
+            let v = &c.fabrics[&id];
+            if let (Some((tick, planes)), Some(f)) = (&v.fit, &v.last_frame)
+                && *tick == f.tick
+                && *tick > 70
+            {
+                break (*tick, planes.clone());
+            }
+        };
+        let v = &c.fabrics[&id];
+        let n = v.info.weft_count;
+        assert_eq!(planes.len(), 5);
+        assert!(planes.iter().all(|p| p.len() == (m * n) as usize));
+        // At each weave point with both its weft links intact, the mean of
+        // their strains as the client measures them from the frame.
+        let weft = |s: u32, t: u32| !v.torn_weft.contains(&(t * (m - 1) + s));
+        let strain = |s: u32, t: u32| {
+            dist(v.point(s, t).unwrap(), v.point(s + 1, t).unwrap()) / spacing - 1.0
+        };
+        let (mut off, mut count) = (0.0f64, 0u32);
+        for t in 0..n {
+            for s in 1..m - 1 {
+                if weft(s - 1, t) && weft(s, t) {
+                    let own = 0.5 * (strain(s - 1, t) + strain(s, t));
+                    off += (own - planes[1][(t * m + s) as usize]).abs() as f64;
+                    count += 1;
+                }
+            }
+        }
+        let off = off / count as f64;
+        // Positions come quantized (16 bits over the frame's box): a 1 cm
+        // link's strain reads to about 0.1 %.
+        assert!(
+            count > 300 && off < 2e-3,
+            "tick {tick}: the map's weft strain is {off} off the client's own over {count} points"
+        );
+        // Only garments have fit maps: the demo curtain never gets one.
+        assert!(c.fabrics.values().filter(|f| f.fit.is_some()).count() == 1);
         Ok(())
     })
     .await

@@ -29,6 +29,7 @@ impl Session {
         fabrics: Vec<u32>,
         rate_hz: f32,
         geometry: Option<GeometrySub>,
+        fit_map: bool,
     ) -> Applied {
         if let Some(bad) = fabrics.iter().find(|id| !self.fabrics.contains_key(id)) {
             return Err(ApiError::not_found(
@@ -51,6 +52,7 @@ impl Session {
                 countdown: 0,
                 epoch: self.next_epoch,
                 geometry,
+                fit_map,
             });
         }
         Ok(None)
