@@ -251,6 +251,7 @@ mod tests {
                 s.commands.iter().any(|c| matches!(
                     c.message.command,
                     Some(pb::client_message::Command::CreateFabric(_))
+                        | Some(pb::client_message::Command::CreateGarment(_))
                 )),
                 "{}",
                 path.display()

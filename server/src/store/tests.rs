@@ -312,7 +312,7 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
     );
     let old_state = (
         (1u32, st.model, old_spec, old_params, st.tick, st.time_s),
-        (&st.positions, &st.previous, &st.connectivity, &st.pins),
+        (&st.positions, &st.previous, old_conn(&st.connectivity), &st.pins),
         (st.next_pin_id, &st.overloaded),
     );
     let fabric = (3u32, "curtain", "cotton-plain", None::<Edge>, old_state);
@@ -411,22 +411,53 @@ fn a_version_5_snapshot_restores_its_fabrics_as_whole_rectangles() {
         pin_edge: None,
         state: solver.save(),
     }];
-    let spec_bytes = postcard::to_allocvec(&spec).unwrap();
-    assert_eq!(spec_bytes.last(), Some(&0), "outline: None");
-    let mut bytes = postcard::to_allocvec(&snap).unwrap();
-    let at = (bytes.windows(spec_bytes.len()))
-        .position(|w| w == spec_bytes.as_slice())
-        .expect("the spec in the snapshot");
-    bytes.remove(at + spec_bytes.len() - 1);
-    bytes[0] = 5;
+    let bytes = older(&snap, 5);
     let (read, _) = read_snapshot(&signed(bytes, 5)).unwrap();
     assert_eq!(read.version, SNAPSHOT_VERSION);
     assert_eq!(read.fabrics[0].state, snap.fabrics[0].state);
     // And format 6 reads a panel's outline.
     let outline = vec![[0.0, 0.0], [0.03, 0.0], [0.0, 0.02]];
     snap.fabrics[0].state.spec.outline = Some(outline.clone());
-    let (read, _) = read_snapshot(&signed(postcard::to_allocvec(&snap).unwrap(), 6)).unwrap();
+    let (read, _) = read_snapshot(&signed(older(&snap, 6), 6)).unwrap();
     assert_eq!(read.fabrics[0].state.spec.outline, Some(outline));
+    assert_eq!(read.fabrics[0].state, snap.fabrics[0].state);
+}
+
+/// `snap` (of fabrics that are no garments) as format `version` (5 or 6)
+/// wrote it: format 6 is format 7 without each spec's `garment` (its `None`
+/// the spec's last byte), each connectivity's stitches (two empty lists,
+/// its last two bytes) and each state's `sewing_from_s` (its last eight);
+/// format 5 also lacks the spec's `outline` (the byte before).
+fn older(snap: &SessionSnapshot, version: u32) -> Vec<u8> {
+    let mut bytes = postcard::to_allocvec(snap).unwrap();
+    let end_of = |bytes: &[u8], part: &[u8]| {
+        (bytes.windows(part.len()))
+            .position(|w| w == part)
+            .expect("the part in the snapshot")
+            + part.len()
+    };
+    // Where each part to cut ends (one past), and how many bytes before go.
+    let mut cuts = Vec::new();
+    for f in &snap.fabrics {
+        let st = &f.state;
+        assert!(st.spec.garment.is_none() && st.sewing_from_s == 0.0);
+        let spec = postcard::to_allocvec(&st.spec).unwrap();
+        let conn = postcard::to_allocvec(&st.connectivity).unwrap();
+        let state = postcard::to_allocvec(st).unwrap();
+        assert_eq!(spec.last(), Some(&0), "garment: None");
+        assert_eq!(&conn[conn.len() - 2..], &[0, 0], "no stitches");
+        let state_end = end_of(&bytes, &state);
+        let start = state_end - state.len();
+        cuts.push((state_end, 8));
+        cuts.push((start + end_of(&state, &conn), 2));
+        cuts.push((start + end_of(&state, &spec), if version == 5 { 2 } else { 1 }));
+    }
+    cuts.sort();
+    for &(end, n) in cuts.iter().rev() {
+        bytes.drain(end - n..end);
+    }
+    bytes[0] = version as u8;
+    bytes
 }
 
 /// A snapshot body as the store writes it: generation, checksum, tag.
@@ -436,4 +467,17 @@ fn signed(mut bytes: Vec<u8>, generation: u64) -> Vec<u8> {
     bytes.extend_from_slice(&crc.to_le_bytes());
     bytes.extend_from_slice(SNAPSHOT_TAG);
     bytes
+}
+
+/// A connectivity as formats 1 to 6 wrote it: its matrices, no stitches.
+fn old_conn(c: &twill_sim::Connectivity) -> (usize, usize, Vec<u8>, Vec<u8>) {
+    assert_eq!(c.seam_count(), 0);
+    let v = serde_json::to_value(c).unwrap();
+    let field = |k: &str| v[k].clone();
+    (
+        serde_json::from_value(field("m")).unwrap(),
+        serde_json::from_value(field("n")).unwrap(),
+        serde_json::from_value(field("weft")).unwrap(),
+        serde_json::from_value(field("warp")).unwrap(),
+    )
 }
