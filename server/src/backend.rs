@@ -150,15 +150,14 @@ impl Backend {
         params: SimParams,
         with_bodies: bool,
     ) -> SpecResult<Box<dyn Solver>> {
-        // The WGSL passes are the capped solver's; the faithful one, bodies
-        // and garments (no WGSL seam pass yet) are CPU only.
+        // The WGSL passes are the capped solver's; the faithful one (which
+        // every garment runs) is CPU only.
         #[cfg(feature = "gpu")]
-        if let Some(gpu) = self.gpu.as_ref().filter(|g| {
-            !g.is_lost()
-                && params.method == twill_sim::Method::Capped
-                && !with_bodies
-                && spec.garment.is_none()
-        }) {
+        if let Some(gpu) = self
+            .gpu
+            .as_ref()
+            .filter(|g| !g.is_lost() && params.method == twill_sim::Method::Capped && !with_bodies)
+        {
             return Ok(Box::new(twill_sim::GpuSolver::new(
                 Arc::clone(gpu),
                 spec,

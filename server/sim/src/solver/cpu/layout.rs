@@ -98,14 +98,11 @@ impl CpuSolver {
             self.lattice.project_faithful(tau, gravity, None);
             return;
         };
-        let holds: Vec<bool> = (0..self.conn.seam_count())
-            .map(|k| self.conn.seam(k))
-            .collect();
         let closing = self.closing(time_s);
         self.seams.begin_substep();
         let mut sewing = Sewing {
             plan: &mut self.seams,
-            holds: &holds,
+            conn: &self.conn,
             closing,
             alpha: 1.0 / (k * tau * tau),
         };

@@ -69,12 +69,12 @@ impl SeamPlan {
     }
 }
 
-/// One substep's seam projection as the passes hand it on: the plan,
-/// which stitches hold (by number), how open their targets stand, and the
-/// compliance over τ².
+/// One substep's seam projection as the passes hand it on: the plan, the
+/// connectivity (which stitches hold), how open their targets stand, and
+/// the compliance over τ².
 pub struct Sewing<'a> {
     pub plan: &'a mut SeamPlan,
-    pub holds: &'a [bool],
+    pub conn: &'a Connectivity,
     pub closing: f32,
     pub alpha: f32,
 }
@@ -89,7 +89,7 @@ impl Lattice {
         let species = dims.species;
         let plan = &mut *sewing.plan;
         for (j, &[a, b]) in plan.ends.iter().enumerate() {
-            if !sewing.holds[plan.index[j] as usize] {
+            if !sewing.conn.seam(plan.index[j] as usize) {
                 continue;
             }
             let (a, b) = (a as usize, b as usize);
