@@ -113,7 +113,7 @@ impl Session {
         self.posed_from = (snap.posed_from.into_iter())
             .map(|(id, p)| (id, p.into()))
             .collect();
-        self.publish_poses();
+        self.publish_poses(None);
         self.skins = (snap.skins.into_iter())
             .map(|(name, s)| (name, Arc::new(s)))
             .collect();

@@ -47,16 +47,29 @@ impl Session {
             Some(p) => self.poses.insert(id, p.into()),
             None => self.poses.remove(&id),
         };
-        self.publish_poses();
+        self.publish_poses(Some(id));
         Ok(None)
     }
 
-    /// Tags the poses (`ColliderState.pose`) and shares them with the HTTP
-    /// side (`GET …/colliders/{id}/pose`); after any change to `poses`.
-    pub(in crate::session) fn publish_poses(&mut self) {
-        self.pose_tags = (self.poses.iter())
-            .map(|(&id, p)| (id, pose_tag(p)))
-            .collect();
+    /// Tags the pose of collider `changed` (every pose for `None`: a
+    /// restore) as `ColliderState.pose`, and shares the poses with the
+    /// HTTP side (`GET …/colliders/{id}/pose`); after any change to `poses`.
+    /// Only the changed pose is hashed: a body streamed at 60 Hz beside
+    /// another posed one rehashes its own vertices, not both.
+    pub(in crate::session) fn publish_poses(&mut self, changed: Option<u32>) {
+        match changed.map(|id| (id, self.poses.get(&id))) {
+            Some((id, Some(p))) => {
+                self.pose_tags.insert(id, pose_tag(p));
+            }
+            Some((id, None)) => {
+                self.pose_tags.remove(&id);
+            }
+            None => {
+                self.pose_tags = (self.poses.iter())
+                    .map(|(&id, p)| (id, pose_tag(p)))
+                    .collect();
+            }
+        }
         let shared = (self.poses.iter())
             .map(|(&id, p)| (id, (self.pose_tags[&id], p.clone())))
             .collect();
@@ -134,7 +147,7 @@ impl Session {
     pub(in crate::session) fn forget_pose(&mut self, id: u32) {
         self.posed_from.remove(&id);
         if self.poses.remove(&id).is_some() {
-            self.publish_poses();
+            self.publish_poses(Some(id));
         }
     }
 }
