@@ -24,19 +24,25 @@ fn validated(path: &std::path::Path) -> serde_json::Value {
     r
 }
 
-/// Run `twill export` and return (triangles, strips, vertices) it reports.
-fn export(scale: &str, out: &std::path::Path) -> (usize, usize, usize) {
+/// `twill ARGS… OUT`, which must succeed: its stdout.
+fn twill(args: &[&str], out: &std::path::Path) -> String {
     let output = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["export", "--scale", scale, "--size", "16", "--out"])
+        .args(args)
         .arg(out)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     assert!(
         output.status.success(),
-        "{}",
+        "{stdout}{}",
         String::from_utf8_lossy(&output.stderr)
     );
+    stdout
+}
+
+/// Run `twill export` and return (triangles, strips, vertices) it reports.
+fn export(scale: &str, out: &std::path::Path) -> (usize, usize, usize) {
+    let stdout = twill(&["export", "--scale", scale, "--size", "16", "--out"], out);
     // "wrote PATH: T triangles, S line strips, V vertices"
     let numbers: Vec<usize> = stdout
         .rsplit(':')
@@ -193,20 +199,8 @@ fn export_scenario(name: &str, path: &std::path::Path) -> String {
 
 /// `twill export SCENARIO --scale panel --out PATH`, its stdout.
 fn export_scenario_file(scenario: &std::path::Path, path: &std::path::Path) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .arg("export")
-        .arg(scenario)
-        .args(["--scale", "panel", "--out"])
-        .arg(path)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
+    let scenario = scenario.to_str().expect("a UTF-8 path");
+    twill(&["export", scenario, "--scale", "panel", "--out"], path)
 }
 
 #[test]
@@ -263,24 +257,18 @@ fn the_skinned_mannequin_passes_the_khronos_validator() {
     let dir = std::env::temp_dir().join(format!("twill-skinned-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("mannequin.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args([
+    let stdout = twill(
+        &[
             "body",
             "--mannequin",
             "--mannequin-cell-m",
             "0.012",
             "--json",
             "--out",
-        ])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &path,
     );
-    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let info: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(info["joints"].as_array().unwrap().len(), 17, "{info}");
     validated(&path);
     // Read back, it is skinned with the same joints.
@@ -356,16 +344,7 @@ fn pattern_panels_export_cut_to_their_outlines() {
     let dir = std::env::temp_dir().join(format!("twill-panels-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("skirt.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args(["pattern", skirt, "--spacing-mm", "5", "--out"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    twill(&["pattern", skirt, "--spacing-mm", "5", "--out"], &path);
     let r = validated(&path);
     let pattern =
         twill_sim::pattern::parse_pattern(&std::fs::read_to_string(skirt).unwrap()).unwrap();
@@ -402,8 +381,8 @@ fn a_draped_garment_exports_its_fit_map_as_vertex_attributes() {
     let dir = std::env::temp_dir().join(format!("twill-drape-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("skirt.glb");
-    let out = Command::new(env!("CARGO_BIN_EXE_twill"))
-        .args([
+    let stdout = twill(
+        &[
             "drape",
             skirt,
             "--mannequin",
@@ -411,16 +390,10 @@ fn a_draped_garment_exports_its_fit_map_as_vertex_attributes() {
             "1.5",
             "--json",
             "--out",
-        ])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &path,
     );
-    let figures: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let figures: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     for key in [
         "panels",
         "seams",
