@@ -312,7 +312,12 @@ fn a_version_1_snapshot_restores_on_the_capped_solver() {
     );
     let old_state = (
         (1u32, st.model, old_spec, old_params, st.tick, st.time_s),
-        (&st.positions, &st.previous, old_conn(&st.connectivity), &st.pins),
+        (
+            &st.positions,
+            &st.previous,
+            old_conn(&st.connectivity),
+            &st.pins,
+        ),
         (st.next_pin_id, &st.overloaded),
     );
     let fabric = (3u32, "curtain", "cotton-plain", None::<Edge>, old_state);
@@ -450,7 +455,10 @@ fn older(snap: &SessionSnapshot, version: u32) -> Vec<u8> {
         let start = state_end - state.len();
         cuts.push((state_end, 8));
         cuts.push((start + end_of(&state, &conn), 2));
-        cuts.push((start + end_of(&state, &spec), if version == 5 { 2 } else { 1 }));
+        cuts.push((
+            start + end_of(&state, &spec),
+            if version == 5 { 2 } else { 1 },
+        ));
     }
     cuts.sort();
     for &(end, n) in cuts.iter().rev() {
