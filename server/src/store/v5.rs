@@ -6,9 +6,9 @@
 //! restores as the whole rectangle it was.
 
 use serde::Deserialize;
-use twill_sim::{Collider, Draft, FabricSpec, Material, Placement, Shape, SimParams, Wind};
+use twill_sim::{Draft, FabricSpec, Material, Placement};
 
-use super::{FabricSnapshot, SNAPSHOT_VERSION, SessionSnapshot};
+use super::FabricSnapshot;
 
 /// The version-5 snapshot's `version` field.
 pub(super) const VERSION: u32 = 5;
@@ -51,51 +51,5 @@ pub(super) fn fabrics(f: Vec<Fabric>) -> Vec<FabricSnapshot> {
     super::v6::fabrics(f)
 }
 
-#[derive(Deserialize)]
-pub(super) struct Session {
-    _version: u32,
-    name: String,
-    viewer_token: String,
-    editor_token: String,
-    tick: u64,
-    params: SimParams,
-    paused: bool,
-    steps_pending: u32,
-    wind: Wind,
-    colliders: Vec<(u32, Collider)>,
-    next_collider: u32,
-    fabrics: Vec<Fabric>,
-    next_fabric: u32,
-    moved_from: Vec<(u32, Shape)>,
-    bodies: Vec<std::sync::Arc<twill_sim::Body>>,
-    contact: Vec<(u32, twill_sim::Contact)>,
-    poses: Vec<(u32, Vec<glam::Vec3>)>,
-    posed_from: Vec<(u32, Vec<glam::Vec3>)>,
-    skins: Vec<(String, twill_sim::body::Skin)>,
-}
-
-impl From<Session> for SessionSnapshot {
-    fn from(s: Session) -> SessionSnapshot {
-        SessionSnapshot {
-            version: SNAPSHOT_VERSION,
-            name: s.name,
-            viewer_token: s.viewer_token,
-            editor_token: s.editor_token,
-            tick: s.tick,
-            params: s.params,
-            paused: s.paused,
-            steps_pending: s.steps_pending,
-            wind: s.wind,
-            colliders: s.colliders,
-            next_collider: s.next_collider,
-            fabrics: fabrics(s.fabrics),
-            next_fabric: s.next_fabric,
-            moved_from: s.moved_from,
-            bodies: s.bodies,
-            contact: s.contact,
-            poses: s.poses,
-            posed_from: s.posed_from,
-            skins: s.skins,
-        }
-    }
-}
+/// A format-5 session: format 6's with these fabrics.
+pub(super) type Session = super::v6::Session<Spec>;

@@ -121,8 +121,9 @@ pub(super) fn fabrics<S: Into<FabricSpec>>(f: Vec<Fabric<S>>) -> Vec<FabricSnaps
     f.into_iter().map(Into::into).collect()
 }
 
+/// A session of format 6, or of format 5 with `S` its spec mirror.
 #[derive(Deserialize)]
-pub(super) struct Session {
+pub(super) struct Session<S = Spec> {
     _version: u32,
     name: String,
     viewer_token: String,
@@ -134,7 +135,7 @@ pub(super) struct Session {
     wind: Wind,
     colliders: Vec<(u32, Collider)>,
     next_collider: u32,
-    fabrics: Vec<Fabric<Spec>>,
+    fabrics: Vec<Fabric<S>>,
     next_fabric: u32,
     moved_from: Vec<(u32, Shape)>,
     bodies: Vec<std::sync::Arc<twill_sim::Body>>,
@@ -144,8 +145,8 @@ pub(super) struct Session {
     skins: Vec<(String, twill_sim::body::Skin)>,
 }
 
-impl From<Session> for SessionSnapshot {
-    fn from(s: Session) -> SessionSnapshot {
+impl<S: Into<FabricSpec>> From<Session<S>> for SessionSnapshot {
+    fn from(s: Session<S>) -> SessionSnapshot {
         SessionSnapshot {
             version: SNAPSHOT_VERSION,
             name: s.name,
