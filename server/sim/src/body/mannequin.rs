@@ -18,6 +18,18 @@ pub const HEIGHT_M: f32 = 1.70;
 /// The meshing cell the mannequin is built at (~68.5k triangles).
 pub const CELL_M: f32 = 8e-3;
 
+/// Where the upper arms point as built: this many degrees out from
+/// straight down (from the shoulder joint to the elbow).
+pub const ARMS_DEG: f32 = 12.99;
+
+/// The arms of the try-on pose: far enough from the sides that a sleeve
+/// closes under the arm without meeting the torso (42°: surface nets
+/// meshes 40°, 43°–46° with an edge shared by three triangles there).
+pub const TRYON_ARMS_DEG: f32 = 42.0;
+
+/// The shoulder joints, right then left (the arms turn about them).
+const SHOULDERS: [Vec3; 2] = [Vec3::new(-0.19, 1.37, -0.01), Vec3::new(0.19, 1.37, -0.01)];
+
 /// One primitive of the body, in metres.
 #[derive(Clone, Copy, Debug)]
 enum Part {
@@ -52,8 +64,9 @@ impl Part {
 }
 
 /// The parts: head, neck, torso (chest, waist, hips), shoulders, arms,
-/// hands, legs and feet, mirrored in x.
-fn parts() -> Vec<Part> {
+/// hands, legs and feet, mirrored in x; the arms (upper arm, forearm,
+/// hand) turned in the body's plane to point `arms_deg` out from down.
+fn parts(arms_deg: f32) -> Vec<Part> {
     let limb = |a: [f32; 3], b: [f32; 3], ra: f32, rb: f32| Part::Limb {
         a: Vec3::from_array(a),
         b: Vec3::from_array(b),
@@ -75,16 +88,45 @@ fn parts() -> Vec<Part> {
     ];
     for side in [-1.0f32, 1.0] {
         let x = |v: f32| v * side;
+        let turn = arm_turn(side, arms_deg);
+        let arm = |part: Part| match part {
+            Part::Limb { a, b, ra, rb } => Part::Limb {
+                a: turn.transform_point3(a),
+                b: turn.transform_point3(b),
+                ra,
+                rb,
+            },
+            // The hand is nearly a sphere: its centre turns, its axes stay.
+            Part::Blob { centre, radii } => Part::Blob {
+                centre: turn.transform_point3(centre),
+                radii,
+            },
+        };
+        parts.extend(
+            [
+                limb([x(0.19), 1.37, -0.01], [x(0.25), 1.11, -0.01], 0.048, 0.04), // upper arm
+                limb([x(0.25), 1.11, -0.01], [x(0.29), 0.86, 0.02], 0.038, 0.03),  // forearm
+                blob([x(0.30), 0.79, 0.025], [0.022, 0.07, 0.045]),                // hand
+            ]
+            .map(arm),
+        );
         parts.extend([
-            limb([x(0.19), 1.37, -0.01], [x(0.25), 1.11, -0.01], 0.048, 0.04), // upper arm
-            limb([x(0.25), 1.11, -0.01], [x(0.29), 0.86, 0.02], 0.038, 0.03),  // forearm
-            blob([x(0.30), 0.79, 0.025], [0.022, 0.07, 0.045]),                // hand
-            limb([x(0.09), 0.90, 0.0], [x(0.10), 0.49, 0.0], 0.085, 0.055),    // thigh
-            limb([x(0.10), 0.49, 0.0], [x(0.10), 0.09, -0.01], 0.052, 0.037),  // shin
+            limb([x(0.09), 0.90, 0.0], [x(0.10), 0.49, 0.0], 0.085, 0.055), // thigh
+            limb([x(0.10), 0.49, 0.0], [x(0.10), 0.09, -0.01], 0.052, 0.037), // shin
             limb([x(0.10), 0.038, -0.04], [x(0.11), 0.032, 0.15], 0.038, 0.03), // foot
         ]);
     }
     parts
+}
+
+/// The turn of the arm on `side` (−1 right, +1 left) about its shoulder
+/// joint, from the built [`ARMS_DEG`] to `arms_deg` out from down.
+fn arm_turn(side: f32, arms_deg: f32) -> glam::Affine3A {
+    let shoulder = SHOULDERS[usize::from(side > 0.0)];
+    let angle = side * (arms_deg - ARMS_DEG).to_radians();
+    glam::Affine3A::from_translation(shoulder)
+        * glam::Affine3A::from_rotation_z(angle)
+        * glam::Affine3A::from_translation(-shoulder)
 }
 
 /// Polynomial smooth minimum (Quílez), blending over `k` metres.
@@ -95,7 +137,7 @@ fn smooth_min(a: f32, b: f32, k: f32) -> f32 {
 
 /// The body's signed distance at `p`, m (negative inside).
 pub fn distance(p: Vec3) -> f32 {
-    distance_of(&parts(), p)
+    distance_of(&parts(ARMS_DEG), p)
 }
 
 fn distance_of(parts: &[Part], p: Vec3) -> f32 {
@@ -108,9 +150,29 @@ fn distance_of(parts: &[Part], p: Vec3) -> f32 {
 
 /// The mannequin meshed at `cell_m` (8 mm gives ~70k triangles).
 pub fn mesh(cell_m: f32) -> BodyResult<BodyMesh> {
-    let parts = parts();
-    let lo = Vec3::new(-0.45, -0.02, -0.2);
-    let hi = Vec3::new(0.45, HEIGHT_M + 0.05, 0.25);
+    mesh_with_arms(cell_m, ARMS_DEG)
+}
+
+/// The mannequin meshed at `cell_m` with its upper arms `arms_deg` out
+/// from straight down (its own pose is [`ARMS_DEG`]; the try-on pose
+/// [`TRYON_ARMS_DEG`]).
+pub fn mesh_with_arms(cell_m: f32, arms_deg: f32) -> BodyResult<BodyMesh> {
+    let parts = parts(arms_deg);
+    // The box the built pose is meshed in, grown to hold raised arms.
+    let (mut lo, mut hi) = (
+        Vec3::new(-0.45, -0.02, -0.2),
+        Vec3::new(0.45, HEIGHT_M + 0.05, 0.25),
+    );
+    for part in &parts {
+        let (a, b) = match *part {
+            Part::Limb { a, b, ra, rb } => {
+                let r = Vec3::splat(ra.max(rb) + 0.03);
+                (a.min(b) - r, a.max(b) + r)
+            }
+            Part::Blob { centre, radii } => (centre - radii - 0.03, centre + radii + 0.03),
+        };
+        (lo, hi) = (lo.min(a), hi.max(b));
+    }
     let n = ((hi - lo) / cell_m).ceil().as_uvec3() + glam::UVec3::ONE;
     let shape = RuntimeShape::<u32, 3>::new([n.x, n.y, n.z]);
     let mut sdf = vec![0.0f32; shape.usize()];
@@ -135,9 +197,10 @@ pub fn mesh(cell_m: f32) -> BodyResult<BodyMesh> {
     BodyMesh::new(positions, triangles).map(|(mesh, _)| mesh)
 }
 
-/// The mannequin's joints: name, parent and place (its rest rotations are
-/// the identity). The parts' bones are listed in [`bone_of`].
-fn joints() -> Vec<(String, Option<u32>, Vec3)> {
+/// The mannequin's joints, its arms `arms_deg` out from down: name, parent
+/// and place (its rest rotations are the identity). The parts' bones are
+/// listed in [`bone_of`].
+fn joints(arms_deg: f32) -> Vec<(String, Option<u32>, Vec3)> {
     let mut joints = vec![
         ("hips".to_string(), None, Vec3::new(0.0, 0.93, 0.0)),
         ("spine".into(), Some(0), Vec3::new(0.0, 1.06, 0.0)),
@@ -149,21 +212,23 @@ fn joints() -> Vec<(String, Option<u32>, Vec3)> {
     for (side, tag) in [(-1.0f32, "R"), (1.0, "L")] {
         let base = joints.len() as u32;
         let x = |v: f32| v * side;
+        let turn = arm_turn(side, arms_deg);
+        let arm = |p: Vec3| turn.transform_point3(p);
         joints.extend([
             (
                 format!("upper_arm.{tag}"),
                 Some(2),
-                Vec3::new(x(0.19), 1.37, -0.01),
+                arm(Vec3::new(x(0.19), 1.37, -0.01)),
             ),
             (
                 format!("forearm.{tag}"),
                 Some(base),
-                Vec3::new(x(0.25), 1.11, -0.01),
+                arm(Vec3::new(x(0.25), 1.11, -0.01)),
             ),
             (
                 format!("hand.{tag}"),
                 Some(base + 1),
-                Vec3::new(x(0.29), 0.86, 0.02),
+                arm(Vec3::new(x(0.29), 0.86, 0.02)),
             ),
             (
                 format!("thigh.{tag}"),
@@ -204,8 +269,14 @@ const BLEND_M: f32 = 0.012;
 /// of the up to four parts nearest it, by `exp(−(d − d_min)/BLEND_M)`
 /// of the parts' distances, so joints bend smoothly.
 pub fn skin(mesh: &BodyMesh) -> BodyResult<Skin> {
-    let parts = parts();
-    let placed = joints();
+    skin_with_arms(mesh, ARMS_DEG)
+}
+
+/// A skin for [`mesh_with_arms`] at `arms_deg`: the same bones, placed
+/// where that pose puts them (its bind pose).
+pub fn skin_with_arms(mesh: &BodyMesh, arms_deg: f32) -> BodyResult<Skin> {
+    let parts = parts(arms_deg);
+    let placed = joints(arms_deg);
     let joints: Vec<Joint> = (placed.iter())
         .map(|(name, parent, at)| Joint {
             name: name.clone(),

@@ -120,7 +120,7 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let expected = Vec3::new(0.0, placed.y - drop, 0.0);
     let resting = centroid(&worn);
     let crossings = side_crossings(&solver, &points);
-    let grain = grain_off(&solver, &points);
+    let grain = grain_off(&solver, &points, &["front", "back"]);
     let near_body = (worn.iter())
         .filter(|p| body.exact_distance(**p).0 < 0.01)
         .count();
@@ -191,7 +191,7 @@ fn resting_drop(pattern: &Pattern, mesh: &twill_sim::BodyMesh, keep_off: f32) ->
 
 /// Front against back near the sides: the links of one that cross a cell
 /// of the other (those touching a sewn point excepted).
-fn side_crossings(solver: &CpuSolver, points: &[Vec3]) -> usize {
+pub(super) fn side_crossings(solver: &CpuSolver, points: &[Vec3]) -> usize {
     let spec = solver.spec();
     let garment = spec.garment.as_ref().unwrap();
     let m = spec.warp_count;
@@ -246,23 +246,28 @@ fn side_crossings(solver: &CpuSolver, points: &[Vec3]) -> usize {
     crossings
 }
 
-/// Each panel's warp, summed and seen from the front (in the x–y plane it
-/// was placed in), against the vertical, degrees: the grain hangs plumb.
-fn grain_off(solver: &CpuSolver, points: &[Vec3]) -> [f32; 2] {
+/// Each named panel's warp, summed and seen from the front (in the x–y
+/// plane it was placed in), against the vertical, degrees: the grain
+/// hangs plumb.
+pub(super) fn grain_off(solver: &CpuSolver, points: &[Vec3], panels: &[&str]) -> Vec<f32> {
     let spec = solver.spec();
     let garment = spec.garment.as_ref().unwrap();
     let m = spec.warp_count;
     let conn = solver.connectivity();
-    let mut warp = [Vec3::ZERO; 2];
+    let mut warp = vec![Vec3::ZERO; panels.len()];
     for t in 0..spec.weft_count - 1 {
         for s in 0..m {
-            if conn.warp(s, t) {
-                let k = usize::from(garment.panel_of(s).name == "back");
+            let name = garment.panel_of(s).name.as_str();
+            if let Some(k) = panels.iter().position(|p| *p == name)
+                && conn.warp(s, t)
+            {
                 warp[k] += points[(t + 1) * m + s] - points[t * m + s];
             }
         }
     }
-    warp.map(|w| w.x.abs().atan2(w.y.abs()).to_degrees())
+    (warp.iter())
+        .map(|w| w.x.abs().atan2(w.y.abs()).to_degrees())
+        .collect()
 }
 
 /// Two 10 cm squares side by side in the x–y plane, `gap` cm apart, the

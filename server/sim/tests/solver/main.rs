@@ -22,6 +22,7 @@ mod rest;
 mod simd;
 mod state;
 mod tearing;
+mod tshirt;
 mod wind;
 
 use glam::Vec3;
