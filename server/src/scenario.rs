@@ -63,6 +63,10 @@ pub struct BodySource {
     pub path: Option<PathBuf>,
     #[serde(default)]
     pub mannequin: bool,
+    /// The mannequin's arms, degrees out from straight down (its own pose
+    /// about 13°; `mannequin::TRYON_ARMS_DEG`, 42, dresses a T-shirt).
+    #[serde(default)]
+    pub arms_deg: Option<f32>,
     /// The distance grid's cell, m (default 4 mm).
     #[serde(default)]
     pub cell_m: Option<f32>,
@@ -157,10 +161,17 @@ impl Scenario {
         self.bodies
             .iter()
             .map(|b| {
+                if b.arms_deg.is_some() && !b.mannequin {
+                    bail!("body {:?}: arms_deg is for the mannequin", b.name);
+                }
                 let (mesh, skin) = match (&b.path, b.mannequin) {
                     (None, true) => {
-                        let mesh = mannequin::mesh(mannequin::CELL_M)?;
-                        let skin = mannequin::skin(&mesh)?;
+                        let arms = b.arms_deg.unwrap_or(mannequin::ARMS_DEG);
+                        if !(0.0..=90.0).contains(&arms) {
+                            bail!("body {:?}: arms_deg {arms} is outside 0..=90", b.name);
+                        }
+                        let mesh = mannequin::mesh_with_arms(mannequin::CELL_M, arms)?;
+                        let skin = mannequin::skin_with_arms(&mesh, arms)?;
                         (mesh, Some(skin))
                     }
                     (Some(p), false) => {

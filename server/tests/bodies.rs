@@ -234,8 +234,9 @@ async fn bad_bodies_are_refused_by_name_and_the_session_goes_on() -> Result<()> 
     Ok(())
 }
 
-/// `--demo-scenario`: the demo session runs a try-on scenario, its body
-/// added and placed before the first tick (its solver is taken from it:
+/// `--demo-scenario`: the demo session runs the try-on scenario (the
+/// mannequin dressed in a skirt and a T-shirt), its body added and placed
+/// and its garments created before the first tick (its solver is taken from it:
 /// `config.rs`'s tests).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_demo_session_runs_a_try_on_scenario() -> Result<()> {
@@ -246,8 +247,27 @@ async fn the_demo_session_runs_a_try_on_scenario() -> Result<()> {
     let w = &c.welcome;
     assert_eq!(w.bodies.len(), 1, "{:?}", w.bodies);
     assert_eq!(w.bodies[0].name, "mannequin");
-    assert_eq!(w.fabrics.len(), 1);
-    assert_eq!(w.fabrics[0].warp_count, 96);
+    // The skirt and the T-shirt, each one fabric with its panels.
+    let panels: Vec<Vec<&str>> = (w.fabrics.iter())
+        .map(|f| {
+            let g = f.garment.as_ref().expect("a garment");
+            g.panels.iter().map(|p| p.name.as_str()).collect()
+        })
+        .collect();
+    assert_eq!(
+        panels,
+        [
+            vec!["front", "back"],
+            vec![
+                "front",
+                "back",
+                "sleeve_front_left",
+                "sleeve_back_left",
+                "sleeve_front_right",
+                "sleeve_back_right"
+            ]
+        ]
+    );
     assert!(
         w.colliders.iter().any(|c| matches!(
             &c.collider.as_ref().unwrap().shape,

@@ -221,7 +221,7 @@ fn a_try_on_scenario_exports_the_body_as_its_own_node() {
     let dir = std::env::temp_dir().join(format!("twill-tryon-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("tryon.glb");
-    let stdout = export_scenario("tryon.toml", &path);
+    let stdout = export_scenario("square.toml", &path);
     assert!(stdout.contains("1 bodies"), "{stdout}");
     // The Khronos validator reads it whole.
     let report = Command::new("node")

@@ -374,6 +374,47 @@ async fn a_garment_is_drawn_as_its_panels_without_tears() -> Result<()> {
     .await?;
     assert_eq!(r["triangles"].as_u64(), Some(2 * cells), "{r}");
     assert_eq!(r["tears"].as_u64(), Some(0), "no tear drawn: {r}");
+    // Its fit map: the page's legend reads the range this client decodes
+    // (the session is paused, so every fit frame is the same), and its
+    // colours vary over the garment.
+    c.ok(twill_client::Command::Subscribe(pb::Subscribe {
+        rate_hz: 10.0,
+        fit_map: true,
+        ..Default::default()
+    }))
+    .await?;
+    let weft = loop {
+        c.next().await?;
+        if let Some((_, planes)) = &c.fabrics[&id].fit {
+            break planes[1].clone();
+        }
+    };
+    // The frame's range is its plane's, every weave point's.
+    let lo = weft.iter().cloned().fold(f32::INFINITY, f32::min);
+    let hi = weft.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let fit = &r["fit"];
+    assert_eq!(fit["plane"].as_u64(), Some(1), "{r}");
+    let near = |v: &serde_json::Value, want: f32| {
+        (v.as_f64().unwrap() as f32 - want).abs() <= 1e-6 + 1e-4 * want.abs()
+    };
+    assert!(
+        near(&fit["min"], lo) && near(&fit["max"], hi),
+        "the legend reads {}..{}, the client decodes {lo}..{hi}",
+        fit["min"],
+        fit["max"]
+    );
+    let legend = &r["legend"];
+    assert_eq!(legend["visible"].as_bool(), Some(true), "{r}");
+    assert_eq!(
+        legend["title"].as_str(),
+        Some("strain along the weft (%)"),
+        "{r}"
+    );
+    assert_eq!(
+        legend["max"].as_str(),
+        Some(format!("{:.2}", 100.0 * hi).as_str()),
+        "{r}"
+    );
     server.shutdown().await
 }
 

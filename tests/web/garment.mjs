@@ -1,7 +1,8 @@
 // A garment in the browser viewer (FabricInfo.garment): each panel's
 // outline over its own columns, the columns between panels undrawn, and
-// none of the links its absent points lose drawn as tears. Prints what the
-// page drew as one JSON line for tests/e2e/web.rs.
+// none of the links its absent points lose drawn as tears; then coloured
+// by its fit map (strain along the weft) with a legend. Prints what the
+// page drew and the legend's range as one JSON line for tests/e2e/web.rs.
 //
 // env: TWILL_HTTP, TWILL_VIEWER, TWILL_GARMENT (its fabric id), TWILL_AT (x,y,z
 // to look at), TWILL_SHOTS, CHROMIUM.
@@ -21,8 +22,19 @@ try {
   await page.waitForFunction((n) => window.twill.frames > n + 5, frames, { timeout: 30000 });
   const drawn = await page.evaluate((id) => window.twill.fabrics().find((f) => f.id === id), id);
   await page.screenshot({ path: path.join(process.env.TWILL_SHOTS ?? ".", "garment.png") });
+  // The fit map: the page subscribes to it once a plane is picked.
+  await page.selectOption("#fit-plane", "strain-weft");
+  await page.waitForFunction((id) => window.twill.fit()?.colours.some((c) => c.id === id && c.colours > 20), id, { timeout: 30000 });
+  const fit = await page.evaluate(() => window.twill.fit());
+  const legend = await page.evaluate(() => ({
+    visible: !document.getElementById("fit-legend").hidden,
+    title: document.getElementById("fit-title").textContent,
+    min: document.getElementById("fit-min").textContent,
+    max: document.getElementById("fit-max").textContent,
+  }));
+  await page.screenshot({ path: path.join(process.env.TWILL_SHOTS ?? ".", "garment-fit.png") });
   assert.deepEqual(failures, []);
-  console.log(JSON.stringify(drawn));
+  console.log(JSON.stringify({ ...drawn, fit, legend }));
 } finally {
   await browser.close();
 }

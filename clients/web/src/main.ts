@@ -5,10 +5,12 @@
 // The page's parts: `page.ts` (what they share, the test hooks),
 // `panels.ts` (people, draft editor, events, stats), `scale.ts` (the view
 // scale and the geometry stream), `tools.ts` (pin, drag, cut),
-// `controls.ts` (wind, weave, preset, WIF, time), `probes.ts` (test
-// probes of what is drawn); `net.ts` (the connection and frame decoding)
+// `controls.ts` (wind, weave, preset, WIF, time), `fit.ts` (a garment's
+// fit map as a colour map and legend), `probes.ts` (test probes of what is
+// drawn); `net.ts` (the connection and frame decoding)
 // and `view.ts` (the three.js scene).
 
+import { installFit } from "./fit";
 import { Refused, Session, Role, type Command } from "./net";
 import { installControls } from "./controls";
 import { $, hooks, log, type Page } from "./page";
@@ -74,6 +76,7 @@ async function main() {
   await s.request({ case: "subscribe", value: { fabricIds: [], rateHz: 60 } });
   startStats(page);
   installScale(page);
+  installFit(page);
   if (!editor) return;
   installTools(page);
   installControls(page);

@@ -14,6 +14,7 @@ import {
   type Error as PbError,
   type Event,
   type FabricInfo,
+  type FitFrame,
   type Frame,
   type GeometryFrame,
   type ServerMessage,
@@ -113,6 +114,29 @@ export async function decodeValues(
   return unpredict(residuals(await inflate(data), count), Math.max(plane, 1), Math.max(row, 1), predictor);
 }
 
+/** A decoded fit map: one value per weave point (t·m + s) per plane. */
+export interface FitMap {
+  tick: bigint;
+  planes: Float32Array[];
+  min: number[];
+  max: number[];
+}
+
+/** Decodes a FitFrame as the proto's comment specifies (16-bit over each plane's range). */
+export async function decodeFit(f: FitFrame): Promise<FitMap> {
+  const n = f.pointCount;
+  const k = f.min.length;
+  if (f.max.length !== k) throw new Error(`fit frame has ${k} minima and ${f.max.length} maxima`);
+  const q = await decodeValues(f.data, k * n, n, f.rowLength, f.predictor);
+  const planes = f.min.map((a, j) => {
+    const b = f.max[j];
+    const plane = new Float32Array(n);
+    for (let i = 0; i < n; i++) plane[i] = a + ((b - a) * q[j * n + i]) / 65535;
+    return plane;
+  });
+  return { tick: f.tick, planes, min: [...f.min], max: [...f.max] };
+}
+
 /** Decodes the frames of one fabric; keeps its last keyframe. */
 export class FrameDecoder {
   private keyId = -1n;
@@ -191,6 +215,8 @@ export class FabricState {
   decoder = new FrameDecoder();
   /** Bumped whenever the torn set or the draft changes (topology). */
   topology = 0;
+  /** A garment's last fit map, where this page subscribed to them. */
+  fit: FitMap | null = null;
 
   constructor(public info: FabricInfo) {
     this.setTorn(info);
@@ -205,6 +231,7 @@ export class FabricState {
 
 export interface Handlers {
   frame?: (fabric: FabricState) => void;
+  fit?: (fabric: FabricState) => void;
   geometry?: (fabricId: number, g: GeometryState) => void;
   event?: (e: Event) => void;
   fabrics?: () => void;
@@ -349,6 +376,16 @@ export class Session {
             f.frame = frame;
             this.handlers.frame?.(f);
           }
+        });
+        break;
+      }
+      case "fitFrame": {
+        const ff = b.value;
+        const f = this.fabrics.get(ff.fabricId);
+        if (!f) break;
+        this.decoding = this.decoding.then(async () => {
+          f.fit = await decodeFit(ff);
+          this.handlers.fit?.(f);
         });
         break;
       }

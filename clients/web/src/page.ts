@@ -35,6 +35,8 @@ export const hooks = {
   fabric: (): { id: number; preset: string; pins: number; ends: number; picks: number } | null => null,
   /** Messages the page has sent on its socket. */
   sent: (): number => 0,
+  /** The fit map shown: its plane, the range its legend reads, the tick, and each garment's distinct colours. */
+  fit: (): null | { plane: number; min: number; max: number; tick: string; colours: { id: number; colours: number }[] } => null,
   /** Geometry frames (server LOD) the page has drawn from. */
   geometryFrames: 0,
   /** What the last render drew (three.js's counts). */

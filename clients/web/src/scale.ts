@@ -29,7 +29,7 @@ export function installScale({ s, view }: Page) {
       sendCamera();
       await s.request({ case: "subscribe", value: { fabricIds: [], rateHz: 30, kind: StreamKind.GEOMETRY, geometry: { vertexBudget: 400000 } } });
     } else if (scale !== "server" && was === "server") {
-      await s.request({ case: "subscribe", value: { fabricIds: [], rateHz: 60 } });
+      await s.request({ case: "subscribe", value: { fabricIds: [], rateHz: 60, fitMap: view.fitPlane !== null } });
     }
   };
   hooks.setScale = (sc) => void setScale(sc);

@@ -9,6 +9,7 @@ import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import type { ColliderState, Draft, FabricInfo } from "./net";
 import { FabricState, GeometryState } from "./net";
+import { scaleColour } from "./fit";
 
 /** panel / yarn: drawn here from particles; server: tessellated by the server by LOD. */
 export type Scale = "panel" | "yarn" | "server";
@@ -129,6 +130,8 @@ class FabricDrawing {
   readonly yarns: THREE.LineSegments;
   readonly tears: THREE.LineSegments;
   private topology = -1;
+  /** The fit-map plane the panel mesh is coloured by (null: the draft's colours). */
+  fitPlane: number | null = null;
   private m: number;
   private n: number;
   /** Weave points outside the panel's outline (their links are not tears); null: none. */
@@ -212,6 +215,7 @@ class FabricDrawing {
       for (let a = 0; a < 3; a++) arr[3 * i + a] = two ? 0.5 * (p[3 * i + a] + p[3 * (count + i) + a]) : p[3 * i + a];
     }
     pos.needsUpdate = true;
+    if (this.fitPlane !== null && f.fit) this.colourByFit(f.fit.planes[this.fitPlane], f.fit.min[this.fitPlane], f.fit.max[this.fitPlane]);
     this.mesh.geometry.computeVertexNormals();
     this.mesh.geometry.computeBoundingSphere();
     const yp = this.yarns.geometry.getAttribute("position") as THREE.BufferAttribute;
@@ -230,6 +234,31 @@ class FabricDrawing {
     }
     for (const l of f.tornWarp) if (!out(l) && !out(l + m)) tp.push(...at(l), ...at(l + m));
     this.tears.geometry.setAttribute("position", new THREE.Float32BufferAttribute(tp, 3));
+  }
+
+  /** Colours every weave point by `plane` over `lo..hi`. */
+  private colourByFit(plane: Float32Array, lo: number, hi: number) {
+    const col = this.mesh.geometry.getAttribute("color") as THREE.BufferAttribute;
+    const span = hi > lo ? hi - lo : 1;
+    for (let i = 0; i < Math.min(plane.length, col.count); i++) col.setXYZ(i, ...scaleColour((plane[i] - lo) / span));
+    col.needsUpdate = true;
+  }
+
+  /** Colours by fit-map plane `k`, or by the draft again (null). */
+  setFit(k: number | null) {
+    this.fitPlane = k;
+    if (k === null) this.topology = -1; // the draft's colours, on the next update
+  }
+
+  /** The distinct colours of its present weave points (a probe for tests). */
+  distinctColours(): number {
+    const col = this.mesh.geometry.getAttribute("color") as THREE.BufferAttribute;
+    const seen = new Set<string>();
+    for (let i = 0; i < col.count; i++) {
+      if (this.absent !== null && this.absent[i] === 1) continue;
+      seen.add([col.getX(i), col.getY(i), col.getZ(i)].map((v) => Math.round(v * 255)).join(","));
+    }
+    return seen.size;
   }
 
   setScale(scale: Scale) {
@@ -286,6 +315,8 @@ export class View {
   readonly camera: THREE.PerspectiveCamera;
   readonly controls: OrbitControls;
   private drawings = new Map<number, FabricDrawing>();
+  /** The fit-map plane garments are coloured by (null: their drafts' colours). */
+  fitPlane: number | null = null;
   private served = new Map<number, GeometryDrawing>();
   private pins = new THREE.Group();
   private colliders = new THREE.Group();
@@ -348,6 +379,7 @@ export class View {
       if (!this.drawings.has(id)) {
         const d = new FabricDrawing(f);
         d.setScale(this.scale);
+        d.setFit(this.fitPlane);
         this.drawings.set(id, d);
         this.scene.add(d.group);
       }
@@ -535,6 +567,19 @@ export class View {
       triangles: (d.mesh.geometry.index?.count ?? 0) / 3,
       tears: (d.tears.geometry.getAttribute("position")?.count ?? 0) / 2,
     }));
+  }
+
+  /** Colours garments by fit-map plane `k` (FitFrame order), or by their drafts (null). */
+  setFit(k: number | null) {
+    this.fitPlane = k;
+    for (const d of this.drawings.values()) d.setFit(k);
+  }
+
+  /** Each garment drawn by a fit map: its id and the distinct colours of its points. */
+  fitColours(): { id: number; colours: number }[] {
+    return [...this.drawings.entries()]
+      .filter(([, d]) => d.fitPlane !== null && d.fabric.fit !== null)
+      .map(([id, d]) => ({ id, colours: d.distinctColours() }));
   }
 
   /** Moves the camera toward its target, keeping `keep` of the distance. */

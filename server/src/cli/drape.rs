@@ -32,6 +32,10 @@ pub struct DrapeArgs {
     /// Drape on twill's own mannequin instead of a body file.
     #[arg(long, conflicts_with = "body")]
     pub mannequin: bool,
+    /// The mannequin's arms, degrees out from straight down (its own pose
+    /// about 13°; the T-shirt wants the try-on pose, 42).
+    #[arg(long, requires = "mannequin", value_parser = arms_in_range)]
+    pub arms_deg: Option<f32>,
     #[arg(long, default_value = "cotton-plain")]
     pub preset: String,
     /// Weave-point spacing, mm.
@@ -96,7 +100,7 @@ pub fn run(args: DrapeArgs) -> Result<()> {
         .garment(&preset, spacing)
         .map_err(|e| anyhow!("{}: {}: {}", args.pattern.display(), e.field, e.message))?;
     let garment = spec.garment.clone().expect("a garment");
-    let body = Arc::new(load_body(args.body.as_deref())?);
+    let body = Arc::new(load_body(args.body.as_deref(), args.arms_deg)?);
     let params = match args.method.as_str() {
         "faithful" => SimParams::faithful(),
         "capped" => SimParams::default(),
@@ -214,12 +218,22 @@ fn print(f: &Figures) {
     );
 }
 
-/// The body file at `path` (the mannequin where there is none).
-fn load_body(path: Option<&std::path::Path>) -> Result<Body> {
+/// `--arms-deg`: 0..=90.
+fn arms_in_range(s: &str) -> std::result::Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
+    (0.0..=90.0)
+        .contains(&v)
+        .then_some(v)
+        .ok_or_else(|| format!("{v} is outside 0..=90 degrees"))
+}
+
+/// The body file at `path` (the mannequin, its arms `arms_deg` out, where
+/// there is none).
+fn load_body(path: Option<&std::path::Path>, arms_deg: Option<f32>) -> Result<Body> {
     Ok(match path {
         None => Body::new(
             "mannequin",
-            mannequin::mesh(mannequin::CELL_M)?,
+            mannequin::mesh_with_arms(mannequin::CELL_M, arms_deg.unwrap_or(mannequin::ARMS_DEG))?,
             DEFAULT_CELL_M,
         )?,
         Some(path) => {
