@@ -614,3 +614,64 @@ fn a_body_is_recorded_as_a_mesh_once_and_a_pose_per_move() -> Result<()> {
     assert_eq!(rows(&s, e, "Transform3D:translation"), 3, "{s}");
     Ok(())
 }
+
+/// A garment in a recording: each seam a line of its own colour through
+/// its holding stitches, and each stitch's thread between its two points,
+/// logged every tick with the fabric; read back by the Rerun SDK.
+#[test]
+fn a_garment_is_recorded_with_its_seams_and_stitches() -> Result<()> {
+    use twill_sim::Solver;
+    let text = std::fs::read_to_string(root().join("clients/patterns/skirt-2panel.json"))?;
+    let pattern = twill_sim::pattern::parse_pattern(&text)?;
+    let spec = pattern.garment(&twill_sim::preset("cotton-plain").unwrap(), 0.02)?;
+    let garment = spec.garment.clone().unwrap();
+    let mut solver = twill_sim::CpuSolver::new(
+        spec,
+        twill_sim::Model::Pair,
+        twill_sim::SimParams::faithful(),
+    )?;
+    let rrd = temp("garment").join("garment.rrd");
+    let stream = twill_rerun::Stream::start(
+        twill_rerun::Target::Save { path: rrd.clone() },
+        "garments",
+        twill_rerun::Options::default(),
+    )?;
+    // The first seam's fourth stitch torn after the second tick: its line
+    // breaks there.
+    for tick in 1..=3u64 {
+        if tick == 3 {
+            solver.tear_links(&[twill_sim::LinkId::seam(3)])?;
+        }
+        solver.tick(&twill_sim::Scene::default());
+        let record = twill_rerun::FabricRecord::of(1, "skirt", &solver, tick, 0.0, [0.0, 0.0]);
+        stream.send(twill_rerun::TickRecord {
+            tick,
+            time_s: tick as f64 / 60.0,
+            wind: Default::default(),
+            colliders: vec![],
+            fabrics: vec![record],
+            tick_ms: 0.0,
+            substeps: 8,
+        });
+    }
+    stream.finish();
+    verify(&rrd)?;
+    let s = summary(&rrd)?;
+    let seams = garment.seams.len() as u64;
+    let stitches = garment.stitch_count() as u64;
+    let e = "/world/fabrics/1/seams";
+    assert_eq!(rows(&s, e, "LineStrips3D:strips"), 3, "{s}");
+    // A line per seam, one more once a stitch inside the first is torn.
+    let lines = &s["entities"][e]["columns"]["LineStrips3D:strips"];
+    assert_eq!(lines["min"].as_u64(), Some(seams), "{s}");
+    assert_eq!(lines["max"].as_u64(), Some(seams + 1), "{s}");
+    assert_eq!(
+        s["entities"][e]["columns"]["LineStrips3D:colors"]["max"].as_u64(),
+        Some(seams + 1),
+        "{s}"
+    );
+    let t = &s["entities"]["/world/fabrics/1/stitches"]["columns"]["LineStrips3D:strips"];
+    assert_eq!(t["max"].as_u64(), Some(stitches), "{s}");
+    assert_eq!(t["min"].as_u64(), Some(stitches - 1), "{s}");
+    Ok(())
+}

@@ -38,6 +38,9 @@ pub struct FabricRecord {
     /// Weave points outside the fabric's outline (`Solver::absent_points`):
     /// their severed links are not tears.
     pub absent: Vec<bool>,
+    /// A garment's seams: how many stitches each has, in the order the
+    /// connectivity numbers them (none for a plain fabric).
+    pub seams: Vec<usize>,
     pub draft: Draft,
     /// Rest distance between neighbouring warp yarns / weft yarns, m.
     pub spacing_m: (f32, f32),
@@ -75,6 +78,9 @@ impl FabricRecord {
             name: name.to_owned(),
             connectivity: solver.connectivity().clone(),
             absent: solver.absent_points().to_vec(),
+            seams: (spec.garment.iter())
+                .flat_map(|g| g.seams.iter().map(|s| s.stitches.len()))
+                .collect(),
             draft: spec.draft.clone(),
             spacing_m: (spec.warp_spacing_m, spec.weft_spacing_m),
             yarn_diameter_m: spec.yarn_diameter_m,

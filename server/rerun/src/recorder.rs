@@ -358,7 +358,68 @@ fn log_fabric(
     }
     logged.topology = Some(f.topology);
     let torn = log_pins_and_tears(rec, f, &base)?;
+    if !f.seams.is_empty() {
+        log_seams(rec, f, &base)?;
+    }
     log_stats(rec, f, torn)
+}
+
+/// A garment's seams: each a line through its holding stitches (broken
+/// where one is torn), a colour per seam; and each holding stitch as its
+/// thread between the two weave points it joins (long while sewing, gone
+/// to a point once sewn).
+fn log_seams(rec: &RecordingStream, f: &FabricRecord, base: &str) -> RecordingStreamResult<()> {
+    let m = f.particles.m;
+    let at = |i: u32| f.particles.point(i as usize % m, i as usize / m);
+    let ends = f.connectivity.seam_ends();
+    let (mut lines, mut colours, mut threads) = (Vec::new(), Vec::new(), Vec::new());
+    let mut k = 0;
+    for (seam, &count) in f.seams.iter().enumerate() {
+        let mut run: Vec<[f32; 3]> = Vec::new();
+        for stitch in k..(k + count).min(ends.len()) {
+            let [a, b] = ends[stitch].map(at);
+            if f.connectivity.seam(stitch) {
+                run.push(((a + b) / 2.0).to_array());
+                threads.push([a.to_array(), b.to_array()]);
+            } else if !run.is_empty() {
+                lines.push(std::mem::take(&mut run));
+                colours.push(seam_colour(seam));
+            }
+        }
+        if !run.is_empty() {
+            lines.push(run);
+            colours.push(seam_colour(seam));
+        }
+        k += count;
+    }
+    rec.log(
+        format!("{base}/seams"),
+        &rerun::LineStrips3D::new(lines)
+            .with_radii([f.yarn_diameter_m])
+            .with_colors(colours),
+    )?;
+    rec.log(
+        format!("{base}/stitches"),
+        &rerun::LineStrips3D::new(threads)
+            .with_radii([0.5 * f.yarn_diameter_m])
+            .with_colors([rerun::Color::from_rgb(250, 250, 250)]),
+    )
+}
+
+/// Seam `k`'s colour: a hue per seam, golden-angle apart.
+fn seam_colour(k: usize) -> rerun::Color {
+    let h = (k as f32 * 137.508).rem_euclid(360.0) / 60.0;
+    let x = 1.0 - (h.rem_euclid(2.0) - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    let c = |v: f32| (60.0 + 195.0 * v) as u8;
+    rerun::Color::from_rgb(c(r), c(g), c(b))
 }
 
 /// The particles, weft and warp apart in the pair model: in full (radii,
