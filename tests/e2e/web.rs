@@ -374,6 +374,12 @@ async fn a_garment_is_drawn_as_its_panels_without_tears() -> Result<()> {
     .await?;
     assert_eq!(r["triangles"].as_u64(), Some(2 * cells), "{r}");
     assert_eq!(r["tears"].as_u64(), Some(0), "no tear drawn: {r}");
+    // Its seams: each stitch's thread, and a segment between each two
+    // stitches of a seam (none torn).
+    let seams = &f.info.garment.as_ref().unwrap().seams;
+    let stitches: usize = seams.iter().map(|s| s.ends.len() / 2).sum();
+    let along: usize = seams.iter().map(|s| s.ends.len() / 2 - 1).sum();
+    assert_eq!(r["seams"].as_u64(), Some((stitches + along) as u64), "{r}");
     // Its fit map: the page's legend reads the range this client decodes
     // (the session is paused, so every fit frame is the same), and its
     // colours vary over the garment.

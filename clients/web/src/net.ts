@@ -210,6 +210,8 @@ export class GeometryState {
 export class FabricState {
   tornWeft = new Set<number>();
   tornWarp = new Set<number>();
+  /** A garment's torn stitches, by number. */
+  tornSeam = new Set<number>();
   positions: Float32Array | null = null;
   frame: Frame | null = null;
   decoder = new FrameDecoder();
@@ -225,6 +227,7 @@ export class FabricState {
   setTorn(info: FabricInfo) {
     this.tornWeft = new Set(info.torn?.weft ?? []);
     this.tornWarp = new Set(info.torn?.warp ?? []);
+    this.tornSeam = new Set(info.torn?.seam ?? []);
     this.topology++;
   }
 }
@@ -357,8 +360,10 @@ export class Session {
         }
         for (const i of e.torn?.weft ?? []) f.tornWeft.add(i);
         for (const i of e.torn?.warp ?? []) f.tornWarp.add(i);
+        for (const i of e.torn?.seam ?? []) f.tornSeam.add(i);
         for (const i of e.mended?.weft ?? []) f.tornWeft.delete(i);
         for (const i of e.mended?.warp ?? []) f.tornWarp.delete(i);
+        for (const i of e.mended?.seam ?? []) f.tornSeam.delete(i);
         f.topology++;
         break;
       }

@@ -129,6 +129,8 @@ class FabricDrawing {
   readonly mesh: THREE.Mesh;
   readonly yarns: THREE.LineSegments;
   readonly tears: THREE.LineSegments;
+  /** A garment's seams: a line along each through its holding stitches, and each stitch's thread. */
+  readonly seams: THREE.LineSegments;
   private topology = -1;
   /** The fit-map plane the panel mesh is coloured by (null: the draft's colours). */
   fitPlane: number | null = null;
@@ -155,7 +157,8 @@ class FabricDrawing {
     this.yarns = new THREE.LineSegments(yarn, new THREE.LineBasicMaterial({ vertexColors: true }));
     const tear = new THREE.BufferGeometry();
     this.tears = new THREE.LineSegments(tear, new THREE.LineBasicMaterial({ color: 0xff3030 }));
-    this.group.add(this.mesh, this.yarns, this.tears);
+    this.seams = new THREE.LineSegments(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0xffd040 }));
+    this.group.add(this.mesh, this.yarns, this.tears, this.seams);
   }
 
   /** Index buffers and colours: rebuilt when links tear or the draft changes. */
@@ -234,6 +237,28 @@ class FabricDrawing {
     }
     for (const l of f.tornWarp) if (!out(l) && !out(l + m)) tp.push(...at(l), ...at(l + m));
     this.tears.geometry.setAttribute("position", new THREE.Float32BufferAttribute(tp, 3));
+    if (f.info.garment) this.drawSeams(at);
+  }
+
+  /** Each seam: a segment between consecutive holding stitches' midpoints, and each holding stitch's thread. */
+  private drawSeams(at: (i: number) => number[]) {
+    const sp: number[] = [];
+    let k = 0;
+    for (const seam of this.fabric.info.garment?.seams ?? []) {
+      let last: number[] | null = null;
+      for (let j = 0; j + 1 < seam.ends.length; j += 2, k++) {
+        if (this.fabric.tornSeam.has(k)) {
+          last = null;
+          continue;
+        }
+        const [a, b] = [at(seam.ends[j]), at(seam.ends[j + 1])];
+        const mid = [0, 1, 2].map((c) => 0.5 * (a[c] + b[c]));
+        sp.push(...a, ...b);
+        if (last) sp.push(...last, ...mid);
+        last = mid;
+      }
+    }
+    this.seams.geometry.setAttribute("position", new THREE.Float32BufferAttribute(sp, 3));
   }
 
   /** Colours every weave point by `plane` over `lo..hi`. */
@@ -286,6 +311,7 @@ class FabricDrawing {
     this.mesh.geometry.dispose();
     this.yarns.geometry.dispose();
     this.tears.geometry.dispose();
+    this.seams.geometry.dispose();
   }
 }
 
@@ -560,12 +586,13 @@ export class View {
     return out;
   }
 
-  /** Each fabric drawn: its id, the triangles of its panel mesh and the torn links drawn. */
-  drawnFabrics(): { id: number; triangles: number; tears: number }[] {
+  /** Each fabric drawn: its id, the triangles of its panel mesh, the torn links and the seam segments drawn. */
+  drawnFabrics(): { id: number; triangles: number; tears: number; seams: number }[] {
     return [...this.drawings.entries()].map(([id, d]) => ({
       id,
       triangles: (d.mesh.geometry.index?.count ?? 0) / 3,
       tears: (d.tears.geometry.getAttribute("position")?.count ?? 0) / 2,
+      seams: (d.seams.geometry.getAttribute("position")?.count ?? 0) / 2,
     }));
   }
 
