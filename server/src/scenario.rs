@@ -322,4 +322,17 @@ mod tests {
             .unwrap_or_default();
         assert!(e.contains("warp_cont"), "{e}");
     }
+
+    #[test]
+    fn the_mannequins_arms_are_checked() {
+        let body = |extra: &str| {
+            let text = format!("name = \"t\"\nseconds = 1.0\n[[body]]\nname = \"b\"\n{extra}\n");
+            let s: Scenario = toml::from_str(&text).unwrap();
+            s.load_bodies().map(|_| ()).map_err(|e| format!("{e:#}"))
+        };
+        let e = body("mannequin = true\narms_deg = 120.0").unwrap_err();
+        assert!(e.contains("arms_deg 120 is outside 0..=90"), "{e}");
+        let e = body("path = \"scan.obj\"\narms_deg = 42.0").unwrap_err();
+        assert!(e.contains("arms_deg is for the mannequin"), "{e}");
+    }
 }

@@ -376,8 +376,8 @@ fn log_seams(rec: &RecordingStream, f: &FabricRecord, base: &str) -> RecordingSt
     let mut k = 0;
     for (seam, &count) in f.seams.iter().enumerate() {
         let mut run: Vec<[f32; 3]> = Vec::new();
-        for stitch in k..(k + count).min(ends.len()) {
-            let [a, b] = ends[stitch].map(at);
+        for (stitch, ends) in ends.iter().enumerate().skip(k).take(count) {
+            let [a, b] = ends.map(at);
             if f.connectivity.seam(stitch) {
                 run.push(((a + b) / 2.0).to_array());
                 threads.push([a.to_array(), b.to_array()]);

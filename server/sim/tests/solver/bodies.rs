@@ -98,14 +98,7 @@ fn a_cotton_square_drapes_on_the_mannequins_shoulders() {
         centre.x.abs() < 0.01 && centre.z.abs() < 0.01,
         "placed at {centre}"
     );
-    let scene = Scene {
-        colliders: vec![Collider::new(Shape::Mesh {
-            body: body.clone(),
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        })],
-        ..Scene::default()
-    };
+    let scene = super::garments::wearing(body.clone());
     let ticks = (3.0 * SimParams::default().rate_hz) as usize;
     let mut deepest_any = 0.0f32;
     let mut last = StepReport::default();

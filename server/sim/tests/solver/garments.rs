@@ -20,15 +20,41 @@ pub(super) fn pattern(name: &str) -> Pattern {
     parse_pattern(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-fn on_the_mannequin() -> Scene {
+/// A scene of `body` alone, where it was built.
+pub(super) fn wearing(body: std::sync::Arc<twill_sim::Body>) -> Scene {
     Scene {
         colliders: vec![Collider::new(Shape::Mesh {
-            body: mannequin_body(),
+            body,
             translation: Vec3::ZERO,
             rotation: Quat::IDENTITY,
         })],
         ..Scene::default()
     }
+}
+
+/// `pattern` as cotton at `spacing` on the faithful solver, with
+/// self-contact: its spec and its solver.
+pub(super) fn sewn_solver(pattern: &Pattern, spacing: f32) -> (FabricSpec, CpuSolver) {
+    let spec = pattern
+        .garment(&preset("cotton-plain").unwrap(), spacing)
+        .unwrap();
+    let mut solver = CpuSolver::new(spec.clone(), Model::Pair, SimParams::faithful()).unwrap();
+    solver
+        .set_contact(Some(Contact::for_fabric(
+            spec.yarn_diameter_m,
+            spacing,
+            true,
+        )))
+        .unwrap();
+    (spec, solver)
+}
+
+/// The points of `points` whose weave points are not `absent`.
+pub(super) fn present(points: &[Vec3], absent: &[bool]) -> Vec<Vec3> {
+    (points.iter().zip(absent))
+        .filter(|(_, a)| !**a)
+        .map(|(p, _)| *p)
+        .collect()
 }
 
 /// The girth of the mesh's torso (`|x| < 0.2 m`, clear of the arms) at
@@ -61,29 +87,13 @@ fn girth(mesh: &twill_sim::BodyMesh, y: f32) -> f32 {
 #[test]
 fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
     let pattern = pattern("skirt-2panel.json");
-    let spacing = 0.01;
-    let spec = pattern
-        .garment(&preset("cotton-plain").unwrap(), spacing)
-        .unwrap();
+    let (spec, mut solver) = sewn_solver(&pattern, 0.01);
     let garment = spec.garment.clone().unwrap();
     assert_eq!(garment.seams.len(), 4);
-    let mut solver = CpuSolver::new(spec.clone(), Model::Pair, SimParams::faithful()).unwrap();
-    solver
-        .set_contact(Some(Contact::for_fabric(
-            spec.yarn_diameter_m,
-            spacing,
-            true,
-        )))
-        .unwrap();
-    let scene = on_the_mannequin();
     let body = mannequin_body();
+    let scene = wearing(body.clone());
     let absent = solver.absent_points().to_vec();
-    let present = |pts: &[Vec3]| -> Vec<Vec3> {
-        (pts.iter().zip(&absent))
-            .filter(|(_, a)| !**a)
-            .map(|(p, _)| *p)
-            .collect()
-    };
+    let present = |pts: &[Vec3]| present(pts, &absent);
     let centroid = |pts: &[Vec3]| pts.iter().sum::<Vec3>() / pts.len() as f32;
     let placed = centroid(&present(&midpoints(&solver)));
     let open = solver.seam_gaps();

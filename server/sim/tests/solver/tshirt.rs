@@ -14,12 +14,12 @@
 
 use std::sync::{Arc, OnceLock};
 
-use glam::{Quat, Vec3};
+use glam::Vec3;
 use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
 use twill_sim::*;
 
 use super::bodies::trimesh_deepest;
-use super::garments::{grain_off, pattern, side_crossings};
+use super::garments::{grain_off, pattern, present, sewn_solver, side_crossings, wearing};
 use super::midpoints;
 
 /// The mannequin with its arms in the try-on pose.
@@ -42,40 +42,49 @@ fn body_top(body: &Body, x: f32, from: f32, z: f32, keep_off: f32) -> f32 {
     y
 }
 
+/// How high each shoulder seam rests over the body's top under it (the
+/// body grown by `keep_off`, what the fabric keeps off it): each seam's
+/// lowest stitch, and the highest of both. Its lowest touches; the rest
+/// arch over where the stiff cotton bridges.
+fn shoulder_heights(
+    body: &Body,
+    garment: &Garment,
+    points: &[Vec3],
+    keep_off: f32,
+) -> (Vec<f32>, f32) {
+    let shoulders = [
+        "front.edges[3]–back.edges[5]",
+        "front.edges[5]–back.edges[3]",
+    ];
+    let over: Vec<Vec<f32>> = (garment.seams.iter())
+        .filter(|s| shoulders.contains(&s.name.as_str()))
+        .map(|s| {
+            (s.stitches.iter())
+                .map(|st| {
+                    let mid = (points[st[0] as usize] + points[st[1] as usize]) / 2.0;
+                    mid.y - body_top(body, mid.x, mid.y + 0.04, mid.z, keep_off)
+                })
+                .collect()
+        })
+        .collect();
+    assert_eq!(over.len(), 2, "two shoulder seams");
+    let lowest = (over.iter())
+        .map(|o| o.iter().cloned().fold(f32::INFINITY, f32::min))
+        .collect();
+    let highest = (over.iter().flatten()).cloned().fold(0.0, f32::max);
+    (lowest, highest)
+}
+
 #[test]
 fn a_t_shirt_is_sewn_onto_the_mannequin_and_hangs_from_its_shoulders() {
-    let pattern = pattern("tshirt.json");
-    let spacing = 0.01;
-    let spec = pattern
-        .garment(&preset("cotton-plain").unwrap(), spacing)
-        .unwrap();
+    let (spec, mut solver) = sewn_solver(&pattern("tshirt.json"), 0.01);
     let garment = spec.garment.clone().unwrap();
     assert_eq!(garment.panels.len(), 6);
     assert_eq!(garment.seams.len(), 12);
-    let mut solver = CpuSolver::new(spec.clone(), Model::Pair, SimParams::faithful()).unwrap();
-    solver
-        .set_contact(Some(Contact::for_fabric(
-            spec.yarn_diameter_m,
-            spacing,
-            true,
-        )))
-        .unwrap();
     let body = tryon_body();
-    let scene = Scene {
-        colliders: vec![Collider::new(Shape::Mesh {
-            body: body.clone(),
-            translation: Vec3::ZERO,
-            rotation: Quat::IDENTITY,
-        })],
-        ..Scene::default()
-    };
+    let scene = wearing(body.clone());
     let absent = solver.absent_points().to_vec();
-    let present = |pts: &[Vec3]| -> Vec<Vec3> {
-        (pts.iter().zip(&absent))
-            .filter(|(_, a)| !**a)
-            .map(|(p, _)| *p)
-            .collect()
-    };
+    let present = |pts: &[Vec3]| present(pts, &absent);
     let centroid = |pts: &[Vec3]| pts.iter().sum::<Vec3>() / pts.len() as f32;
     let placed = centroid(&present(&midpoints(&solver)));
     let open = solver.seam_gaps();
@@ -103,30 +112,8 @@ fn a_t_shirt_is_sewn_onto_the_mannequin_and_hangs_from_its_shoulders() {
     let mesh = body.mesh();
     let deepest = trimesh_deepest(&mesh.positions, &mesh.triangles, &worn);
     // Where it should rest: its shoulder seams on the body's shoulders.
-    // Each shoulder stitch's height over the body's top under it now (the
-    // body grown by what the fabric keeps off it); each seam's lowest
-    // touches, the rest arch over where the stiff cotton bridges.
     let keep_off = scene.colliders[0].thickness_m + spec.yarn_diameter_m;
-    let shoulders = [
-        "front.edges[3]–back.edges[5]",
-        "front.edges[5]–back.edges[3]",
-    ];
-    let over: Vec<Vec<f32>> = (garment.seams.iter())
-        .filter(|s| shoulders.contains(&s.name.as_str()))
-        .map(|s| {
-            (s.stitches.iter())
-                .map(|st| {
-                    let mid = (points[st[0] as usize] + points[st[1] as usize]) / 2.0;
-                    mid.y - body_top(&body, mid.x, mid.y + 0.04, mid.z, keep_off)
-                })
-                .collect()
-        })
-        .collect();
-    assert_eq!(over.len(), 2, "two shoulder seams");
-    let lowest: Vec<f32> = (over.iter())
-        .map(|o| o.iter().cloned().fold(f32::INFINITY, f32::min))
-        .collect();
-    let highest = (over.iter().flatten()).cloned().fold(0.0, f32::max);
+    let (lowest, highest) = shoulder_heights(&body, &garment, &points, keep_off);
     let resting = centroid(&worn);
     // The torso's middle at the chest, from the body's own bounds there.
     let chest = (mesh.positions.iter())
