@@ -49,6 +49,25 @@ pub(super) fn sewn_solver(pattern: &Pattern, spacing: f32) -> (FabricSpec, CpuSo
     (spec, solver)
 }
 
+/// `seconds` simulated of `solver` in `scene`, neither rolling back nor
+/// tearing a link: the last tick's report and the wall time, s.
+pub(super) fn settle(solver: &mut CpuSolver, scene: &Scene, seconds: f32) -> (StepReport, f32) {
+    let t0 = std::time::Instant::now();
+    let ticks = (seconds * SimParams::faithful().rate_hz) as usize;
+    let mut last = StepReport::default();
+    for _ in 0..ticks {
+        last = solver.tick(scene);
+        assert!(!last.restored, "rolled back at tick {}", last.tick);
+        assert!(
+            last.torn.is_empty(),
+            "tore {:?} at tick {}",
+            last.torn,
+            last.tick
+        );
+    }
+    (last, t0.elapsed().as_secs_f32())
+}
+
 /// The points of `points` whose weave points are not `absent`.
 pub(super) fn present(points: &[Vec3], absent: &[bool]) -> Vec<Vec3> {
     (points.iter().zip(absent))
@@ -102,20 +121,7 @@ fn a_two_panel_skirt_is_sewn_onto_the_mannequin_and_rests_at_its_waist() {
         "the panels start apart (a seam opens {:.3} m)",
         open.iter().cloned().fold(f32::INFINITY, f32::min)
     );
-    let t0 = std::time::Instant::now();
-    let ticks = (5.0 * SimParams::faithful().rate_hz) as usize;
-    let mut last = StepReport::default();
-    for _ in 0..ticks {
-        last = solver.tick(&scene);
-        assert!(!last.restored, "rolled back at tick {}", last.tick);
-        assert!(
-            last.torn.is_empty(),
-            "tore {:?} at tick {}",
-            last.torn,
-            last.tick
-        );
-    }
-    let wall = t0.elapsed().as_secs_f32();
+    let (last, wall) = settle(&mut solver, &scene, 5.0);
     let points = midpoints(&solver);
     let worn = present(&points);
     let gaps = solver.seam_gaps();

@@ -19,7 +19,7 @@ use twill_sim::body::{Body, DEFAULT_CELL_M, mannequin};
 use twill_sim::*;
 
 use super::bodies::trimesh_deepest;
-use super::garments::{grain_off, pattern, present, sewn_solver, side_crossings, wearing};
+use super::garments::{grain_off, pattern, present, settle, sewn_solver, side_crossings, wearing};
 use super::midpoints;
 
 /// The mannequin with its arms in the try-on pose.
@@ -92,20 +92,7 @@ fn a_t_shirt_is_sewn_onto_the_mannequin_and_hangs_from_its_shoulders() {
         open.iter().cloned().fold(0.0, f32::max) > 0.3,
         "front and back start apart"
     );
-    let t0 = std::time::Instant::now();
-    let ticks = (5.0 * SimParams::faithful().rate_hz) as usize;
-    let mut last = StepReport::default();
-    for _ in 0..ticks {
-        last = solver.tick(&scene);
-        assert!(!last.restored, "rolled back at tick {}", last.tick);
-        assert!(
-            last.torn.is_empty(),
-            "tore {:?} at tick {}",
-            last.torn,
-            last.tick
-        );
-    }
-    let wall = t0.elapsed().as_secs_f32();
+    let (last, wall) = settle(&mut solver, &scene, 5.0);
     let points = midpoints(&solver);
     let worn = present(&points);
     let gap = solver.seam_gaps().into_iter().fold(0.0, f32::max);
