@@ -171,7 +171,10 @@ pub fn mesh_with_arms(cell_m: f32, arms_deg: f32) -> BodyResult<BodyMesh> {
             }
             Part::Blob { centre, radii } => (centre - radii - 0.03, centre + radii + 0.03),
         };
-        (lo, hi) = (lo.min(a), hi.max(b));
+        // Turned in the body's plane, arms reach out in x and up in y; the
+        // box's other sides stay where the built pose has them, so its
+        // mesh is the same at every cell.
+        (lo.x, hi.x, hi.y) = (lo.x.min(a.x), hi.x.max(b.x), hi.y.max(b.y));
     }
     let n = ((hi - lo) / cell_m).ceil().as_uvec3() + glam::UVec3::ONE;
     let shape = RuntimeShape::<u32, 3>::new([n.x, n.y, n.z]);
