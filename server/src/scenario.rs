@@ -167,7 +167,7 @@ impl Scenario {
                 let (mesh, skin) = match (&b.path, b.mannequin) {
                     (None, true) => {
                         let arms = b.arms_deg.unwrap_or(mannequin::ARMS_DEG);
-                        if !(0.0..=90.0).contains(&arms) {
+                        if !mannequin::ARMS_RANGE_DEG.contains(&arms) {
                             bail!("body {:?}: arms_deg {arms} is outside 0..=90", b.name);
                         }
                         let mesh = mannequin::mesh_with_arms(mannequin::CELL_M, arms)?;

@@ -52,7 +52,7 @@ export function installFit({ s, view }: Page) {
     shown = { plane: k, min: fit.min[k], max: fit.max[k], tick: fit.tick.toString() };
   };
   s.handlers.fit = (f) => {
-    view.update(f);
+    view.updateFit(f);
     showLegend(f.fit);
   };
   $("fit-plane").addEventListener("change", async (e) => {

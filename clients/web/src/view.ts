@@ -7,7 +7,7 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
-import type { ColliderState, Draft, FabricInfo } from "./net";
+import type { ColliderState, Draft, FabricInfo, FitMap } from "./net";
 import { FabricState, GeometryState } from "./net";
 import { scaleColour } from "./fit";
 
@@ -134,6 +134,8 @@ class FabricDrawing {
   private topology = -1;
   /** The fit-map plane the panel mesh is coloured by (null: the draft's colours). */
   fitPlane: number | null = null;
+  /** The fit map and plane the colours show now (null: the draft's). */
+  private coloured: { fit: FitMap; plane: number } | null = null;
   private m: number;
   private n: number;
   /** Weave points outside the panel's outline (their links are not tears); null: none. */
@@ -181,6 +183,7 @@ class FabricDrawing {
     const col = this.mesh.geometry.getAttribute("color") as THREE.BufferAttribute;
     for (let t = 0; t < n; t++) for (let s = 0; s < m; s++) col.setXYZ(t * m + s, ...pointColour(d, s, t));
     col.needsUpdate = true;
+    this.coloured = null;
 
     // Yarn lines: weft yarns through the weft particles, warp yarns through
     // the warp particles (the same particles for the single model).
@@ -218,7 +221,7 @@ class FabricDrawing {
       for (let a = 0; a < 3; a++) arr[3 * i + a] = two ? 0.5 * (p[3 * i + a] + p[3 * (count + i) + a]) : p[3 * i + a];
     }
     pos.needsUpdate = true;
-    if (this.fitPlane !== null && f.fit) this.colourByFit(f.fit.planes[this.fitPlane], f.fit.min[this.fitPlane], f.fit.max[this.fitPlane]);
+    this.showFit();
     this.mesh.geometry.computeVertexNormals();
     this.mesh.geometry.computeBoundingSphere();
     const yp = this.yarns.geometry.getAttribute("position") as THREE.BufferAttribute;
@@ -261,12 +264,17 @@ class FabricDrawing {
     this.seams.geometry.setAttribute("position", new THREE.Float32BufferAttribute(sp, 3));
   }
 
-  /** Colours every weave point by `plane` over `lo..hi`. */
-  private colourByFit(plane: Float32Array, lo: number, hi: number) {
+  /** Colours every weave point by the picked plane of the fabric's last fit map, over its range: only when the map, the plane or the topology (which restores the draft's colours) changed. */
+  showFit() {
+    const fit = this.fabric.fit;
+    const k = this.fitPlane;
+    if (k === null || !fit || (this.coloured?.fit === fit && this.coloured.plane === k)) return;
+    const [plane, lo, hi] = [fit.planes[k], fit.min[k], fit.max[k]];
     const col = this.mesh.geometry.getAttribute("color") as THREE.BufferAttribute;
     const span = hi > lo ? hi - lo : 1;
     for (let i = 0; i < Math.min(plane.length, col.count); i++) col.setXYZ(i, ...scaleColour((plane[i] - lo) / span));
     col.needsUpdate = true;
+    this.coloured = { fit, plane: k };
   }
 
   /** Colours by fit-map plane `k`, or by the draft again (null). */
@@ -594,6 +602,11 @@ export class View {
       tears: (d.tears.geometry.getAttribute("position")?.count ?? 0) / 2,
       seams: (d.seams.geometry.getAttribute("position")?.count ?? 0) / 2,
     }));
+  }
+
+  /** A fit map arrived for `f`: its colours, where a plane is picked. */
+  updateFit(f: FabricState) {
+    this.drawings.get(f.info.fabricId)?.showFit();
   }
 
   /** Colours garments by fit-map plane `k` (FitFrame order), or by their drafts (null). */

@@ -218,10 +218,10 @@ fn print(f: &Figures) {
     );
 }
 
-/// `--arms-deg`: 0..=90.
+/// `--arms-deg`, within [`mannequin::ARMS_RANGE_DEG`].
 fn arms_in_range(s: &str) -> std::result::Result<f32, String> {
     let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
-    (0.0..=90.0)
+    mannequin::ARMS_RANGE_DEG
         .contains(&v)
         .then_some(v)
         .ok_or_else(|| format!("{v} is outside 0..=90 degrees"))

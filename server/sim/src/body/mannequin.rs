@@ -27,6 +27,10 @@ pub const ARMS_DEG: f32 = 12.99;
 /// meshes 40°, 43°–46° with an edge shared by three triangles there).
 pub const TRYON_ARMS_DEG: f32 = 42.0;
 
+/// The arm angles, degrees out from down, a mannequin may be built with
+/// (down to straight out).
+pub const ARMS_RANGE_DEG: std::ops::RangeInclusive<f32> = 0.0..=90.0;
+
 /// The shoulder joints, right then left (the arms turn about them).
 const SHOULDERS: [Vec3; 2] = [Vec3::new(-0.19, 1.37, -0.01), Vec3::new(0.19, 1.37, -0.01)];
 
